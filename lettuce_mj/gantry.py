@@ -1,0 +1,208 @@
+"""The simulated gantry: Grbl-like positions in mm, moves that return camera samples.
+
+``move_to`` returns every camera sample taken along a move, in one of three modes:
+
+- ``kinematic`` (default): the camera follows the straight line to the target and is
+  rendered every ``spacing_mm`` and at the target, as the paper's replay simulator did.
+- ``physics``: the position actuators drive the carriages; the camera is rendered every
+  ``sample_interval_s`` of simulated time until the move settles, and once settled.
+- ``endpoint``: only the target is rendered (what the authors' code effectively did).
+
+Cost: each sample is one render (about 3 ms for a 64x64 grayscale image of a plant
+bed on a 2-core CPU), so a move's cost grows with its length / ``spacing_mm``; in
+physics mode stepping adds about 0.5 ms per simulated 0.1 s.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Literal
+
+import numpy as np
+
+from lettuce_mj._gl import import_mujoco
+from lettuce_mj.camera import CameraRenderer
+from lettuce_mj.scene import Scene
+from lettuce_mj.workspace import check_target, kinematic_path, parse_target
+
+mujoco = import_mujoco()
+
+SampleMode = Literal["kinematic", "physics", "endpoint"]
+Channel = Literal["gray", "rgb", "depth", "segmentation"]
+SAMPLE_MODES = ("kinematic", "physics", "endpoint")
+CHANNELS = ("gray", "rgb", "depth", "segmentation")
+
+
+@dataclass(frozen=True)
+class GantryConfig:
+    """How moves are sampled and what each sample renders."""
+
+    mode: SampleMode = "kinematic"
+    """Sampling along a move: kinematic, physics or endpoint (see module docstring)."""
+    spacing_mm: float = 100.0
+    """Kinematic mode: distance between samples along the path, in mm."""
+    sample_interval_s: float = 0.1
+    """Physics mode: simulated time between samples, in seconds."""
+    settle_tolerance_mm: float = 0.5
+    """Physics mode: a move has settled when both axes are within this of the target."""
+    max_move_s: float = 3.0
+    """Physics mode: simulated-time limit of one move."""
+    gray_size: tuple[int, int] = (64, 64)
+    """(height, width) of the grayscale images."""
+    rgb_size: tuple[int, int] = (256, 256)
+    """(height, width) of the RGB images, when rendered."""
+    channels: tuple[Channel, ...] = ("gray",)
+    """What each sample renders. Depth and segmentation use ``gray_size``."""
+
+    def __post_init__(self) -> None:
+        if self.mode not in SAMPLE_MODES:
+            raise ValueError(f"mode={self.mode!r}; choose one of {', '.join(SAMPLE_MODES)}")
+        unknown = set(self.channels) - set(CHANNELS)
+        if unknown or not self.channels:
+            raise ValueError(f"channels={self.channels!r}; choose from {', '.join(CHANNELS)}")
+        for name in ("spacing_mm", "sample_interval_s", "settle_tolerance_mm", "max_move_s"):
+            if not getattr(self, name) > 0:
+                raise ValueError(f"{name}={getattr(self, name)} must be > 0")
+
+
+@dataclass
+class MoveSamples:
+    """Camera samples of one move, in path order. Positions are Grbl-style WPos in mm."""
+
+    positions_mm: np.ndarray  # (N, 2) float64
+    times_s: np.ndarray  # (N,) simulated time of each sample
+    target_mm: np.ndarray  # (2,) the commanded target, after clipping
+    clipped: bool  # True when the requested target was clamped into the workspace
+    images: dict[str, np.ndarray] = field(default_factory=dict)  # channel -> (N, ...) array
+
+    @property
+    def gray(self) -> np.ndarray:
+        """(N, H, W) uint8."""
+        return self.images["gray"]
+
+    def __len__(self) -> int:
+        return len(self.positions_mm)
+
+
+class Gantry:
+    """The X-Carve gantry of a :class:`Scene`, moved in mm and observed by its camera."""
+
+    def __init__(self, scene: Scene, config: GantryConfig | None = None) -> None:
+        self.scene = scene
+        self.config = config or GantryConfig()
+        self.model = scene.model
+        self.data = mujoco.MjData(self.model)
+        self.camera = CameraRenderer(scene)
+        joint = mujoco.mjtObj.mjOBJ_JOINT
+        actuator = mujoco.mjtObj.mjOBJ_ACTUATOR
+        self._qpos = [self.model.jnt_qposadr[mujoco.mj_name2id(self.model, joint, n)] for n in "xy"]
+        self._qvel = [self.model.jnt_dofadr[mujoco.mj_name2id(self.model, joint, n)] for n in "xy"]
+        self._ctrl = [mujoco.mj_name2id(self.model, actuator, n) for n in "xy"]
+        self.reset()
+
+    def reset(self) -> None:
+        """Back to the ``home`` keyframe (0, 0) at time 0."""
+        mujoco.mj_resetDataKeyframe(self.model, self.data, 0)
+        mujoco.mj_forward(self.model, self.data)
+
+    def position(self) -> np.ndarray:
+        """Current (x, y) in mm, read from the joints (as Grbl reports WPos)."""
+        return self.data.qpos[self._qpos] * 1000.0
+
+    @property
+    def time_s(self) -> float:
+        return float(self.data.time)
+
+    def teleport(self, *target: float, clip: bool = False) -> np.ndarray:
+        """Put the carriages at ``(x, y)`` mm at rest, without dynamics; return the position."""
+        target_mm, _ = check_target(parse_target(target), clip)
+        self._set_state(target_mm)
+        return self.position()
+
+    def render_at(self, *target: float, clip: bool = False) -> MoveSamples:
+        """Teleport to ``(x, y)`` mm and render one sample there."""
+        target_mm, clipped = check_target(parse_target(target), clip)
+        self._set_state(target_mm)
+        return self._samples([self._observe()], target_mm, clipped)
+
+    def move_to(self, *target: float, clip: bool = False) -> MoveSamples:
+        """Move to ``(x, y)`` mm and return the camera samples along the way.
+
+        Raises ValueError for NaN, inf, a wrong shape, or a target outside the
+        workspace (unless ``clip`` is set, which clamps and sets ``clipped``).
+        """
+        target_mm, clipped = check_target(parse_target(target), clip)
+        if self.config.mode == "physics":
+            observations = self._physics_move(target_mm)
+        else:
+            start = self.position()
+            path = (
+                target_mm[None]
+                if self.config.mode == "endpoint"
+                else kinematic_path(start, target_mm, self.config.spacing_mm)
+            )
+            observations = []
+            for point in path:
+                self._set_state(point)
+                observations.append(self._observe())
+        return self._samples(observations, target_mm, clipped)
+
+    def _set_state(self, position_mm: np.ndarray) -> None:
+        self.data.qpos[self._qpos] = position_mm / 1000.0
+        self.data.qvel[self._qvel] = 0.0
+        self.data.ctrl[self._ctrl] = position_mm / 1000.0
+        mujoco.mj_forward(self.model, self.data)
+
+    def _physics_move(self, target_mm: np.ndarray) -> list[dict]:
+        config = self.config
+        self.data.ctrl[self._ctrl] = target_mm / 1000.0
+        steps_per_sample = max(1, round(config.sample_interval_s / self.model.opt.timestep))
+        max_steps = round(config.max_move_s / self.model.opt.timestep)
+        observations, steps = [], 0
+        while steps < max_steps:
+            mujoco.mj_step(self.model, self.data)
+            steps += 1
+            if self._settled(target_mm):
+                break
+            if steps % steps_per_sample == 0:
+                observations.append(self._observe())
+        observations.append(self._observe())
+        return observations
+
+    def _settled(self, target_mm: np.ndarray) -> bool:
+        error_mm = np.abs(self.position() - target_mm).max()
+        speed_mm_s = np.abs(self.data.qvel[self._qvel]).max() * 1000.0
+        return error_mm <= self.config.settle_tolerance_mm and speed_mm_s < 5.0
+
+    def _observe(self) -> dict:
+        config, data, camera = self.config, self.data, self.camera
+        observation = {"position_mm": self.position(), "time_s": self.time_s}
+        for channel in config.channels:
+            if channel == "gray":
+                observation[channel] = camera.gray(data, *config.gray_size)
+            elif channel == "rgb":
+                observation[channel] = camera.rgb(data, *config.rgb_size)
+            elif channel == "depth":
+                observation[channel] = camera.depth(data, *config.gray_size)
+            else:
+                observation[channel] = camera.segmentation(data, *config.gray_size)
+        return observation
+
+    def _samples(self, observations: list[dict], target_mm: np.ndarray, clipped: bool) -> MoveSamples:
+        images = {c: np.stack([o[c] for o in observations]) for c in self.config.channels}
+        return MoveSamples(
+            positions_mm=np.stack([o["position_mm"] for o in observations]),
+            times_s=np.array([o["time_s"] for o in observations]),
+            target_mm=target_mm,
+            clipped=clipped,
+            images=images,
+        )
+
+    def close(self) -> None:
+        self.camera.close()
+
+    def __enter__(self) -> Gantry:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()

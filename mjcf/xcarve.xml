@@ -1,0 +1,76 @@
+<!--
+  X-Carve camera gantry of the LettuceThink microfarming robot.
+
+  World frame: z up, metres. The workspace origin (gantry home, Grbl WPos 0,0) is
+  world (0, 0); the bed surface is the plane z = 0. The y gantry beam slides along
+  world y on two side rails, the x carriage slides along the beam in world x, and
+  the z tool plate is fixed below the carriage. The camera at the tool tip looks
+  straight down: image columns grow with world +x, image rows grow with world -y.
+-->
+<mujoco model="xcarve">
+  <compiler angle="radian" autolimits="true"/>
+
+  <option timestep="0.002" integrator="implicitfast"/>
+
+  <default>
+    <default class="xcarve">
+      <joint type="slide" damping="160" armature="0.05" range="0 0.75"/>
+      <position kp="2500" forcerange="-250 250" ctrlrange="0 0.75"/>
+      <default class="visual">
+        <geom type="box" contype="0" conaffinity="0" group="2" density="0"/>
+      </default>
+      <default class="collision">
+        <geom type="box" group="3" contype="0" conaffinity="0"/>
+      </default>
+    </default>
+  </default>
+
+  <asset>
+    <material name="aluminium" rgba="0.72 0.74 0.76 1" specular="0.3"/>
+    <material name="carriage" rgba="0.15 0.15 0.17 1"/>
+    <material name="lens" rgba="0.05 0.05 0.08 1"/>
+  </asset>
+
+  <worldbody>
+    <body name="frame" childclass="xcarve">
+      <geom class="visual" name="rail_left" size="0.02 0.48 0.02" pos="-0.12 0.375 0.62" material="aluminium"/>
+      <geom class="visual" name="rail_right" size="0.02 0.48 0.02" pos="0.87 0.375 0.62" material="aluminium"/>
+      <geom class="visual" name="leg_fl" size="0.02 0.02 0.31" pos="-0.12 -0.1 0.31" material="aluminium"/>
+      <geom class="visual" name="leg_fr" size="0.02 0.02 0.31" pos="0.87 -0.1 0.31" material="aluminium"/>
+      <geom class="visual" name="leg_bl" size="0.02 0.02 0.31" pos="-0.12 0.85 0.31" material="aluminium"/>
+      <geom class="visual" name="leg_br" size="0.02 0.02 0.31" pos="0.87 0.85 0.31" material="aluminium"/>
+    </body>
+
+    <body name="y_gantry" childclass="xcarve">
+      <joint name="y" axis="0 1 0"/>
+      <inertial pos="0.375 0 0.66" mass="2.5" diaginertia="0.12 0.002 0.12"/>
+      <geom class="visual" name="beam" size="0.52 0.03 0.03" pos="0.375 0 0.67" material="aluminium"/>
+      <geom class="collision" size="0.52 0.03 0.03" pos="0.375 0 0.67"/>
+
+      <body name="x_carriage">
+        <joint name="x" axis="1 0 0"/>
+        <inertial pos="0 0 0.6" mass="0.8" diaginertia="0.002 0.002 0.002"/>
+        <geom class="visual" name="carriage" size="0.05 0.05 0.05" pos="0 -0.05 0.67" material="carriage"/>
+        <geom class="collision" size="0.05 0.05 0.05" pos="0 -0.05 0.67"/>
+
+        <!-- The z axis is not actuated: the tool plate sits at a fixed height set by the
+             scene builder (see lettuce_mj.scene); this value is the default. -->
+        <body name="z_plate" pos="0 0 0.4">
+          <geom class="visual" name="z_plate" size="0.03 0.03 0.01" pos="0 0 0.02" material="carriage"/>
+          <geom class="visual" name="lens" type="cylinder" size="0.012 0.008" pos="0 0 0.005" material="lens"/>
+          <camera name="top" pos="0 0 0" xyaxes="1 0 0 0 1 0" fovy="45"/>
+          <site name="tool_tip" pos="0 0 0" size="0.005"/>
+        </body>
+      </body>
+    </body>
+  </worldbody>
+
+  <actuator>
+    <position class="xcarve" name="x" joint="x"/>
+    <position class="xcarve" name="y" joint="y"/>
+  </actuator>
+
+  <keyframe>
+    <key name="home" qpos="0 0" ctrl="0 0"/>
+  </keyframe>
+</mujoco>
