@@ -38,9 +38,7 @@ class CameraIntrinsics:
         cx, cy = self.principal_point
         return np.array([[self.focal_px, 0, cx], [0, self.focal_px, cy], [0, 0, 1]])
 
-    def bed_to_pixel(
-        self, point_mm: np.ndarray, camera_mm: np.ndarray, height_mm: float
-    ) -> np.ndarray:
+    def bed_to_pixel(self, point_mm: np.ndarray, camera_mm: np.ndarray, height_mm: float) -> np.ndarray:
         """Pixel (column, row) of bed points ``point_mm`` seen from a camera at ``camera_mm``.
 
         ``height_mm`` is the camera's height above the points. Image columns grow with

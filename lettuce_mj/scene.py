@@ -100,9 +100,7 @@ def compile_scene(
     return Scene(model, list(object_bodies), object_of_geom, camera_height_m, metadata or {})
 
 
-def marker_scene(
-    markers: Sequence[Marker], camera_height_m: float = DEFAULT_CAMERA_HEIGHT_M
-) -> Scene:
+def marker_scene(markers: Sequence[Marker], camera_height_m: float = DEFAULT_CAMERA_HEIGHT_M) -> Scene:
     """The gantry over a bare bed with the given markers, labelled 0..n-1 in order."""
     spec = gantry_spec(camera_height_m)
     remove_markers(spec)

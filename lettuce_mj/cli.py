@@ -1,0 +1,25 @@
+"""``lettuce-mj``: the simulator's command line (scenes, layouts, scans, viewers)."""
+
+from __future__ import annotations
+
+import sys
+
+import typer
+
+app = typer.Typer(
+    help="Simulate the LettuceThink camera gantry: render beds, build layouts, scan datasets.",
+    no_args_is_help=True,
+    pretty_exceptions_enable=False,
+)
+
+
+def main() -> None:
+    """Console entry point: user errors print one line and exit with status 2."""
+    try:
+        app()
+    except (ValueError, FileNotFoundError, FileExistsError) as error:
+        typer.echo(f"error: {error}", err=True)
+        sys.exit(2)
+    except RuntimeError as error:  # RenderBackendError and friends
+        typer.echo(f"error: {error}", err=True)
+        sys.exit(3)

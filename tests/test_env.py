@@ -1,0 +1,41 @@
+"""The dm_env environment over dm_control: specs, reset, steps toward commanded targets."""
+
+import numpy as np
+import pytest
+
+from lettuce_mj.env import GantryEnvironment
+
+
+@pytest.fixture
+def env(one_marker_scene):
+    environment = GantryEnvironment(one_marker_scene, control_timestep_s=0.5, time_limit_s=2.0)
+    yield environment
+    environment.close()
+
+
+def test_specs_and_reset(env):
+    action_spec = env.action_spec()
+    assert action_spec.shape == (2,) and action_spec.minimum == 0.0 and action_spec.maximum == 750.0
+    step = env.reset()
+    assert step.first()
+    env.observation_spec()["gray"].validate(step.observation["gray"])
+    np.testing.assert_allclose(step.observation["position_mm"], [0.0, 0.0])
+
+
+def test_steps_drive_the_carriages_to_the_target(env):
+    env.reset()
+    step = env.step(np.array([300.0, 400.0]))
+    np.testing.assert_allclose(step.observation["position_mm"], [300.0, 400.0], atol=0.5)
+    assert step.reward == 0.0
+    # the marker at (300, 400) is now under the camera: the image centre differs from the corners
+    gray = step.observation["gray"].astype(int)
+    assert abs(gray[32, 32] - gray[0, 0]) > 10
+    for _ in range(3):
+        step = env.step(np.array([300.0, 400.0]))
+    assert step.last()  # 2 s time limit at 0.5 s per step
+
+
+def test_out_of_workspace_action_is_rejected(env):
+    env.reset()
+    with pytest.raises(ValueError, match="outside the workspace"):
+        env.step(np.array([900.0, 0.0]))
