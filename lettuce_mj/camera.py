@@ -15,6 +15,8 @@ from lettuce_mj.scene import Scene
 mujoco = import_mujoco()
 
 DEFAULT_GRAY_SIZE = (64, 64)  # (height, width), the agent's input
+# A plain int: comparing an array with the pybind enum itself is element-by-element Python.
+_GEOM_TYPE = int(mujoco.mjtObj.mjOBJ_GEOM)
 
 
 @dataclass(frozen=True)
@@ -109,7 +111,7 @@ class CameraRenderer:
         """(height, width) int32 object index per pixel; -1 for the bed, gantry and sky."""
         raw = self._render(data, height, width, "segmentation")
         geom_ids, object_types = raw[..., 0], raw[..., 1]
-        is_geom = (object_types == mujoco.mjtObj.mjOBJ_GEOM) & (geom_ids >= 0)
+        is_geom = (object_types == _GEOM_TYPE) & (geom_ids >= 0)
         labels = np.full(geom_ids.shape, -1, dtype=np.int32)
         labels[is_geom] = self._scene.object_of_geom[geom_ids[is_geom]]
         return labels
