@@ -1,0 +1,67 @@
+"""Atomic writes and validated loads of the agent's files (checkpoints, metrics, summaries)."""
+
+from __future__ import annotations
+
+import io
+import json
+import os
+import pickle
+import tempfile
+import zipfile
+from collections.abc import Callable
+from pathlib import Path
+from typing import IO, Any
+
+import numpy as np
+import torch
+
+
+def atomic_write(path: Path, write: Callable[[IO[bytes]], Any]) -> None:
+    """Call ``write(file)`` on a temporary file beside ``path``, then rename it over ``path``.
+
+    A reader (or a crash) never sees a half-written ``path``: it holds the old content or
+    the new one.
+    """
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    handle, temp_name = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    try:
+        with os.fdopen(handle, "wb") as file:
+            write(file)
+            file.flush()
+            os.fsync(file.fileno())
+        os.replace(temp_name, path)
+    except BaseException:
+        Path(temp_name).unlink(missing_ok=True)
+        raise
+
+
+def save_torch(path: Path, obj: Any) -> None:
+    atomic_write(path, lambda file: torch.save(obj, file))
+
+
+def save_json(path: Path, obj: Any) -> None:
+    atomic_write(path, lambda file: file.write(json.dumps(obj, indent=2).encode() + b"\n"))
+
+
+def save_npz(path: Path, arrays: dict[str, np.ndarray]) -> None:
+    buffer = io.BytesIO()
+    np.savez_compressed(buffer, **arrays)
+    atomic_write(path, lambda file: file.write(buffer.getvalue()))
+
+
+def load_checkpoint(path: Path, kind: str, remedy: str) -> dict:
+    """Load a checkpoint written with ``{"format": kind, ...}``; ValueError naming ``path`` otherwise."""
+    path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(f"checkpoint {path} does not exist; create it with {remedy}")
+    try:
+        state = torch.load(path, map_location="cpu", weights_only=False)
+    except (pickle.UnpicklingError, RuntimeError, EOFError, zipfile.BadZipFile, OSError) as error:
+        raise ValueError(
+            f"checkpoint {path} is corrupt or not a torch file ({error}); recreate it with {remedy}"
+        ) from error
+    if not isinstance(state, dict) or state.get("format") != kind:
+        found = state.get("format") if isinstance(state, dict) else type(state).__name__
+        raise ValueError(f"{path} is not a {kind} checkpoint (found {found!r}); recreate it with {remedy}")
+    return state

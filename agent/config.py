@@ -1,0 +1,311 @@
+"""The run configuration: typed sections whose defaults reproduce the paper, read from TOML.
+
+A TOML file has one table per section (``[memory]``, ``[interest]``, ...) and ``seed`` and
+``iterations`` at the top. Unknown keys, wrong types and out-of-range values are rejected
+with the dotted field name. Shipped presets live in ``agent/configs`` (``paper``,
+``authors``) and can be named instead of a path.
+"""
+
+from __future__ import annotations
+
+import tomllib
+from dataclasses import dataclass, field, fields, is_dataclass
+from pathlib import Path
+from typing import Any
+
+from agent.cae import PRESETS
+from agent.goals import GOAL_STRATEGIES
+
+CONFIG_DIR = Path(__file__).resolve().parent / "configs"
+
+
+def _check_range(section: str, name: str, value: float, low: float, high: float = float("inf")) -> None:
+    if not low <= value <= high:
+        bound = f">= {low:g}" if high == float("inf") else f"in [{low:g}, {high:g}]"
+        raise ValueError(f"{section}.{name} = {value!r} is out of range; it must be {bound}")
+
+
+def _check_choice(section: str, name: str, value: str, choices: tuple[str, ...]) -> None:
+    if value not in choices:
+        raise ValueError(f"{section}.{name} = {value!r}; choose one of {', '.join(choices)}")
+
+
+@dataclass(frozen=True)
+class SimulatorConfig:
+    """Where observations come from."""
+
+    kind: str = "live"
+    """``live``: MuJoCo rendering of a bed; ``replay``: a recorded grid (lettuce_mj.replay)."""
+    layout: str = ""
+    """Live: a bed layout JSON; empty for the default bed."""
+    mode: str = "kinematic"
+    """Live: sampling along a move: ``kinematic`` (the whole path), ``physics``, or ``endpoint``
+    (only the target, as the authors' code effectively did)."""
+    spacing_mm: float = 100.0
+    """Kinematic mode: distance between samples along a move, in mm."""
+    dataset: str = ""
+    """Replay: the recorded grid to replay."""
+
+    def __post_init__(self) -> None:
+        _check_choice("simulator", "kind", self.kind, ("live", "replay"))
+        _check_choice("simulator", "mode", self.mode, ("kinematic", "physics", "endpoint"))
+        _check_range("simulator", "spacing_mm", self.spacing_mm, 1.0, 750.0)
+
+
+@dataclass(frozen=True)
+class DataConfig:
+    """The image set (with positions) that goals and test images are drawn from."""
+
+    images: str = ""
+    """An ``.npz`` with ``gray`` and ``positions_mm``; empty renders a grid of the scene (cached)."""
+    grid_spacing_mm: float = 15.0
+    """Rendered grid: spacing in mm (15 mm gives 51 x 51 = 2601 images)."""
+    test_size: int = 50
+    """Test images with known positions for the forward/inverse MSE."""
+
+    def __post_init__(self) -> None:
+        _check_range("data", "grid_spacing_mm", self.grid_spacing_mm, 1.0, 750.0)
+        _check_range("data", "test_size", self.test_size, 1)
+
+
+@dataclass(frozen=True)
+class CAEConfig:
+    """The frozen image encoder."""
+
+    checkpoint: str = ""
+    """A CAE checkpoint; empty uses (and if needed trains) one cached for the image set."""
+    preset: str = "auto"
+    """``paper``, ``fast``, or ``auto`` (paper with CUDA, fast without)."""
+    epochs: int = 50
+    """Training epochs when the CAE has to be trained (paper: 50)."""
+    batch_size: int = 16
+    """Training batch when the CAE has to be trained (paper: 16)."""
+
+    def __post_init__(self) -> None:
+        _check_choice("cae", "preset", self.preset, ("auto", *PRESETS))
+        _check_range("cae", "epochs", self.epochs, 1)
+        _check_range("cae", "batch_size", self.batch_size, 1)
+
+
+@dataclass(frozen=True)
+class GoalsConfig:
+    """The goal images."""
+
+    strategy: str = "dataset"
+    """``dataset`` (random images, the paper), ``kmeans`` or ``som`` over the latent codes."""
+    count: int = 9
+    """Number of goals (a square for ``som``)."""
+
+    def __post_init__(self) -> None:
+        _check_choice("goals", "strategy", self.strategy, GOAL_STRATEGIES)
+        _check_range("goals", "count", self.count, 1)
+
+
+@dataclass(frozen=True)
+class InterestConfig:
+    """Learning progress and the choice of goal and command."""
+
+    gain: float = 1.0
+    """LP = tanh(gain * |PE_g(t) - PE_g(t-1)|); paper 1, authors' code 2."""
+    decay: float = 1.0
+    """All LPs are multiplied by this at every update; paper 1 (none), authors' code 0.9."""
+    floor: float = 0.0
+    """LPs below this are set to 0; paper 0, authors' code 0.01."""
+    p_random_goal: float = 0.15
+    """Probability of a uniformly random goal instead of the max-LP one."""
+    p_random_command: float = 0.30
+    """Probability of a uniformly random motor command instead of the inverse model's."""
+    noise_sigma: float = 0.02
+    """Std of the Gaussian noise added to the inverse model's command (normalised units)."""
+
+    def __post_init__(self) -> None:
+        _check_range("interest", "gain", self.gain, 0.0)
+        _check_range("interest", "decay", self.decay, 0.0, 1.0)
+        _check_range("interest", "floor", self.floor, 0.0, 1.0)
+        _check_range("interest", "p_random_goal", self.p_random_goal, 0.0, 1.0)
+        _check_range("interest", "p_random_command", self.p_random_command, 0.0, 1.0)
+        _check_range("interest", "noise_sigma", self.noise_sigma, 0.0)
+
+
+@dataclass(frozen=True)
+class ModelsConfig:
+    """SGD fits of the forward and inverse models."""
+
+    lr: float = 0.0014
+    """SGD learning rate."""
+    momentum: float = 0.8
+    """SGD momentum."""
+    nesterov: bool = False
+    """Nesterov momentum (the authors' code used it)."""
+    epochs: int = 2
+    """Passes over the training data per fit (authors' code: 2)."""
+    minibatch: int = 16
+    """Minibatch size within a fit (authors' code: 16)."""
+
+    def __post_init__(self) -> None:
+        _check_range("models", "lr", self.lr, 1e-12)
+        _check_range("models", "momentum", self.momentum, 0.0, 1.0)
+        _check_range("models", "epochs", self.epochs, 1)
+        _check_range("models", "minibatch", self.minibatch, 1)
+        if self.nesterov and self.momentum == 0:
+            raise ValueError("models.nesterov = true needs models.momentum > 0")
+
+
+@dataclass(frozen=True)
+class MemoryConfig:
+    """The episodic memory and the batching of fits."""
+
+    mem_size: int = 20
+    """Memory capacity in batches of ``batch`` samples (paper: 0, 10, 20)."""
+    p_em: float = 0.1
+    """Probability that a new sample replaces each memory element once full (paper: 0.1, 0.01)."""
+    batch: int = 16
+    """New samples per fit."""
+    update: str = "paper"
+    """``paper``: a fit per ``batch`` new samples; ``sliding``: the authors' sliding window of
+    the last ``batch`` samples, a fit (and a memory offer of all of them) per observation."""
+
+    def __post_init__(self) -> None:
+        _check_range("memory", "mem_size", self.mem_size, 0)
+        _check_range("memory", "p_em", self.p_em, 0.0, 1.0)
+        _check_range("memory", "batch", self.batch, 1)
+        _check_choice("memory", "update", self.update, ("paper", "sliding"))
+
+
+@dataclass(frozen=True)
+class LoopConfig:
+    """The learning loop's options and bookkeeping."""
+
+    pe: str = "observation"
+    """``observation``: PE = |fwd(P) - code of the image seen| (paper); ``goal``: |fwd(P) - goal code|
+    (authors' code)."""
+    metrics_every: int = 50
+    """Iterations between test-set evaluations."""
+    checkpoint_every: int = 500
+    """Iterations between checkpoints (resume restarts from the last one)."""
+    threads: int = 1
+    """Torch CPU threads (fixed so that results are reproducible; 1 is fastest for these nets)."""
+
+    def __post_init__(self) -> None:
+        _check_choice("loop", "pe", self.pe, ("observation", "goal"))
+        _check_range("loop", "metrics_every", self.metrics_every, 1)
+        _check_range("loop", "checkpoint_every", self.checkpoint_every, 1)
+        _check_range("loop", "threads", self.threads, 1)
+
+
+@dataclass(frozen=True)
+class RunConfig:
+    """One curiosity run."""
+
+    seed: int = 0
+    """Every random draw of the run derives from this."""
+    iterations: int = 5000
+    """Iterations of the loop (paper: 5000)."""
+    simulator: SimulatorConfig = field(default_factory=SimulatorConfig)
+    data: DataConfig = field(default_factory=DataConfig)
+    cae: CAEConfig = field(default_factory=CAEConfig)
+    goals: GoalsConfig = field(default_factory=GoalsConfig)
+    interest: InterestConfig = field(default_factory=InterestConfig)
+    models: ModelsConfig = field(default_factory=ModelsConfig)
+    memory: MemoryConfig = field(default_factory=MemoryConfig)
+    loop: LoopConfig = field(default_factory=LoopConfig)
+
+    def __post_init__(self) -> None:
+        _check_range("run", "seed", self.seed, 0)
+        _check_range("run", "iterations", self.iterations, 1)
+
+
+def _coerce(name: str, value: Any, default: Any) -> Any:
+    """``value`` as the type of ``default``; ints are accepted for floats."""
+    kind = type(default)
+    if kind is float and isinstance(value, int) and not isinstance(value, bool):
+        return float(value)
+    if type(value) is not kind:
+        raise ValueError(f"{name} = {value!r} is a {type(value).__name__}; it must be a {kind.__name__}")
+    return value
+
+
+def _build(cls: type, values: dict, prefix: str) -> Any:
+    defaults = cls()
+    known = {f.name: f for f in fields(cls)}
+    kwargs = {}
+    for key, value in values.items():
+        name = f"{prefix}{key}"
+        if key not in known:
+            raise ValueError(f"unknown config key {name!r}; known keys here: {', '.join(known)}")
+        default = getattr(defaults, key)
+        if is_dataclass(default):
+            if not isinstance(value, dict):
+                raise ValueError(f"{name} must be a table ([{name}])")
+            kwargs[key] = _build(type(default), value, f"{name}.")
+        else:
+            kwargs[key] = _coerce(name, value, default)
+    return cls(**kwargs)
+
+
+def config_from_dict(values: dict) -> RunConfig:
+    """A validated :class:`RunConfig` from nested dicts (as TOML gives)."""
+    return _build(RunConfig, values, "")
+
+
+def resolve_config_path(name: str | Path) -> Path:
+    """A path as given, or the shipped preset of that name (``paper``, ``authors``)."""
+    path = Path(name)
+    if path.is_file():
+        return path
+    shipped = CONFIG_DIR / f"{name}.toml"
+    if shipped.is_file():
+        return shipped
+    presets = ", ".join(sorted(p.stem for p in CONFIG_DIR.glob("*.toml")))
+    raise FileNotFoundError(f"config {name} is neither a file nor a shipped preset ({presets})")
+
+
+def load_config(name: str | Path, overrides: dict[str, Any] | None = None) -> RunConfig:
+    """Read a TOML config (path or preset name) and apply dotted overrides like ``memory.p_em``."""
+    path = resolve_config_path(name)
+    try:
+        values = tomllib.loads(path.read_text())
+    except tomllib.TOMLDecodeError as error:
+        raise ValueError(f"config {path} is not valid TOML: {error}") from error
+    try:
+        config = config_from_dict(values)
+    except ValueError as error:
+        raise ValueError(f"config {path}: {error}") from error
+    return with_overrides(config, overrides or {})
+
+
+def with_overrides(config: RunConfig, overrides: dict[str, Any]) -> RunConfig:
+    """A copy of ``config`` with dotted keys (``seed``, ``memory.mem_size``) replaced, validated."""
+    values = to_dict(config)
+    for dotted, value in overrides.items():
+        *sections, key = dotted.split(".")
+        table = values
+        for section in sections:
+            table = table[section]
+        table[key] = value
+    return config_from_dict(values)
+
+
+def to_dict(config: Any) -> dict:
+    """Nested dicts of a config dataclass."""
+    values = {f.name: getattr(config, f.name) for f in fields(config)}
+    return {name: to_dict(value) if is_dataclass(value) else value for name, value in values.items()}
+
+
+def _toml_value(value: Any) -> str:
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, str):
+        return '"' + value.replace("\\", "\\\\").replace('"', '\\"') + '"'
+    return repr(value)
+
+
+def to_toml(config: RunConfig) -> str:
+    """The resolved config as TOML that :func:`load_config` reads back to an equal config."""
+    values = to_dict(config)
+    lines = [f"{k} = {_toml_value(v)}" for k, v in values.items() if not isinstance(v, dict)]
+    for section, table in values.items():
+        if isinstance(table, dict):
+            lines += ["", f"[{section}]", *(f"{k} = {_toml_value(v)}" for k, v in table.items())]
+    return "\n".join(lines) + "\n"
+
