@@ -48,6 +48,14 @@ class Scene:
     def camera_id(self) -> int:
         return mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_CAMERA, CAMERA_NAME)
 
+    def labels(self, segmentation: np.ndarray) -> np.ndarray:
+        """Object index per pixel of a raw ``mujoco.Renderer`` segmentation image; -1 elsewhere."""
+        geom_ids, object_types = segmentation[..., 0], segmentation[..., 1]
+        is_geom = (object_types == mujoco.mjtObj.mjOBJ_GEOM) & (geom_ids >= 0)
+        labels = np.full(geom_ids.shape, -1, dtype=np.int32)
+        labels[is_geom] = self.object_of_geom[geom_ids[is_geom]]
+        return labels
+
 
 def gantry_spec(camera_height_m: float = DEFAULT_CAMERA_HEIGHT_M) -> mujoco.MjSpec:
     """The shipped ``scene.xml`` as an editable spec, camera at ``camera_height_m`` over the bed."""

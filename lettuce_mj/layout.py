@@ -1,0 +1,442 @@
+"""Plant-bed layouts: a versioned JSON schema, seeded generators, strict validation.
+
+A layout lists the bed, its soil and lighting, and the plants (species, growth
+parameters, seed, position in mm on the bed, rotation). The schema is documented in
+``docs/layouts.md``; :data:`SCHEMA_VERSION` is written into every file. Loading checks
+every field and raises :class:`LayoutError` naming the offending plant index and field.
+
+Positions are gantry workspace millimetres (the workspace spans 0..750 mm on x and y).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import tempfile
+from dataclasses import asdict, dataclass, field, fields, replace
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from lettuce_mj.plants import (
+    AGE_DAYS_RANGE,
+    LEAF_COUNT_RANGE,
+    RUFFLE_RANGE,
+    SIZE_RANGE,
+    SPECIES,
+    PlantParams,
+    canopy_radius_mm,
+)
+from lettuce_mj.workspace import WORKSPACE_MM
+
+SCHEMA_NAME = "lettuce-mj/layout"
+SCHEMA_VERSION = 1
+
+
+class LayoutError(ValueError):
+    """A layout that does not follow the schema; the message names the field at fault."""
+
+
+@dataclass(frozen=True)
+class Bed:
+    """The soil rectangle, in workspace mm. The default extends past the 0..750 mm workspace
+    by more than half a camera footprint, so images taken at the workspace edge see soil."""
+
+    center_mm: tuple[float, float] = (375.0, 375.0)
+    size_mm: tuple[float, float] = (1150.0, 1150.0)
+
+    def contains(self, x_mm: float, y_mm: float) -> bool:
+        (cx, cy), (w, h) = self.center_mm, self.size_mm
+        return abs(x_mm - cx) <= w / 2 and abs(y_mm - cy) <= h / 2
+
+
+@dataclass(frozen=True)
+class Soil:
+    """Procedural soil texture: base colour (RGB 0..1), clod contrast, pebble density, seed."""
+
+    color: tuple[float, float, float] = (0.34, 0.24, 0.16)
+    roughness: float = 0.5  # contrast of the clod pattern, 0 (flat colour) .. 1
+    pebbles: float = 0.3  # density of light pebbles, 0 .. 1
+    seed: int = 0
+
+
+@dataclass(frozen=True)
+class Lighting:
+    """The directional sun: direction it shines along (world, z up) and diffuse intensity."""
+
+    direction: tuple[float, float, float] = (0.3, 0.2, -1.0)
+    intensity: float = 0.6
+    ambient: float = 0.35  # headlight ambient level
+
+
+@dataclass(frozen=True)
+class Plant:
+    """One plant: its growth parameters plus where it stands (mm) and its rotation (deg)."""
+
+    species: str
+    x_mm: float
+    y_mm: float
+    seed: int = 0
+    rotation_deg: float = 0.0
+    age_days: float = 35.0
+    leaf_count: int | None = None
+    size: float = 1.0
+    ruffle: float | None = None
+    color: tuple[float, float, float] | None = None
+
+    @property
+    def params(self) -> PlantParams:
+        return PlantParams(
+            species=self.species, seed=self.seed, age_days=self.age_days, leaf_count=self.leaf_count,
+            size=self.size, ruffle=self.ruffle, color=self.color,
+        )
+
+    @property
+    def radius_mm(self) -> float:
+        return canopy_radius_mm(self.params)
+
+
+@dataclass(frozen=True)
+class Layout:
+    """A whole bed. ``allow_overlap`` lets plant canopies intersect."""
+
+    plants: tuple[Plant, ...] = ()
+    bed: Bed = field(default_factory=Bed)
+    soil: Soil = field(default_factory=Soil)
+    lighting: Lighting = field(default_factory=Lighting)
+    allow_overlap: bool = False
+    name: str = ""
+
+    def to_dict(self) -> dict[str, Any]:
+        return {
+            "schema": SCHEMA_NAME,
+            "version": SCHEMA_VERSION,
+            "name": self.name,
+            "allow_overlap": self.allow_overlap,
+            "bed": _as_json(asdict(self.bed)),
+            "soil": _as_json(asdict(self.soil)),
+            "lighting": _as_json(asdict(self.lighting)),
+            "plants": [_as_json(asdict(p)) for p in self.plants],
+        }
+
+
+def _as_json(value: Any) -> Any:
+    if isinstance(value, dict):
+        return {k: _as_json(v) for k, v in value.items()}
+    if isinstance(value, tuple | list):
+        return [_as_json(v) for v in value]
+    return value
+
+
+# --- validation -------------------------------------------------------------------------
+
+def _is_number(value: Any) -> bool:
+    return isinstance(value, int | float) and not isinstance(value, bool) and math.isfinite(value)
+
+
+def _number(where: str, value: Any, low: float | None = None, high: float | None = None) -> float:
+    if not _is_number(value):
+        raise LayoutError(f"{where}: expected a finite number, got {value!r}")
+    if low is not None and value < low or high is not None and value > high:
+        bounds = f"[{low:g}, {high:g}]" if high is not None else f">= {low:g}"
+        raise LayoutError(f"{where}: {value!r} is outside {bounds}")
+    return float(value)
+
+
+def _integer(where: str, value: Any, low: int | None = None, high: int | None = None) -> int:
+    if not isinstance(value, int) or isinstance(value, bool):
+        raise LayoutError(f"{where}: expected an integer, got {value!r}")
+    _number(where, value, low, high)
+    return value
+
+
+def _vector(
+    where: str, value: Any, length: int, low: float | None = None, high: float | None = None
+) -> tuple:
+    if not isinstance(value, list | tuple) or len(value) != length:
+        raise LayoutError(f"{where}: expected a list of {length} numbers, got {value!r}")
+    return tuple(_number(f"{where}[{i}]", v, low, high) for i, v in enumerate(value))
+
+
+def _check_keys(where: str, data: Any, allowed: set[str], required: set[str]) -> None:
+    if not isinstance(data, dict):
+        raise LayoutError(f"{where}: expected an object, got {type(data).__name__}")
+    unknown = sorted(set(data) - allowed)
+    if unknown:
+        raise LayoutError(f"{where}: unknown key {unknown[0]!r}; allowed keys: {', '.join(sorted(allowed))}")
+    missing = sorted(required - set(data))
+    if missing:
+        raise LayoutError(f"{where}: missing required key {missing[0]!r}")
+
+
+def _section(cls: type, where: str, data: Any, checks: dict[str, Any]) -> Any:
+    names = {f.name for f in fields(cls)}
+    _check_keys(where, data, names, set())
+    return cls(**{k: checks[k](f"{where}.{k}", v) for k, v in data.items()})
+
+
+def _parse_plant(index: int, data: Any, bed: Bed) -> Plant:
+    where = f"plants[{index}]"
+    names = {f.name for f in fields(Plant)}
+    _check_keys(where, data, names, {"species", "x_mm", "y_mm"})
+    species = data["species"]
+    if not isinstance(species, str) or species not in SPECIES:
+        raise LayoutError(f"{where}.species: unknown species {species!r}; known: {', '.join(SPECIES)}")
+    optional = {
+        "leaf_count": lambda w, v: _integer(w, v, *LEAF_COUNT_RANGE),
+        "ruffle": lambda w, v: _number(w, v, *RUFFLE_RANGE),
+        "color": lambda w, v: _vector(w, v, 3, 0.0, 1.0),
+    }
+    checks = {
+        "x_mm": lambda w, v: _number(w, v),
+        "y_mm": lambda w, v: _number(w, v),
+        "seed": lambda w, v: _integer(w, v, 0),
+        "rotation_deg": lambda w, v: _number(w, v),
+        "age_days": lambda w, v: _number(w, v, *AGE_DAYS_RANGE),
+        "size": lambda w, v: _number(w, v, *SIZE_RANGE),
+        **{k: (lambda w, v, c=c: None if v is None else c(w, v)) for k, c in optional.items()},
+    }
+    values = {k: checks[k](f"{where}.{k}", v) for k, v in data.items() if k != "species"}
+    plant = Plant(species=species, **values)
+    if not bed.contains(plant.x_mm, plant.y_mm):
+        raise LayoutError(
+            f"{where}.x_mm/y_mm: position ({plant.x_mm:g}, {plant.y_mm:g}) mm is outside the bed "
+            f"(centre {bed.center_mm}, size {bed.size_mm} mm)"
+        )
+    return plant
+
+
+def check_overlaps(plants: tuple[Plant, ...]) -> None:
+    """Raise LayoutError for the first pair of plants whose canopy circles intersect."""
+    if len(plants) < 2:
+        return
+    xy = np.array([(p.x_mm, p.y_mm) for p in plants])
+    radius = np.array([p.radius_mm for p in plants])
+    distance = np.hypot(*(xy[:, None, :] - xy[None, :, :]).transpose(2, 0, 1))
+    clash = np.triu(distance < radius[:, None] + radius[None, :], k=1)
+    if clash.any():
+        i, j = map(int, np.argwhere(clash)[0])
+        raise LayoutError(
+            f"plants[{j}].x_mm/y_mm: canopy (radius {radius[j]:.0f} mm) overlaps plants[{i}] "
+            f"(radius {radius[i]:.0f} mm, {distance[i, j]:.0f} mm apart); move them apart, make them "
+            "younger or smaller, or set allow_overlap: true"
+        )
+
+
+def layout_from_dict(data: Any) -> Layout:
+    """Validate a parsed JSON document and return the :class:`Layout` it describes."""
+    top = {"schema", "version", "name", "allow_overlap", "bed", "soil", "lighting", "plants"}
+    _check_keys("layout", data, top, {"schema", "version", "plants"})
+    if data["schema"] != SCHEMA_NAME:
+        raise LayoutError(f"layout.schema: expected {SCHEMA_NAME!r}, got {data['schema']!r}")
+    if data["version"] != SCHEMA_VERSION:
+        raise LayoutError(
+            f"layout.version: this lettuce-mj reads version {SCHEMA_VERSION}, "
+            f"the file has {data['version']!r}"
+        )
+    name = data.get("name", "")
+    if not isinstance(name, str):
+        raise LayoutError(f"layout.name: expected a string, got {name!r}")
+    allow_overlap = data.get("allow_overlap", False)
+    if not isinstance(allow_overlap, bool):
+        raise LayoutError(f"layout.allow_overlap: expected true or false, got {allow_overlap!r}")
+    bed = _section(Bed, "bed", data.get("bed", {}), {
+        "center_mm": lambda w, v: _vector(w, v, 2),
+        "size_mm": lambda w, v: _vector(w, v, 2, 1.0),
+    })
+    soil = _section(Soil, "soil", data.get("soil", {}), {
+        "color": lambda w, v: _vector(w, v, 3, 0.0, 1.0),
+        "roughness": lambda w, v: _number(w, v, 0.0, 1.0),
+        "pebbles": lambda w, v: _number(w, v, 0.0, 1.0),
+        "seed": lambda w, v: _integer(w, v, 0),
+    })
+    lighting = _section(Lighting, "lighting", data.get("lighting", {}), {
+        "direction": lambda w, v: _vector(w, v, 3),
+        "intensity": lambda w, v: _number(w, v, 0.0, 2.0),
+        "ambient": lambda w, v: _number(w, v, 0.0, 1.0),
+    })
+    if not any(lighting.direction):
+        raise LayoutError("lighting.direction: must not be the zero vector")
+    if not isinstance(data["plants"], list):
+        raise LayoutError(f"layout.plants: expected a list, got {type(data['plants']).__name__}")
+    plants = tuple(_parse_plant(i, p, bed) for i, p in enumerate(data["plants"]))
+    if not allow_overlap:
+        check_overlaps(plants)
+    return Layout(plants, bed, soil, lighting, allow_overlap, name)
+
+
+def validate(layout: Layout) -> Layout:
+    """Check a layout built in Python the way a loaded file is checked."""
+    return layout_from_dict(json.loads(json.dumps(layout.to_dict())))
+
+
+def load_layout(path: str | Path) -> Layout:
+    """Read and validate a layout file."""
+    path = Path(path)
+    try:
+        data = json.loads(path.read_text())
+    except json.JSONDecodeError as error:
+        raise LayoutError(f"{path}: not valid JSON ({error})") from error
+    try:
+        return layout_from_dict(data)
+    except LayoutError as error:
+        raise LayoutError(f"{path}: {error}") from None
+
+
+def save_layout(layout: Layout, path: str | Path) -> Path:
+    """Validate and write ``layout`` as JSON, atomically (temporary file, then rename)."""
+    validate(layout)
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    text = json.dumps(layout.to_dict(), indent=2) + "\n"
+    handle, temporary = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(handle, "w") as stream:
+            stream.write(text)
+        os.replace(temporary, path)
+    except BaseException:
+        Path(temporary).unlink(missing_ok=True)
+        raise
+    return path
+
+
+# --- generators ---------------------------------------------------------------------------
+
+@dataclass(frozen=True)
+class PlantMix:
+    """How generators draw each plant: species (uniformly), age range, size range."""
+
+    species: tuple[str, ...] = ("butterhead", "romaine", "oakleaf", "brassica")
+    age_days: tuple[float, float] = (24.0, 34.0)
+    size: tuple[float, float] = (0.85, 1.1)
+
+    def __post_init__(self) -> None:
+        unknown = [s for s in self.species if s not in SPECIES]
+        if unknown or not self.species:
+            raise LayoutError(f"species {unknown or '[]'}: choose from {', '.join(SPECIES)}")
+        ranges = (("age_days", self.age_days, AGE_DAYS_RANGE), ("size", self.size, SIZE_RANGE))
+        for name, (low, high), bounds in ranges:
+            if not bounds[0] <= low <= high <= bounds[1]:
+                raise LayoutError(f"{name} range ({low}, {high}) must be increasing and within {bounds}")
+
+    def draw(self, rng: np.random.Generator, x_mm: float, y_mm: float, max_radius_mm: float | None) -> Plant:
+        plant = Plant(
+            species=str(rng.choice(self.species)),
+            x_mm=round(float(x_mm), 1),
+            y_mm=round(float(y_mm), 1),
+            seed=int(rng.integers(0, 2**31)),
+            rotation_deg=round(float(rng.uniform(0, 360)), 1),
+            age_days=round(float(rng.uniform(*self.age_days)), 1),
+            size=round(float(rng.uniform(*self.size)), 3),
+        )
+        if max_radius_mm is not None and plant.radius_mm > max_radius_mm:
+            # Shrink rather than fail, so a generator's spacing is always honoured.
+            shrunk = math.floor(plant.size * max_radius_mm / plant.radius_mm * 1000) / 1000
+            plant = replace(plant, size=shrunk)
+        return plant
+
+
+def _layout(plants: list[Plant], name: str, bed: Bed | None, soil_seed: int, allow_overlap: bool) -> Layout:
+    layout = Layout(tuple(plants), bed or Bed(), Soil(seed=soil_seed), Lighting(), allow_overlap, name)
+    return validate(layout)
+
+
+def grid_layout(
+    seed: int, columns: int = 5, rows: int = 5, spacing_mm: float = 150.0, mix: PlantMix | None = None,
+    origin_mm: tuple[float, float] | None = None, bed: Bed | None = None,
+) -> Layout:
+    """A ``columns`` x ``rows`` grid at ``spacing_mm``, centred on the workspace by default."""
+    mix = mix or PlantMix()
+    rng = np.random.default_rng(seed)
+    centre = sum(WORKSPACE_MM) / 2
+    x0, y0 = origin_mm or (centre - spacing_mm * (columns - 1) / 2, centre - spacing_mm * (rows - 1) / 2)
+    plants = [
+        mix.draw(rng, x0 + c * spacing_mm, y0 + r * spacing_mm, spacing_mm / 2)
+        for r in range(rows) for c in range(columns)
+    ]
+    return _layout(plants, f"grid seed {seed}", bed, seed, False)
+
+
+def rows_layout(
+    seed: int, rows: int = 4, row_spacing_mm: float = 180.0, in_row_spacing_mm: float = 150.0,
+    jitter_mm: float = 10.0, gap_probability: float = 0.1, mix: PlantMix | None = None,
+    extent_mm: tuple[float, float] = (40.0, 710.0), bed: Bed | None = None,
+) -> Layout:
+    """Crop rows along x: ``rows`` rows ``row_spacing_mm`` apart, centred on the workspace in y,
+    plants every ``in_row_spacing_mm`` over ``extent_mm`` in x, each moved by up to
+    ``jitter_mm`` and missing with ``gap_probability`` (failed germination)."""
+    if not 0 <= gap_probability < 1:
+        raise LayoutError(f"gap_probability={gap_probability}: must be in [0, 1)")
+    if jitter_mm < 0:
+        raise LayoutError(f"jitter_mm={jitter_mm}: must be >= 0")
+    mix = mix or PlantMix()
+    rng = np.random.default_rng(seed)
+    centre = sum(WORKSPACE_MM) / 2
+    max_radius = min(row_spacing_mm, in_row_spacing_mm) / 2 - jitter_mm
+    if max_radius <= 0:
+        raise LayoutError(
+            f"jitter_mm={jitter_mm} leaves no room between plants; use less than half the spacing"
+        )
+    plants = []
+    for r in range(rows):
+        y = centre + (r - (rows - 1) / 2) * row_spacing_mm
+        for x in np.arange(extent_mm[0], extent_mm[1] + 1e-9, in_row_spacing_mm):
+            dx, dy = rng.uniform(-jitter_mm, jitter_mm, 2)
+            if rng.random() >= gap_probability:
+                plants.append(mix.draw(rng, x + dx, y + dy, max_radius))
+    return _layout(plants, f"rows seed {seed}", bed, seed, False)
+
+
+def random_layout(
+    seed: int, count: int = 25, min_spacing_mm: float = 120.0, mix: PlantMix | None = None,
+    region_mm: tuple[float, float] = (30.0, 720.0), bed: Bed | None = None,
+) -> Layout:
+    """Up to ``count`` plants placed by Poisson-disk sampling (Bridson's algorithm) over the
+    square ``region_mm`` on x and y, no two closer than ``min_spacing_mm``."""
+    mix = mix or PlantMix()
+    rng = np.random.default_rng(seed)
+    points = _poisson_disk(rng, region_mm, min_spacing_mm, count)
+    plants = [mix.draw(rng, x, y, min_spacing_mm / 2) for x, y in points]
+    return _layout(plants, f"random seed {seed}", bed, seed, False)
+
+
+def _poisson_disk(
+    rng: np.random.Generator, region: tuple[float, float], spacing: float, count: int, tries: int = 30
+) -> list[tuple[float, float]]:
+    low, high = region
+    cell = spacing / math.sqrt(2)
+    size = max(1, math.ceil((high - low) / cell))
+    grid = -np.ones((size, size), dtype=int)
+    points: list[tuple[float, float]] = []
+
+    def cell_of(p: tuple[float, float]) -> tuple[int, int]:
+        return min(size - 1, int((p[0] - low) / cell)), min(size - 1, int((p[1] - low) / cell))
+
+    def fits(p: tuple[float, float]) -> bool:
+        if not (low <= p[0] <= high and low <= p[1] <= high):
+            return False
+        cx, cy = cell_of(p)
+        near = grid[max(0, cx - 2): cx + 3, max(0, cy - 2): cy + 3]
+        return all(math.dist(p, points[k]) >= spacing for k in near[near >= 0])
+
+    def add(p: tuple[float, float]) -> None:
+        grid[cell_of(p)] = len(points)
+        points.append(p)
+        active.append(len(points) - 1)
+
+    active: list[int] = []
+    add((float(rng.uniform(low, high)), float(rng.uniform(low, high))))
+    while active and len(points) < count:
+        k = int(rng.integers(len(active)))
+        base = points[active[k]]
+        for _ in range(tries):
+            angle, distance = rng.uniform(0, 2 * math.pi), rng.uniform(spacing, 2 * spacing)
+            candidate = (base[0] + distance * math.cos(angle), base[1] + distance * math.sin(angle))
+            if fits(candidate):
+                add(candidate)
+                break
+        else:
+            active.pop(k)
+    return points

@@ -1,0 +1,338 @@
+"""Procedural plant meshes: seeded rosettes of parametric leaves, built with numpy and trimesh.
+
+A plant is a rosette: leaf ``i`` (0 = oldest, outermost) sits at ``i`` times the golden
+angle (137.5 degrees) around the stem. Each leaf is a grid over (u along the midrib,
+v across the blade) bent into a surface:
+
+- the midrib rises at an elevation angle and curls (outer leaves low and drooping,
+  inner ones upright, curling inwards in heading types);
+- the blade half-width is a tapered profile with an optional petiole and lobes;
+- the blade is cupped (edges raised) and its margin ruffled (waves along the edge).
+
+Outer leaves are longer and flatter than inner ones. The whole rosette is then scaled so
+that its horizontal bounding radius equals the species' canopy radius at that age, which
+makes :func:`canopy_radius_mm` exact and cheap (layouts use it to check spacing).
+
+MuJoCo meshes carry no vertex colours, so colour comes from a small per-plant texture:
+each leaf maps onto its own horizontal band (its own tone), with the petiole-to-tip
+gradient along the band, a pale midrib in its middle and the margin tint at its edges.
+Leaves are two sheets, the back one offset by the leaf thickness with reversed winding,
+so they are visible and correctly lit from both sides.
+
+Same species, parameters, seed and level of detail give the same arrays, byte for byte.
+Units: parameters in mm and days; mesh vertices in metres, stem base at the origin, z up.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import math
+from dataclasses import asdict, dataclass, field
+
+import numpy as np
+import trimesh
+
+GENERATOR_VERSION = 1  # bump when the geometry or texture of any plant changes
+GOLDEN_ANGLE_RAD = math.radians(137.50776)
+LEAF_THICKNESS_M = 0.0006
+TEXTURE_WIDTH = 32  # texels along a leaf
+TEXTURE_BAND = 8  # texels across a leaf
+RGB = tuple[float, float, float]
+
+# Leaf grid resolution (samples along the midrib, samples across the blade) per level of
+# detail. "low" keeps a 25-plant bed near 30k triangles, fast enough for 64x64 frames
+# at several hundred frames/s on a software renderer.
+LODS: dict[str, tuple[int, int]] = {"low": (7, 3), "medium": (11, 5), "high": (21, 9)}
+DEFAULT_LOD = "low"
+
+
+@dataclass(frozen=True)
+class Species:
+    """Shape, growth and colour of one crop. Lengths in mm at ``size`` = 1."""
+
+    name: str
+    description: str
+    max_diameter_mm: float  # canopy diameter of a mature plant
+    maturity_days: float  # age at which the canopy reaches ~95 % of its final size
+    max_leaves: int  # leaf count of a mature plant
+    aspect: float  # leaf length / leaf width
+    width_peak: float  # fraction of the blade length where it is widest
+    petiole: float  # fraction of the leaf length that is a bare stalk
+    elevation_deg: tuple[float, float]  # midrib elevation of the outer and inner leaves
+    curl: tuple[float, float]  # midrib bend (radians over the leaf) outer, inner; + droops
+    cupping: tuple[float, float]  # edge lift as a fraction of half-width, outer, inner
+    ruffle: float  # default margin wave amplitude, fraction of half-width
+    ruffle_waves: float  # waves along one side of the margin
+    lobes: int  # lobes along each side (0: entire margin)
+    lobe_depth: float  # fraction of the half-width cut by a lobe sinus
+    petiole_rgb: RGB
+    blade_rgb: RGB
+    tip_rgb: RGB  # colour towards the tip and margin (red for red lettuces)
+    heart_rgb: RGB  # colour of the youngest inner leaves
+    margin_tint: float  # how far the tip colour spreads in from the margin (0..1)
+
+    def growth(self, age_days: float) -> float:
+        """Fraction of the mature canopy diameter reached at ``age_days`` (logistic)."""
+        mid, rate = 0.5 * self.maturity_days, 6.0 / self.maturity_days
+        low = 1 / (1 + math.exp(rate * mid))
+        return (1 / (1 + math.exp(-rate * (age_days - mid))) - low) / (1 - low)
+
+
+SPECIES: dict[str, Species] = {
+    s.name: s
+    for s in (
+        Species(
+            name="butterhead",
+            description="butterhead lettuce: round, soft, strongly cupped leaves closing into a loose head",
+            max_diameter_mm=280, maturity_days=60, max_leaves=26, aspect=1.05, width_peak=0.62,
+            petiole=0.06, elevation_deg=(18, 62), curl=(0.5, -1.4), cupping=(0.25, 0.9),
+            ruffle=0.12, ruffle_waves=3, lobes=0, lobe_depth=0.0,
+            petiole_rgb=(0.78, 0.86, 0.55), blade_rgb=(0.36, 0.62, 0.20), tip_rgb=(0.30, 0.55, 0.16),
+            heart_rgb=(0.70, 0.82, 0.36), margin_tint=0.2,
+        ),
+        Species(
+            name="romaine",
+            description="romaine (cos) lettuce: tall, narrow, upright leaves with a stiff pale midrib",
+            max_diameter_mm=240, maturity_days=70, max_leaves=22, aspect=2.6, width_peak=0.72,
+            petiole=0.0, elevation_deg=(40, 78), curl=(0.7, -0.15), cupping=(0.35, 0.6),
+            ruffle=0.06, ruffle_waves=4, lobes=0, lobe_depth=0.0,
+            petiole_rgb=(0.80, 0.88, 0.62), blade_rgb=(0.22, 0.50, 0.14), tip_rgb=(0.18, 0.42, 0.11),
+            heart_rgb=(0.55, 0.74, 0.30), margin_tint=0.15,
+        ),
+        Species(
+            name="oakleaf",
+            description="red oak-leaf lettuce: open rosette of deeply lobed leaves with red-bronze tips",
+            max_diameter_mm=260, maturity_days=55, max_leaves=30, aspect=1.9, width_peak=0.7,
+            petiole=0.05, elevation_deg=(22, 60), curl=(0.6, 0.0), cupping=(0.1, 0.35),
+            ruffle=0.25, ruffle_waves=5, lobes=4, lobe_depth=0.55,
+            petiole_rgb=(0.72, 0.80, 0.50), blade_rgb=(0.45, 0.40, 0.14), tip_rgb=(0.50, 0.13, 0.12),
+            heart_rgb=(0.52, 0.62, 0.22), margin_tint=0.7,
+        ),
+        Species(
+            name="brassica",
+            description="young cabbage (brassica): few broad blue-green waxy leaves on long stalks",
+            max_diameter_mm=320, maturity_days=50, max_leaves=12, aspect=1.0, width_peak=0.55,
+            petiole=0.3, elevation_deg=(25, 55), curl=(0.5, -0.2), cupping=(0.2, 0.45),
+            ruffle=0.08, ruffle_waves=3, lobes=0, lobe_depth=0.0,
+            petiole_rgb=(0.66, 0.76, 0.62), blade_rgb=(0.34, 0.50, 0.42), tip_rgb=(0.30, 0.45, 0.42),
+            heart_rgb=(0.48, 0.62, 0.48), margin_tint=0.25,
+        ),
+        Species(
+            name="dandelion",
+            description="dandelion (weed): flat rosette of narrow leaves with backward-pointing teeth",
+            max_diameter_mm=200, maturity_days=45, max_leaves=14, aspect=4.0, width_peak=0.75,
+            petiole=0.08, elevation_deg=(6, 30), curl=(0.3, 0.1), cupping=(0.05, 0.15),
+            ruffle=0.1, ruffle_waves=3, lobes=4, lobe_depth=0.6,
+            petiole_rgb=(0.60, 0.55, 0.35), blade_rgb=(0.24, 0.44, 0.14), tip_rgb=(0.22, 0.40, 0.12),
+            heart_rgb=(0.34, 0.55, 0.18), margin_tint=0.1,
+        ),
+    )
+}
+
+# Documented parameter ranges, checked by layouts (inclusive).
+AGE_DAYS_RANGE = (5.0, 120.0)
+SIZE_RANGE = (0.3, 2.0)
+RUFFLE_RANGE = (0.0, 1.0)
+LEAF_COUNT_RANGE = (3, 60)
+
+
+@dataclass(frozen=True)
+class PlantParams:
+    """What defines one plant. ``None`` fields take the species' value at that age."""
+
+    species: str
+    seed: int = 0
+    age_days: float = 35.0
+    leaf_count: int | None = None  # default: grows with age up to the species' max_leaves
+    size: float = 1.0  # scale on the species' canopy diameter
+    ruffle: float | None = None  # margin wave amplitude, fraction of the half-width
+    color: RGB | None = None  # blade colour (RGB in 0..1) replacing the species' one
+
+    def species_info(self) -> Species:
+        try:
+            return SPECIES[self.species]
+        except KeyError:
+            raise ValueError(
+                f"unknown species {self.species!r}; choose one of {', '.join(SPECIES)}"
+            ) from None
+
+    def resolved_leaf_count(self) -> int:
+        if self.leaf_count is not None:
+            return self.leaf_count
+        species = self.species_info()
+        return max(3, round(3 + (species.max_leaves - 3) * min(1.0, self.age_days / species.maturity_days)))
+
+
+def canopy_radius_mm(params: PlantParams) -> float:
+    """Horizontal bounding radius of the plant's mesh in mm (exact: the mesh is scaled to it)."""
+    species = params.species_info()
+    return 0.5 * species.max_diameter_mm * params.size * max(0.05, species.growth(params.age_days))
+
+
+@dataclass
+class PlantMesh:
+    """A plant's triangle mesh with texture coordinates and its texture."""
+
+    vertices: np.ndarray  # (V, 3) float32, metres, stem base at the origin
+    faces: np.ndarray  # (F, 3) int32, front sheet then back sheet
+    texcoords: np.ndarray  # (V, 2) float32 in [0, 1]
+    texture: np.ndarray  # (H, W, 3) uint8
+    leaf_count: int
+    info: dict = field(default_factory=dict)
+
+    @property
+    def bounding_radius_m(self) -> float:
+        return float(np.hypot(self.vertices[:, 0], self.vertices[:, 1]).max())
+
+    @property
+    def height_m(self) -> float:
+        return float(self.vertices[:, 2].max())
+
+    def digest(self) -> str:
+        """SHA-256 of all arrays, to check determinism."""
+        sha = hashlib.sha256()
+        for array in (self.vertices, self.faces, self.texcoords, self.texture):
+            sha.update(np.ascontiguousarray(array).tobytes())
+        return sha.hexdigest()
+
+    def to_trimesh(self) -> trimesh.Trimesh:
+        """The mesh as a textured :class:`trimesh.Trimesh` (for export or inspection)."""
+        from PIL import Image
+
+        visual = trimesh.visual.TextureVisuals(uv=self.texcoords, image=Image.fromarray(self.texture))
+        return trimesh.Trimesh(self.vertices, self.faces, visual=visual, process=False)
+
+
+def params_key(params: PlantParams, lod: str) -> str:
+    """Content hash of everything the mesh depends on (a cache key)."""
+    payload = repr((GENERATOR_VERSION, sorted(asdict(params).items()), LODS[lod]))
+    return hashlib.sha256(payload.encode()).hexdigest()[:24]
+
+
+def _lerp(pair: tuple[float, float], t: float | np.ndarray) -> float | np.ndarray:
+    return pair[0] + (pair[1] - pair[0]) * t
+
+
+def _leaf_grid(
+    species: Species, nu: int, nv: int, length: float, elevation: float, curl: float, cup: float,
+    ruffle: float, phase: float, twist: float,
+) -> tuple[np.ndarray, np.ndarray]:
+    """One leaf in its own frame (midrib along +x): front-sheet points (nu, nv, 3) and normals."""
+    u = np.linspace(0.0, 1.0, nu)
+    v = np.linspace(-1.0, 1.0, nv)
+    # Midrib: integrate the bending angle along the arc length.
+    theta = elevation - curl * u
+    du = length / (nu - 1)
+    steps = np.stack([np.cos(theta), np.zeros(nu), np.sin(theta)], -1) * du
+    centre = np.concatenate([np.zeros((1, 3)), np.cumsum(0.5 * (steps[1:] + steps[:-1]), 0)])
+    normal = np.stack([-np.sin(theta), np.zeros(nu), np.cos(theta)], -1)
+    lateral = np.array([0.0, 1.0, 0.0])
+
+    # Blade half-width: a tapered profile over the blade part, a thin stalk before it.
+    half_width = length / species.aspect / 2
+    blade_u = np.clip((u - species.petiole) / (1 - species.petiole), 0.0, 1.0)
+    power = math.log(0.5) / math.log(species.width_peak)
+    profile = np.sin(np.pi * blade_u**power) ** 0.8
+    if species.lobes:
+        sinus = 0.5 - 0.5 * np.cos(2 * np.pi * species.lobes * blade_u)
+        profile *= 1 - species.lobe_depth * sinus * (blade_u < 0.92)
+    width = half_width * np.maximum(profile, 0.04 * (u > 0) * (blade_u == 0))
+    width[0] = 0.04 * half_width
+
+    across = width[:, None] * v[None, :]
+    lift = cup * half_width * v[None, :] ** 2 * blade_u[:, None]
+    lift = lift + ruffle * width[:, None] * np.abs(v[None, :]) ** 3 * np.sin(
+        2 * np.pi * species.ruffle_waves * u[:, None] + phase + 2.0 * (v[None, :] > 0)
+    )
+    side = across + twist * across * u[:, None]
+    points = centre[:, None, :] + side[..., None] * lateral + lift[..., None] * normal[:, None, :]
+    return points, normal
+
+
+def _leaf_texture(species: Species, color: RGB | None, tone: float, rng: np.random.Generator) -> np.ndarray:
+    """One leaf's texture band (TEXTURE_BAND, TEXTURE_WIDTH, 3) float in 0..1."""
+    blade = np.asarray(color if color is not None else species.blade_rgb)
+    blade = blade * (1 - tone) + np.asarray(species.heart_rgb) * tone
+    tip = np.asarray(species.tip_rgb) * (1 - 0.6 * tone) + np.asarray(species.heart_rgb) * 0.6 * tone
+    u = np.linspace(0, 1, TEXTURE_WIDTH)[None, :, None]
+    v = np.abs(np.linspace(-1, 1, TEXTURE_BAND))[:, None, None]
+    stalk = np.clip(1 - (u - species.petiole) / 0.25, 0, 1)
+    margin = np.clip((v - (1 - species.margin_tint)) / max(species.margin_tint, 1e-3), 0, 1)
+    margin = np.maximum(margin, np.clip((u - 0.85) / 0.15, 0, 1) * species.margin_tint)
+    colour = blade * (1 - margin) + tip * margin
+    midrib = np.clip(1 - v / 0.2, 0, 1) * 0.6 + stalk * (1 - np.clip(v / 0.2, 0, 1))
+    colour = colour * (1 - midrib) + np.asarray(species.petiole_rgb) * midrib
+    veins = 1 + 0.08 * rng.standard_normal((TEXTURE_BAND, TEXTURE_WIDTH, 1))
+    return np.clip(colour * veins * rng.uniform(0.9, 1.1), 0, 1)
+
+
+def generate_plant(params: PlantParams, lod: str = DEFAULT_LOD) -> PlantMesh:
+    """Build the plant ``params`` describes at level of detail ``lod`` (see :data:`LODS`)."""
+    species = params.species_info()
+    if lod not in LODS:
+        raise ValueError(f"unknown level of detail {lod!r}; choose one of {', '.join(LODS)}")
+    rng = np.random.default_rng(params.seed)
+    nu, nv = LODS[lod]
+    if species.lobes and lod != "low":
+        nu = max(nu, 4 * species.lobes + 1)
+    elif species.lobes:
+        nu = max(nu, 2 * species.lobes + 1)
+    n_leaves = params.resolved_leaf_count()
+    ruffle = species.ruffle if params.ruffle is None else params.ruffle
+
+    fronts, backs, uvs, bands = [], [], [], []
+    start_azimuth = rng.uniform(0, 2 * np.pi)
+    for i in range(n_leaves):
+        rank = i / max(1, n_leaves - 1)  # 0: outermost (oldest), 1: innermost (youngest)
+        length = (1.0 - 0.55 * rank) * rng.uniform(0.92, 1.08)
+        points, normal = _leaf_grid(
+            species, nu, nv, length,
+            elevation=math.radians(_lerp(species.elevation_deg, rank) + rng.normal(0, 4)),
+            curl=_lerp(species.curl, rank) * rng.uniform(0.8, 1.2),
+            cup=_lerp(species.cupping, rank) * rng.uniform(0.85, 1.15),
+            ruffle=ruffle * rng.uniform(0.7, 1.3),
+            phase=rng.uniform(0, 2 * np.pi),
+            twist=rng.normal(0, 0.08),
+        )
+        azimuth = start_azimuth + i * GOLDEN_ANGLE_RAD + rng.normal(0, 0.05)
+        cos_a, sin_a = math.cos(azimuth), math.sin(azimuth)
+        rotation = np.array([[cos_a, -sin_a, 0], [sin_a, cos_a, 0], [0, 0, 1]])
+        offset = np.array([0.03 * (1 - rank) * cos_a, 0.03 * (1 - rank) * sin_a, 0.02 * rank])
+        front = points.reshape(-1, 3) @ rotation.T + offset
+        back_normal = np.repeat(normal, nv, axis=0) @ rotation.T
+        fronts.append(front)
+        backs.append(front - back_normal * LEAF_THICKNESS_M)
+
+        u = np.linspace(0, 1, nu)[:, None] * np.ones((1, nv))
+        v = np.ones((nu, 1)) * np.linspace(0, 1, nv)[None, :]
+        band_v = (i + (0.5 + (v - 0.5) * (TEXTURE_BAND - 1) / TEXTURE_BAND)) / n_leaves
+        uvs.append(np.stack([u.ravel(), band_v.ravel()], -1))
+        bands.append(_leaf_texture(species, params.color, rank**1.5, rng))
+
+    # The unit rosette is scaled so its horizontal radius is the canopy radius.
+    front = np.concatenate(fronts)
+    back = np.concatenate(backs)
+    radius = np.hypot(front[:, 0], front[:, 1]).max()
+    scale = canopy_radius_mm(params) / 1000 / radius
+    front, back = front * scale, back * scale
+    back[:, 2] = np.maximum(back[:, 2], 0.0)
+    front[:, 2] = np.maximum(front[:, 2], back[:, 2] + 1e-5)
+
+    quads = np.arange((nu - 1) * nv).reshape(nu - 1, nv)[:, :-1].ravel()
+    leaf_faces = np.concatenate(
+        [np.stack([quads, quads + nv, quads + nv + 1], -1), np.stack([quads, quads + nv + 1, quads + 1], -1)]
+    )
+    per_leaf = nu * nv
+    front_faces = np.concatenate([leaf_faces + i * per_leaf for i in range(n_leaves)])
+    n_front = len(front)
+    faces = np.concatenate([front_faces, front_faces[:, ::-1] + n_front]).astype(np.int32)
+    uv = np.concatenate(uvs)
+    texture = np.concatenate(bands[::-1])  # image row 0 is the top, texture v = 1
+    return PlantMesh(
+        vertices=np.concatenate([front, back]).astype(np.float32),
+        faces=faces,
+        texcoords=np.concatenate([uv, uv]).astype(np.float32),
+        texture=(texture * 255).round().astype(np.uint8),
+        leaf_count=n_leaves,
+        info={"species": species.name, "lod": lod},
+    )
