@@ -1,0 +1,387 @@
+"""Scanned datasets: camera images on a regular grid of gantry positions, in a Zarr v3 store.
+
+A store holds one array per channel (``gray``, ``rgb``, ``depth``, ``segmentation``), the
+grid position of every image (``positions_mm``) and a completion marker per chunk
+(``done``). All arrays share one chunk length along their first axis, so chunk ``k`` of
+every array covers the same positions; a chunk counts only once its marker is written,
+after its data, which is what lets an interrupted scan resume. Zarr writes each chunk file
+to a temporary name and renames it, so a killed writer never leaves a half-written chunk.
+
+Positions run y-major: index ``iy * nx + ix`` is the point ``(x[ix], y[iy])`` in mm.
+The root group's ``lettuce_mj_scan`` attribute holds the metadata (grid, layout,
+camera intrinsics, render settings, versions, format version).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import zarr
+import zarr.errors
+
+FORMAT_NAME = "lettuce-mj-scan"
+FORMAT_VERSION = 1
+METADATA_KEY = "lettuce_mj_scan"
+POSITIONS = "positions_mm"
+DONE = "done"
+CHUNK_BYTES = 8 * 2**20  # target size of the largest channel's raw chunk
+MAX_CHUNK_LEN = 256
+
+# channel -> (dtype, trailing shape after (height, width), fill value)
+CHANNEL_FORMATS: dict[str, tuple[str, tuple[int, ...], int | float]] = {
+    "gray": ("uint8", (), 0),
+    "rgb": ("uint8", (3,), 0),
+    "depth": ("float32", (), float("nan")),
+    "segmentation": ("int32", (), -1),
+}
+
+
+class DatasetError(ValueError):
+    """A store that is not a readable, complete lettuce-mj scan."""
+
+
+@dataclass(frozen=True)
+class Grid:
+    """A square grid of positions: ``low_mm, low_mm + spacing_mm, ...`` up to ``high_mm`` on x and y."""
+
+    spacing_mm: float = 5.0
+    low_mm: float = 0.0
+    high_mm: float = 785.0
+
+    def __post_init__(self) -> None:
+        values = (self.spacing_mm, self.low_mm, self.high_mm)
+        if not all(math.isfinite(v) for v in values) or self.spacing_mm <= 0 or self.high_mm < self.low_mm:
+            raise ValueError(
+                f"grid spacing {self.spacing_mm} mm over {self.low_mm}..{self.high_mm} mm is invalid; "
+                "give a spacing > 0 and an extent with low <= high"
+            )
+
+    @property
+    def axis_mm(self) -> np.ndarray:
+        """Grid coordinates along x (and y), in mm; the last one is <= ``high_mm``."""
+        count = math.floor((self.high_mm - self.low_mm) / self.spacing_mm + 1e-9) + 1
+        return self.low_mm + self.spacing_mm * np.arange(count, dtype=np.float64)
+
+    @property
+    def shape(self) -> tuple[int, int]:
+        """(ny, nx)."""
+        n = len(self.axis_mm)
+        return n, n
+
+    def __len__(self) -> int:
+        ny, nx = self.shape
+        return ny * nx
+
+    def positions_mm(self) -> np.ndarray:
+        """(N, 2) float64 positions in store order (y-major)."""
+        y, x = np.meshgrid(self.axis_mm, self.axis_mm, indexing="ij")
+        return np.stack([x.ravel(), y.ravel()], axis=1)
+
+    def to_json(self) -> dict:
+        return {
+            "spacing_mm": self.spacing_mm,
+            "extent_mm": [self.low_mm, self.high_mm],
+            "shape": list(self.shape),
+            "order": "y-major: index = iy * nx + ix",
+        }
+
+
+@dataclass
+class GridImages:
+    """Positions and images held in memory: what a replay or a training set consumes."""
+
+    positions_mm: np.ndarray  # (N, 2) float64
+    images: dict[str, np.ndarray]  # channel -> (N, ...) array
+
+    @property
+    def gray(self) -> np.ndarray:
+        """(N, H, W) uint8."""
+        return self.images["gray"]
+
+    def __len__(self) -> int:
+        return len(self.positions_mm)
+
+
+def chunk_len_for(channels: dict[str, tuple[int, int]]) -> int:
+    """Positions per chunk so that the largest channel's raw chunk is about ``CHUNK_BYTES``."""
+    largest = max(image_nbytes(name, size) for name, size in channels.items())
+    return max(1, min(MAX_CHUNK_LEN, CHUNK_BYTES // largest))
+
+
+def image_nbytes(channel: str, size: tuple[int, int]) -> int:
+    dtype, trailing, _ = CHANNEL_FORMATS[channel]
+    return int(np.dtype(dtype).itemsize * size[0] * size[1] * math.prod(trailing))
+
+
+class Dataset:
+    """A scan store opened by :func:`open_dataset` or :func:`create_dataset`.
+
+    ``positions_mm`` is read into memory (16 bytes a position); ``images[channel]`` are
+    lazy Zarr arrays, read a slice at a time.
+    """
+
+    def __init__(self, path: Path, group: zarr.Group, writable: bool) -> None:
+        self.path = path
+        self.metadata: dict = dict(group.attrs[METADATA_KEY])
+        grid = self.metadata["grid"]
+        self.grid = Grid(grid["spacing_mm"], *grid["extent_mm"])
+        self.chunk_len: int = self.metadata["chunk_len"]
+        self.channels: tuple[str, ...] = tuple(self.metadata["channels"])
+        names = (POSITIONS, DONE, *self.channels)
+        config = {"write_empty_chunks": True} if writable else None
+        self._arrays = {name: _open_array(path, name, writable, config) for name in names}
+        self.images: dict[str, zarr.Array] = {name: self._arrays[name] for name in self.channels}
+        self._check_shapes()
+        self.positions_mm: np.ndarray = _read(self._arrays[POSITIONS], slice(None), path, POSITIONS)
+
+    def _check_shapes(self) -> None:
+        count = len(self.grid)
+        expected = {POSITIONS: ((count, 2), "float64"), DONE: ((self.nchunks,), "uint8")}
+        for name, info in self.metadata["channels"].items():
+            dtype, trailing, _ = CHANNEL_FORMATS[name]
+            expected[name] = ((count, *info["size"], *trailing), dtype)
+        for name, (shape, dtype) in expected.items():
+            array = self._arrays[name]
+            if array.shape != shape or str(array.dtype) != dtype:
+                raise DatasetError(
+                    f"{self.path}: array {name!r} has shape {array.shape} {array.dtype}, expected "
+                    f"{shape} {dtype} from the grid metadata; the store is damaged: rescan it"
+                )
+
+    def __len__(self) -> int:
+        return len(self.grid)
+
+    @property
+    def gray(self) -> zarr.Array:
+        return self.images["gray"]
+
+    @property
+    def nchunks(self) -> int:
+        return -(-len(self.grid) // self.chunk_len)
+
+    def chunk_slice(self, chunk: int) -> slice:
+        return slice(chunk * self.chunk_len, min((chunk + 1) * self.chunk_len, len(self.grid)))
+
+    def done_chunks(self) -> np.ndarray:
+        """(nchunks,) bool: which chunks are completely written."""
+        return _read(self._arrays[DONE], slice(None), self.path, DONE).astype(bool)
+
+    @property
+    def complete(self) -> bool:
+        return bool(self.done_chunks().all())
+
+    def write_chunk(self, chunk: int, positions_mm: np.ndarray, images: dict[str, np.ndarray]) -> None:
+        """Store one chunk's positions and images, then its completion marker."""
+        where = self.chunk_slice(chunk)
+        self._arrays[POSITIONS][where] = positions_mm
+        for name in self.channels:
+            self._arrays[name][where] = images[name]
+        self._arrays[DONE][chunk] = 1
+
+    def read(self, channel: str, where: slice | np.ndarray) -> np.ndarray:
+        """Images of ``channel`` at a slice or at sorted unique indices, as a NumPy array."""
+        array = self.images[channel]
+        if isinstance(where, slice):
+            return _read(array, where, self.path, channel)
+        return _read(array, (np.asarray(where),), self.path, channel, orthogonal=True)
+
+    def load(self, channels: tuple[str, ...] = ("gray",)) -> GridImages:
+        """Read ``channels`` whole into memory."""
+        missing = set(channels) - set(self.channels)
+        if missing:
+            raise DatasetError(
+                f"{self.path} has no {', '.join(sorted(missing))} images (it holds "
+                f"{', '.join(self.channels)}); rescan with those channels"
+            )
+        return GridImages(self.positions_mm.copy(), {c: self.read(c, slice(None)) for c in channels})
+
+    def layout_json(self) -> str | None:
+        """The scanned layout as JSON text (None for a scene not built from a layout)."""
+        layout = self.metadata["layout"]["json"]
+        return None if layout is None else json.dumps(layout, indent=2)
+
+
+def _open_array(path: Path, name: str, writable: bool, config: dict | None) -> zarr.Array:
+    try:
+        return zarr.open_array(str(path), path=name, mode="r+" if writable else "r", config=config)
+    except (
+        FileNotFoundError,
+        KeyError,
+        zarr.errors.ArrayNotFoundError,
+        zarr.errors.NodeTypeValidationError,
+    ) as e:
+        raise DatasetError(
+            f"{path}: the {name!r} array is missing ({e}); the store is incomplete: rescan it"
+        ) from e
+    except (ValueError, TypeError, json.JSONDecodeError) as error:
+        raise DatasetError(
+            f"{path}: the {name!r} array's metadata is unreadable ({error}); rescan it"
+        ) from error
+
+
+def _read(
+    array: zarr.Array, where: slice | tuple, path: Path, name: str, orthogonal: bool = False
+) -> np.ndarray:
+    try:
+        return np.asarray(array.get_orthogonal_selection(where) if orthogonal else array[where])
+    except Exception as error:  # codecs raise many types for a damaged chunk
+        raise DatasetError(
+            f"{path}: reading array {name!r} failed ({type(error).__name__}: {error}); "
+            "a chunk file is damaged: run `lettuce-mj scan verify` and rescan with --resume after deleting it"
+        ) from error
+
+
+def _open_group(path: Path, mode: str) -> zarr.Group:
+    if not path.is_dir():
+        raise DatasetError(f"{path} is not a directory; give the path of a scan store (a .zarr folder)")
+    try:
+        group = zarr.open_group(str(path), mode=mode, zarr_format=3)
+    except (FileNotFoundError, zarr.errors.GroupNotFoundError, zarr.errors.NodeTypeValidationError) as error:
+        raise DatasetError(
+            f"{path} is not a Zarr v3 store ({error}); give the path of a scan store"
+        ) from error
+    except (ValueError, TypeError, json.JSONDecodeError) as error:
+        raise DatasetError(f"{path}: the store's zarr.json is unreadable ({error}); rescan it") from error
+    metadata = group.attrs.get(METADATA_KEY)
+    if not isinstance(metadata, dict) or metadata.get("format") != FORMAT_NAME:
+        raise DatasetError(f"{path} is a Zarr store but not a lettuce-mj scan (no {METADATA_KEY!r} metadata)")
+    version = metadata.get("format_version")
+    if version != FORMAT_VERSION:
+        raise DatasetError(
+            f"{path} has scan format version {version}; this lettuce-mj reads version {FORMAT_VERSION}. "
+            "Rescan the layout recorded in its metadata, or open it with the lettuce-mj that wrote it"
+        )
+    return group
+
+
+def open_dataset(path: str | Path, require_complete: bool = True, writable: bool = False) -> Dataset:
+    """Open a scan store, checking its format, arrays and (by default) that the scan finished.
+
+    Raises :class:`DatasetError` naming the problem: not a store, wrong format version,
+    a missing or misshapen array, an unreadable positions chunk, or an unfinished scan.
+    """
+    path = Path(path)
+    dataset = Dataset(path, _open_group(path, "r+" if writable else "r"), writable)
+    if require_complete:
+        done = dataset.done_chunks()
+        if not done.all():
+            raise DatasetError(
+                f"{path} is an unfinished scan ({int(done.sum())} of {len(done)} chunks done); "
+                "finish it with `lettuce-mj scan run --resume`"
+            )
+        _check_positions(dataset, np.ones(dataset.nchunks, bool))
+    return dataset
+
+
+def store_attributes(
+    grid: Grid, channels: dict[str, tuple[int, int]], metadata: dict, chunk_len: int
+) -> dict:
+    """The root's ``lettuce_mj_scan`` attribute for a store of this grid, channels and metadata."""
+    attrs = {
+        "format": FORMAT_NAME,
+        "format_version": FORMAT_VERSION,
+        "grid": grid.to_json(),
+        "count": len(grid),
+        "chunk_len": chunk_len,
+        "channels": {
+            name: {"size": list(size), "dtype": CHANNEL_FORMATS[name][0]} for name, size in channels.items()
+        },
+        **metadata,
+    }
+    return json.loads(json.dumps(attrs))
+
+
+def create_dataset(
+    path: Path, grid: Grid, channels: dict[str, tuple[int, int]], metadata: dict, chunk_len: int
+) -> Dataset:
+    """Create an empty scan store at ``path`` (which must not hold one) and return it writable.
+
+    ``channels`` maps a channel name to its (height, width); ``metadata`` is stored under
+    the root's ``lettuce_mj_scan`` attribute along with the grid and format version.
+    """
+    count, nchunks = len(grid), -(-len(grid) // chunk_len)
+    attrs = store_attributes(grid, channels, metadata, chunk_len)
+    group = zarr.open_group(str(path), mode="w-", zarr_format=3, attributes={METADATA_KEY: attrs})
+    compressor = zarr.codecs.ZstdCodec(level=3, checksum=True)
+    group.create_array(
+        POSITIONS,
+        shape=(count, 2),
+        chunks=(chunk_len, 2),
+        dtype="float64",
+        fill_value=float("nan"),
+        compressors=compressor,
+        dimension_names=("position", "axis"),
+    )
+    group.create_array(
+        DONE,
+        shape=(nchunks,),
+        chunks=(1,),
+        dtype="uint8",
+        fill_value=0,
+        compressors=None,
+        dimension_names=("chunk",),
+    )
+    for name, (height, width) in channels.items():
+        dtype, trailing, fill = CHANNEL_FORMATS[name]
+        dims = ("position", "row", "column", "rgb")[: 3 + len(trailing)]
+        group.create_array(
+            name,
+            shape=(count, height, width, *trailing),
+            chunks=(chunk_len, height, width, *trailing),
+            dtype=dtype,
+            fill_value=fill,
+            compressors=compressor,
+            dimension_names=dims,
+        )
+    return Dataset(path, group, writable=True)
+
+
+def _check_positions(dataset: Dataset, done: np.ndarray) -> None:
+    """Positions of done chunks must be exactly the grid's."""
+    expected = dataset.grid.positions_mm()
+    for chunk in np.flatnonzero(done):
+        where = dataset.chunk_slice(int(chunk))
+        if not np.array_equal(dataset.positions_mm[where], expected[where]):
+            raise DatasetError(
+                f"{dataset.path}: positions of chunk {chunk} differ from the grid in the metadata; rescan it"
+            )
+
+
+@dataclass(frozen=True)
+class VerifyReport:
+    positions: int
+    chunks: int
+    channels: tuple[str, ...]
+
+    def __str__(self) -> str:
+        return f"{self.positions} positions in {self.chunks} chunks, channels {', '.join(self.channels)}: OK"
+
+
+def verify_dataset(path: str | Path) -> VerifyReport:
+    """Check a finished scan end to end: every chunk present and decodable, positions exactly the grid.
+
+    Reads one chunk at a time, so it runs in bounded memory. Raises :class:`DatasetError`.
+    """
+    dataset = open_dataset(path, require_complete=True)
+    for name, array in (("positions_mm", dataset._arrays[POSITIONS]), *dataset.images.items()):
+        stored = array.nchunks_initialized
+        if stored != array.nchunks:
+            raise DatasetError(
+                f"{dataset.path}: array {name!r} has {stored} of {array.nchunks} chunk files although every "
+                "chunk is marked done; the store was truncated: rescan it"
+            )
+    if len(np.unique(dataset.positions_mm, axis=0)) != len(dataset):
+        raise DatasetError(f"{dataset.path}: duplicate positions; rescan it")
+    for chunk in range(dataset.nchunks):
+        where = dataset.chunk_slice(chunk)
+        for name in dataset.channels:
+            block = dataset.read(name, where)
+            if name == "depth" and not np.isfinite(block).all():
+                raise DatasetError(
+                    f"{dataset.path}: chunk {chunk} of 'depth' holds non-finite values; rescan it"
+                )
+    return VerifyReport(len(dataset), dataset.nchunks, dataset.channels)
