@@ -32,7 +32,7 @@ from dataclasses import asdict, dataclass, field
 import numpy as np
 import trimesh
 
-GENERATOR_VERSION = 1  # bump when the geometry or texture of any plant changes
+GENERATOR_VERSION = 1  # bump when the generator code changes (species tables are hashed too)
 GOLDEN_ANGLE_RAD = math.radians(137.50776)
 LEAF_THICKNESS_M = 0.0006
 TEXTURE_WIDTH = 32  # texels along a leaf
@@ -70,6 +70,7 @@ class Species:
     tip_rgb: RGB  # colour towards the tip and margin (red for red lettuces)
     heart_rgb: RGB  # colour of the youngest inner leaves
     margin_tint: float  # how far the tip colour spreads in from the margin (0..1)
+    midrib: float = 0.2  # width of the pale midrib, fraction of the blade width
 
     def growth(self, age_days: float) -> float:
         """Fraction of the mature canopy diameter reached at ``age_days`` (logistic)."""
@@ -93,11 +94,11 @@ SPECIES: dict[str, Species] = {
         Species(
             name="romaine",
             description="romaine (cos) lettuce: tall, narrow, upright leaves with a stiff pale midrib",
-            max_diameter_mm=240, maturity_days=70, max_leaves=22, aspect=2.6, width_peak=0.72,
-            petiole=0.0, elevation_deg=(40, 78), curl=(0.7, -0.15), cupping=(0.35, 0.6),
-            ruffle=0.06, ruffle_waves=4, lobes=0, lobe_depth=0.0,
-            petiole_rgb=(0.80, 0.88, 0.62), blade_rgb=(0.22, 0.50, 0.14), tip_rgb=(0.18, 0.42, 0.11),
-            heart_rgb=(0.55, 0.74, 0.30), margin_tint=0.15,
+            max_diameter_mm=240, maturity_days=70, max_leaves=26, aspect=3.2, width_peak=0.75,
+            petiole=0.0, elevation_deg=(32, 80), curl=(0.6, -0.3), cupping=(0.45, 0.8),
+            ruffle=0.08, ruffle_waves=4, lobes=0, lobe_depth=0.0,
+            petiole_rgb=(0.82, 0.90, 0.66), blade_rgb=(0.16, 0.40, 0.10), tip_rgb=(0.13, 0.33, 0.08),
+            heart_rgb=(0.45, 0.66, 0.24), margin_tint=0.15, midrib=0.35,
         ),
         Species(
             name="oakleaf",
@@ -105,8 +106,8 @@ SPECIES: dict[str, Species] = {
             max_diameter_mm=260, maturity_days=55, max_leaves=30, aspect=1.9, width_peak=0.7,
             petiole=0.05, elevation_deg=(22, 60), curl=(0.6, 0.0), cupping=(0.1, 0.35),
             ruffle=0.25, ruffle_waves=5, lobes=4, lobe_depth=0.55,
-            petiole_rgb=(0.72, 0.80, 0.50), blade_rgb=(0.45, 0.40, 0.14), tip_rgb=(0.50, 0.13, 0.12),
-            heart_rgb=(0.52, 0.62, 0.22), margin_tint=0.7,
+            petiole_rgb=(0.72, 0.80, 0.50), blade_rgb=(0.42, 0.30, 0.12), tip_rgb=(0.45, 0.08, 0.10),
+            heart_rgb=(0.50, 0.60, 0.22), margin_tint=0.75,
         ),
         Species(
             name="brassica",
@@ -205,7 +206,7 @@ class PlantMesh:
 
 def params_key(params: PlantParams, lod: str) -> str:
     """Content hash of everything the mesh depends on (a cache key)."""
-    payload = repr((GENERATOR_VERSION, sorted(asdict(params).items()), LODS[lod]))
+    payload = repr((GENERATOR_VERSION, sorted(asdict(params).items()), params.species_info(), LODS[lod]))
     return hashlib.sha256(payload.encode()).hexdigest()[:24]
 
 
@@ -260,7 +261,7 @@ def _leaf_texture(species: Species, color: RGB | None, tone: float, rng: np.rand
     margin = np.clip((v - (1 - species.margin_tint)) / max(species.margin_tint, 1e-3), 0, 1)
     margin = np.maximum(margin, np.clip((u - 0.85) / 0.15, 0, 1) * species.margin_tint)
     colour = blade * (1 - margin) + tip * margin
-    midrib = np.clip(1 - v / 0.2, 0, 1) * 0.6 + stalk * (1 - np.clip(v / 0.2, 0, 1))
+    midrib = np.clip(1 - v / species.midrib, 0, 1) * 0.6 + stalk * (1 - np.clip(v / species.midrib, 0, 1))
     colour = colour * (1 - midrib) + np.asarray(species.petiole_rgb) * midrib
     veins = 1 + 0.08 * rng.standard_normal((TEXTURE_BAND, TEXTURE_WIDTH, 1))
     return np.clip(colour * veins * rng.uniform(0.9, 1.1), 0, 1)
