@@ -11,6 +11,7 @@ app = typer.Typer(
     no_args_is_help=True,
     pretty_exceptions_enable=False,
 )
+app.add_typer(__import__("lettuce_mj.cli_layout").cli_layout.app, name="layout")
 
 
 def main() -> None:
