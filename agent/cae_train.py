@@ -98,7 +98,7 @@ def train_cae(
             optimizer.zero_grad(set_to_none=True)
             loss.backward()
             optimizer.step()
-            total += float(loss) * len(batch)
+            total += loss.item() * len(batch)
             bar.update(len(batch))
         model.eval()
         history.append({"epoch": epoch + 1, "train_mse": total / len(order),

@@ -1,0 +1,93 @@
+"""Build what a run needs from its config: the simulator, the image set and the CAE (cached).
+
+The only place that imports ``lettuce_mj``, lazily, so the rest of the agent runs without
+MuJoCo (on a replay or a real robot).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import os
+from pathlib import Path
+
+from agent.cae import CAE, default_preset, load_cae
+from agent.cae_train import CAETrainConfig, train_cae
+from agent.config import RunConfig, SimulatorConfig
+from agent.data import ImageSet, load_images, render_grid, save_images
+from agent.simulator import Simulator
+
+
+def cache_dir() -> Path:
+    """``$LETTUCE_MJ_CACHE/agent`` or ``~/.cache/lettuce-mj/agent``."""
+    root = os.environ.get("LETTUCE_MJ_CACHE") or Path.home() / ".cache" / "lettuce-mj"
+    return Path(root) / "agent"
+
+
+def make_simulator(config: SimulatorConfig) -> Simulator:
+    """The live MuJoCo gantry over the configured bed, or the recorded-grid replay."""
+    if config.kind == "replay":
+        raise NotImplementedError(
+            "simulator.kind = 'replay' needs lettuce_mj.replay, which is not available yet; "
+            "use simulator.kind = 'live'"
+        )
+    from lettuce_mj.gantry import Gantry, GantryConfig
+
+    return Gantry(_scene(config.layout), GantryConfig(mode=config.mode, spacing_mm=config.spacing_mm))
+
+
+def _scene(layout: str) -> object:
+    try:
+        from lettuce_mj.bed import load_scene
+    except ImportError:  # before plant beds exist, the shipped marker scene
+        from lettuce_mj.scene import placeholder_scene
+
+        return placeholder_scene()
+    return load_scene(layout or None)
+
+
+def scene_key(config: SimulatorConfig) -> str:
+    """A short name of the scene for cache file names: the layout's content hash."""
+    if not config.layout:
+        return "default-bed"
+    return "layout-" + hashlib.sha256(Path(config.layout).read_bytes()).hexdigest()[:12]
+
+
+def image_set(config: RunConfig, sim: Simulator, progress: bool = True) -> ImageSet:
+    """The configured image set, or a grid rendered from ``sim`` once and cached."""
+    if config.data.images:
+        path = Path(config.data.images)
+        if path.is_dir():
+            return _load_scan(path)
+        return load_images(path)
+    path = cache_dir() / "grids" / f"{scene_key(config.simulator)}-{config.data.grid_spacing_mm:g}mm.npz"
+    if path.exists():
+        return load_images(path)
+    images = render_grid(sim, config.data.grid_spacing_mm, progress)
+    save_images(path, images)
+    return images
+
+
+def _load_scan(path: Path) -> ImageSet:
+    """A Zarr scan written by ``lettuce-mj scan``."""
+    from lettuce_mj.dataset import open_dataset
+
+    loaded = open_dataset(path).load(("gray",))
+    return ImageSet(loaded.positions_mm, loaded.gray)
+
+
+def cae_preset(config: RunConfig) -> str:
+    return default_preset() if config.cae.preset == "auto" else config.cae.preset
+
+
+def trained_cae(config: RunConfig, images: ImageSet, progress: bool = True) -> CAE:
+    """The configured CAE checkpoint, or one trained on ``images`` and cached (resumable)."""
+    preset = cae_preset(config)
+    if config.cae.checkpoint:
+        return load_cae(Path(config.cae.checkpoint), preset)
+    train = CAETrainConfig(preset=preset, epochs=config.cae.epochs, batch_size=config.cae.batch_size)
+    source = config.data.images or f"{scene_key(config.simulator)}-{config.data.grid_spacing_mm:g}mm"
+    folder = cache_dir() / "cae" / f"{Path(source).stem}-{preset}-e{train.epochs}-b{train.batch_size}"
+    path = folder / "cae.pt"
+    if not (folder / "cae_summary.json").exists():
+        train_cae(images.gray, train, folder, resume=True, progress=progress)
+    return load_cae(path, preset)

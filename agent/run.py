@@ -1,0 +1,175 @@
+"""Run directories: start, checkpoint, resume and summarise a curiosity run.
+
+A run directory holds::
+
+    config.toml      the resolved config (``lettuce-agent run --config`` reads it back)
+    setup.npz        goal indices, images, codes and positions; test positions and codes
+    metrics.npz      columnar metrics (see :meth:`agent.loop.Log.arrays`), at each checkpoint
+    checkpoint.pt    models, optimisers, memory, interest, RNG states, log (atomic, periodic)
+    summary.json     written when the run finishes
+"""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+
+import numpy as np
+import torch
+from tqdm import tqdm
+
+from agent.cae import CAE
+from agent.checkpoint import atomic_write, load_checkpoint, save_json, save_npz, save_torch
+from agent.config import RunConfig, load_config, to_toml
+from agent.data import WORKSPACE_MM, ImageSet
+from agent.environment import image_set, make_simulator, trained_cae
+from agent.goals import choose_goals
+from agent.loop import LoopState, Targets, new_state, run_iterations
+from agent.simulator import Simulator
+
+CHECKPOINT_FORMAT = "lettuce-agent-run"
+
+
+def make_targets(
+    config: RunConfig, images: ImageSet, cae: CAE, rng: np.random.Generator
+) -> tuple[Targets, dict]:
+    """Test set (seeded, disjoint from the goals) and goals from the image set; also the arrays to save."""
+    if len(images) < config.data.test_size + config.goals.count:
+        raise ValueError(
+            f"the image set has {len(images)} images; data.test_size + goals.count = "
+            f"{config.data.test_size + config.goals.count} are needed (use a finer data.grid_spacing_mm)"
+        )
+    codes = cae.encode(images.gray)
+    test = rng.choice(len(images), config.data.test_size, replace=False)
+    rest = np.setdiff1d(np.arange(len(images)), test)
+    goals = rest[choose_goals(codes[rest], config.goals.count, config.goals.strategy, rng)]
+    targets = Targets(
+        goal_codes=codes[goals],
+        goal_motor=images.positions_mm[goals] / WORKSPACE_MM,
+        test_codes=codes[test],
+        test_motor=images.positions_mm[test] / WORKSPACE_MM,
+    )
+    saved = {
+        "goal_index": goals,
+        "goal_position_mm": images.positions_mm[goals],
+        "goal_gray": images.gray[goals],
+        "goal_code": codes[goals],
+        "test_index": test,
+        "test_position_mm": images.positions_mm[test],
+        "test_code": codes[test],
+    }
+    return targets, saved
+
+
+def configure_torch(config: RunConfig) -> None:
+    """Fixed thread count and deterministic kernels: same seed, same numbers."""
+    torch.set_num_threads(config.loop.threads)
+    torch.use_deterministic_algorithms(True)
+
+
+def start_run(config: RunConfig, out_dir: Path, progress: bool = True) -> dict:
+    """A new run in ``out_dir`` (which must not hold a run yet); returns the summary."""
+    out_dir = Path(out_dir)
+    if (out_dir / "config.toml").exists():
+        raise FileExistsError(
+            f"{out_dir} already holds a run; continue it with `lettuce-agent resume {out_dir}` "
+            "or choose another -o"
+        )
+    configure_torch(config)
+    sim = make_simulator(config.simulator)
+    try:
+        images = image_set(config, sim, progress)
+        cae = trained_cae(config, images, progress)
+        state = new_state(config)
+        targets, saved = make_targets(config, images, cae, state.rngs["setup"])
+        save_npz(out_dir / "setup.npz", saved)
+        atomic_write(out_dir / "config.toml", lambda file: file.write(to_toml(config).encode()))
+        return _continue(config, out_dir, sim, cae, targets, state, progress)
+    finally:
+        sim.close()
+
+
+def resume_run(out_dir: Path, progress: bool = True) -> dict:
+    """Continue the run in ``out_dir`` from its last checkpoint (or from the start)."""
+    out_dir = Path(out_dir)
+    if not (out_dir / "config.toml").exists():
+        raise FileNotFoundError(
+            f"{out_dir} holds no run (no config.toml); start one with `lettuce-agent run`"
+        )
+    if (out_dir / "summary.json").exists():
+        raise ValueError(
+            f"the run in {out_dir} has finished already (summary.json exists); nothing to resume"
+        )
+    config = load_config(out_dir / "config.toml")
+    configure_torch(config)
+    sim = make_simulator(config.simulator)
+    try:
+        images = image_set(config, sim, progress)
+        cae = trained_cae(config, images, progress)
+        state = new_state(config)
+        targets, _ = make_targets(config, images, cae, state.rngs["setup"])
+        checkpoint = out_dir / "checkpoint.pt"
+        if checkpoint.exists():
+            saved = load_checkpoint(
+                checkpoint, CHECKPOINT_FORMAT, "`lettuce-agent run` (start the run again)"
+            )
+            state.load_state_dict(saved["state"])
+            sim.render_at(*saved["position_mm"])  # put the camera back where the run left it
+        return _continue(config, out_dir, sim, cae, targets, state, progress)
+    finally:
+        sim.close()
+
+
+def save_checkpoint(out_dir: Path, state: LoopState, sim: Simulator) -> None:
+    save_npz(out_dir / "metrics.npz", state.log.arrays())
+    save_torch(
+        out_dir / "checkpoint.pt",
+        {"format": CHECKPOINT_FORMAT, "state": state.state_dict(), "position_mm": sim.position().tolist()},
+    )
+
+
+def _continue(
+    config: RunConfig,
+    out_dir: Path,
+    sim: Simulator,
+    cae: CAE,
+    targets: Targets,
+    state: LoopState,
+    progress: bool,
+) -> dict:
+    started = time.perf_counter()
+    first = state.iteration
+    bar = tqdm(total=config.iterations, initial=first, unit="it", desc="curiosity", disable=not progress)
+
+    def after_iteration(state: LoopState) -> None:
+        bar.update(1)
+        if state.iteration % config.loop.checkpoint_every == 0 or state.iteration == config.iterations:
+            save_checkpoint(out_dir, state, sim)
+            bar.set_postfix(
+                fwd=f"{state.log.eval_forward_mse[-1]:.3g}",
+                inv=f"{state.log.eval_inverse_mse[-1]:.3g}",
+                mem=state.memory.size,
+            )
+
+    run_iterations(state, config, sim, cae, targets, after_iteration)
+    bar.close()
+    seconds = time.perf_counter() - started
+    log = state.log
+    summary = {
+        "iterations": state.iteration,
+        "samples": int(sum(len(s) for s in log.sample_iteration)),
+        "fits": int(sum(log.fits)),
+        "forward_mse": {"first": log.eval_forward_mse[0], "last": log.eval_forward_mse[-1]},
+        "inverse_mse": {"first": log.eval_inverse_mse[0], "last": log.eval_inverse_mse[-1]},
+        "goal_error_mm": (
+            np.linalg.norm(log.eval_goal_prediction[-1] - targets.goal_motor, axis=1) * WORKSPACE_MM
+        ).tolist(),
+        "memory_fill": state.memory.size,
+        "random_goal_share": float(np.mean(log.goal_random)),
+        "random_command_share": float(np.mean(log.command_random)),
+        "seconds_this_session": seconds,
+        "iterations_per_s_this_session": (state.iteration - first) / seconds if seconds else None,
+        "seconds_by_part": log.seconds,
+    }
+    save_json(out_dir / "summary.json", summary)
+    return summary
