@@ -281,9 +281,17 @@ def with_overrides(config: RunConfig, overrides: dict[str, Any]) -> RunConfig:
         *sections, key = dotted.split(".")
         table = values
         for section in sections:
+            if not isinstance(table.get(section), dict):
+                raise ValueError(f"unknown config key {dotted!r}; sections: {', '.join(_sections())}")
             table = table[section]
+        if key not in table:
+            raise ValueError(f"unknown config key {dotted!r}; known keys here: {', '.join(table)}")
         table[key] = value
     return config_from_dict(values)
+
+
+def _sections() -> list[str]:
+    return [f.name for f in fields(RunConfig) if is_dataclass(getattr(RunConfig(), f.name))]
 
 
 def to_dict(config: Any) -> dict:

@@ -52,7 +52,7 @@ def scene_key(config: SimulatorConfig) -> str:
     return "layout-" + hashlib.sha256(Path(config.layout).read_bytes()).hexdigest()[:12]
 
 
-def image_set(config: RunConfig, sim: Simulator, progress: bool = True) -> ImageSet:
+def image_set(config: RunConfig, sim: Simulator | None, progress: bool = True) -> ImageSet:
     """The configured image set, or a grid rendered from ``sim`` once and cached."""
     if config.data.images:
         path = Path(config.data.images)
@@ -62,6 +62,8 @@ def image_set(config: RunConfig, sim: Simulator, progress: bool = True) -> Image
     path = cache_dir() / "grids" / f"{scene_key(config.simulator)}-{config.data.grid_spacing_mm:g}mm.npz"
     if path.exists():
         return load_images(path)
+    if sim is None:
+        raise ValueError("no image set given (data.images) and no simulator to render one")
     images = render_grid(sim, config.data.grid_spacing_mm, progress)
     save_images(path, images)
     return images
