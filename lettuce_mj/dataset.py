@@ -262,7 +262,8 @@ def open_dataset(path: str | Path, require_complete: bool = True, writable: bool
     """Open a scan store, checking its format, arrays and (by default) that the scan finished.
 
     Raises :class:`DatasetError` naming the problem: not a store, wrong format version,
-    a missing or misshapen array, an unreadable positions chunk, or an unfinished scan.
+    a missing or misshapen array, an unreadable positions chunk, an unfinished scan, or
+    (for a finished one) missing chunk files or positions off the grid.
     """
     path = Path(path)
     dataset = Dataset(path, _open_group(path, "r+" if writable else "r"), writable)
@@ -273,7 +274,17 @@ def open_dataset(path: str | Path, require_complete: bool = True, writable: bool
                 f"{path} is an unfinished scan ({int(done.sum())} of {len(done)} chunks done); "
                 "finish it with `lettuce-mj scan run --resume`"
             )
-        _check_positions(dataset, np.ones(dataset.nchunks, bool))
+        for name in (POSITIONS, *dataset.channels):
+            array = dataset._arrays[name]
+            if array.nchunks_initialized != array.nchunks:
+                raise DatasetError(
+                    f"{path}: array {name!r} has {array.nchunks_initialized} of {array.nchunks} chunk files "
+                    "although every chunk is marked done; the store was truncated: rescan it"
+                )
+        if not np.array_equal(dataset.positions_mm, dataset.grid.positions_mm()):
+            raise DatasetError(
+                f"{path}: the stored positions differ from the grid in the metadata; rescan it"
+            )
     return dataset
 
 
@@ -340,17 +351,6 @@ def create_dataset(
     return Dataset(path, group, writable=True)
 
 
-def _check_positions(dataset: Dataset, done: np.ndarray) -> None:
-    """Positions of done chunks must be exactly the grid's."""
-    expected = dataset.grid.positions_mm()
-    for chunk in np.flatnonzero(done):
-        where = dataset.chunk_slice(int(chunk))
-        if not np.array_equal(dataset.positions_mm[where], expected[where]):
-            raise DatasetError(
-                f"{dataset.path}: positions of chunk {chunk} differ from the grid in the metadata; rescan it"
-            )
-
-
 @dataclass(frozen=True)
 class VerifyReport:
     positions: int
@@ -362,20 +362,11 @@ class VerifyReport:
 
 
 def verify_dataset(path: str | Path) -> VerifyReport:
-    """Check a finished scan end to end: every chunk present and decodable, positions exactly the grid.
+    """Check a finished scan end to end: :func:`open_dataset`'s checks, then decode every chunk.
 
     Reads one chunk at a time, so it runs in bounded memory. Raises :class:`DatasetError`.
     """
     dataset = open_dataset(path, require_complete=True)
-    for name, array in (("positions_mm", dataset._arrays[POSITIONS]), *dataset.images.items()):
-        stored = array.nchunks_initialized
-        if stored != array.nchunks:
-            raise DatasetError(
-                f"{dataset.path}: array {name!r} has {stored} of {array.nchunks} chunk files although every "
-                "chunk is marked done; the store was truncated: rescan it"
-            )
-    if len(np.unique(dataset.positions_mm, axis=0)) != len(dataset):
-        raise DatasetError(f"{dataset.path}: duplicate positions; rescan it")
     for chunk in range(dataset.nchunks):
         where = dataset.chunk_slice(chunk)
         for name in dataset.channels:

@@ -1,0 +1,196 @@
+"""Grid scans: expected positions, images equal to live renders, resume after SIGKILL,
+parallel and Ray scans byte-identical to serial, and refusals that leave data untouched."""
+
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+
+from lettuce_mj.dataset import Grid, open_dataset, verify_dataset
+from lettuce_mj.gantry import Gantry, GantryConfig
+from lettuce_mj.layout import LayoutError, grid_layout, save_layout
+from lettuce_mj.scan import ScanConfig, ScanError, SceneSource, scan
+
+SMALL = ScanConfig(grid=Grid(20.0, 260.0, 360.0), chunk_len=8)  # 6 x 6 positions, 5 chunks
+
+
+def tree_bytes(root):
+    """Every file under ``root`` (relative path -> bytes)."""
+    return {str(p.relative_to(root)): p.read_bytes() for p in sorted(root.rglob("*")) if p.is_file()}
+
+
+@pytest.fixture(scope="module")
+def layout_file(tmp_path_factory):
+    return save_layout(
+        grid_layout(3, columns=2, rows=2, spacing_mm=150.0), tmp_path_factory.mktemp("layout") / "bed.json"
+    )
+
+
+@pytest.fixture(scope="module")
+def source(layout_file):
+    return SceneSource.from_file(layout_file)
+
+
+@pytest.fixture(scope="module")
+def serial_store(tmp_path_factory, source):
+    path = tmp_path_factory.mktemp("serial") / "scan.zarr"
+    scan(path, source, SMALL, progress=False)
+    return path
+
+
+def test_small_scan_has_the_grid_positions_and_the_live_images(tmp_path, source, layout_file):
+    channels = ("gray", "rgb", "depth", "segmentation")
+    config = ScanConfig(grid=Grid(20.0, 260.0, 360.0), channels=channels, rgb_size=(48, 40), chunk_len=8)
+    dataset = scan(tmp_path / "all.zarr", source, config, progress=False)
+
+    axis = np.arange(260.0, 361.0, 20.0)
+    expected = np.array([(x, y) for y in axis for x in axis])
+    np.testing.assert_array_equal(dataset.positions_mm, expected)
+    assert len(dataset) == 36 and dataset.nchunks == 5
+    assert dataset.metadata["layout"]["json"] == source.layout
+    assert dataset.metadata["layout"]["path"] == str(layout_file)
+    assert dataset.metadata["camera"]["intrinsics"]["rgb"]["height"] == 48
+    assert dataset.metadata["format_version"] == 1
+
+    config = GantryConfig(channels=channels, rgb_size=(48, 40))
+    with Gantry(source.build(), config) as gantry:
+        for index, position in enumerate(expected):
+            live = gantry.render_at(position)
+            for channel in channels:
+                stored = dataset.read(channel, slice(index, index + 1))[0]
+                np.testing.assert_array_equal(
+                    stored, live.images[channel][0], err_msg=f"{channel} at {position}"
+                )
+    labels = dataset.read("segmentation", slice(None))
+    assert labels.min() == -1 and labels.max() >= 0  # soil and at least one plant seen
+
+
+def test_grid_points_past_the_soft_limit_are_rendered_there(tmp_path, source):
+    dataset = scan(tmp_path / "edge.zarr", source, ScanConfig(grid=Grid(35.0, 750.0, 785.0)), progress=False)
+    np.testing.assert_array_equal(dataset.positions_mm, [[750, 750], [785, 750], [750, 785], [785, 785]])
+    gray = dataset.read("gray", slice(None))
+    assert not np.array_equal(gray[0], gray[3])  # the camera moved on past 750 mm
+    np.testing.assert_array_equal(np.asarray(Grid().shape), [158, 158])
+    assert len(Grid()) == 24_964 and Grid().axis_mm[-1] == 785.0
+
+
+def test_parallel_and_ray_scans_are_byte_identical_to_serial(tmp_path, source, serial_store, ray_session):
+    reference = tree_bytes(serial_store)
+    parallel = scan(tmp_path / "parallel.zarr", source, SMALL, workers=2, progress=False)
+    assert tree_bytes(parallel.path) == reference
+    on_ray = scan(tmp_path / "ray.zarr", source, SMALL, use_ray=True, progress=False)
+    assert tree_bytes(on_ray.path) == reference
+
+
+@pytest.fixture(scope="module")
+def ray_session():
+    ray = pytest.importorskip("ray")
+    ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False)
+    yield ray
+    ray.shutdown()
+
+
+def test_a_scan_killed_with_sigkill_resumes_without_gaps_or_duplicates(tmp_path, source, layout_file):
+    output = tmp_path / "killed.zarr"
+    config = ScanConfig(grid=Grid(10.0, 100.0, 400.0), chunk_len=32)  # 961 positions, 31 chunks
+    command = [
+        sys.executable,
+        "-c",
+        "from lettuce_mj.cli import main; main()",
+        "scan",
+        "run",
+        str(output),
+        "--layout",
+        str(layout_file),
+        "--spacing",
+        "10",
+        "--low",
+        "100",
+        "--high",
+        "400",
+        "--chunk-len",
+        "32",
+        "--workers",
+        "1",
+        "--no-progress",
+    ]
+    process = subprocess.Popen(command, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    markers = output / "done" / "c"
+    deadline = time.monotonic() + 60
+    while not (markers.is_dir() and len(list(markers.iterdir())) >= 3):
+        assert process.poll() is None, process.stderr.read().decode()
+        assert time.monotonic() < deadline, "the scan never wrote three chunks"
+        time.sleep(0.01)
+    os.kill(process.pid, signal.SIGKILL)
+    process.wait()
+    process.stderr.close()
+
+    with pytest.raises(ValueError, match="unfinished scan"):
+        open_dataset(output)
+    done_before = open_dataset(output, require_complete=False).done_chunks()
+    assert 3 <= done_before.sum() < len(done_before)
+
+    dataset = scan(output, source, config, resume=True, progress=False)
+    assert verify_dataset(output).positions == 961
+    np.testing.assert_array_equal(dataset.positions_mm, config.grid.positions_mm())
+    assert not list(output.rglob("*.partial"))
+    with Gantry(source.build()) as gantry:
+        for index in (0, 31 * 2 + 5, 480, 960):  # before and after the kill
+            live = gantry.render_at(dataset.positions_mm[index]).gray[0]
+            np.testing.assert_array_equal(dataset.read("gray", slice(index, index + 1))[0], live)
+
+
+def test_a_non_empty_output_is_refused_without_resume_or_overwrite(tmp_path, source, serial_store):
+    before = tree_bytes(serial_store)
+    with pytest.raises(ScanError, match="not empty; pass --resume"):
+        scan(serial_store, source, SMALL, progress=False)
+    other = ScanConfig(grid=Grid(25.0, 260.0, 360.0), chunk_len=8)
+    with pytest.raises(ScanError, match="other grid settings"):
+        scan(serial_store, source, other, resume=True, progress=False)
+    assert tree_bytes(serial_store) == before
+
+    stranger = tmp_path / "notes"
+    stranger.mkdir()
+    (stranger / "todo.txt").write_text("keep me")
+    with pytest.raises(ScanError, match="not a scan store"):
+        scan(stranger, source, SMALL, overwrite=True, progress=False)
+    assert (stranger / "todo.txt").read_text() == "keep me"
+
+
+def test_a_resume_of_a_finished_scan_renders_nothing(serial_store, source):
+    before = tree_bytes(serial_store)
+    scan(serial_store, source, SMALL, resume=True, progress=False)
+    assert tree_bytes(serial_store) == before
+
+
+def test_a_wrong_layout_file_is_a_clear_error_before_anything_is_written(tmp_path):
+    broken = tmp_path / "broken.json"
+    broken.write_text('{"schema": "lettuce-mj/layout", "version": 1, "plants": [{"species": "cactus"}]}')
+    with pytest.raises(LayoutError, match="broken.json"):
+        SceneSource.from_file(broken)
+    with pytest.raises(ScanError, match="does not exist"):
+        SceneSource.from_file(tmp_path / "missing.json")
+
+    output = tmp_path / "out.zarr"
+    result = subprocess.run(
+        [
+            sys.executable,
+            "-c",
+            "from lettuce_mj.cli import main; main()",
+            "scan",
+            "run",
+            str(output),
+            "--layout",
+            str(broken),
+        ],
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
+    assert result.returncode == 2
+    assert "broken.json" in result.stderr and "Traceback" not in result.stderr
+    assert not output.exists()
