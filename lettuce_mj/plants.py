@@ -28,9 +28,12 @@ from __future__ import annotations
 import hashlib
 import math
 from dataclasses import asdict, dataclass, field
+from typing import TYPE_CHECKING
 
 import numpy as np
-import trimesh
+
+if TYPE_CHECKING:
+    import trimesh
 
 GENERATOR_VERSION = 1  # bump when the generator code changes (species tables are hashed too)
 GOLDEN_ANGLE_RAD = math.radians(137.50776)
@@ -198,6 +201,7 @@ class PlantMesh:
 
     def to_trimesh(self) -> trimesh.Trimesh:
         """The mesh as a textured :class:`trimesh.Trimesh` (for export or inspection)."""
+        import trimesh  # slow to import; only inspection and export need it
         from PIL import Image
 
         visual = trimesh.visual.TextureVisuals(uv=self.texcoords, image=Image.fromarray(self.texture))

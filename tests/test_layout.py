@@ -1,0 +1,218 @@
+"""Layouts: JSON round trips, seeded generators, and one rejection test per kind of bad input."""
+
+import json
+import math
+import sys
+from dataclasses import replace
+
+import pytest
+
+from lettuce_mj.cli import main
+from lettuce_mj.layout import (
+    SCHEMA_VERSION,
+    Layout,
+    LayoutError,
+    Plant,
+    PlantMix,
+    grid_layout,
+    layout_from_dict,
+    load_layout,
+    random_layout,
+    rows_layout,
+    save_layout,
+)
+from lettuce_mj.resources import asset_path
+
+
+def small_layout() -> dict:
+    """Three well-separated plants, as the JSON document would hold them."""
+    plants = [
+        Plant("butterhead", 150.0, 150.0, seed=1, age_days=30.0),
+        Plant("romaine", 400.0, 400.0, seed=2, rotation_deg=45.0, leaf_count=12),
+        Plant("oakleaf", 650.0, 600.0, seed=3, ruffle=0.3, color=(0.5, 0.2, 0.1)),
+    ]
+    return Layout(tuple(plants)).to_dict()
+
+
+@pytest.mark.parametrize(
+    "make",
+    [lambda: grid_layout(seed=1), lambda: rows_layout(seed=2), lambda: random_layout(seed=3)],
+    ids=["grid", "rows", "random"],
+)
+def test_generated_layouts_round_trip(make, tmp_path):
+    layout = make()
+    path = save_layout(layout, tmp_path / "bed.json")
+    loaded = load_layout(path)
+    assert loaded == layout
+    again = save_layout(loaded, tmp_path / "again.json")
+    assert again.read_text() == path.read_text()
+    assert json.loads(path.read_text())["version"] == SCHEMA_VERSION
+
+
+def test_generators_are_seeded():
+    assert rows_layout(seed=4) == rows_layout(seed=4)
+    assert rows_layout(seed=4) != rows_layout(seed=5)
+    assert random_layout(seed=4) == random_layout(seed=4)
+
+
+def test_random_layout_keeps_the_minimum_spacing():
+    layout = random_layout(seed=9, count=30, min_spacing_mm=110.0)
+    points = [(p.x_mm, p.y_mm) for p in layout.plants]
+    assert len(points) >= 20
+    closest = min(math.dist(a, b) for i, a in enumerate(points) for b in points[i + 1:])
+    assert closest >= 110.0 - 0.1  # positions are rounded to 0.1 mm
+
+
+def test_rows_layout_has_rows_gaps_and_jitter():
+    full = rows_layout(seed=1, rows=3, gap_probability=0.0, jitter_mm=0.0)
+    assert len({p.y_mm for p in full.plants}) == 3
+    gappy = rows_layout(seed=1, rows=3, gap_probability=0.5, jitter_mm=0.0)
+    assert len(gappy.plants) < len(full.plants)
+    jittered = rows_layout(seed=1, rows=3, gap_probability=0.0, jitter_mm=15.0)
+    shifts = [abs(a.x_mm - b.x_mm) for a, b in zip(full.plants, jittered.plants, strict=True)]
+    assert 0 < max(shifts) <= 15.0 + 0.1
+
+
+def test_generators_shrink_plants_to_fit_the_spacing():
+    layout = grid_layout(seed=0, spacing_mm=100.0, mix=PlantMix(species=("brassica",), age_days=(60, 60)))
+    assert all(p.radius_mm <= 50.0 + 1e-6 for p in layout.plants)
+
+
+def test_default_bed_is_valid_and_covers_the_workspace():
+    layout = load_layout(asset_path("default_bed.json"))
+    assert 20 <= len(layout.plants) <= 30
+    assert len({p.species for p in layout.plants}) >= 4
+    xs, ys = [p.x_mm for p in layout.plants], [p.y_mm for p in layout.plants]
+    assert min(xs) < 150 and max(xs) > 600 and min(ys) < 150 and max(ys) > 600
+    # The bed extends past the workspace by more than half the ~330 mm camera footprint.
+    (cx, cy), (w, h) = layout.bed.center_mm, layout.bed.size_mm
+    assert cx - w / 2 <= -165 and cx + w / 2 >= 750 + 165 and cy - h / 2 <= -165 and cy + h / 2 >= 915
+
+
+def test_layout_error_is_a_value_error():
+    assert issubclass(LayoutError, ValueError)
+
+
+def rejected(document: dict, match: str) -> None:
+    with pytest.raises(LayoutError, match=match):
+        layout_from_dict(document)
+
+
+def test_rejects_unknown_species():
+    document = small_layout()
+    document["plants"][2]["species"] = "kale"
+    rejected(document, r"plants\[2\]\.species: unknown species 'kale'")
+
+
+def test_rejects_plant_outside_the_bed():
+    document = small_layout()
+    document["plants"][1]["x_mm"] = 2000.0
+    rejected(document, r"plants\[1\]\.x_mm/y_mm: .* outside the bed")
+
+
+def test_rejects_overlapping_plants_unless_allowed():
+    document = small_layout()
+    document["plants"][1].update(x_mm=160.0, y_mm=160.0)
+    rejected(document, r"plants\[1\]\.x_mm/y_mm: canopy .* overlaps plants\[0\]")
+    document["allow_overlap"] = True
+    assert len(layout_from_dict(document).plants) == 3
+
+
+def test_rejects_negative_size():
+    document = small_layout()
+    document["plants"][0]["size"] = -1.0
+    rejected(document, r"plants\[0\]\.size: -1\.0 is outside")
+
+
+def test_rejects_negative_age_and_bed_size():
+    document = small_layout()
+    document["plants"][2]["age_days"] = -3
+    rejected(document, r"plants\[2\]\.age_days")
+    document = small_layout()
+    document["bed"]["size_mm"] = [-100.0, 900.0]
+    rejected(document, r"bed\.size_mm\[0\]")
+
+
+def test_rejects_unknown_keys():
+    document = small_layout()
+    document["plants"][1]["colour"] = [0.1, 0.2, 0.3]
+    rejected(document, r"plants\[1\]: unknown key 'colour'")
+    document = small_layout()
+    document["sky"] = "blue"
+    rejected(document, r"layout: unknown key 'sky'")
+
+
+def test_rejects_wrong_types():
+    document = small_layout()
+    document["plants"][0]["x_mm"] = "150"
+    rejected(document, r"plants\[0\]\.x_mm: expected a finite number, got '150'")
+    document = small_layout()
+    document["plants"][1]["leaf_count"] = 12.5
+    rejected(document, r"plants\[1\]\.leaf_count: expected an integer")
+    document = small_layout()
+    document["plants"][2]["color"] = [0.5, 0.2]
+    rejected(document, r"plants\[2\]\.color: expected a list of 3 numbers")
+    document = small_layout()
+    document["allow_overlap"] = "yes"
+    rejected(document, r"allow_overlap: expected true or false")
+
+
+def test_rejects_missing_fields_and_other_versions():
+    document = small_layout()
+    del document["plants"][0]["y_mm"]
+    rejected(document, r"plants\[0\]: missing required key 'y_mm'")
+    document = small_layout()
+    document["version"] = SCHEMA_VERSION + 1
+    rejected(document, r"layout\.version")
+
+
+def test_load_names_the_file_and_rejects_bad_json(tmp_path):
+    path = tmp_path / "broken.json"
+    path.write_text("{not json")
+    with pytest.raises(LayoutError, match="broken.json: not valid JSON"):
+        load_layout(path)
+    document = small_layout()
+    document["plants"][0]["species"] = "kale"
+    path.write_text(json.dumps(document))
+    with pytest.raises(LayoutError, match=r"broken.json: plants\[0\]\.species"):
+        load_layout(path)
+
+
+def test_save_refuses_an_invalid_layout_and_leaves_no_file(tmp_path):
+    good = layout_from_dict(small_layout())
+    bad = replace(good, plants=(replace(good.plants[0], species="kale"),))
+    with pytest.raises(LayoutError):
+        save_layout(bad, tmp_path / "bed.json")
+    assert list(tmp_path.iterdir()) == []
+
+
+def lettuce_mj(monkeypatch, capsys, *args: str) -> tuple[int, str]:
+    """Run the real console entry point in this process; return (exit status, stderr)."""
+    monkeypatch.setattr(sys, "argv", ["lettuce-mj", *args])
+    with pytest.raises(SystemExit) as exit_info:
+        main()
+    return exit_info.value.code or 0, capsys.readouterr().err
+
+
+def test_cli_new_writes_a_valid_layout_and_rejects_bad_input(tmp_path, monkeypatch, capsys):
+    output = tmp_path / "bed.json"
+    args = ("layout", "new", "--kind", "random", "--seed", "3", "--count", "12", "-o", str(output))
+    status, err = lettuce_mj(monkeypatch, capsys, *args)
+    assert status == 0, err
+    assert len(load_layout(output).plants) == 12
+
+    status, err = lettuce_mj(monkeypatch, capsys, *args)
+    assert status == 2 and "--force" in err
+
+    bad = tmp_path / "bad.json"
+    args = ("layout", "new", "--species", "butterhead,kale", "-o", str(bad))
+    status, err = lettuce_mj(monkeypatch, capsys, *args)
+    assert status == 2
+    assert "kale" in err and err.count("\n") == 1
+    assert not bad.exists() and sorted(p.name for p in tmp_path.iterdir()) == ["bed.json"]
+
+    document = json.loads(output.read_text())
+    document["plants"][3]["size"] = -2
+    bad.write_text(json.dumps(document))
+    status, err = lettuce_mj(monkeypatch, capsys, "layout", "check", str(bad))
+    assert status == 2 and "plants[3].size" in err
