@@ -1,0 +1,181 @@
+"""Rerun recordings: real rerun files written by the sinks, read back with rerun's own reader."""
+
+from __future__ import annotations
+
+from collections import defaultdict
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import pyarrow as pa
+import pytest
+import rerun as rr
+from rerun.chunk import RrdReader
+from typer.testing import CliRunner
+
+from lettuce_mj.bed import load_scene
+from lettuce_mj.cli import app
+from lettuce_mj.gantry import Gantry, GantryConfig
+from lettuce_mj.recording import CHANNEL_ENTITIES, SceneLogger
+from lettuce_mj.rerun_sink import RerunSink, open_recording, parse_sink
+
+
+@dataclass
+class Entity:
+    archetypes: set[str] = field(default_factory=set)
+    static: set[str] = field(default_factory=set)  # archetypes logged static
+    rows: dict[str, int] = field(default_factory=lambda: defaultdict(int))  # temporal rows per archetype
+    times: dict[str, set] = field(default_factory=lambda: defaultdict(set))  # timeline -> values
+    columns: dict[str, list] = field(default_factory=dict)  # component -> rows (static chunks)
+
+
+def read_recording(path: Path) -> dict[str, Entity]:
+    """Entity path -> what the recording holds there, from rerun's RRD reader."""
+    entities: dict[str, Entity] = defaultdict(Entity)
+    for chunk in RrdReader(path).stream():
+        batch = chunk.to_record_batch()
+        entity = entities[chunk.entity_path.lstrip("/")]
+        archetypes = set()
+        for column in batch.schema:
+            metadata = column.metadata or {}
+            archetype = metadata.get(b"rerun:archetype", b"").decode().removeprefix("rerun.archetypes.")
+            if archetype:
+                archetypes.add(archetype)
+                if chunk.is_static:
+                    entity.columns[column.name] = batch.column(column.name).to_pylist()
+        entity.archetypes |= archetypes
+        for archetype in archetypes:
+            if chunk.is_static:
+                entity.static.add(archetype)
+            else:
+                entity.rows[archetype] += batch.num_rows
+        for timeline in chunk.timeline_names:
+            entity.times[timeline].update(batch.column(timeline).cast(pa.int64()).to_pylist())
+    return dict(entities)
+
+
+@pytest.fixture(scope="module")
+def bed_scene():
+    return load_scene()
+
+
+@pytest.fixture(scope="module")
+def layout_recording(tmp_path_factory):
+    path = tmp_path_factory.mktemp("rerun") / "bed.rrd"
+    result = CliRunner().invoke(app, ["view", "--rerun", f"save:{path}", str(_default_layout())])
+    assert result.exit_code == 0, result.output
+    return read_recording(path)
+
+
+def _default_layout() -> Path:
+    from lettuce_mj.resources import asset_path
+
+    return asset_path("default_bed.json")
+
+
+def test_layout_view_has_world_bed_plants_gantry_and_camera(layout_recording, bed_scene):
+    entities = layout_recording
+    assert {"ViewCoordinates", "AnnotationContext"} <= entities["world"].archetypes
+    assert "Mesh3D" in entities["world/bed/bed"].archetypes
+    assert "Boxes3D" in entities["world/gantry/x_carriage/carriage"].archetypes
+    assert "Pinhole" in entities["world/camera/image"].archetypes
+    assert "Pinhole" in entities["world/camera/rgb"].archetypes
+    expected = {"gray": "Image", "rgb": "Image", "depth": "DepthImage", "segmentation": "SegmentationImage"}
+    for channel, archetype in expected.items():
+        assert archetype in entities[CHANNEL_ENTITIES[channel]].static
+    for name in bed_scene.object_names:
+        assert "Mesh3D" in entities[f"world/plants/{name}/{name}"].static
+
+
+def test_plant_meshes_have_the_models_vertex_counts(layout_recording, bed_scene):
+    model = bed_scene.model
+    for geom in range(model.ngeom):
+        if bed_scene.object_of_geom[geom] < 0:
+            continue
+        name = model.geom(geom).name
+        body = model.body(model.geom_bodyid[geom]).name
+        mesh = model.geom_dataid[geom]
+        columns = layout_recording[f"world/plants/{body}/{name}"].columns
+        (vertices,) = columns["Mesh3D:vertex_positions"]
+        (triangles,) = columns["Mesh3D:triangle_indices"]
+        assert len(vertices) == model.mesh_vertnum[mesh]
+        assert len(triangles) == model.mesh_facenum[mesh]
+        np.testing.assert_allclose(
+            vertices, model.mesh_vert[model.mesh_vertadr[mesh] :][: len(vertices)], rtol=1e-6
+        )
+
+
+def test_annotation_context_names_every_plant(layout_recording, bed_scene):
+    ((classes,),) = layout_recording["world"].columns["AnnotationContext:context"]
+    labels = {entry["class_id"]: entry["class_description"]["info"]["label"] for entry in classes}
+    assert labels[0] == "background"
+    for index, name in enumerate(bed_scene.object_names):
+        assert labels[index + 1] == f"{name} ({bed_scene.metadata['plants'][index]['species']})"
+
+
+def test_moves_record_poses_per_sample_and_images_per_move(tmp_path, bed_scene):
+    config = GantryConfig(mode="physics", sample_interval_s=0.1, channels=("gray", "depth", "segmentation"))
+    path = tmp_path / "moves.rrd"
+    moves = [(100.0, 100.0), (400.0, 300.0), (200.0, 600.0)]
+    with open_recording(parse_sink(f"save:{path}"), "test") as recording, Gantry(bed_scene, config) as gantry:
+        logger = SceneLogger(recording, bed_scene, config.gray_size)
+        logger.log_static()
+        sample_count = 0
+        for iteration, target in enumerate(moves):
+            samples = gantry.move_to(*target)
+            logger.log_move(samples, iteration)
+            sample_count += len(samples)
+        assert not path.exists()  # streamed under a temporary name until the work is done
+    entities = read_recording(path)
+    camera = entities["world/camera"]
+    assert camera.rows["Transform3D"] == sample_count
+    assert camera.times["iteration"] == {0, 1, 2}
+    assert len(camera.times["sim_time"]) == sample_count  # physics mode: simulated time advances
+    assert entities["world/gantry/y_gantry"].rows["Transform3D"] == sample_count
+    archetypes = {"gray": "Image", "depth": "DepthImage", "segmentation": "SegmentationImage"}
+    for channel, archetype in archetypes.items():
+        assert entities[CHANNEL_ENTITIES[channel]].rows[archetype] == len(moves)
+    assert "world/camera/rgb" not in entities
+
+
+@pytest.mark.parametrize(
+    ("text", "message"),
+    [
+        ("spawned", "not a rerun sink"),
+        ("serve:1234", "not a rerun sink"),
+        ("save:", "needs a file name"),
+        ("save:run.txt", "must end in .rrd"),
+        ("save:/no/such/dir/run.rrd", "does not exist"),
+    ],
+)
+def test_bad_sinks_are_refused_with_a_clear_message(text, message):
+    with pytest.raises(ValueError, match=message):
+        parse_sink(text)
+
+
+def test_unwritable_and_directory_paths_are_refused(tmp_path):
+    blocker = tmp_path / "file"
+    blocker.write_text("")
+    with pytest.raises(ValueError, match="does not exist"):
+        parse_sink(f"save:{blocker}/run.rrd")  # the parent is a file
+    (tmp_path / "dir.rrd").mkdir()
+    with pytest.raises(ValueError, match="is a directory"):
+        parse_sink(f"save:{tmp_path / 'dir.rrd'}")
+    assert parse_sink(f"save:{tmp_path}/ok.rrd") == RerunSink("save", tmp_path / "ok.rrd")
+
+
+def test_cli_refuses_a_bad_sink_before_any_work(tmp_path):
+    result = CliRunner().invoke(app, ["view", "--rerun", "bogus", str(_default_layout())])
+    assert result.exit_code != 0
+    assert "not a rerun sink" in str(result.exception)
+    result = CliRunner().invoke(app, ["view", "--rerun", f"save:{tmp_path}/x.rrd", str(tmp_path / "no.json")])
+    assert isinstance(result.exception, FileNotFoundError)
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_a_failed_recording_leaves_no_file(tmp_path):
+    path = tmp_path / "failed.rrd"
+    with pytest.raises(RuntimeError), open_recording(parse_sink(f"save:{path}"), "test") as recording:
+        recording.log("x", rr.Scalars(1.0))
+        raise RuntimeError("the work failed")
+    assert list(tmp_path.iterdir()) == []
