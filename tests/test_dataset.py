@@ -1,0 +1,121 @@
+"""Scan stores: lazy reading, clear errors for damaged stores, the image-folder export and loader."""
+
+import json
+import shutil
+
+import numpy as np
+import pytest
+
+from lettuce_mj.dataset import DatasetError, Grid, open_dataset, verify_dataset
+from lettuce_mj.export import ExportError, export_folder, load_image_folder
+from lettuce_mj.layout import grid_layout
+from lettuce_mj.scan import ScanConfig, SceneSource, scan
+
+
+@pytest.fixture(scope="module")
+def store(tmp_path_factory):
+    source = SceneSource(grid_layout(5, columns=2, rows=2, spacing_mm=150.0).to_dict())
+    path = tmp_path_factory.mktemp("store") / "scan.zarr"
+    scan(
+        path,
+        source,
+        ScanConfig(grid=Grid(20.0, 240.0, 340.0), channels=("gray", "depth"), chunk_len=10),
+        progress=False,
+    )
+    return path
+
+
+@pytest.fixture
+def damaged(store, tmp_path):
+    """A fresh copy of the store to break."""
+    return shutil.copytree(store, tmp_path / "copy.zarr")
+
+
+def tree_bytes(root):
+    return {str(p.relative_to(root)): p.read_bytes() for p in sorted(root.rglob("*")) if p.is_file()}
+
+
+def test_a_store_opens_lazily_and_verifies(store):
+    dataset = open_dataset(store)
+    assert dataset.channels == ("gray", "depth") and len(dataset) == 36 and dataset.complete
+    assert dataset.gray.shape == (36, 64, 64) and dataset.gray.chunks == (10, 64, 64)
+    assert dataset.images["depth"].dtype == np.float32
+    loaded = dataset.load(("gray", "depth"))
+    np.testing.assert_array_equal(loaded.gray[7], dataset.read("gray", np.array([7]))[0])
+    assert 0.2 < float(loaded.images["depth"].min()) < 0.45  # metres to the bed or a plant
+    assert dataset.layout_json() is not None and json.loads(dataset.layout_json())["plants"]
+    assert {"mujoco", "numpy", "zarr", "python"} <= set(dataset.metadata["versions"])
+    assert str(verify_dataset(store)).endswith("OK")
+
+
+def test_a_missing_positions_array_is_named(damaged):
+    shutil.rmtree(damaged / "positions_mm")
+    with pytest.raises(DatasetError, match="'positions_mm' array is missing"):
+        open_dataset(damaged)
+
+
+def test_a_deleted_chunk_file_is_a_truncated_store(damaged):
+    next(p for p in sorted((damaged / "gray" / "c").rglob("*")) if p.is_file()).unlink()
+    with pytest.raises(DatasetError, match="'gray' has 3 of 4 chunk files.*truncated"):
+        open_dataset(damaged)
+
+
+def test_a_corrupted_chunk_fails_verify(damaged):
+    chunk = next(p for p in sorted((damaged / "depth" / "c").rglob("*")) if p.is_file())
+    data = bytearray(chunk.read_bytes())
+    data[len(data) // 2] ^= 0xFF
+    chunk.write_bytes(bytes(data))
+    open_dataset(damaged)  # images are read lazily: opening still works
+    with pytest.raises(DatasetError, match="reading array 'depth' failed"):
+        verify_dataset(damaged)
+
+
+def test_a_truncated_metadata_file_or_wrong_version_is_reported(damaged, tmp_path):
+    root = damaged / "zarr.json"
+    text = root.read_text()
+    document = json.loads(text)
+    document["attributes"]["lettuce_mj_scan"]["format_version"] = 99
+    root.write_text(json.dumps(document))
+    with pytest.raises(DatasetError, match="format version 99; this lettuce-mj reads version 1"):
+        open_dataset(damaged)
+    root.write_text(text[: len(text) // 2])
+    with pytest.raises(DatasetError, match="zarr.json is unreadable|not a Zarr v3 store"):
+        open_dataset(damaged)
+    (tmp_path / "empty").mkdir()
+    with pytest.raises(DatasetError, match="not a Zarr v3 store"):
+        open_dataset(tmp_path / "empty")
+    with pytest.raises(DatasetError, match="not a directory"):
+        open_dataset(tmp_path / "absent.zarr")
+
+
+def test_an_unfinished_scan_is_refused_unless_asked_for(damaged):
+    (damaged / "done" / "c" / "2").unlink()
+    with pytest.raises(DatasetError, match=r"unfinished scan \(3 of 4 chunks done\).*--resume"):
+        open_dataset(damaged)
+    assert open_dataset(damaged, require_complete=False).done_chunks().tolist() == [True, True, False, True]
+
+
+def test_the_folder_export_round_trips(store, tmp_path):
+    dataset = open_dataset(store)
+    output = export_folder(store, tmp_path / "images", progress=False)
+    names = sorted(p.name for p in output.iterdir())
+    assert len(names) == 36 and "x240_y260.jpeg" in names and "x340_y340.jpeg" in names
+
+    loaded = load_image_folder(output)
+    np.testing.assert_array_equal(loaded.positions_mm, dataset.positions_mm)
+    error = np.abs(loaded.gray.astype(int) - dataset.read("gray", slice(None)).astype(int))
+    assert error.mean() < 2.0 and error.max() <= 16  # JPEG quality 95 on textured soil: about 1.1 and 11
+    assert load_image_folder(output, size=(32, 32)).gray.shape == (36, 32, 32)
+
+
+def test_the_export_refuses_to_replace_other_files(store, tmp_path):
+    target = tmp_path / "images"
+    target.mkdir()
+    (target / "readme.txt").write_text("mine")
+    before = tree_bytes(target)
+    with pytest.raises(ExportError, match="not empty; pass --overwrite"):
+        export_folder(store, target, progress=False)
+    with pytest.raises(ExportError, match="refusing to overwrite"):
+        export_folder(store, target, overwrite=True, progress=False)
+    assert tree_bytes(target) == before
+    assert not list(tmp_path.glob(".images.partial-*"))

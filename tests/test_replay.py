@@ -1,0 +1,79 @@
+"""Recorded-grid replay: the live gantry's paths, answered with the nearest stored images."""
+
+import numpy as np
+import pytest
+
+from lettuce_mj.dataset import Grid, open_dataset
+from lettuce_mj.export import export_folder, load_image_folder
+from lettuce_mj.gantry import Gantry, GantryConfig
+from lettuce_mj.layout import grid_layout
+from lettuce_mj.replay import ReplaySimulator
+from lettuce_mj.scan import ScanConfig, SceneSource, scan
+
+
+@pytest.fixture(scope="module")
+def source():
+    return SceneSource(grid_layout(7, columns=2, rows=2, spacing_mm=150.0).to_dict())
+
+
+@pytest.fixture(scope="module")
+def store(tmp_path_factory, source):
+    path = tmp_path_factory.mktemp("replay") / "scan.zarr"
+    scan(path, source, ScanConfig(grid=Grid(10.0, 250.0, 400.0), channels=("gray", "depth")), progress=False)
+    return path  # 16 x 16 positions
+
+
+def nearest_by_brute_force(grid_mm, points_mm):
+    distances = np.linalg.norm(points_mm[:, None, :] - grid_mm[None, :, :], axis=2)
+    return distances.argmin(axis=1)
+
+
+@pytest.mark.parametrize("mode", ["kinematic", "physics", "endpoint"])
+def test_moves_follow_the_live_path_with_the_nearest_recorded_images(store, source, mode):
+    dataset = open_dataset(store)
+    gray = dataset.read("gray", slice(None))
+    live_config = GantryConfig(mode=mode, spacing_mm=7.0)
+    with (
+        ReplaySimulator(store, mode=mode, spacing_mm=7.0) as replay,
+        Gantry(source.build(), live_config) as live,
+    ):
+        for simulator in (replay, live):
+            simulator.teleport(260.0, 270.0)
+        for target in [(390.0, 300.0), (252.0, 398.0), (333.3, 333.3)]:
+            samples = replay.move_to(*target)
+            expected_path = live.move_to(*target).positions_mm
+            np.testing.assert_allclose(samples.positions_mm, expected_path, atol=1e-9)
+            nearest = nearest_by_brute_force(dataset.positions_mm, samples.positions_mm)
+            np.testing.assert_array_equal(samples.gray, gray[nearest])
+            np.testing.assert_array_equal(replay.position(), live.position())
+    assert len(samples) == 1 if mode == "endpoint" else len(samples) > 3
+
+
+def test_replay_checks_the_workspace_and_renders_at_a_point(store):
+    dataset = open_dataset(store)
+    with ReplaySimulator(store, channels=("gray", "depth")) as replay:
+        sample = replay.render_at(301.0, 349.0)
+        index = nearest_by_brute_force(dataset.positions_mm, np.array([[301.0, 349.0]]))[0]
+        np.testing.assert_array_equal(dataset.positions_mm[index], [300.0, 350.0])
+        np.testing.assert_array_equal(
+            sample.images["depth"][0], dataset.read("depth", slice(index, index + 1))[0]
+        )
+        with pytest.raises(ValueError, match="outside the workspace"):
+            replay.move_to(800.0, 10.0)
+        with pytest.raises(ValueError, match="not finite"):
+            replay.move_to(float("nan"), 10.0)
+        clipped = replay.move_to(900.0, 300.0, clip=True)
+        assert clipped.clipped and np.allclose(replay.position(), [750.0, 300.0])
+        beyond_the_grid = dataset.read("gray", np.array([5 * 16 + 15]))[0]  # nearest point: (400, 300)
+        np.testing.assert_array_equal(clipped.gray[-1], beyond_the_grid)
+    with pytest.raises(ValueError, match="no rgb images"):
+        ReplaySimulator(store, channels=("rgb",))
+
+
+def test_replay_runs_on_an_image_folder(store, tmp_path):
+    folder = export_folder(store, tmp_path / "images", quality=100, progress=False)
+    recorded = load_image_folder(folder)
+    with ReplaySimulator(recorded, spacing_mm=20.0) as replay:
+        samples = replay.move_to(300.0, 320.0)
+    nearest = nearest_by_brute_force(recorded.positions_mm, samples.positions_mm)
+    np.testing.assert_array_equal(samples.gray, recorded.gray[nearest])
