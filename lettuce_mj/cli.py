@@ -12,6 +12,7 @@ app = typer.Typer(
     pretty_exceptions_enable=False,
 )
 app.add_typer(__import__("lettuce_mj.cli_layout").cli_layout.app, name="layout")
+app.add_typer(__import__("lettuce_mj.cli_scan").cli_scan.app, name="scan")
 app.command("view")(__import__("lettuce_mj.cli_view").cli_view.view)
 
 
