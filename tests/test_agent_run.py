@@ -1,0 +1,150 @@
+"""Whole runs on the live simulator: fit batching, determinism, kill-and-resume, learning, figures."""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+
+from agent.cae import load_cae
+from agent.cae_train import CAETrainConfig, train_cae
+from agent.config import RunConfig, SimulatorConfig, to_toml, with_overrides
+from agent.data import load_images, render_grid, save_images
+from agent.environment import make_simulator
+from agent.figures import run_figures
+from agent.loop import new_state, run_iterations
+from agent.run import configure_torch, make_targets, resume_run, start_run
+
+
+@pytest.fixture(scope="module")
+def assets(tmp_path_factory):
+    """A 16 x 16 grid of the default bed (50 mm apart) and a fast CAE trained on it briefly."""
+    root = tmp_path_factory.mktemp("agent-assets")
+    sim = make_simulator(SimulatorConfig())
+    try:
+        save_images(root / "images.npz", render_grid(sim, 50.0, progress=False))
+    finally:
+        sim.close()
+    images = load_images(root / "images.npz")
+    train_cae(images.gray, CAETrainConfig(epochs=3, batch_size=32), root / "cae", progress=False)
+    return root
+
+
+def small_config(assets, **overrides) -> RunConfig:
+    values = {
+        "data.images": str(assets / "images.npz"),
+        "cae.checkpoint": str(assets / "cae" / "cae.pt"),
+        "loop.checkpoint_every": 40,
+        "iterations": 160,
+    }
+    return with_overrides(RunConfig(), values | overrides)
+
+
+def metrics(run_dir) -> dict:
+    with np.load(run_dir / "metrics.npz") as data:
+        return {key: data[key] for key in data.files}
+
+
+@pytest.fixture(scope="module")
+def reference_run(assets, tmp_path_factory):
+    run_dir = tmp_path_factory.mktemp("reference") / "run"
+    start_run(small_config(assets), run_dir, progress=False)
+    return run_dir
+
+
+def test_a_fit_every_16_samples_on_new_samples_plus_memory(assets):
+    config = small_config(assets, **{"memory.mem_size": 2, "iterations": 60})
+    configure_torch(config)
+    sim = make_simulator(config.simulator)
+    cae = load_cae(assets / "cae" / "cae.pt")
+    state = new_state(config)
+    targets, _ = make_targets(config, load_images(assets / "images.npz"), cae, state.rngs["setup"])
+    fit_sizes, memory_sizes = [], []
+    fit = state.inverse.fit
+
+    def recording_fit(inputs, targets, generator):
+        fit_sizes.append(len(inputs))
+        memory_sizes.append(state.memory.size)
+        return fit(inputs, targets, generator)
+
+    state.inverse.fit = recording_fit
+    try:
+        run_iterations(state, config, sim, cae, targets)
+    finally:
+        sim.close()
+    total = sum(len(s) for s in state.log.sample_iteration)
+    assert len(fit_sizes) == sum(state.log.fits) == total // 16 >= 4
+    assert memory_sizes == [min(16 * k, 32) for k in range(len(fit_sizes))]
+    assert fit_sizes == [16 + size for size in memory_sizes]
+    assert len(state.batcher.motor) == total % 16
+
+
+def test_same_seed_same_metrics(assets, reference_run, tmp_path):
+    start_run(small_config(assets), tmp_path / "again", progress=False)
+    first, second = metrics(reference_run), metrics(tmp_path / "again")
+    assert first.keys() == second.keys()
+    for key in first:
+        np.testing.assert_array_equal(first[key], second[key], err_msg=key)
+    other = tmp_path / "other-seed"
+    start_run(small_config(assets, seed=1, iterations=60), other, progress=False)
+    assert not np.array_equal(metrics(other)["it_command"], first["it_command"][:60])
+
+
+def test_sigkill_then_resume_gives_the_uninterrupted_metrics(assets, reference_run, tmp_path):
+    config_path = tmp_path / "config.toml"
+    config_path.write_text(to_toml(small_config(assets)))
+    run_dir = tmp_path / "killed"
+    command = [
+        sys.executable,
+        "-c",
+        "from agent.cli import main; main()",
+        "run",
+        "--config",
+        str(config_path),
+        "-o",
+        str(run_dir),
+        "--quiet",
+    ]
+    process = subprocess.Popen(command, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    deadline = time.monotonic() + 120
+    while not (run_dir / "checkpoint.pt").exists():
+        assert process.poll() is None, process.stderr.read().decode()
+        assert time.monotonic() < deadline, "no checkpoint within 2 minutes"
+        time.sleep(0.05)
+    os.kill(process.pid, signal.SIGKILL)
+    process.wait()
+    assert not (run_dir / "summary.json").exists(), "killed mid-way"
+    resume_run(run_dir, progress=False)
+    expected, resumed = metrics(reference_run), metrics(run_dir)
+    for key in expected:
+        np.testing.assert_array_equal(resumed[key], expected[key], err_msg=key)
+
+
+def test_learning_happens(assets, tmp_path):
+    config = small_config(
+        assets, iterations=500, **{"simulator.spacing_mm": 50.0, "loop.checkpoint_every": 500}
+    )
+    summary = start_run(config, tmp_path / "learn", progress=False)
+    m = metrics(tmp_path / "learn")
+    assert summary["forward_mse"]["last"] < 0.2 * summary["forward_mse"]["first"]
+    assert summary["inverse_mse"]["last"] < 0.5 * summary["inverse_mse"]["first"]
+    with np.load(tmp_path / "learn" / "setup.npz") as setup:
+        truth = setup["goal_position_mm"] / 750
+    error = np.linalg.norm(m["eval_goal_prediction"] - truth, axis=2).mean(axis=1)
+    assert error[-1] < 0.6 * error[0], "inverse predictions of the goals move toward the truth"
+
+
+def test_figures_from_a_run_directory(reference_run):
+    paths = run_figures(reference_run)
+    assert [p.name for p in paths] == [
+        "explored.png",
+        "goal_predictions.png",
+        "learning_progress.png",
+        "mse.png",
+    ]
+    assert all(p.stat().st_size > 5000 for p in paths)
