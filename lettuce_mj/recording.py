@@ -258,19 +258,21 @@ class SceneLogger:
 
     def send_images(self, channel: str, images: np.ndarray, indexes: list[rr.TimeColumn]) -> None:
         """A whole series of one channel's images, (N, H, W[, 3]), in one call."""
-        first = image_archetype(channel, images[0])
         entity = CHANNEL_ENTITIES[channel]
-        if channel == "depth":
-            format_only = rr.DepthImage.from_fields(format=first.format, meter=1.0)
-            columns = rr.DepthImage.columns(buffer=images.reshape(len(images), -1))
-        elif channel == "segmentation":
-            format_only = rr.SegmentationImage.from_fields(format=first.format)
-            columns = rr.SegmentationImage.columns(buffer=_class_ids(images).reshape(len(images), -1))
-        else:
-            format_only = rr.Image.from_fields(format=first.format)
-            columns = rr.Image.columns(buffer=images.reshape(len(images), -1))
-        self.recording.log(entity, format_only, static=True)
-        self.recording.send_columns(entity, indexes=indexes, columns=columns)
+        if channel == "segmentation":
+            images = _class_ids(images)
+        height, width = images.shape[1:3]
+        color_model = {"gray": "L", "rgb": "RGB"}.get(channel)
+        datatype = rr.ChannelDatatype.from_np_dtype(images.dtype)
+        image_format = rr.components.ImageFormat(
+            width, height, color_model=color_model, channel_datatype=datatype
+        )
+        archetype = {"depth": rr.DepthImage, "segmentation": rr.SegmentationImage}.get(channel, rr.Image)
+        static = {"meter": 1.0} if channel == "depth" else {}
+        self.recording.log(entity, archetype.from_fields(format=image_format, **static), static=True)
+        self.recording.send_columns(
+            entity, indexes=indexes, columns=archetype.columns(buffer=images.reshape(len(images), -1))
+        )
 
     def log_move(self, samples: MoveSamples, iteration: int, images: bool = True) -> None:
         """One move: the gantry's pose at every sample; its last sample's images if ``images``."""

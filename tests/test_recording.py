@@ -179,3 +179,25 @@ def test_a_failed_recording_leaves_no_file(tmp_path):
         recording.log("x", rr.Scalars(1.0))
         raise RuntimeError("the work failed")
     assert list(tmp_path.iterdir()) == []
+
+
+def test_scan_view_makes_positions_and_images_scrubbable(tmp_path):
+    from lettuce_mj.dataset import Grid
+    from lettuce_mj.scan import ScanConfig, SceneSource, scan
+
+    config = ScanConfig(grid=Grid(250.0, 0.0, 750.0), channels=("gray", "segmentation"), chunk_len=6)
+    dataset = scan(tmp_path / "bed.zarr", SceneSource.from_file(), config, progress=False)
+    path = tmp_path / "scan.rrd"
+    result = CliRunner().invoke(app, ["view", dataset.path.as_posix(), "-c", "gray,segmentation",
+                                      "--rerun", f"save:{path}"])
+    assert result.exit_code == 0, result.output
+    entities = read_recording(path)
+    count = len(dataset)  # 4 x 4 positions, in chunks of 6
+    assert entities["world/camera"].rows["Transform3D"] == count
+    assert entities["world/camera"].times["sample"] == set(range(count))
+    assert entities[CHANNEL_ENTITIES["gray"]].rows["Image"] == count
+    assert entities[CHANNEL_ENTITIES["segmentation"]].rows["SegmentationImage"] == count
+    (points,) = entities["world/scan_positions"].columns["Points3D:positions"]
+    np.testing.assert_allclose(np.asarray(points)[:, :2] * 1000, dataset.positions_mm, atol=1e-3)
+    result = CliRunner().invoke(app, ["view", dataset.path.as_posix(), "-c", "rgb", "--rerun", "save:x.rrd"])
+    assert "holds gray, segmentation" in str(result.exception)
