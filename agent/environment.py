@@ -24,12 +24,15 @@ def cache_dir() -> Path:
 
 
 def make_simulator(config: SimulatorConfig) -> Simulator:
-    """The live MuJoCo gantry over the configured bed, or the recorded-grid replay."""
+    """The live MuJoCo gantry over the configured bed, or the replay of a recorded grid."""
     if config.kind == "replay":
-        raise NotImplementedError(
-            "simulator.kind = 'replay' needs lettuce_mj.replay, which is not available yet; "
-            "use simulator.kind = 'live'"
-        )
+        if not config.dataset:
+            raise ValueError(
+                "simulator.kind = 'replay' needs simulator.dataset: a scan made by `lettuce-mj scan`"
+            )
+        from lettuce_mj.replay import ReplaySimulator
+
+        return ReplaySimulator(Path(config.dataset), mode=config.mode, spacing_mm=config.spacing_mm)
     from lettuce_mj.gantry import Gantry, GantryConfig
 
     return Gantry(_scene(config.layout), GantryConfig(mode=config.mode, spacing_mm=config.spacing_mm))
@@ -46,19 +49,25 @@ def _scene(layout: str) -> object:
 
 
 def scene_key(config: SimulatorConfig) -> str:
-    """A short name of the scene for cache file names: the layout's content hash."""
+    """A short name of the scene for cache file names: the layout's content hash, or the replayed scan."""
+    if config.kind == "replay":
+        return _path_key(config.dataset)
     if not config.layout:
         return "default-bed"
     return "layout-" + hashlib.sha256(Path(config.layout).read_bytes()).hexdigest()[:12]
 
 
+def _path_key(path: str) -> str:
+    resolved = str(Path(path).resolve())
+    return f"{Path(path).stem}-{hashlib.sha256(resolved.encode()).hexdigest()[:8]}"
+
+
 def image_set(config: RunConfig, sim: Simulator | None, progress: bool = True) -> ImageSet:
-    """The configured image set, or a grid rendered from ``sim`` once and cached."""
-    if config.data.images:
-        path = Path(config.data.images)
-        if path.is_dir():
-            return _load_scan(path)
-        return load_images(path)
+    """The configured image set, the replayed scan, or a grid rendered from ``sim`` once and cached."""
+    source = config.data.images or (config.simulator.dataset if config.simulator.kind == "replay" else "")
+    if source:
+        path = Path(source)
+        return _load_scan(path) if path.is_dir() else load_images(path)
     path = cache_dir() / "grids" / f"{scene_key(config.simulator)}-{config.data.grid_spacing_mm:g}mm.npz"
     if path.exists():
         return load_images(path)
@@ -70,7 +79,7 @@ def image_set(config: RunConfig, sim: Simulator | None, progress: bool = True) -
 
 
 def _load_scan(path: Path) -> ImageSet:
-    """A Zarr scan written by ``lettuce-mj scan``."""
+    """A Zarr scan written by ``lettuce-mj scan`` (its errors are ValueErrors naming the store)."""
     from lettuce_mj.dataset import open_dataset
 
     loaded = open_dataset(path).load(("gray",))
@@ -87,8 +96,13 @@ def trained_cae(config: RunConfig, images: ImageSet, progress: bool = True) -> C
     if config.cae.checkpoint:
         return load_cae(Path(config.cae.checkpoint), preset)
     train = CAETrainConfig(preset=preset, epochs=config.cae.epochs, batch_size=config.cae.batch_size)
-    source = config.data.images or f"{scene_key(config.simulator)}-{config.data.grid_spacing_mm:g}mm"
-    folder = cache_dir() / "cae" / f"{Path(source).stem}-{preset}-e{train.epochs}-b{train.batch_size}"
+    if config.data.images:
+        source = _path_key(config.data.images)
+    elif config.simulator.kind == "replay":
+        source = scene_key(config.simulator)
+    else:
+        source = f"{scene_key(config.simulator)}-{config.data.grid_spacing_mm:g}mm"
+    folder = cache_dir() / "cae" / f"{source}-{preset}-e{train.epochs}-b{train.batch_size}"
     path = folder / "cae.pt"
     if not (folder / "cae_summary.json").exists():
         train_cae(images.gray, train, folder, resume=True, progress=progress)
