@@ -1,0 +1,98 @@
+"""``lettuce-agent``: user errors give one clear message, exit status 2 and no files."""
+
+from __future__ import annotations
+
+import re
+import sys
+
+import numpy as np
+import pytest
+
+from agent.cae import CAE
+from agent.checkpoint import save_torch
+from agent.cli import main
+
+
+def lettuce_agent(monkeypatch, capsys, *args: str) -> tuple[int, str]:
+    monkeypatch.setattr(sys, "argv", ["lettuce-agent", *args])
+    with pytest.raises(SystemExit) as exit_info:
+        main()
+    return exit_info.value.code, capsys.readouterr().err
+
+
+@pytest.fixture
+def inputs(tmp_path):
+    rng = np.random.default_rng(0)
+    np.savez(
+        tmp_path / "images.npz",
+        gray=rng.integers(0, 256, (64, 64, 64), dtype=np.uint8),
+        positions_mm=rng.uniform(0, 750, (64, 2)),
+    )
+    np.savez(tmp_path / "no_positions.npz", gray=np.zeros((64, 64, 64), np.uint8))
+    save_torch(
+        tmp_path / "fast.pt",
+        {"format": "lettuce-agent-cae", "preset": "fast", "model": CAE("fast").state_dict()},
+    )
+    (tmp_path / "corrupt.pt").write_bytes(b"\x00" * 100)
+    (tmp_path / "bad.toml").write_text("[memory]\nmem_szie = 10\n")
+    return tmp_path
+
+
+@pytest.mark.parametrize(
+    ("args", "message"),
+    [
+        (["--config", "{d}/bad.toml"], "unknown config key 'memory.mem_szie'"),
+        (["--mem-size", "-2"], "memory.mem_size = -2 is out of range"),
+        (["--p-em", "1.5"], r"memory.p_em = 1.5 is out of range; it must be in \[0, 1\]"),
+        (["--set", "interest.gain=-1"], "interest.gain = -1.0 is out of range"),
+        (["--config", "nonesuch"], "config nonesuch is neither a file nor a shipped preset"),
+        (["--images", "{d}/no_positions.npz"], "no_positions.npz has no 'positions_mm' array"),
+        (
+            ["--images", "{d}/images.npz", "--cae", "{d}/fast.pt", "--set", "cae.preset=paper"],
+            "holds the 'fast' preset, not 'paper'",
+        ),
+        (["--images", "{d}/images.npz", "--cae", "{d}/corrupt.pt"], "corrupt.pt is corrupt"),
+        (["--set", "simulator.kind=replay"], "needs simulator.dataset"),
+    ],
+)
+def test_run_rejects_bad_input_without_writing(monkeypatch, capsys, inputs, args, message):
+    out = inputs / "run"
+    code, error = lettuce_agent(
+        monkeypatch, capsys, "run", "-o", str(out), "-q", *(a.format(d=inputs) for a in args)
+    )
+    assert code == 2
+    assert error.startswith("error: ") and len(error.strip().splitlines()) == 1
+    assert re.search(message, error), error
+    assert not out.exists()
+
+
+def test_resume_and_figures_of_a_missing_run(monkeypatch, capsys, tmp_path):
+    code, error = lettuce_agent(monkeypatch, capsys, "resume", str(tmp_path / "nothing"))
+    assert code == 2 and "holds no run" in error
+    code, error = lettuce_agent(monkeypatch, capsys, "figures", str(tmp_path / "nothing"))
+    assert code == 2 and "metrics.npz does not exist" in error
+
+
+def test_train_cae_rejects_a_bad_preset(monkeypatch, capsys, inputs):
+    code, error = lettuce_agent(
+        monkeypatch,
+        capsys,
+        "train-cae",
+        "-o",
+        str(inputs / "cae"),
+        "--dataset",
+        str(inputs / "images.npz"),
+        "--preset",
+        "huge",
+    )
+    assert code == 2 and "--preset 'huge' is unknown" in error
+    assert not (inputs / "cae").exists()
+
+
+@pytest.mark.parametrize("command", ["train-cae", "run", "resume", "figures", "demo"])
+def test_every_command_has_help(monkeypatch, capsys, command):
+    monkeypatch.setattr(sys, "argv", ["lettuce-agent", command, "--help"])
+    with pytest.raises(SystemExit) as exit_info:
+        main()
+    assert exit_info.value.code == 0
+    assert "Usage" in capsys.readouterr().out
