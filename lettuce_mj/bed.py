@@ -85,34 +85,32 @@ def soil_texture(soil: Soil, width: int, height: int) -> np.ndarray:
     # Pebbles: small light-grey discs, their number proportional to the area.
     count = int(soil.pebbles * width * height / 900)
     centres = rng.uniform((0, 0), (width, height), (count, 2)).astype(int)
-    radii = rng.integers(1, 4, count)
-    tones = rng.uniform(0.45, 0.7, count)
+    radii = rng.integers(1, 3, count)
+    tones = rng.uniform(0.36, 0.55, count)
     for (x, y), r, tone in zip(centres, radii, tones, strict=True):
         cv2.circle(image, (int(x), int(y)), int(r), (tone, tone * 0.95, tone * 0.85), -1)
     return (np.clip(image, 0, 1) * 255).round().astype(np.uint8)
 
 
-def _add_texture(spec: mujoco.MjSpec, name: str, image: np.ndarray) -> None:
-    texture = spec.add_texture(name=name, type=mujoco.mjtTexture.mjTEXTURE_2D)
+def _set_image(texture: object, image: np.ndarray) -> None:
+    """Give an ``MjsTexture`` the pixels of ``image`` (H, W, 3) uint8."""
+    texture.builtin = mujoco.mjtBuiltin.mjBUILTIN_NONE
     texture.width, texture.height, texture.nchannel = image.shape[1], image.shape[0], 3
     texture.data = np.ascontiguousarray(image).tobytes()
 
 
-def _add_material(spec: mujoco.MjSpec, name: str, texture: str, specular: float) -> None:
-    material = spec.add_material(name=name, specular=specular, shininess=0.1, reflectance=0)
-    material.textures[mujoco.mjtTextureRole.mjTEXROLE_RGB] = texture
 
 
 def _configure_bed(spec: mujoco.MjSpec, layout: Layout) -> None:
     bed, lighting = layout.bed, layout.lighting
     size = np.asarray(bed.size_mm) / 1000
     texels = np.maximum(64, np.minimum(2048, size * SOIL_TEXELS_PER_M)).astype(int)
-    _add_texture(spec, "bed_soil", soil_texture(layout.soil, int(texels[0]), int(texels[1])))
-    _add_material(spec, "bed_soil", "bed_soil", specular=0.0)
+    # The scene's own soil texture and material are reused: one image over the whole bed.
+    _set_image(spec.texture("soil"), soil_texture(layout.soil, int(texels[0]), int(texels[1])))
+    spec.material("soil").texrepeat = [1, 1]
     geom = spec.geom("bed")
     geom.pos = [bed.center_mm[0] / 1000, bed.center_mm[1] / 1000, 0]
     geom.size = [size[0] / 2, size[1] / 2, 0.05]
-    geom.material = "bed_soil"
 
     sun = spec.light("sun")
     direction = np.asarray(lighting.direction, float)
@@ -129,8 +127,9 @@ def _configure_bed(spec: mujoco.MjSpec, layout: Layout) -> None:
 
 def _add_plant(spec: mujoco.MjSpec, index: int, plant: object, mesh: PlantMesh) -> None:
     name = f"{PLANT_PREFIX}{index}"
-    _add_texture(spec, name, mesh.texture)
-    _add_material(spec, name, name, specular=0.15)
+    _set_image(spec.add_texture(name=name, type=mujoco.mjtTexture.mjTEXTURE_2D), mesh.texture)
+    material = spec.add_material(name=name, specular=0.15, shininess=0.1, reflectance=0)
+    material.textures[mujoco.mjtTextureRole.mjTEXROLE_RGB] = name
     spec.add_mesh(
         name=name,
         uservert=mesh.vertices.ravel().tolist(),

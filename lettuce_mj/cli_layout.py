@@ -46,7 +46,7 @@ def new(
     kind: Annotated[Kind, typer.Option(help="grid; rows (crop rows); random (Poisson disk).")] = Kind.rows,
     seed: Annotated[int, typer.Option(help="Seed of every random draw (species, ages, jitter, soil).")] = 0,
     species: Annotated[
-        str, typer.Option(help="Comma-separated species drawn uniformly (see `lettuce-mj layout species`).")
+        str, typer.Option(help="Comma-separated species to draw from; repeat one to draw it more often.")
     ] = "butterhead,romaine,oakleaf,brassica",
     age_min: Annotated[float, typer.Option(help="Youngest plant age, days.")] = 24.0,
     age_max: Annotated[float, typer.Option(help="Oldest plant age, days.")] = 34.0,

@@ -17,7 +17,8 @@ MuJoCo meshes carry no vertex colours, so colour comes from a small per-plant te
 each leaf maps onto its own horizontal band (its own tone), with the petiole-to-tip
 gradient along the band, a pale midrib in its middle and the margin tint at its edges.
 Leaves are two sheets, the back one offset by the leaf thickness with reversed winding,
-so they are visible and correctly lit from both sides.
+so they are visible and correctly lit from both sides (MuJoCo culls back faces). The
+default level of detail, "gantry", keeps only the sides the top-down camera can see.
 
 Same species, parameters, seed and level of detail give the same arrays, byte for byte.
 Units: parameters in mm and days; mesh vertices in metres, stem base at the origin, z up.
@@ -42,11 +43,30 @@ TEXTURE_WIDTH = 32  # texels along a leaf
 TEXTURE_BAND = 8  # texels across a leaf
 RGB = tuple[float, float, float]
 
-# Leaf grid resolution (samples along the midrib, samples across the blade) per level of
-# detail. "low" keeps a 25-plant bed near 30k triangles, fast enough for 64x64 frames
-# at several hundred frames/s on a software renderer.
-LODS: dict[str, tuple[int, int]] = {"low": (7, 3), "medium": (11, 5), "high": (21, 9)}
-DEFAULT_LOD = "low"
+
+
+@dataclass(frozen=True)
+class Detail:
+    """A level of detail: leaf grid samples along the midrib and across the blade, and
+    whether to drop the leaf sides that the gantry camera can never see."""
+
+    along: int
+    across: int
+    gantry_only: bool = False
+
+
+# "gantry" is for the top-down camera: coarse, and without the triangles that face away
+# from every view ray of a 45-degree camera looking straight down (any ray is within
+# ~30.4 degrees of vertical), which removes about a third of a bed's triangles. The
+# other levels keep both sheets everywhere, for viewing from any side.
+LODS: dict[str, Detail] = {
+    "gantry": Detail(7, 3, gantry_only=True),
+    "low": Detail(7, 3),
+    "medium": Detail(11, 5),
+    "high": Detail(21, 9),
+}
+DEFAULT_LOD = "gantry"
+GANTRY_MAX_RAY_ANGLE_DEG = 30.4  # atan(tan(45 deg / 2) * sqrt(2)), the image corner
 
 
 @dataclass(frozen=True)
@@ -178,7 +198,7 @@ class PlantMesh:
     """A plant's triangle mesh with texture coordinates and its texture."""
 
     vertices: np.ndarray  # (V, 3) float32, metres, stem base at the origin
-    faces: np.ndarray  # (F, 3) int32, front sheet then back sheet
+    faces: np.ndarray  # (F, 3) int32, front-sheet faces then back-sheet faces
     texcoords: np.ndarray  # (V, 2) float32 in [0, 1]
     texture: np.ndarray  # (H, W, 3) uint8
     leaf_count: int
@@ -271,17 +291,22 @@ def _leaf_texture(species: Species, color: RGB | None, tone: float, rng: np.rand
     return np.clip(colour * veins * rng.uniform(0.9, 1.1), 0, 1)
 
 
+def _unit_normals(corners: np.ndarray) -> np.ndarray:
+    """Unit normals of triangles given as (F, 3 corners, 3) by counter-clockwise winding."""
+    normals = np.cross(corners[:, 1] - corners[:, 0], corners[:, 2] - corners[:, 0])
+    return normals / np.maximum(np.linalg.norm(normals, axis=1, keepdims=True), 1e-15)
+
+
 def generate_plant(params: PlantParams, lod: str = DEFAULT_LOD) -> PlantMesh:
     """Build the plant ``params`` describes at level of detail ``lod`` (see :data:`LODS`)."""
     species = params.species_info()
     if lod not in LODS:
         raise ValueError(f"unknown level of detail {lod!r}; choose one of {', '.join(LODS)}")
     rng = np.random.default_rng(params.seed)
-    nu, nv = LODS[lod]
-    if species.lobes and lod != "low":
-        nu = max(nu, 4 * species.lobes + 1)
-    elif species.lobes:
-        nu = max(nu, 2 * species.lobes + 1)
+    detail = LODS[lod]
+    nu, nv = detail.along, detail.across
+    if species.lobes:  # a lobe needs a few samples along the margin to show
+        nu = max(nu, (2 if nu < 10 else 4) * species.lobes + 1)
     n_leaves = params.resolved_leaf_count()
     ruffle = species.ruffle if params.ruffle is None else params.ruffle
 
@@ -330,7 +355,13 @@ def generate_plant(params: PlantParams, lod: str = DEFAULT_LOD) -> PlantMesh:
     per_leaf = nu * nv
     front_faces = np.concatenate([leaf_faces + i * per_leaf for i in range(n_leaves)])
     n_front = len(front)
-    faces = np.concatenate([front_faces, front_faces[:, ::-1] + n_front]).astype(np.int32)
+    back_faces = front_faces[:, ::-1] + n_front
+    if detail.gantry_only:
+        corners = front[front_faces]
+        normal_z = _unit_normals(corners)[:, 2]
+        limit = math.sin(math.radians(GANTRY_MAX_RAY_ANGLE_DEG))
+        front_faces, back_faces = front_faces[normal_z > -limit], back_faces[normal_z < limit]
+    faces = np.concatenate([front_faces, back_faces]).astype(np.int32)
     uv = np.concatenate(uvs)
     texture = np.concatenate(bands[::-1])  # image row 0 is the top, texture v = 1
     return PlantMesh(

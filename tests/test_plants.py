@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 
 from lettuce_mj.plants import (
+    GANTRY_MAX_RAY_ANGLE_DEG,
     LEAF_COUNT_RANGE,
     LODS,
     SPECIES,
@@ -37,6 +38,28 @@ def test_seed_and_parameters_change_the_mesh():
     assert len(keys) == 2
 
 
+def assert_double_sided(mesh):
+    """The second half of the faces is the first half, reversed, on the back sheet."""
+    half_faces, half_vertices = len(mesh.faces) // 2, len(mesh.vertices) // 2
+    np.testing.assert_array_equal(mesh.faces[half_faces:], mesh.faces[:half_faces, ::-1] + half_vertices)
+    normals = mesh.to_trimesh().face_normals
+    facing = np.einsum("ij,ij->i", normals[:half_faces], normals[half_faces:])
+    assert np.median(facing) < -0.9
+
+
+def assert_double_sided_for_the_gantry_camera(mesh):
+    """Every side of every leaf triangle that a ray of the top-down camera can hit is drawn."""
+    half_vertices = len(mesh.vertices) // 2
+    front = [tuple(f) for f in mesh.faces if f.max() < half_vertices]
+    drawn = {tuple(f) for f in mesh.faces}
+    normals_z = mesh.to_trimesh().face_normals[: len(front), 2]
+    limit = np.sin(np.radians(GANTRY_MAX_RAY_ANGLE_DEG))
+    for (a, b, c), normal_z in zip(front, normals_z, strict=True):
+        if normal_z < limit:  # the underside can face the camera
+            assert (c + half_vertices, b + half_vertices, a + half_vertices) in drawn
+    assert len(mesh.faces) < 2 * len(front)
+
+
 @pytest.mark.parametrize("species", list(SPECIES))
 @pytest.mark.parametrize("age_days", STAGES_DAYS)
 def test_every_species_builds_at_three_growth_stages(species, age_days):
@@ -49,12 +72,8 @@ def test_every_species_builds_at_three_growth_stages(species, age_days):
     assert ((mesh.texcoords >= 0) & (mesh.texcoords <= 1)).all()
     assert mesh.texture.dtype == np.uint8 and mesh.texture.ndim == 3
 
-    # Double-sided: the second half of the faces is the first half, reversed, on the back sheet.
-    half_faces, half_vertices = len(faces) // 2, len(vertices) // 2
-    np.testing.assert_array_equal(faces[half_faces:], faces[:half_faces, ::-1] + half_vertices)
-    normals = mesh.to_trimesh().face_normals
-    facing = np.einsum("ij,ij->i", normals[:half_faces], normals[half_faces:])
-    assert np.median(facing) < -0.9
+    assert_double_sided(generate_plant(params, "low"))
+    assert_double_sided_for_the_gantry_camera(mesh)
 
     # Sizes: the canopy radius is the documented one; the plant stands on the bed.
     species_info = SPECIES[species]

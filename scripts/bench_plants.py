@@ -1,0 +1,82 @@
+"""Plant benchmark: mesh generation per species, default-bed scene build (cold and warm
+mesh cache), and render frames/s over the default bed.
+
+Run alone with ``python scripts/bench_plants.py [--quick]`` or through ``scripts/bench.py``.
+"""
+
+from __future__ import annotations
+
+import os
+import sys
+import tempfile
+import time
+
+import numpy as np
+
+from lettuce_mj.bed import load_scene
+from lettuce_mj.gantry import Gantry
+from lettuce_mj.plants import DEFAULT_LOD, SPECIES, PlantParams, generate_plant
+
+
+def _seconds(function, repeats: int) -> float:
+    """Median wall time of ``function`` over ``repeats`` calls."""
+    times = []
+    for _ in range(repeats):
+        start = time.perf_counter()
+        function()
+        times.append(time.perf_counter() - start)
+    return float(np.median(times))
+
+
+def _frames_per_s(render, frames: int) -> float:
+    render()  # warm-up: context creation and mesh upload
+    start = time.perf_counter()
+    for _ in range(frames):
+        render()
+    return frames / (time.perf_counter() - start)
+
+
+def run(quick: bool = False) -> list[dict]:
+    rows = []
+    repeats = 3 if quick else 10
+    for name in SPECIES:
+        params = PlantParams(name, seed=1, age_days=40.0)
+        milliseconds = 1000 * _seconds(lambda p=params: generate_plant(p, DEFAULT_LOD), repeats)
+        rows.append({"benchmark": f"mesh generation {name} (40 days)", "value": milliseconds, "unit": "ms"})
+
+    previous = os.environ.get("LETTUCE_MJ_CACHE")
+    with tempfile.TemporaryDirectory() as cache:
+        os.environ["LETTUCE_MJ_CACHE"] = cache
+        try:
+            start = time.perf_counter()
+            scene = load_scene()
+            cold = time.perf_counter() - start
+            warm = _seconds(load_scene, 2 if quick else 5)
+        finally:
+            if previous is None:
+                del os.environ["LETTUCE_MJ_CACHE"]
+            else:
+                os.environ["LETTUCE_MJ_CACHE"] = previous
+    rows.append({"benchmark": "default bed scene build (cold cache)", "value": cold, "unit": "s"})
+    rows.append({"benchmark": "default bed scene build (warm cache)", "value": warm, "unit": "s"})
+    plants, triangles = float(len(scene.object_names)), float(scene.metadata["triangles"])
+    rows.append({"benchmark": "default bed plants", "value": plants, "unit": "plants"})
+    rows.append({"benchmark": "default bed triangles", "value": triangles, "unit": "triangles"})
+
+    frames = 200 if quick else 1000
+    with Gantry(scene) as gantry:
+        gantry.teleport(375.0, 375.0)
+        camera, data = gantry.camera, gantry.data
+        # The median of three runs, so that a burst of load elsewhere on the machine counts less.
+        gray = np.median([_frames_per_s(lambda: camera.gray(data, 64, 64), frames // 3) for _ in range(3)])
+        rgb = np.median([_frames_per_s(lambda: camera.rgb(data, 256, 256), frames // 3) for _ in range(3)])
+    rows.append({"benchmark": "default bed render gray 64x64", "value": float(gray), "unit": "frames/s"})
+    rows.append({"benchmark": "default bed render rgb 256x256", "value": float(rgb), "unit": "frames/s"})
+    return rows
+
+
+if __name__ == "__main__":
+    sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+    from bench import print_rows
+
+    print_rows(run(quick="--quick" in sys.argv))
