@@ -9,6 +9,7 @@ from __future__ import annotations
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
 import numpy as np
 import torch
@@ -20,6 +21,9 @@ from agent.interest import InterestModel
 from agent.memory import EpisodicMemory, FitBatcher
 from agent.models import OnlineModel, forward_model, inverse_model
 from agent.simulator import Simulator
+
+if TYPE_CHECKING:
+    from agent.recording import RunRecorder
 
 RNG_STREAMS = ("setup", "interest", "command", "memory")
 
@@ -171,8 +175,12 @@ def run_iterations(
     cae: CAE,
     targets: Targets,
     after_iteration: Callable[[LoopState], None] = lambda state: None,
+    recorder: RunRecorder | None = None,
 ) -> None:
-    """Run the loop from ``state.iteration`` to ``config.iterations``; call ``after_iteration`` after each."""
+    """Run the loop from ``state.iteration`` to ``config.iterations``; call ``after_iteration`` after each.
+
+    ``recorder`` (optional) logs each iteration to rerun (see agent.recording).
+    """
     interest, memory, batcher, log = state.interest, state.memory, state.batcher, state.log
     goal_codes = torch.from_numpy(targets.goal_codes).float()
     if state.iteration == 0 and not log.eval_iteration:
@@ -224,4 +232,6 @@ def run_iterations(
         state.iteration += 1
         if state.iteration % config.loop.metrics_every == 0 or state.iteration == config.iterations:
             evaluate(state, targets)
+        if recorder is not None:
+            recorder.log_iteration(state, samples, predicted_code, codes)
         after_iteration(state)

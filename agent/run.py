@@ -12,7 +12,9 @@ A run directory holds::
 from __future__ import annotations
 
 import time
+from contextlib import nullcontext
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 import torch
@@ -26,6 +28,9 @@ from agent.environment import image_set, make_simulator, trained_cae
 from agent.goals import choose_goals
 from agent.loop import LoopState, Targets, new_state, run_iterations
 from agent.simulator import Simulator
+
+if TYPE_CHECKING:
+    from agent.recording import RerunOptions
 
 CHECKPOINT_FORMAT = "lettuce-agent-run"
 
@@ -67,8 +72,13 @@ def configure_torch(config: RunConfig) -> None:
     torch.use_deterministic_algorithms(True)
 
 
-def start_run(config: RunConfig, out_dir: Path, progress: bool = True) -> dict:
-    """A new run in ``out_dir`` (which must not hold a run yet); returns the summary."""
+def start_run(
+    config: RunConfig, out_dir: Path, progress: bool = True, rerun: RerunOptions | None = None
+) -> dict:
+    """A new run in ``out_dir`` (which must not hold a run yet); returns the summary.
+
+    ``rerun`` (optional) records the run to rerun as it goes (see agent.recording).
+    """
     out_dir = Path(out_dir)
     if (out_dir / "config.toml").exists():
         raise FileExistsError(
@@ -84,12 +94,12 @@ def start_run(config: RunConfig, out_dir: Path, progress: bool = True) -> dict:
         targets, saved = make_targets(config, images, cae, state.rngs["setup"])
         save_npz(out_dir / "setup.npz", saved)
         atomic_write(out_dir / "config.toml", lambda file: file.write(to_toml(config).encode()))
-        return _continue(config, out_dir, sim, cae, targets, state, progress)
+        return _continue(config, out_dir, sim, cae, targets, state, progress, rerun)
     finally:
         sim.close()
 
 
-def resume_run(out_dir: Path, progress: bool = True) -> dict:
+def resume_run(out_dir: Path, progress: bool = True, rerun: RerunOptions | None = None) -> dict:
     """Continue the run in ``out_dir`` from its last checkpoint (or from the start)."""
     out_dir = Path(out_dir)
     if not (out_dir / "config.toml").exists():
@@ -115,7 +125,7 @@ def resume_run(out_dir: Path, progress: bool = True) -> dict:
             )
             state.load_state_dict(saved["state"])
             sim.render_at(*saved["position_mm"])  # put the camera back where the run left it
-        return _continue(config, out_dir, sim, cae, targets, state, progress)
+        return _continue(config, out_dir, sim, cae, targets, state, progress, rerun)
     finally:
         sim.close()
 
@@ -136,6 +146,7 @@ def _continue(
     targets: Targets,
     state: LoopState,
     progress: bool,
+    rerun: RerunOptions | None = None,
 ) -> dict:
     started = time.perf_counter()
     first = state.iteration
@@ -151,7 +162,10 @@ def _continue(
                 mem=state.memory.size,
             )
 
-    run_iterations(state, config, sim, cae, targets, after_iteration)
+    if rerun is not None:
+        from agent.recording import run_recorder  # rerun is imported only when asked for
+    with nullcontext() if rerun is None else run_recorder(rerun, out_dir, sim, cae) as recorder:
+        run_iterations(state, config, sim, cae, targets, after_iteration, recorder)
     bar.close()
     seconds = time.perf_counter() - started
     log = state.log

@@ -47,6 +47,12 @@ CHANNEL_ENTITIES = {
     "segmentation": f"{IMAGE}/segmentation",
     "rgb": f"{RGB_IMAGE}/image",
 }
+CHANNEL_TITLES = {
+    "gray": "camera (gray)",
+    "depth": "depth",
+    "segmentation": "segmentation",
+    "rgb": "camera (RGB)",
+}
 VISIBLE_GEOM_GROUPS = 3  # MuJoCo's default visualiser shows geom groups 0, 1 and 2
 MAX_PLANE_TEXTURE_PX = 1024
 _DEFAULT_GEOM_RGBA = (0.5, 0.5, 0.5, 1.0)
@@ -194,16 +200,23 @@ class SceneLogger:
         faces = model.mesh_face[f0 : f0 + nf]
         texture = self._texture(geom)
         if texture is None or model.mesh_texcoordnum[mesh] == 0:
-            return rr.Mesh3D(vertex_positions=model.mesh_vert[v0 : v0 + nv], triangle_indices=faces,
-                             vertex_colors=np.tile(rgba, (nv, 1)))
+            return rr.Mesh3D(
+                vertex_positions=model.mesh_vert[v0 : v0 + nv],
+                triangle_indices=faces,
+                vertex_colors=np.tile(rgba, (nv, 1)),
+            )
         # MuJoCo indexes texture coordinates per face corner; rerun wants one per vertex.
         # Taking each vertex's coordinate from the corners that use it keeps the vertex count
         # (exact for meshes whose face and texcoord indices coincide, as generated plants do).
         t0 = model.mesh_texcoordadr[mesh]
         texcoords = np.zeros((nv, 2), np.float32)
         texcoords[faces.ravel()] = model.mesh_texcoord[t0 + model.mesh_facetexcoord[f0 : f0 + nf].ravel()]
-        return rr.Mesh3D(vertex_positions=model.mesh_vert[v0 : v0 + nv], triangle_indices=faces,
-                         vertex_texcoords=texcoords, albedo_texture=texture)
+        return rr.Mesh3D(
+            vertex_positions=model.mesh_vert[v0 : v0 + nv],
+            triangle_indices=faces,
+            vertex_texcoords=texcoords,
+            albedo_texture=texture,
+        )
 
     def _plane(self, geom: int, rgba: np.ndarray) -> rr.Mesh3D:
         model = self.scene.model
@@ -214,8 +227,9 @@ class SceneLogger:
         if texture is None:
             return rr.Mesh3D(**quad, vertex_colors=np.tile(rgba, (4, 1)))
         repeat = model.mat_texrepeat[model.geom_matid[geom]]
-        return rr.Mesh3D(**quad, vertex_texcoords=[[0, 1], [1, 1], [1, 0], [0, 0]],
-                         albedo_texture=_tiled(texture, repeat))
+        return rr.Mesh3D(
+            **quad, vertex_texcoords=[[0, 1], [1, 1], [1, 0], [0, 0]], albedo_texture=_tiled(texture, repeat)
+        )
 
     def _set_position(self, position_mm: np.ndarray) -> None:
         self._data.qpos[self._qpos] = np.asarray(position_mm) / 1000.0
@@ -247,7 +261,8 @@ class SceneLogger:
         paths, translations, rotations = self._poses(positions_mm)
         for path, translation, rotation in zip(paths, translations, rotations, strict=True):
             self.recording.send_columns(
-                path, indexes=indexes,
+                path,
+                indexes=indexes,
                 columns=rr.Transform3D.columns(translation=translation, quaternion=_quat_xyzw(rotation)),
             )
 
@@ -277,10 +292,13 @@ class SceneLogger:
     def log_move(self, samples: MoveSamples, iteration: int, images: bool = True) -> None:
         """One move: the gantry's pose at every sample; its last sample's images if ``images``."""
         count = len(samples)
-        self.send_poses(samples.positions_mm, [
-            rr.TimeColumn("iteration", sequence=np.full(count, iteration)),
-            rr.TimeColumn("sim_time", duration=samples.times_s),
-        ])
+        self.send_poses(
+            samples.positions_mm,
+            [
+                rr.TimeColumn("iteration", sequence=np.full(count, iteration)),
+                rr.TimeColumn("sim_time", duration=samples.times_s),
+            ],
+        )
         if images:
             self.recording.set_time("iteration", sequence=iteration)
             self.recording.set_time("sim_time", duration=float(samples.times_s[-1]))
@@ -312,25 +330,19 @@ def _tiled(texture: np.ndarray, repeat: np.ndarray) -> np.ndarray:
     return tiled
 
 
-def scene_view(name: str = "3D") -> rrb.Spatial3DView:
-    """The 3D view of the world."""
-    return rrb.Spatial3DView(origin=WORLD, name=name)
-
-
-def camera_views() -> list[rrb.Spatial2DView]:
-    """One 2D view per camera channel, all under the camera's pinholes."""
-    names = {"gray": "camera (gray)", "depth": "depth", "segmentation": "segmentation"}
-    views = [
-        rrb.Spatial2DView(origin=IMAGE, contents=f"{CHANNEL_ENTITIES[channel]}/**", name=name)
-        for channel, name in names.items()
-    ]
-    return [*views, rrb.Spatial2DView(origin=RGB_IMAGE, name="camera (RGB)")]
+def camera_view(channel: str) -> rrb.Spatial2DView:
+    """A 2D view of one camera channel, inside its pinhole."""
+    origin = RGB_IMAGE if channel == "rgb" else IMAGE
+    return rrb.Spatial2DView(
+        origin=origin, contents=f"{CHANNEL_ENTITIES[channel]}/**", name=CHANNEL_TITLES[channel]
+    )
 
 
 def scene_blueprint() -> rrb.Blueprint:
     """The 3D view beside the camera's images."""
+    cameras = rrb.Grid(*(camera_view(channel) for channel in CHANNEL_ENTITIES))
     return rrb.Blueprint(
-        rrb.Horizontal(scene_view(), rrb.Grid(*camera_views()), column_shares=[2, 1]),
+        rrb.Horizontal(rrb.Spatial3DView(origin=WORLD, name="3D"), cameras, column_shares=[2, 1]),
         collapse_panels=True,
     )
 

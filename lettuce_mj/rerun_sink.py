@@ -47,9 +47,7 @@ def parse_sink(text: str) -> RerunSink:
         return RerunSink("save", _check_writable(argument))
     if mode in ("spawn", "serve") and not argument:
         return RerunSink(mode)
-    raise ValueError(
-        f"--rerun {text!r} is not a rerun sink; use save:PATH.rrd, spawn or serve"
-    )
+    raise ValueError(f"--rerun {text!r} is not a rerun sink; use save:PATH.rrd, spawn or serve")
 
 
 def _check_writable(argument: str) -> Path:

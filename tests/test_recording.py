@@ -188,8 +188,9 @@ def test_scan_view_makes_positions_and_images_scrubbable(tmp_path):
     config = ScanConfig(grid=Grid(250.0, 0.0, 750.0), channels=("gray", "segmentation"), chunk_len=6)
     dataset = scan(tmp_path / "bed.zarr", SceneSource.from_file(), config, progress=False)
     path = tmp_path / "scan.rrd"
-    result = CliRunner().invoke(app, ["view", dataset.path.as_posix(), "-c", "gray,segmentation",
-                                      "--rerun", f"save:{path}"])
+    result = CliRunner().invoke(
+        app, ["view", dataset.path.as_posix(), "-c", "gray,segmentation", "--rerun", f"save:{path}"]
+    )
     assert result.exit_code == 0, result.output
     entities = read_recording(path)
     count = len(dataset)  # 4 x 4 positions, in chunks of 6

@@ -1,0 +1,377 @@
+"""Rerun recordings of curiosity runs: live from the loop (:class:`RunRecorder`), or afterwards
+from a run directory (:func:`record_run_dir`).
+
+Beside the world of :mod:`lettuce_mj.recording` (bed, plants, moving gantry, camera) a run
+records, on the ``iteration`` timeline:
+
+- ``agent/goals``: the goal images as one mosaic (goal ``i`` at row ``i // 3``, column ``i % 3``);
+- ``agent/decoded/observation`` and ``agent/decoded/prediction``: the CAE decoding of the code
+  of the image seen after the move, and of the forward model's prediction for the command;
+- ``motor/...``: the motor plane in mm, drawn as seen from above (x right, y up): explored
+  positions, the goals, the convex hull of the explored positions, the inverse model's
+  prediction of each goal's position at every evaluation;
+- ``series/...``: the selected goal, PE, LP per goal, forward and inverse test MSE, memory fill.
+
+Images and the hull are logged every ``image_every`` iterations; the series and positions are
+sent in columns every ``image_every`` iterations too, so logging stays a small share of a run.
+A finished run gives the same entities, except ``agent/decoded/prediction``: its forward model
+at each iteration is not kept in the run directory. Its camera images are re-rendered at the
+logged positions (the simulator is deterministic).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterator
+from contextlib import contextmanager
+from dataclasses import dataclass
+from pathlib import Path
+from typing import TYPE_CHECKING
+
+import numpy as np
+import rerun as rr
+import rerun.blueprint as rrb
+import torch
+from scipy.spatial import ConvexHull, QhullError
+
+from agent.cae import CAE
+from agent.data import WORKSPACE_MM
+from agent.simulator import Samples, Simulator
+from lettuce_mj.recording import (
+    CHANNEL_ENTITIES,
+    WORLD,
+    SceneLogger,
+    camera_view,
+    image_archetype,
+    object_color,
+)
+from lettuce_mj.rerun_sink import RerunSink, open_recording
+from lettuce_mj.scene import Scene
+
+if TYPE_CHECKING:
+    from agent.loop import LoopState
+
+DEFAULT_IMAGE_EVERY = 10
+APPLICATION_ID = "lettuce-agent"
+GOALS = "agent/goals"
+OBSERVATION = "agent/decoded/observation"
+PREDICTION = "agent/decoded/prediction"
+EXPLORED = "motor/explored"
+GOAL_POINTS = "motor/goals"
+HULL = "motor/hull"
+INVERSE_PREDICTIONS = "motor/inverse_predictions"
+WORKSPACE_OUTLINE = "motor/workspace"
+WORLD_EXPLORED = "world/explored"
+SERIES = {
+    "goal": "series/selected_goal",
+    "pe": "series/pe",
+    "lp": "series/lp",
+    "forward": "series/mse/forward",
+    "inverse": "series/mse/inverse",
+    "memory": "series/memory_fill",
+}
+RUN_FILES = ("config.toml", "setup.npz", "metrics.npz")
+
+
+@dataclass(frozen=True)
+class RerunOptions:
+    """Where a run's recording goes and how often it logs images."""
+
+    sink: RerunSink
+    image_every: int = DEFAULT_IMAGE_EVERY
+    """Iterations between logged images (camera, decoded codes) and convex hulls; also how
+    often the series are sent."""
+
+    def __post_init__(self) -> None:
+        if self.image_every < 1:
+            raise ValueError(f"image_every={self.image_every} must be >= 1")
+
+
+def _plane(positions_mm: np.ndarray) -> np.ndarray:
+    """Motor positions (mm) as 2D view coordinates with y up (2D views grow y downwards)."""
+    positions_mm = np.asarray(positions_mm, np.float64)
+    return np.stack([positions_mm[..., 0], WORKSPACE_MM - positions_mm[..., 1]], -1)
+
+
+def _goal_colors(count: int) -> np.ndarray:
+    return np.array([object_color(i) for i in range(count)], np.uint8)
+
+
+def _mosaic(images: np.ndarray, columns: int = 3) -> np.ndarray:
+    """(N, H, W) images tiled row by row, 2-pixel black gaps."""
+    count, height, width = images.shape
+    rows = -(-count // columns)
+    mosaic = np.zeros((rows * (height + 2) - 2, columns * (width + 2) - 2), images.dtype)
+    for i, image in enumerate(images):
+        r, c = divmod(i, columns)
+        mosaic[r * (height + 2) : r * (height + 2) + height, c * (width + 2) : c * (width + 2) + width] = (
+            image
+        )
+    return mosaic
+
+
+@torch.inference_mode()
+def decode(cae: CAE, codes: np.ndarray) -> np.ndarray:
+    """CAE decodings of codes (N, 32) as (N, 64, 64) uint8 images."""
+    device = next(cae.parameters()).device
+    images = cae.decoder(torch.as_tensor(np.asarray(codes), dtype=torch.float32, device=device))
+    return (images[:, 0].clamp(0, 1) * 255).round().to(torch.uint8).cpu().numpy()
+
+
+class RunLogger:
+    """What live and after-the-fact recordings share: the statics, and the series and positions
+    of an iteration range sent in columns (with the hull kept up to date)."""
+
+    def __init__(self, recording: rr.RecordingStream, sim: Simulator, setup: dict[str, np.ndarray]) -> None:
+        self.recording = recording
+        scene = getattr(sim, "scene", None)
+        self.scene = SceneLogger(recording, scene) if isinstance(scene, Scene) else None
+        self.goal_count = len(setup["goal_position_mm"])
+        self._hull = np.zeros((0, 2))
+        self._log_static(setup)
+
+    def _log_static(self, setup: dict[str, np.ndarray]) -> None:
+        rec, count = self.recording, self.goal_count
+        colors, labels = _goal_colors(count), [f"g{i}" for i in range(count)]
+        if self.scene is not None:
+            self.scene.log_static()
+            goals_m = np.column_stack([setup["goal_position_mm"] / 1000.0, np.full(count, 0.002)])
+            rec.log(
+                "world/goals", rr.Points3D(goals_m, radii=0.008, colors=colors, labels=labels), static=True
+            )
+        rec.log(GOALS, rr.Image(_mosaic(setup["goal_gray"]), color_model="L"), static=True)
+        corners = _plane(np.array([[0, 0], [1, 0], [1, 1], [0, 1], [0, 0]]) * WORKSPACE_MM)
+        rec.log(WORKSPACE_OUTLINE, rr.LineStrips2D([corners], colors=(128, 128, 128)), static=True)
+        rec.log(
+            GOAL_POINTS,
+            rr.Points2D(
+                _plane(setup["goal_position_mm"]), radii=9.0, colors=colors, labels=labels, show_labels=True
+            ),
+            static=True,
+        )
+        rec.log(EXPLORED, rr.Points2D.from_fields(radii=2.0, colors=(250, 200, 40)), static=True)
+        rec.log(HULL, rr.LineStrips2D.from_fields(colors=(90, 160, 255), radii=1.5), static=True)
+        rec.log(INVERSE_PREDICTIONS, rr.Points2D.from_fields(radii=6.0), static=True)
+        rec.log(SERIES["lp"], rr.SeriesLines(names=labels, colors=colors), static=True)
+        rec.log(SERIES["goal"], rr.SeriesPoints(names=["selected goal"], marker_sizes=[2.0]), static=True)
+        for key, name in (
+            ("pe", "PE"),
+            ("forward", "forward MSE"),
+            ("inverse", "inverse MSE"),
+            ("memory", "memory fill (samples)"),
+        ):
+            rec.log(SERIES[key], rr.SeriesLines(names=[name]), static=True)
+
+    def send(self, arrays: dict[str, np.ndarray], start: int, stop: int, poses: bool) -> None:
+        """Iterations ``[start, stop)`` and the evaluations made after them, from ``Log.arrays()``
+        columns; also the gantry's poses at every sample when ``poses``."""
+        rec = self.recording
+        iterations = np.arange(start, stop)
+        index = [rr.TimeColumn("iteration", sequence=iterations)]
+        rec.send_columns(
+            SERIES["goal"], indexes=index, columns=rr.Scalars.columns(scalars=arrays["it_goal"][start:stop])
+        )
+        rec.send_columns(
+            SERIES["pe"], indexes=index, columns=rr.Scalars.columns(scalars=arrays["it_pe"][start:stop])
+        )
+        lp = arrays["it_lp"][start:stop]
+        rec.send_columns(
+            SERIES["lp"],
+            indexes=index,
+            columns=rr.Scalars.columns(scalars=lp.ravel()).partition([lp.shape[1]] * len(lp)),
+        )
+
+        sample_iteration = arrays["sample_iteration"]
+        chosen = (sample_iteration >= start) & (sample_iteration < stop)
+        positions, owners = arrays["sample_position_mm"][chosen], sample_iteration[chosen]
+        lengths = np.bincount(owners - start, minlength=stop - start)
+        rec.send_columns(
+            EXPLORED,
+            indexes=index,
+            columns=rr.Points2D.columns(positions=_plane(positions)).partition(lengths),
+        )
+        if self.scene is not None:
+            points = np.column_stack([positions / 1000.0, np.full(len(positions), 0.001)])
+            rec.send_columns(
+                WORLD_EXPLORED,
+                indexes=index,
+                columns=rr.Points3D.columns(positions=points).partition(lengths),
+            )
+            if poses:
+                self.scene.send_poses(positions, [rr.TimeColumn("iteration", sequence=owners)])
+        self._send_hull(positions, stop - 1)
+
+        evaluated = arrays["eval_iteration"]
+        lower = -1 if start == 0 else start  # the evaluation before the first iteration, once
+        chosen = (evaluated > lower) & (evaluated <= stop)
+        if not chosen.any():
+            return
+        index = [rr.TimeColumn("iteration", sequence=evaluated[chosen])]
+        for key, column in (
+            ("forward", "eval_forward_mse"),
+            ("inverse", "eval_inverse_mse"),
+            ("memory", "eval_memory_fill"),
+        ):
+            rec.send_columns(
+                SERIES[key], indexes=index, columns=rr.Scalars.columns(scalars=arrays[column][chosen])
+            )
+        predictions = arrays["eval_goal_prediction"][chosen] * WORKSPACE_MM  # (E, G, 2) mm
+        count = predictions.shape[1]
+        rec.send_columns(
+            INVERSE_PREDICTIONS,
+            indexes=index,
+            columns=rr.Points2D.columns(
+                positions=_plane(predictions.reshape(-1, 2)),
+                colors=np.tile(_goal_colors(count), (len(predictions), 1)),
+            ).partition([count] * len(predictions)),
+        )
+
+    def _send_hull(self, new_positions: np.ndarray, iteration: int) -> None:
+        """The hull of all explored positions: the old hull's vertices plus the new points."""
+        points = np.concatenate([self._hull, new_positions])
+        try:
+            self._hull = points[ConvexHull(points).vertices]
+        except (QhullError, ValueError):  # fewer than 3 points, or all on a line
+            self._hull = points
+            return
+        self.recording.set_time("iteration", sequence=iteration)
+        self.recording.log(HULL, rr.LineStrips2D([_plane(np.concatenate([self._hull, self._hull[:1]]))]))
+
+
+class RunRecorder:
+    """Called by the loop after each iteration: logs poses and throttled images at once, and
+    sends the series every ``image_every`` iterations (and the rest on :meth:`close`)."""
+
+    def __init__(
+        self,
+        recording: rr.RecordingStream,
+        sim: Simulator,
+        cae: CAE,
+        setup: dict[str, np.ndarray],
+        image_every: int = DEFAULT_IMAGE_EVERY,
+    ) -> None:
+        self.recording = recording
+        self.cae = cae
+        self.image_every = image_every
+        self.logger = RunLogger(recording, sim, setup)
+        self._sent = None  # first iteration not sent yet, set by the first call
+        self._state: LoopState | None = None
+
+    def log_iteration(
+        self, state: LoopState, samples: Samples, predicted_code: np.ndarray, codes: np.ndarray
+    ) -> None:
+        """After iteration ``state.iteration - 1``: its gantry poses, images when due, series when due."""
+        iteration = state.iteration - 1
+        self._state = state
+        if self._sent is None:
+            self._sent = iteration
+        scene = self.logger.scene
+        due = iteration % self.image_every == 0
+        if scene is not None:
+            scene.log_move(samples, iteration, images=due)
+        elif due:
+            self.recording.set_time("iteration", sequence=iteration)
+            self.recording.log(CHANNEL_ENTITIES["gray"], image_archetype("gray", samples.gray[-1]))
+        if due:
+            observation, prediction = decode(self.cae, np.stack([codes[-1], predicted_code]))
+            self.recording.log(OBSERVATION, rr.Image(observation, color_model="L"))
+            self.recording.log(PREDICTION, rr.Image(prediction, color_model="L"))
+        if state.iteration - self._sent >= self.image_every:
+            self.flush()
+
+    def flush(self) -> None:
+        """Send the series of the iterations done since the last flush."""
+        state = self._state
+        if state is None or self._sent is None or state.iteration <= self._sent:
+            return
+        self.logger.send(state.log.arrays(), self._sent, state.iteration, poses=False)
+        self._sent = state.iteration
+
+
+def _load_npz(path: Path) -> dict[str, np.ndarray]:
+    with np.load(path) as data:
+        return {key: data[key] for key in data.files}
+
+
+@contextmanager
+def run_recorder(options: RerunOptions, out_dir: Path, sim: Simulator, cae: CAE) -> Iterator[RunRecorder]:
+    """A live recorder for the run in ``out_dir``, connected to ``options.sink``."""
+    setup = _load_npz(Path(out_dir) / "setup.npz")
+    with open_recording(options.sink, APPLICATION_ID, run_blueprint()) as recording:
+        recorder = RunRecorder(recording, sim, cae, setup, options.image_every)
+        yield recorder
+        recorder.flush()
+
+
+def check_run_dir(run_dir: Path) -> None:
+    """Raise FileNotFoundError unless ``run_dir`` holds a run's config, setup and metrics."""
+    missing = [name for name in RUN_FILES if not (Path(run_dir) / name).is_file()]
+    if missing:
+        raise FileNotFoundError(
+            f"{run_dir} is not a run directory with logs (missing {', '.join(missing)}); "
+            "give a directory written by `lettuce-agent run`, after its first checkpoint"
+        )
+
+
+def record_run_dir(
+    recording: rr.RecordingStream,
+    run_dir: Path,
+    image_every: int = DEFAULT_IMAGE_EVERY,
+    progress: bool = True,
+) -> int:
+    """Turn a run directory's logs into ``recording``; return the number of iterations recorded."""
+    from tqdm import tqdm
+
+    from agent.config import load_config
+    from agent.environment import image_set, make_simulator, trained_cae
+
+    run_dir = Path(run_dir)
+    check_run_dir(run_dir)
+    config = load_config(run_dir / "config.toml")
+    setup, arrays = _load_npz(run_dir / "setup.npz"), _load_npz(run_dir / "metrics.npz")
+    sim = make_simulator(config.simulator)
+    try:
+        cae = trained_cae(config, image_set(config, sim, progress), progress)
+        logger = RunLogger(recording, sim, setup)
+        total = len(arrays["it_pe"])
+        last_sample = {int(i): n for n, i in enumerate(arrays["sample_iteration"])}
+        for start in tqdm(range(0, total, image_every), desc="rerun", unit="chunk", disable=not progress):
+            logger.send(arrays, start, min(start + image_every, total), poses=True)
+            samples = sim.render_at(*arrays["sample_position_mm"][last_sample[start]])
+            recording.set_time("iteration", sequence=start)
+            recording.log(CHANNEL_ENTITIES["gray"], image_archetype("gray", samples.gray[-1]))
+            (observation,) = decode(cae, cae.encode(samples.gray[-1:]))
+            recording.log(OBSERVATION, rr.Image(observation, color_model="L"))
+    finally:
+        sim.close()
+    return total
+
+
+def run_blueprint() -> rrb.Blueprint:
+    """3D world and camera views; goals, decoded images and motor plane; the time series."""
+    accumulate = rrb.VisibleTimeRanges(
+        timeline="iteration",
+        start=rrb.TimeRangeBoundary.infinite(),
+        end=rrb.TimeRangeBoundary.cursor_relative(),
+    )
+    motor = rrb.Spatial2DView(origin="motor", name="motor plane (mm, y up)", overrides={EXPLORED: accumulate})
+    agent = rrb.Horizontal(
+        rrb.Spatial2DView(origin=GOALS, name="goals"),
+        rrb.Spatial2DView(origin=OBSERVATION, name="decoded observation"),
+        rrb.Spatial2DView(origin=PREDICTION, name="decoded forward prediction"),
+    )
+    series = rrb.Vertical(
+        rrb.TimeSeriesView(origin=SERIES["lp"], name="LP per goal"),
+        rrb.TimeSeriesView(origin=SERIES["pe"], name="PE"),
+        rrb.TimeSeriesView(origin=SERIES["goal"], name="selected goal"),
+        rrb.TimeSeriesView(origin="series/mse", name="test MSE (forward, inverse)"),
+        rrb.TimeSeriesView(origin=SERIES["memory"], name="memory fill"),
+    )
+    world = rrb.Spatial3DView(origin=WORLD, name="3D", overrides={WORLD_EXPLORED: accumulate})
+    return rrb.Blueprint(
+        rrb.Horizontal(
+            rrb.Vertical(world, rrb.Horizontal(camera_view("gray"), motor), row_shares=[3, 2]),
+            rrb.Vertical(agent, series, row_shares=[1, 3]),
+            column_shares=[3, 2],
+        ),
+        collapse_panels=True,
+    )
