@@ -6,9 +6,12 @@ import json
 import sys
 import tomllib
 from pathlib import Path
-from typing import Annotated, Any
+from typing import TYPE_CHECKING, Annotated, Any
 
 import typer
+
+if TYPE_CHECKING:
+    from agent.recording import RerunOptions
 
 app = typer.Typer(
     help="The curiosity-driven agent: CAE training, curiosity runs, resume, figures, demo.",
@@ -21,6 +24,27 @@ ConfigOption = Annotated[
 ]
 OutOption = Annotated[Path, typer.Option("--out", "-o", help="Run directory to create.")]
 QuietOption = Annotated[bool, typer.Option("--quiet", "-q", help="No progress bars.")]
+RerunOption = Annotated[
+    str | None,
+    typer.Option(
+        "--rerun",
+        help="Record the run in rerun: save:PATH.rrd (a file), spawn (a native viewer) or serve "
+        "(gRPC + web viewer, for a headless machine). Default: no recording.",
+    ),
+]
+ImageEveryOption = Annotated[
+    int, typer.Option("--rerun-image-every", help="Iterations between images logged to rerun.")
+]
+
+
+def _rerun_options(rerun: str | None, image_every: int) -> RerunOptions | None:
+    """The checked ``--rerun`` destination (None: no recording), before any work starts."""
+    if rerun is None:
+        return None
+    from agent.recording import RerunOptions
+    from lettuce_mj.rerun_sink import parse_sink
+
+    return RerunOptions(parse_sink(rerun), image_every)
 
 
 def _parse_set(assignments: list[str]) -> dict[str, Any]:
@@ -125,11 +149,14 @@ def run_command(
         ),
     ] = None,
     quiet: QuietOption = False,
+    rerun: RerunOption = None,
+    rerun_image_every: ImageEveryOption = 10,
 ) -> None:
     """Start a curiosity run: writes config.toml, setup.npz, metrics.npz, checkpoint.pt, summary.json."""
     from agent.config import load_config
     from agent.run import start_run
 
+    recording = _rerun_options(rerun, rerun_image_every)
     overrides = _parse_set(set_ or [])
     for key, value in (
         ("memory.mem_size", mem_size),
@@ -141,7 +168,7 @@ def run_command(
     ):
         if value is not None:
             overrides[key] = str(value) if isinstance(value, Path) else value
-    summary = start_run(load_config(config, overrides), out, progress=not quiet)
+    summary = start_run(load_config(config, overrides), out, progress=not quiet, rerun=recording)
     typer.echo(json.dumps(summary, indent=2))
 
 
@@ -149,11 +176,35 @@ def run_command(
 def resume_command(
     run_dir: Annotated[Path, typer.Argument(help="A run directory made by `run`.")],
     quiet: QuietOption = False,
+    rerun: RerunOption = None,
+    rerun_image_every: ImageEveryOption = 10,
 ) -> None:
     """Continue a run that was stopped or killed, from its last checkpoint; same metrics as uninterrupted."""
     from agent.run import resume_run
 
-    typer.echo(json.dumps(resume_run(run_dir, progress=not quiet), indent=2))
+    recording = _rerun_options(rerun, rerun_image_every)
+    typer.echo(json.dumps(resume_run(run_dir, progress=not quiet, rerun=recording), indent=2))
+
+
+@app.command("view")
+def view_command(
+    run_dir: Annotated[Path, typer.Argument(help="A run directory made by `run` (finished or not).")],
+    rerun: Annotated[
+        str, typer.Option("--rerun", help="save:PATH.rrd (a file), spawn (a native viewer) or serve.")
+    ] = "spawn",
+    rerun_image_every: ImageEveryOption = 10,
+    quiet: QuietOption = False,
+) -> None:
+    """Turn a run directory's logs into a rerun recording: the bed and gantry in 3D, explored
+    positions, goals and hull, the series, and camera images re-rendered at the logged positions."""
+    from agent.recording import APPLICATION_ID, check_run_dir, record_run_dir, run_blueprint
+    from lettuce_mj.rerun_sink import open_recording
+
+    options = _rerun_options(rerun, rerun_image_every)
+    check_run_dir(run_dir)
+    with open_recording(options.sink, APPLICATION_ID, run_blueprint()) as recording:
+        count = record_run_dir(recording, run_dir, options.image_every, progress=not quiet)
+    typer.echo(f"rerun: {count} iterations of {run_dir} -> {options.sink}")
 
 
 @app.command("figures")
