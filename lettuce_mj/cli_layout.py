@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import os
 import tempfile
+from dataclasses import replace
 from enum import StrEnum
 from pathlib import Path
 from typing import Annotated
@@ -61,6 +62,7 @@ def new(
     gap_probability: Annotated[float, typer.Option(help="rows: chance that a plant is missing.")] = 0.1,
     count: Annotated[int, typer.Option(help="random: largest number of plants.")] = 25,
     min_spacing_mm: Annotated[float, typer.Option(help="random: closest two plants, mm.")] = 120.0,
+    name: Annotated[str, typer.Option(help="Name stored in the layout (default: kind and seed).")] = "",
     force: Annotated[bool, typer.Option(help="Replace OUTPUT if it exists.")] = False,
 ) -> None:
     """Generate a seeded layout and write it as JSON. Plants too big for the spacing are shrunk."""
@@ -76,7 +78,7 @@ def new(
         layout = rows_layout(seed, rows, row_spacing_mm, in_row_spacing_mm, jitter_mm, gap_probability, mix)
     else:
         layout = random_layout(seed, count, min_spacing_mm, mix)
-    save_layout(layout, output)
+    save_layout(replace(layout, name=name) if name else layout, output)
     typer.echo(f"wrote {output}: {len(layout.plants)} plants ({kind.value}, seed {seed})")
 
 

@@ -285,12 +285,22 @@ def load_layout(path: str | Path) -> Layout:
         raise LayoutError(f"{path}: {error}") from None
 
 
+def format_layout(layout: Layout) -> str:
+    """The layout's JSON text: one line per section and per plant, so diffs stay readable."""
+    document = layout.to_dict()
+    plants = document.pop("plants")
+    lines = [f"  {json.dumps(key)}: {json.dumps(value)}," for key, value in document.items()]
+    rows = ",\n".join(f"    {json.dumps(plant)}" for plant in plants)
+    lines.append(f'  "plants": [\n{rows}\n  ]' if plants else '  "plants": []')
+    return "{\n" + "\n".join(lines) + "\n}\n"
+
+
 def save_layout(layout: Layout, path: str | Path) -> Path:
     """Validate and write ``layout`` as JSON, atomically (temporary file, then rename)."""
     validate(layout)
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    text = json.dumps(layout.to_dict(), indent=2) + "\n"
+    text = format_layout(layout)
     handle, temporary = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
     try:
         with os.fdopen(handle, "w") as stream:
