@@ -26,7 +26,7 @@ class Entity:
     static: set[str] = field(default_factory=set)  # archetypes logged static
     rows: dict[str, int] = field(default_factory=lambda: defaultdict(int))  # temporal rows per archetype
     times: dict[str, set] = field(default_factory=lambda: defaultdict(set))  # timeline -> values
-    columns: dict[str, list] = field(default_factory=dict)  # component -> rows (static chunks)
+    columns: dict[str, list] = field(default_factory=dict)  # component -> rows, in file order
 
 
 def read_recording(path: Path) -> dict[str, Entity]:
@@ -41,8 +41,7 @@ def read_recording(path: Path) -> dict[str, Entity]:
             archetype = metadata.get(b"rerun:archetype", b"").decode().removeprefix("rerun.archetypes.")
             if archetype:
                 archetypes.add(archetype)
-                if chunk.is_static:
-                    entity.columns[column.name] = batch.column(column.name).to_pylist()
+                entity.columns.setdefault(column.name, []).extend(batch.column(column.name).to_pylist())
         entity.archetypes |= archetypes
         for archetype in archetypes:
             if chunk.is_static:
@@ -202,3 +201,107 @@ def test_scan_view_makes_positions_and_images_scrubbable(tmp_path):
     np.testing.assert_allclose(np.asarray(points)[:, :2] * 1000, dataset.positions_mm, atol=1e-3)
     result = CliRunner().invoke(app, ["view", dataset.path.as_posix(), "-c", "rgb", "--rerun", "save:x.rrd"])
     assert "holds gray, segmentation" in str(result.exception)
+
+
+@pytest.fixture(scope="module")
+def agent_assets(tmp_path_factory):
+    """An 11 x 11 grid of the default bed (75 mm apart) and a fast CAE trained on it for one epoch."""
+    from agent.cae_train import CAETrainConfig, train_cae
+    from agent.config import SimulatorConfig
+    from agent.data import load_images, render_grid, save_images
+    from agent.environment import make_simulator
+
+    root = tmp_path_factory.mktemp("agent-rerun")
+    sim = make_simulator(SimulatorConfig())
+    try:
+        save_images(root / "images.npz", render_grid(sim, 75.0, progress=False))
+    finally:
+        sim.close()
+    train_cae(
+        load_images(root / "images.npz").gray,
+        CAETrainConfig(epochs=1, batch_size=32),
+        root / "cae",
+        progress=False,
+    )
+    return root
+
+
+def _agent(*args: str):
+    from agent.cli import app as agent_app
+
+    return CliRunner().invoke(agent_app, list(args))
+
+
+@pytest.fixture(scope="module")
+def live_run(agent_assets):
+    run_dir, path = agent_assets / "run", agent_assets / "live.rrd"
+    result = _agent(
+        "run",
+        "-o",
+        str(run_dir),
+        "-q",
+        "--iterations",
+        "30",
+        "--images",
+        str(agent_assets / "images.npz"),
+        "--cae",
+        str(agent_assets / "cae" / "cae.pt"),
+        "--set",
+        "loop.metrics_every=10",
+        "--rerun",
+        f"save:{path}",
+        "--rerun-image-every",
+        "10",
+    )
+    assert result.exit_code == 0, result.output
+    return run_dir, read_recording(path)
+
+
+def test_a_live_run_records_world_agent_and_series(live_run):
+    run_dir, entities = live_run
+    with np.load(run_dir / "metrics.npz") as metrics:
+        samples = len(metrics["sample_iteration"])
+        goals = metrics["it_lp"].shape[1]
+    iterations, evaluations, images = set(range(30)), {0, 10, 20, 30}, {0, 10, 20}
+    for name in ("pe", "lp", "selected_goal"):
+        assert entities[f"series/{name}"].rows["Scalars"] == 30
+        assert entities[f"series/{name}"].times["iteration"] == iterations
+    for name in ("mse/forward", "mse/inverse", "memory_fill"):
+        assert entities[f"series/{name}"].times["iteration"] == evaluations
+    assert entities["motor/inverse_predictions"].rows["Points2D"] == len(evaluations)
+    assert entities["motor/explored"].times["iteration"] == iterations
+    assert entities["world/camera"].rows["Transform3D"] == samples
+    for path in ("world/camera/image/gray", "agent/decoded/observation", "agent/decoded/prediction"):
+        assert entities[path].times["iteration"] == images
+    assert entities["motor/hull"].times["iteration"] <= {9, 19, 29}
+    (labels,) = entities["motor/goals"].columns["Points2D:labels"]
+    assert labels == [f"g{i}" for i in range(goals)]
+    assert "Image" in entities["agent/goals"].static
+    assert "Mesh3D" in entities["world/plants/plant_0/plant_0"].static
+
+
+def test_view_of_a_finished_run_gives_the_same_entities(live_run, tmp_path):
+    run_dir, live = live_run
+    path = tmp_path / "view.rrd"
+    result = _agent("view", str(run_dir), "-q", "--rerun", f"save:{path}")
+    assert result.exit_code == 0, result.output
+    viewed = read_recording(path)
+    # The forward model of each iteration is not in the run directory, so neither is its decoding.
+    assert set(viewed) == set(live) - {"agent/decoded/prediction"}
+    for name, entity in viewed.items():
+        assert entity.archetypes == live[name].archetypes, name
+        assert entity.rows == live[name].rows, name
+    # The simulator is deterministic: images re-rendered at the logged positions are the live ones.
+    gray = "world/camera/image/gray"
+    assert viewed[gray].columns["Image:buffer"] == live[gray].columns["Image:buffer"]
+
+
+def test_runs_refuse_a_bad_sink_and_view_a_directory_without_logs(agent_assets, tmp_path):
+    result = _agent("run", "-o", str(tmp_path / "run"), "--rerun", f"save:{tmp_path}/missing/x.rrd")
+    assert result.exit_code != 0 and "does not exist" in str(result.exception)
+    assert not (tmp_path / "run").exists()
+    (tmp_path / "empty").mkdir()
+    result = _agent("view", str(tmp_path / "empty"), "--rerun", f"save:{tmp_path}/x.rrd")
+    assert isinstance(result.exception, FileNotFoundError)
+    assert "missing config.toml, setup.npz, metrics.npz" in str(result.exception)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["empty"]
