@@ -1,5 +1,9 @@
 """Scenes built from layouts: compile, render, segmentation labels, positions, cache, soil."""
 
+import json
+import sys
+
+import cv2
 import numpy as np
 import pytest
 
@@ -11,8 +15,9 @@ from lettuce_mj.bed import (
     render_overview,
     soil_texture,
 )
+from lettuce_mj.cli import main
 from lettuce_mj.gantry import Gantry, GantryConfig
-from lettuce_mj.layout import Layout, Lighting, Plant, Soil, load_layout
+from lettuce_mj.layout import Layout, Lighting, Plant, Soil, load_layout, save_layout
 from lettuce_mj.resources import asset_path
 
 OVERVIEW_PX = 512
@@ -112,3 +117,29 @@ def test_lighting_changes_the_image(tmp_path, monkeypatch):
         with Gantry(scene) as gantry:
             means.append(gantry.render_at(375.0, 375.0).gray[0].mean())
     assert means[1] > means[0] + 10
+
+
+def test_cli_show_writes_overview_and_strip_or_nothing(tmp_path, monkeypatch, capsys):
+    monkeypatch.setenv("LETTUCE_MJ_CACHE", str(tmp_path / "cache"))
+    layout = tmp_path / "bed.json"
+    save_layout(Layout((Plant("oakleaf", 300.0, 300.0), Plant("butterhead", 500.0, 450.0))), layout)
+    overview, strip = tmp_path / "bed.png", tmp_path / "strip.png"
+
+    def lettuce_mj(*args):
+        monkeypatch.setattr(sys, "argv", ["lettuce-mj", *args])
+        with pytest.raises(SystemExit) as exit_info:
+            main()
+        return exit_info.value.code or 0, capsys.readouterr().err
+
+    status, err = lettuce_mj("layout", "show", str(layout), "-o", str(overview), "--strip", str(strip),
+                             "--size", "256", "--views", "3")
+    assert status == 0, err
+    assert cv2.imread(str(overview)).shape == (256, 256, 3)
+    assert cv2.imread(str(strip)).shape == (384, 3 * 196, 3)
+
+    document = json.loads(layout.read_text())
+    document["plants"][1]["species"] = "kale"
+    layout.write_text(json.dumps(document))
+    status, err = lettuce_mj("layout", "show", str(layout), "-o", str(tmp_path / "bad.png"))
+    assert status == 2 and "plants[1].species" in err
+    assert not (tmp_path / "bad.png").exists()
