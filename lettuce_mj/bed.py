@@ -79,16 +79,17 @@ def soil_texture(soil: Soil, width: int, height: int) -> np.ndarray:
     for octave, weight in ((8, 0.45), (32, 0.3), (128, 0.17), (512, 0.08)):
         coarse = rng.standard_normal((max(2, octave * height // width), octave)).astype(np.float32)
         relief += weight * cv2.resize(coarse, (width, height), interpolation=cv2.INTER_CUBIC)
-    relief += 0.25 * rng.standard_normal((height, width)).astype(np.float32)  # crumbs
+    relief += 0.35 * rng.standard_normal((height, width)).astype(np.float32)  # crumbs
     shade = 1 + soil.roughness * 0.35 * np.tanh(relief)
     image = np.asarray(soil.color, np.float32)[None, None, :] * shade[..., None]
     # Pebbles: small light-grey discs, their number proportional to the area.
     count = int(soil.pebbles * width * height / 900)
     centres = rng.uniform((0, 0), (width, height), (count, 2)).astype(int)
-    radii = rng.integers(1, 3, count)
-    tones = rng.uniform(0.36, 0.55, count)
+    radii = rng.integers(1, 4, count)
+    tones = rng.uniform(1.1, 1.5, count)
+    grey = np.asarray(soil.color, np.float32) * 0.5 + np.mean(soil.color) * 0.5
     for (x, y), r, tone in zip(centres, radii, tones, strict=True):
-        cv2.circle(image, (int(x), int(y)), int(r), (tone, tone * 0.95, tone * 0.85), -1)
+        cv2.circle(image, (int(x), int(y)), int(r), (grey * tone).tolist(), -1)
     return (np.clip(image, 0, 1) * 255).round().astype(np.uint8)
 
 
@@ -206,6 +207,7 @@ def render_overview(scene: Scene, size_px: int = 768, mode: str = "rgb") -> np.n
     mujoco.mj_forward(model, data)
     option = mujoco.MjvOption()
     option.geomgroup[GANTRY_GEOM_GROUP] = 0
+    option.sitegroup[:] = 0  # the gantry's tool-tip site
     with mujoco.Renderer(model, size_px, size_px) as renderer:
         if mode == "segmentation":
             renderer.enable_segmentation_rendering()

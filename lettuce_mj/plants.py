@@ -94,6 +94,7 @@ class Species:
     heart_rgb: RGB  # colour of the youngest inner leaves
     margin_tint: float  # how far the tip colour spreads in from the margin (0..1)
     midrib: float = 0.2  # width of the pale midrib, fraction of the blade width
+    tip: float = 0.8  # exponent of the blade profile: < 0.5 blunt, rounded tips; >= 1 pointed
 
     def growth(self, age_days: float) -> float:
         """Fraction of the mature canopy diameter reached at ``age_days`` (logistic)."""
@@ -112,16 +113,16 @@ SPECIES: dict[str, Species] = {
             petiole=0.06, elevation_deg=(18, 62), curl=(0.5, -1.4), cupping=(0.25, 0.9),
             ruffle=0.12, ruffle_waves=3, lobes=0, lobe_depth=0.0,
             petiole_rgb=(0.78, 0.86, 0.55), blade_rgb=(0.36, 0.62, 0.20), tip_rgb=(0.30, 0.55, 0.16),
-            heart_rgb=(0.70, 0.82, 0.36), margin_tint=0.2,
+            heart_rgb=(0.70, 0.82, 0.36), margin_tint=0.2, tip=0.45,
         ),
         Species(
             name="romaine",
             description="romaine (cos) lettuce: tall, narrow, upright leaves with a stiff pale midrib",
-            max_diameter_mm=240, maturity_days=70, max_leaves=26, aspect=3.2, width_peak=0.75,
+            max_diameter_mm=240, maturity_days=70, max_leaves=26, aspect=2.6, width_peak=0.75,
             petiole=0.0, elevation_deg=(32, 80), curl=(0.6, -0.3), cupping=(0.45, 0.8),
             ruffle=0.08, ruffle_waves=4, lobes=0, lobe_depth=0.0,
             petiole_rgb=(0.82, 0.90, 0.66), blade_rgb=(0.16, 0.40, 0.10), tip_rgb=(0.13, 0.33, 0.08),
-            heart_rgb=(0.45, 0.66, 0.24), margin_tint=0.15, midrib=0.35,
+            heart_rgb=(0.45, 0.66, 0.24), margin_tint=0.15, midrib=0.35, tip=0.35,
         ),
         Species(
             name="oakleaf",
@@ -139,7 +140,7 @@ SPECIES: dict[str, Species] = {
             petiole=0.3, elevation_deg=(25, 55), curl=(0.5, -0.2), cupping=(0.2, 0.45),
             ruffle=0.08, ruffle_waves=3, lobes=0, lobe_depth=0.0,
             petiole_rgb=(0.66, 0.76, 0.62), blade_rgb=(0.34, 0.50, 0.42), tip_rgb=(0.30, 0.45, 0.42),
-            heart_rgb=(0.48, 0.62, 0.48), margin_tint=0.25,
+            heart_rgb=(0.48, 0.62, 0.48), margin_tint=0.25, tip=0.45,
         ),
         Species(
             name="dandelion",
@@ -148,7 +149,7 @@ SPECIES: dict[str, Species] = {
             petiole=0.08, elevation_deg=(6, 30), curl=(0.3, 0.1), cupping=(0.05, 0.15),
             ruffle=0.1, ruffle_waves=3, lobes=4, lobe_depth=0.6,
             petiole_rgb=(0.60, 0.55, 0.35), blade_rgb=(0.24, 0.44, 0.14), tip_rgb=(0.22, 0.40, 0.12),
-            heart_rgb=(0.34, 0.55, 0.18), margin_tint=0.1,
+            heart_rgb=(0.34, 0.55, 0.18), margin_tint=0.1, tip=1.0,
         ),
     )
 }
@@ -257,7 +258,7 @@ def _leaf_grid(
     half_width = length / species.aspect / 2
     blade_u = np.clip((u - species.petiole) / (1 - species.petiole), 0.0, 1.0)
     power = math.log(0.5) / math.log(species.width_peak)
-    profile = np.sin(np.pi * blade_u**power) ** 0.8
+    profile = np.sin(np.pi * blade_u**power) ** species.tip
     if species.lobes:
         sinus = 0.5 - 0.5 * np.cos(2 * np.pi * species.lobes * blade_u)
         profile *= 1 - species.lobe_depth * sinus * (blade_u < 0.92)
