@@ -60,8 +60,9 @@ def train_cae(
 ) -> dict:
     """Train a CAE on uint8 images (N, 64, 64); write ``cae.pt`` each epoch, a figure and a summary.
 
-    With ``resume``, an unfinished ``cae.pt`` in ``out_dir`` of the same configuration
-    continues from its last epoch. Returns the summary (also written as ``cae_summary.json``).
+    With ``resume``, a ``cae.pt`` in ``out_dir`` trained with the same settings (the number
+    of epochs aside) on as many images continues from its last epoch. Returns the summary
+    (also written as ``cae_summary.json``).
     """
     out_dir = Path(out_dir)
     path = out_dir / "cae.pt"
@@ -76,10 +77,12 @@ def train_cae(
     start_epoch, history = 0, []
     if resume and path.exists():
         state = load_checkpoint(path, CHECKPOINT_FORMAT, "lettuce-agent train-cae")
-        if state["train_config"] != asdict(config) or state["images"] != len(gray):
+        settings = asdict(config) | {"epochs": state["train_config"]["epochs"]}
+        same = state["train_config"] == settings and state["images"] == len(gray)
+        if not same or state["epoch"] > config.epochs:
             raise ValueError(
-                f"{path} was trained with {state['train_config']} on {state['images']} images; "
-                "use another output folder or the same settings to resume"
+                f"{path} was trained {state['epoch']} epochs with {state['train_config']} on "
+                f"{state['images']} images; use another output folder, or the same settings to resume"
             )
         model.load_state_dict(state["model"])
         optimizer.load_state_dict(state["optimizer"])

@@ -237,3 +237,19 @@ def test_overrides_are_validated():
         with_overrides(RunConfig(), {"memry.p_em": 0.01})
     with pytest.raises(ValueError, match="memory.p_em = -0.1"):
         with_overrides(RunConfig(), {"memory.p_em": -0.1})
+
+
+def test_cae_training_checkpoints_each_epoch_and_resumes(tmp_path):
+    from agent.cae_train import CAETrainConfig, train_cae
+
+    rng = np.random.default_rng(6)
+    gray = (rng.random((40, 64, 64)) * np.linspace(0, 255, 64)).astype(np.uint8)  # learnable gradients
+    first = train_cae(gray, CAETrainConfig(epochs=1, batch_size=8), tmp_path, progress=False)
+    assert (tmp_path / "reconstruction.png").stat().st_size > 1000
+    assert [h["epoch"] for h in first["history"]] == [1]
+    resumed = train_cae(gray, CAETrainConfig(epochs=2, batch_size=8), tmp_path, progress=False)
+    assert [h["epoch"] for h in resumed["history"]] == [1, 2]
+    assert resumed["history"][0] == first["history"][0], "epoch 1 was not redone"
+    assert load_cae(tmp_path / "cae.pt", "fast").preset == "fast"
+    with pytest.raises(ValueError, match="same settings to resume"):
+        train_cae(gray, CAETrainConfig(epochs=2, batch_size=4), tmp_path, progress=False)
