@@ -21,8 +21,8 @@ import cv2
 import numpy as np
 
 from lettuce_mj._gl import import_mujoco
-from lettuce_mj.layout import Layout, Soil, load_layout
-from lettuce_mj.plants import DEFAULT_LOD, PlantMesh, generate_plant, params_key
+from lettuce_mj.layout import Layout, Plant, Soil, load_layout
+from lettuce_mj.plants import DEFAULT_LOD, PlantMesh, PlantParams, generate_plant, params_key
 from lettuce_mj.resources import asset_path
 from lettuce_mj.scene import DEFAULT_CAMERA_HEIGHT_M, Scene, compile_scene, gantry_spec, remove_markers
 
@@ -52,15 +52,15 @@ def _write_atomic(path: Path, arrays: dict[str, np.ndarray]) -> None:
         raise
 
 
-def cached_plant(params: object, lod: str = DEFAULT_LOD) -> PlantMesh:
-    """:func:`generate_plant`, through the on-disk cache. ``params`` is a PlantParams."""
+def cached_plant(params: PlantParams, lod: str = DEFAULT_LOD) -> PlantMesh:
+    """:func:`generate_plant`, through the on-disk cache."""
     path = cache_dir() / "plants" / f"{params_key(params, lod)}.npz"
     if path.is_file():
         try:
             with np.load(path) as stored:
                 return PlantMesh(
                     stored["vertices"], stored["faces"], stored["texcoords"], stored["texture"],
-                    int(stored["leaf_count"]), {"species": params.species, "lod": lod},
+                    int(stored["leaf_count"]),
                 )
         except (OSError, ValueError, KeyError):
             path.unlink(missing_ok=True)  # a corrupt entry is regenerated below
@@ -126,7 +126,7 @@ def _configure_bed(spec: mujoco.MjSpec, layout: Layout) -> None:
     camera.fovy = float(max(size))
 
 
-def _add_plant(spec: mujoco.MjSpec, index: int, plant: object, mesh: PlantMesh) -> None:
+def _add_plant(spec: mujoco.MjSpec, index: int, plant: Plant, mesh: PlantMesh) -> None:
     name = f"{PLANT_PREFIX}{index}"
     _set_image(spec.add_texture(name=name, type=mujoco.mjtTexture.mjTEXTURE_2D), mesh.texture)
     material = spec.add_material(name=name, specular=0.15, shininess=0.1, reflectance=0)

@@ -102,6 +102,7 @@ def show(
     (bottom row), enlarged 3x; each view's camera footprint is outlined and numbered on the
     overview.
     """
+    # Imported here: they load mujoco and a GL backend, which `new` and `species` do not need.
     from lettuce_mj.bed import load_scene, overview_pixel, render_overview
     from lettuce_mj.gantry import Gantry, GantryConfig
 

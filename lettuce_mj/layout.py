@@ -344,6 +344,12 @@ class PlantMix:
         if max_radius_mm is not None and plant.radius_mm > max_radius_mm:
             # Shrink rather than fail, so a generator's spacing is always honoured.
             shrunk = math.floor(plant.size * max_radius_mm / plant.radius_mm * 1000) / 1000
+            if shrunk < SIZE_RANGE[0]:
+                raise LayoutError(
+                    f"a {plant.species} of {plant.age_days:g} days does not fit in "
+                    f"{2 * max_radius_mm:.0f} mm even at the smallest size; increase the spacing, "
+                    "decrease the jitter, or use younger plants"
+                )
             plant = replace(plant, size=shrunk)
         return plant
 

@@ -28,7 +28,7 @@ from __future__ import annotations
 
 import hashlib
 import math
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -203,7 +203,6 @@ class PlantMesh:
     texcoords: np.ndarray  # (V, 2) float32 in [0, 1]
     texture: np.ndarray  # (H, W, 3) uint8
     leaf_count: int
-    info: dict = field(default_factory=dict)
 
     @property
     def bounding_radius_m(self) -> float:
@@ -262,15 +261,18 @@ def _leaf_grid(
     if species.lobes:
         sinus = 0.5 - 0.5 * np.cos(2 * np.pi * species.lobes * blade_u)
         profile *= 1 - species.lobe_depth * sinus * (blade_u < 0.92)
-    width = half_width * np.maximum(profile, 0.04 * (u > 0) * (blade_u == 0))
-    width[0] = 0.04 * half_width
+    stalk = 0.04 * half_width
+    width = np.where(blade_u > 0, half_width * profile, stalk)
 
     across = width[:, None] * v[None, :]
     lift = cup * half_width * v[None, :] ** 2 * blade_u[:, None]
     lift = lift + ruffle * width[:, None] * np.abs(v[None, :]) ** 3 * np.sin(
         2 * np.pi * species.ruffle_waves * u[:, None] + phase + 2.0 * (v[None, :] > 0)
     )
-    side = across + twist * across * u[:, None]
+    # Twist: the blade turns about its midrib, increasingly towards the tip.
+    angle = twist * u[:, None]
+    side = across * np.cos(angle) - lift * np.sin(angle)
+    lift = across * np.sin(angle) + lift * np.cos(angle)
     points = centre[:, None, :] + side[..., None] * lateral + lift[..., None] * normal[:, None, :]
     return points, normal
 
@@ -323,7 +325,7 @@ def generate_plant(params: PlantParams, lod: str = DEFAULT_LOD) -> PlantMesh:
             cup=_lerp(species.cupping, rank) * rng.uniform(0.85, 1.15),
             ruffle=ruffle * rng.uniform(0.7, 1.3),
             phase=rng.uniform(0, 2 * np.pi),
-            twist=rng.normal(0, 0.08),
+            twist=rng.normal(0, 0.15),
         )
         azimuth = start_azimuth + i * GOLDEN_ANGLE_RAD + rng.normal(0, 0.05)
         cos_a, sin_a = math.cos(azimuth), math.sin(azimuth)
@@ -371,5 +373,4 @@ def generate_plant(params: PlantParams, lod: str = DEFAULT_LOD) -> PlantMesh:
         texcoords=np.concatenate([uv, uv]).astype(np.float32),
         texture=(texture * 255).round().astype(np.uint8),
         leaf_count=n_leaves,
-        info={"species": species.name, "lod": lod},
     )

@@ -216,3 +216,8 @@ def test_cli_new_writes_a_valid_layout_and_rejects_bad_input(tmp_path, monkeypat
     bad.write_text(json.dumps(document))
     status, err = lettuce_mj(monkeypatch, capsys, "layout", "check", str(bad))
     assert status == 2 and "plants[3].size" in err
+
+
+def test_generators_refuse_a_spacing_no_plant_fits():
+    with pytest.raises(LayoutError, match="does not fit in 30 mm"):
+        grid_layout(seed=0, spacing_mm=30.0)
