@@ -238,8 +238,8 @@ class RunLogger:
 
 
 class RunRecorder:
-    """Called by the loop after each iteration: logs poses and throttled images at once, and
-    sends the series every ``image_every`` iterations (and the rest on :meth:`close`)."""
+    """Called by the loop after each iteration: logs images when due, and every ``image_every``
+    iterations (and on :meth:`flush`) sends the series, positions and gantry poses since the last send."""
 
     def __init__(
         self,
@@ -253,25 +253,28 @@ class RunRecorder:
         self.cae = cae
         self.image_every = image_every
         self.logger = RunLogger(recording, sim, setup)
-        self._sent = None  # first iteration not sent yet, set by the first call
         self._state: LoopState | None = None
+        self._sent: int | None = None  # the first iteration not sent yet
+        self._samples: list[tuple[np.ndarray, np.ndarray, np.ndarray]] = []  # (positions, iterations, times)
 
     def log_iteration(
         self, state: LoopState, samples: Samples, predicted_code: np.ndarray, codes: np.ndarray
     ) -> None:
-        """After iteration ``state.iteration - 1``: its gantry poses, images when due, series when due."""
+        """After iteration ``state.iteration - 1``: images when due; a send every ``image_every``."""
         iteration = state.iteration - 1
         self._state = state
         if self._sent is None:
             self._sent = iteration
         scene = self.logger.scene
-        due = iteration % self.image_every == 0
-        if scene is not None:
-            scene.log_move(samples, iteration, images=due)
-        elif due:
-            self.recording.set_time("iteration", sequence=iteration)
-            self.recording.log(CHANNEL_ENTITIES["gray"], image_archetype("gray", samples.gray[-1]))
-        if due:
+        if scene is not None:  # a live gantry: its samples carry simulated times and all channels
+            count = len(samples.positions_mm)
+            self._samples.append((samples.positions_mm, np.full(count, iteration), samples.times_s))
+        if iteration % self.image_every == 0:
+            if scene is not None:
+                scene.log_sample_images(samples, iteration)
+            else:
+                self.recording.set_time("iteration", sequence=iteration)
+                self.recording.log(CHANNEL_ENTITIES["gray"], image_archetype("gray", samples.gray[-1]))
             observation, prediction = decode(self.cae, np.stack([codes[-1], predicted_code]))
             self.recording.log(OBSERVATION, rr.Image(observation, color_model="L"))
             self.recording.log(PREDICTION, rr.Image(prediction, color_model="L"))
@@ -279,11 +282,17 @@ class RunRecorder:
             self.flush()
 
     def flush(self) -> None:
-        """Send the series of the iterations done since the last flush."""
+        """Send what the iterations since the last send logged."""
         state = self._state
         if state is None or self._sent is None or state.iteration <= self._sent:
             return
         self.logger.send(state.log.arrays(), self._sent, state.iteration, poses=False)
+        if self._samples:
+            positions, iterations, times = (
+                np.concatenate(column) for column in zip(*self._samples, strict=True)
+            )
+            self.logger.scene.send_samples(positions, iterations, times)
+            self._samples.clear()
         self._sent = state.iteration
 
 

@@ -289,20 +289,18 @@ class SceneLogger:
             entity, indexes=indexes, columns=archetype.columns(buffer=images.reshape(len(images), -1))
         )
 
-    def log_move(self, samples: MoveSamples, iteration: int, images: bool = True) -> None:
-        """One move: the gantry's pose at every sample; its last sample's images if ``images``."""
-        count = len(samples)
+    def send_samples(self, positions_mm: np.ndarray, iterations: np.ndarray, times_s: np.ndarray) -> None:
+        """Gantry poses at camera samples, on the ``iteration`` and ``sim_time`` timelines."""
         self.send_poses(
-            samples.positions_mm,
-            [
-                rr.TimeColumn("iteration", sequence=np.full(count, iteration)),
-                rr.TimeColumn("sim_time", duration=samples.times_s),
-            ],
+            positions_mm,
+            [rr.TimeColumn("iteration", sequence=iterations), rr.TimeColumn("sim_time", duration=times_s)],
         )
-        if images:
-            self.recording.set_time("iteration", sequence=iteration)
-            self.recording.set_time("sim_time", duration=float(samples.times_s[-1]))
-            self.log_images({channel: stack[-1] for channel, stack in samples.images.items()})
+
+    def log_sample_images(self, samples: MoveSamples, iteration: int) -> None:
+        """The images of a move's last sample, at ``iteration`` and that sample's simulated time."""
+        self.recording.set_time("iteration", sequence=iteration)
+        self.recording.set_time("sim_time", duration=float(samples.times_s[-1]))
+        self.log_images({channel: stack[-1] for channel, stack in samples.images.items()})
 
 
 def image_archetype(channel: str, image: np.ndarray) -> rr.AsComponents:

@@ -122,7 +122,8 @@ def test_moves_record_poses_per_sample_and_images_per_move(tmp_path, bed_scene):
         sample_count = 0
         for iteration, target in enumerate(moves):
             samples = gantry.move_to(*target)
-            logger.log_move(samples, iteration)
+            logger.send_samples(samples.positions_mm, np.full(len(samples), iteration), samples.times_s)
+            logger.log_sample_images(samples, iteration)
             sample_count += len(samples)
         assert not path.exists()  # streamed under a temporary name until the work is done
     entities = read_recording(path)
