@@ -15,6 +15,7 @@ from __future__ import annotations
 import math
 import os
 import tempfile
+import warnings
 from pathlib import Path
 
 import cv2
@@ -65,10 +66,14 @@ def cached_plant(params: PlantParams, lod: str = DEFAULT_LOD) -> PlantMesh:
         except (OSError, ValueError, KeyError):
             path.unlink(missing_ok=True)  # a corrupt entry is regenerated below
     mesh = generate_plant(params, lod)
-    _write_atomic(path, {
-        "vertices": mesh.vertices, "faces": mesh.faces, "texcoords": mesh.texcoords,
-        "texture": mesh.texture, "leaf_count": np.array(mesh.leaf_count),
-    })
+    try:
+        _write_atomic(path, {
+            "vertices": mesh.vertices, "faces": mesh.faces, "texcoords": mesh.texcoords,
+            "texture": mesh.texture, "leaf_count": np.array(mesh.leaf_count),
+        })
+    except OSError as error:  # a read-only or full disk only costs regeneration next time
+        warnings.warn(f"plant mesh cache {path.parent} is not writable ({error}); set LETTUCE_MJ_CACHE",
+                      stacklevel=2)
     return mesh
 
 

@@ -28,12 +28,17 @@ def _seconds(function, repeats: int) -> float:
     return float(np.median(times))
 
 
-def _frames_per_s(render, frames: int) -> float:
+def _frames_per_s(render, frames: int) -> tuple[float, float]:
+    """Frames per wall-clock second and per CPU second of this process (all its threads).
+
+    On a shared machine the CPU-time rate is what an idle machine would give (at 64x64
+    llvmpipe rasterises on one thread), the wall-clock rate what this run got.
+    """
     render()  # warm-up: context creation and mesh upload
-    start = time.perf_counter()
+    wall, cpu = time.perf_counter(), time.process_time()
     for _ in range(frames):
         render()
-    return frames / (time.perf_counter() - start)
+    return frames / (time.perf_counter() - wall), frames / (time.process_time() - cpu)
 
 
 def run(quick: bool = False) -> list[dict]:
@@ -67,11 +72,16 @@ def run(quick: bool = False) -> list[dict]:
     with Gantry(scene) as gantry:
         gantry.teleport(375.0, 375.0)
         camera, data = gantry.camera, gantry.data
-        # The median of three runs, so that a burst of load elsewhere on the machine counts less.
-        gray = np.median([_frames_per_s(lambda: camera.gray(data, 64, 64), frames // 3) for _ in range(3)])
-        rgb = np.median([_frames_per_s(lambda: camera.rgb(data, 256, 256), frames // 3) for _ in range(3)])
-    rows.append({"benchmark": "default bed render gray 64x64", "value": float(gray), "unit": "frames/s"})
-    rows.append({"benchmark": "default bed render rgb 256x256", "value": float(rgb), "unit": "frames/s"})
+        cases = {
+            "gray 64x64": lambda: camera.gray(data, 64, 64),
+            "rgb 256x256": lambda: camera.rgb(data, 256, 256),
+        }
+        for name, render in cases.items():
+            # The median of three runs, so that a burst of load elsewhere counts less.
+            wall, cpu = np.median([_frames_per_s(render, frames // 3) for _ in range(3)], axis=0)
+            label = f"default bed render {name}"
+            rows.append({"benchmark": label, "value": float(wall), "unit": "frames/s"})
+            rows.append({"benchmark": f"{label} per CPU second", "value": float(cpu), "unit": "frames/s"})
     return rows
 
 

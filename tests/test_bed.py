@@ -143,3 +143,12 @@ def test_cli_show_writes_overview_and_strip_or_nothing(tmp_path, monkeypatch, ca
     status, err = lettuce_mj("layout", "show", str(layout), "-o", str(tmp_path / "bad.png"))
     assert status == 2 and "plants[1].species" in err
     assert not (tmp_path / "bad.png").exists()
+
+
+def test_an_unwritable_cache_only_warns(tmp_path, monkeypatch):
+    blocker = tmp_path / "file"
+    blocker.write_text("not a directory")
+    monkeypatch.setenv("LETTUCE_MJ_CACHE", str(blocker))
+    with pytest.warns(UserWarning, match="not writable"):
+        scene = build_scene(Layout((Plant("dandelion", 300.0, 300.0),)))
+    assert scene.object_names == ["plant_0"]
