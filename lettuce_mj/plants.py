@@ -36,9 +36,9 @@ import numpy as np
 if TYPE_CHECKING:
     import trimesh
 
-GENERATOR_VERSION = 1  # bump when the generator code changes (species tables are hashed too)
+GENERATOR_VERSION = 2  # bump when the generator code changes (species tables are hashed too)
 GOLDEN_ANGLE_RAD = math.radians(137.50776)
-LEAF_THICKNESS_M = 0.0006
+LEAF_THICKNESS_M = 0.0004
 TEXTURE_WIDTH = 32  # texels along a leaf
 TEXTURE_BAND = 8  # texels across a leaf
 RGB = tuple[float, float, float]
@@ -313,7 +313,7 @@ def generate_plant(params: PlantParams, lod: str = DEFAULT_LOD) -> PlantMesh:
     n_leaves = params.resolved_leaf_count()
     ruffle = species.ruffle if params.ruffle is None else params.ruffle
 
-    fronts, backs, uvs, bands = [], [], [], []
+    fronts, normals, uvs, bands = [], [], [], []
     start_azimuth = rng.uniform(0, 2 * np.pi)
     for i in range(n_leaves):
         rank = i / max(1, n_leaves - 1)  # 0: outermost (oldest), 1: innermost (youngest)
@@ -331,10 +331,8 @@ def generate_plant(params: PlantParams, lod: str = DEFAULT_LOD) -> PlantMesh:
         cos_a, sin_a = math.cos(azimuth), math.sin(azimuth)
         rotation = np.array([[cos_a, -sin_a, 0], [sin_a, cos_a, 0], [0, 0, 1]])
         offset = np.array([0.03 * (1 - rank) * cos_a, 0.03 * (1 - rank) * sin_a, 0.02 * rank])
-        front = points.reshape(-1, 3) @ rotation.T + offset
-        back_normal = np.repeat(normal, nv, axis=0) @ rotation.T
-        fronts.append(front)
-        backs.append(front - back_normal * LEAF_THICKNESS_M)
+        fronts.append(points.reshape(-1, 3) @ rotation.T + offset)
+        normals.append(np.repeat(normal, nv, axis=0) @ rotation.T)
 
         u = np.linspace(0, 1, nu)[:, None] * np.ones((1, nv))
         v = np.ones((nu, 1)) * np.linspace(0, 1, nv)[None, :]
@@ -344,10 +342,8 @@ def generate_plant(params: PlantParams, lod: str = DEFAULT_LOD) -> PlantMesh:
 
     # The unit rosette is scaled so its horizontal radius is the canopy radius.
     front = np.concatenate(fronts)
-    back = np.concatenate(backs)
-    radius = np.hypot(front[:, 0], front[:, 1]).max()
-    scale = canopy_radius_mm(params) / 1000 / radius
-    front, back = front * scale, back * scale
+    front *= canopy_radius_mm(params) / 1000 / np.hypot(front[:, 0], front[:, 1]).max()
+    back = front - np.concatenate(normals) * LEAF_THICKNESS_M
     back[:, 2] = np.maximum(back[:, 2], 0.0)
     front[:, 2] = np.maximum(front[:, 2], back[:, 2] + 1e-5)
 
@@ -366,7 +362,7 @@ def generate_plant(params: PlantParams, lod: str = DEFAULT_LOD) -> PlantMesh:
         front_faces, back_faces = front_faces[normal_z > -limit], back_faces[normal_z < limit]
     faces = np.concatenate([front_faces, back_faces]).astype(np.int32)
     uv = np.concatenate(uvs)
-    texture = np.concatenate(bands[::-1])  # image row 0 is the top, texture v = 1
+    texture = np.concatenate(bands)  # MuJoCo samples image row 0 at texture v = 0
     return PlantMesh(
         vertices=np.concatenate([front, back]).astype(np.float32),
         faces=faces,
