@@ -29,6 +29,7 @@ from __future__ import annotations
 import hashlib
 import math
 from dataclasses import asdict, dataclass
+from pathlib import Path
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -36,7 +37,9 @@ import numpy as np
 if TYPE_CHECKING:
     import trimesh
 
-GENERATOR_VERSION = 2  # bump when the generator code changes (species tables are hashed too)
+# Cache keys include this module's own source, so any change to the generator (or to the
+# species tables) invalidates meshes cached by an earlier version.
+_SOURCE_DIGEST = hashlib.sha256(Path(__file__).read_bytes()).hexdigest()
 GOLDEN_ANGLE_RAD = math.radians(137.50776)
 LEAF_THICKNESS_M = 0.0004
 TEXTURE_WIDTH = 32  # texels along a leaf
@@ -230,7 +233,7 @@ class PlantMesh:
 
 def params_key(params: PlantParams, lod: str) -> str:
     """Content hash of everything the mesh depends on (a cache key)."""
-    payload = repr((GENERATOR_VERSION, sorted(asdict(params).items()), params.species_info(), LODS[lod]))
+    payload = repr((_SOURCE_DIGEST, sorted(asdict(params).items()), LODS[lod]))
     return hashlib.sha256(payload.encode()).hexdigest()[:24]
 
 
