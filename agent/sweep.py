@@ -21,6 +21,7 @@ import itertools
 import json
 import multiprocessing
 import os
+import socket
 import tomllib
 from collections.abc import Callable, Iterator
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
@@ -256,6 +257,14 @@ def _run_on_pool(
                 finished(run, future.result(), min(len(pending), workers))
 
 
+def _check_reachable(address: str, timeout_s: float = 5.0) -> None:
+    """Fail fast on a host:port nobody listens on (ray.init would retry for minutes)."""
+    host, _, port = address.removeprefix("ray://").rpartition(":")
+    if host and port.isdigit():
+        with socket.create_connection((host, int(port)), timeout=timeout_s):
+            pass
+
+
 def _run_on_ray(
     runs: list[PlannedRun], address: str | None, finished: Callable[[PlannedRun, str, int], None]
 ) -> None:
@@ -265,10 +274,11 @@ def _run_on_ray(
     if started_here:
         try:
             if address:
+                _check_reachable(address)
                 ray.init(address=address, log_to_driver=False)
             else:
                 ray.init(num_cpus=os.cpu_count(), include_dashboard=False, log_to_driver=False)
-        except (ConnectionError, RuntimeError, ValueError) as error:
+        except (ConnectionError, OSError, RuntimeError, ValueError) as error:
             raise RuntimeError(
                 f"cannot reach a Ray cluster at {address!r} ({error}); start one with "
                 "`ray start --head` and pass its address (e.g. 127.0.0.1:6379), or omit the "

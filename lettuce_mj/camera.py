@@ -15,8 +15,6 @@ from lettuce_mj.scene import Scene
 mujoco = import_mujoco()
 
 DEFAULT_GRAY_SIZE = (64, 64)  # (height, width), the agent's input
-# A plain int: comparing an array with the pybind enum itself is element-by-element Python.
-_GEOM_TYPE = int(mujoco.mjtObj.mjOBJ_GEOM)
 
 
 @dataclass(frozen=True)
@@ -109,12 +107,7 @@ class CameraRenderer:
 
     def segmentation(self, data: mujoco.MjData, height: int = 64, width: int = 64) -> np.ndarray:
         """(height, width) int32 object index per pixel; -1 for the bed, gantry and sky."""
-        raw = self._render(data, height, width, "segmentation")
-        geom_ids, object_types = raw[..., 0], raw[..., 1]
-        is_geom = (object_types == _GEOM_TYPE) & (geom_ids >= 0)
-        labels = np.full(geom_ids.shape, -1, dtype=np.int32)
-        labels[is_geom] = self._scene.object_of_geom[geom_ids[is_geom]]
-        return labels
+        return self._scene.labels(self._render(data, height, width, "segmentation"))
 
     def close(self) -> None:
         self._finalizer()

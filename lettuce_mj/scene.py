@@ -21,6 +21,8 @@ mujoco = import_mujoco()
 DEFAULT_CAMERA_HEIGHT_M = 0.4
 CAMERA_NAME = "top"
 MARKER_PREFIX = "marker_"
+# A plain int: comparing an array with the pybind enum itself is element-by-element Python.
+_GEOM_TYPE = int(mujoco.mjtObj.mjOBJ_GEOM)
 
 
 @dataclass(frozen=True)
@@ -51,7 +53,7 @@ class Scene:
     def labels(self, segmentation: np.ndarray) -> np.ndarray:
         """Object index per pixel of a raw ``mujoco.Renderer`` segmentation image; -1 elsewhere."""
         geom_ids, object_types = segmentation[..., 0], segmentation[..., 1]
-        is_geom = (object_types == mujoco.mjtObj.mjOBJ_GEOM) & (geom_ids >= 0)
+        is_geom = (object_types == _GEOM_TYPE) & (geom_ids >= 0)
         labels = np.full(geom_ids.shape, -1, dtype=np.int32)
         labels[is_geom] = self.object_of_geom[geom_ids[is_geom]]
         return labels

@@ -33,19 +33,21 @@
 
   <worldbody>
     <body name="frame" childclass="xcarve">
-      <geom class="visual" name="rail_left" size="0.02 0.48 0.02" pos="-0.12 0.375 0.62" material="aluminium"/>
-      <geom class="visual" name="rail_right" size="0.02 0.48 0.02" pos="0.87 0.375 0.62" material="aluminium"/>
-      <geom class="visual" name="leg_fl" size="0.02 0.02 0.31" pos="-0.12 -0.1 0.31" material="aluminium"/>
-      <geom class="visual" name="leg_fr" size="0.02 0.02 0.31" pos="0.87 -0.1 0.31" material="aluminium"/>
-      <geom class="visual" name="leg_bl" size="0.02 0.02 0.31" pos="-0.12 0.85 0.31" material="aluminium"/>
-      <geom class="visual" name="leg_br" size="0.02 0.02 0.31" pos="0.87 0.85 0.31" material="aluminium"/>
+      <!-- Legs stand outside the camera's footprint (about 330 mm across at 0.4 m) at every
+           workspace position, so the frame never shows in the images. -->
+      <geom class="visual" name="rail_left" size="0.02 0.64 0.02" pos="-0.27 0.375 0.62" material="aluminium"/>
+      <geom class="visual" name="rail_right" size="0.02 0.64 0.02" pos="1.02 0.375 0.62" material="aluminium"/>
+      <geom class="visual" name="leg_fl" size="0.02 0.02 0.31" pos="-0.27 -0.25 0.31" material="aluminium"/>
+      <geom class="visual" name="leg_fr" size="0.02 0.02 0.31" pos="1.02 -0.25 0.31" material="aluminium"/>
+      <geom class="visual" name="leg_bl" size="0.02 0.02 0.31" pos="-0.27 1.0 0.31" material="aluminium"/>
+      <geom class="visual" name="leg_br" size="0.02 0.02 0.31" pos="1.02 1.0 0.31" material="aluminium"/>
     </body>
 
     <body name="y_gantry" childclass="xcarve">
       <joint name="y" axis="0 1 0"/>
       <inertial pos="0.375 0 0.66" mass="2.5" diaginertia="0.12 0.002 0.12"/>
-      <geom class="visual" name="beam" size="0.52 0.03 0.03" pos="0.375 0 0.67" material="aluminium"/>
-      <geom class="collision" size="0.52 0.03 0.03" pos="0.375 0 0.67"/>
+      <geom class="visual" name="beam" size="0.665 0.03 0.03" pos="0.375 0 0.67" material="aluminium"/>
+      <geom class="collision" size="0.665 0.03 0.03" pos="0.375 0 0.67"/>
 
       <body name="x_carriage">
         <joint name="x" axis="1 0 0"/>

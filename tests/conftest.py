@@ -23,3 +23,22 @@ def make_gantry(one_marker_scene):
     yield make
     for gantry in gantries:
         gantry.close()
+
+
+@pytest.fixture(scope="session")
+def assets(tmp_path_factory):
+    """A 16 x 16 grid of the default bed (50 mm apart) and a fast CAE trained on it briefly."""
+    from agent.cae_train import CAETrainConfig, train_cae
+    from agent.config import SimulatorConfig
+    from agent.data import load_images, render_grid, save_images
+    from agent.environment import make_simulator
+
+    root = tmp_path_factory.mktemp("agent-assets")
+    sim = make_simulator(SimulatorConfig())
+    try:
+        save_images(root / "images.npz", render_grid(sim, 50.0, progress=False))
+    finally:
+        sim.close()
+    images = load_images(root / "images.npz")
+    train_cae(images.gray, CAETrainConfig(epochs=3, batch_size=32), root / "cae", progress=False)
+    return root

@@ -1,0 +1,172 @@
+"""Sweeps and their report: pool vs Ray identity, resume after a kill, table = metrics, bad input."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+
+from agent.report import area_under_curve, write_report
+from agent.sweep import load_sweep, run_sweep
+
+
+def write_sweep(path, assets, iterations=100, extra=""):
+    path.write_text(
+        f"""
+base = "paper"
+seeds = [0, 1]
+[grid]
+"memory.mem_size" = [0, 2]
+[set]
+iterations = {iterations}
+"data.images" = "{assets / "images.npz"}"
+"cae.checkpoint" = "{assets / "cae" / "cae.pt"}"
+"loop.metrics_every" = 25
+"loop.checkpoint_every" = 25
+{extra}
+"""
+    )
+    return path
+
+
+def run_dirs(out):
+    return sorted(p.parent for p in out.glob("*/seed-*/config.toml"))
+
+
+def metrics(run_dir):
+    with np.load(run_dir / "metrics.npz") as data:
+        return {key: data[key] for key in data.files}
+
+
+@pytest.fixture(scope="module")
+def pool_sweep(assets, tmp_path_factory):
+    root = tmp_path_factory.mktemp("sweep")
+    spec = load_sweep(write_sweep(root / "tiny.toml", assets))
+    outcomes = run_sweep(spec, root / "pool", workers=2, progress=False)
+    assert sorted(outcomes.values()) == ["ran"] * 4
+    return root
+
+
+def test_pool_and_ray_sweeps_write_identical_runs(pool_sweep):
+    spec = load_sweep(pool_sweep / "tiny.toml")
+    run_sweep(spec, pool_sweep / "ray", use_ray=True, progress=False)
+    pool_runs, ray_runs = run_dirs(pool_sweep / "pool"), run_dirs(pool_sweep / "ray")
+    assert [p.relative_to(pool_sweep / "pool") for p in pool_runs] == [
+        p.relative_to(pool_sweep / "ray") for p in ray_runs
+    ]
+    assert len(pool_runs) == 4
+    for pool_run, ray_run in zip(pool_runs, ray_runs, strict=True):
+        assert (pool_run / "config.toml").read_text() == (ray_run / "config.toml").read_text()
+        a, b = metrics(pool_run), metrics(ray_run)
+        assert a.keys() == b.keys()
+        for key in a:
+            np.testing.assert_array_equal(a[key], b[key], err_msg=f"{pool_run.name}: {key}")
+
+
+def test_seeds_differ_and_memory_changes_the_result(pool_sweep):
+    out = pool_sweep / "pool"
+    seed0, seed1 = metrics(out / "mem_size-2" / "seed-0"), metrics(out / "mem_size-2" / "seed-1")
+    assert not np.array_equal(seed0["eval_forward_mse"], seed1["eval_forward_mse"])
+    no_memory = metrics(out / "mem_size-0" / "seed-0")
+    assert not np.array_equal(seed0["eval_forward_mse"], no_memory["eval_forward_mse"])
+
+
+def test_report_writes_figures_and_a_table_equal_to_the_metrics(pool_sweep, tmp_path):
+    written = write_report(pool_sweep / "pool", tmp_path / "report")
+    for name in written["figures"]:
+        assert os.path.getsize(name) > 5000
+    assert (tmp_path / "report" / "mse_by_mem_size.png").is_file()
+    assert {p.rsplit("/", 1)[-1] for p in written["figures"]} >= {
+        "with_memory_explored.png",
+        "without_memory_goal_predictions.png",
+        "with_memory_learning_progress.png",
+    }
+    table = json.loads((tmp_path / "report" / "summary.json").read_text())
+    assert len(table) == 4  # 2 configurations x forward/inverse
+    for row in table:
+        runs = [metrics(pool_sweep / "pool" / row["config"] / f"seed-{s}") for s in (0, 1)]
+        key = f"eval_{row['measure']}_mse"
+        finals = [m[key][-1] for m in runs]
+        aucs = [area_under_curve(m["eval_iteration"], m[key]) for m in runs]
+        assert row["final_mean"] == pytest.approx(np.mean(finals))
+        assert row["final_std"] == pytest.approx(np.std(finals, ddof=1))
+        assert row["auc_mean"] == pytest.approx(np.mean(aucs))
+        if row["config"] == "mem_size-0":
+            assert row["final_p_vs_no_memory"] is None
+        else:
+            assert 0.0 <= row["final_p_vs_no_memory"] <= 1.0
+    assert "mem_size-2 | forward" in (tmp_path / "report" / "summary.md").read_text()
+
+
+def test_killed_sweep_resumes_without_redoing_finished_runs(assets, pool_sweep, tmp_path):
+    sweep_file = write_sweep(tmp_path / "tiny.toml", assets)
+    out = tmp_path / "out"
+    command = [
+        sys.executable,
+        "-c",
+        "from agent.cli import main; main()",
+        "sweep",
+        str(sweep_file),
+        "-o",
+        str(out),
+        "-j",
+        "1",
+        "-q",
+    ]
+    process = subprocess.Popen(
+        command, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True
+    )
+    deadline = time.monotonic() + 240
+    while not list(out.glob("*/seed-*/summary.json")) and time.monotonic() < deadline:
+        time.sleep(0.2)
+    os.killpg(process.pid, signal.SIGKILL)
+    process.wait()
+    finished = {p.parent: p.stat().st_mtime_ns for p in out.glob("*/seed-*/summary.json")}
+    assert 1 <= len(finished) < 4
+    outcomes = run_sweep(load_sweep(sweep_file), out, workers=1, progress=False)
+    assert sorted(outcomes.values()).count("skipped") == len(finished)
+    for run_dir, mtime in finished.items():
+        assert (run_dir / "summary.json").stat().st_mtime_ns == mtime
+    for run_dir in run_dirs(out):
+        reference = metrics(pool_sweep / "pool" / run_dir.relative_to(out))
+        for key, values in metrics(run_dir).items():
+            np.testing.assert_array_equal(values, reference[key])
+
+
+@pytest.mark.parametrize(
+    "extra, message",
+    [('colour = "red"', "unknown config key 'colour'"), ('"memory.p_em" = 2.0', "memory.p_em")],
+)
+def test_bad_sweep_values_are_rejected(assets, tmp_path, extra, message):
+    with pytest.raises(ValueError, match=message):
+        load_sweep(write_sweep(tmp_path / "bad.toml", assets, extra=extra))
+
+
+def test_unknown_top_level_key_is_rejected(tmp_path):
+    (tmp_path / "bad.toml").write_text('base = "paper"\nsedes = [1]\n')
+    with pytest.raises(ValueError, match="unknown key.*sedes"):
+        load_sweep(tmp_path / "bad.toml")
+
+
+def test_incompatible_sweep_folder_is_refused(assets, pool_sweep, tmp_path):
+    out = tmp_path / "old"
+    out.mkdir()
+    (out / "sweep.json").write_text(json.dumps({"format": "lettuce-agent-sweep/0", "sweep": {}}))
+    with pytest.raises(ValueError, match="format 'lettuce-agent-sweep/0'"):
+        run_sweep(load_sweep(pool_sweep / "tiny.toml"), out, progress=False)
+    other = write_sweep(tmp_path / "other.toml", assets, iterations=50)
+    with pytest.raises(ValueError, match="different sweep"):
+        run_sweep(load_sweep(other), pool_sweep / "pool", progress=False)
+
+
+def test_unreachable_ray_address_is_a_clear_error(pool_sweep, tmp_path):
+    with pytest.raises(RuntimeError, match="cannot reach a Ray cluster at '127.0.0.1:1'"):
+        run_sweep(
+            load_sweep(pool_sweep / "tiny.toml"), tmp_path / "r", ray_address="127.0.0.1:1", use_ray=True
+        )
