@@ -10,6 +10,8 @@ from typing import TYPE_CHECKING, Annotated, Any
 
 import typer
 
+from agent.cli_sweep import report_command, sweep_command
+
 if TYPE_CHECKING:
     from agent.recording import RerunOptions
 
@@ -45,6 +47,9 @@ def _rerun_options(rerun: str | None, image_every: int) -> RerunOptions | None:
     from lettuce_mj.rerun_sink import parse_sink
 
     return RerunOptions(parse_sink(rerun), image_every)
+
+app.command("sweep")(sweep_command)
+app.command("report")(report_command)
 
 
 def _parse_set(assignments: list[str]) -> dict[str, Any]:
