@@ -44,7 +44,7 @@ class SimulatorConfig:
     spacing_mm: float = 100.0
     """Kinematic mode: distance between samples along a move, in mm."""
     dataset: str = ""
-    """Replay: the recorded grid to replay."""
+    """Replay: the recorded grid to replay, a Zarr scan (``lettuce-mj scan``) or an image-set ``.npz``."""
 
     def __post_init__(self) -> None:
         _check_choice("simulator", "kind", self.kind, ("live", "replay"))

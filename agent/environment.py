@@ -30,9 +30,16 @@ def make_simulator(config: SimulatorConfig) -> Simulator:
             raise ValueError(
                 "simulator.kind = 'replay' needs simulator.dataset: a scan made by `lettuce-mj scan`"
             )
+        from lettuce_mj.dataset import GridImages
         from lettuce_mj.replay import ReplaySimulator
 
-        return ReplaySimulator(Path(config.dataset), mode=config.mode, spacing_mm=config.spacing_mm)
+        path = Path(config.dataset)
+        if path.is_file():  # an image set of ours (.npz), held in memory
+            images = load_images(path)
+            source = GridImages(images.positions_mm, {"gray": images.gray})
+        else:
+            source = path
+        return ReplaySimulator(source, mode=config.mode, spacing_mm=config.spacing_mm)
     from lettuce_mj.gantry import Gantry, GantryConfig
 
     return Gantry(_scene(config.layout), GantryConfig(mode=config.mode, spacing_mm=config.spacing_mm))

@@ -2,10 +2,11 @@
 
     python scripts/bench_agent.py [--quick]
 
-The loop row is a whole run (5000 iterations, mem_size 20, p_em 0.1, fast CAE) on live
-rendering of the default bed, with the share of its time spent rendering, encoding,
-fitting and in the rest (bookkeeping). Targets on a 2-core CPU: 5000 iterations in
-<= 5 min live; the paper CAE encodes >= 100 images/s.
+The loop rows are whole runs (5000 iterations, mem_size 20, p_em 0.1, fast CAE) on live
+rendering of the default bed and on the replay of a 50 mm grid of it, with the share of
+their time spent rendering, encoding, fitting and in the rest (bookkeeping). Targets on a
+2-core CPU: 5000 iterations in <= 5 min live and <= 2 min on replay; the paper CAE encodes
+>= 100 images/s.
 """
 
 from __future__ import annotations
@@ -56,38 +57,39 @@ def cae_speed(preset: str, quick: bool) -> list[dict]:
     ]
 
 
-def loop_speed(quick: bool, folder: Path) -> list[dict]:
-    """Iterations/s of a live run and where its time goes."""
+def loop_speed(quick: bool, folder: Path, simulator: str) -> list[dict]:
+    """Iterations/s of a run (live rendering, or the replay of a 50 mm grid) and where its time goes."""
     iterations = 500 if quick else 5000
-    sim = make_simulator(SimulatorConfig())
-    try:
-        save_images(folder / "images.npz", render_grid(sim, 50.0, progress=False))
-    finally:
-        sim.close()
-    torch.manual_seed(0)
-    save_torch(
-        folder / "cae.pt",
-        {"format": "lettuce-agent-cae", "preset": "fast", "model": CAE("fast").state_dict()},
-    )
-    config = with_overrides(
-        RunConfig(),
-        {
-            "iterations": iterations,
-            "memory.mem_size": 20,
-            "memory.p_em": 0.1,
-            "data.images": str(folder / "images.npz"),
-            "cae.checkpoint": str(folder / "cae.pt"),
-        },
-    )
+    images = folder / "images.npz"
+    if not images.exists():
+        sim = make_simulator(SimulatorConfig())
+        try:
+            save_images(images, render_grid(sim, 50.0, progress=False))
+        finally:
+            sim.close()
+        torch.manual_seed(0)
+        save_torch(
+            folder / "cae.pt",
+            {"format": "lettuce-agent-cae", "preset": "fast", "model": CAE("fast").state_dict()},
+        )
+    overrides = {
+        "iterations": iterations,
+        "memory.mem_size": 20,
+        "memory.p_em": 0.1,
+        "data.images": str(images),
+        "cae.checkpoint": str(folder / "cae.pt"),
+        "simulator.kind": simulator,
+    }
+    if simulator == "replay":
+        overrides["simulator.dataset"] = str(images)
     started = time.perf_counter()
-    summary = start_run(config, folder / "run", progress=False)
+    summary = start_run(with_overrides(RunConfig(), overrides), folder / simulator, progress=False)
     seconds = time.perf_counter() - started
-    parts = summary["seconds_by_part"]
     loop_seconds = summary["seconds_this_session"]
-    label = f"agent loop, live ({iterations} it, mem 20, p_em 0.1)"
+    label = f"agent loop, {simulator} ({iterations} it, mem 20, p_em 0.1)"
     rows = [
         {
-            "benchmark": f"{label}",
+            "benchmark": label,
             "value": summary["iterations_per_s_this_session"],
             "unit": "it/s",
             "seconds": loop_seconds,
@@ -95,10 +97,12 @@ def loop_speed(quick: bool, folder: Path) -> list[dict]:
             "samples": summary["samples"],
         }
     ]
-    bookkeeping = loop_seconds - sum(parts.values())
-    for part, value in [*parts.items(), ("bookkeeping", bookkeeping)]:
+    parts = summary["seconds_by_part"]
+    parts["bookkeeping"] = loop_seconds - sum(parts.values())
+    for part, value in parts.items():
+        name = "path + nearest image" if part == "render" and simulator == "replay" else part
         rows.append(
-            {"benchmark": f"  share of time: {part}", "value": 100 * value / loop_seconds, "unit": "%"}
+            {"benchmark": f"  share of time: {name}", "value": 100 * value / loop_seconds, "unit": "%"}
         )
     rows.append({"benchmark": f"  {iterations} iterations, whole loop", "value": loop_seconds, "unit": "s"})
     return rows
@@ -108,8 +112,9 @@ def run(quick: bool) -> list[dict]:
     """Every agent benchmark as rows {benchmark, value, unit, ...}."""
     rows = cae_speed("fast", quick) + cae_speed("paper", quick)
     with tempfile.TemporaryDirectory() as folder:
-        rows += loop_speed(quick, Path(folder))
-    return rows  # replay rows join once lettuce_mj.replay exists
+        rows += loop_speed(quick, Path(folder), "live")
+        rows += loop_speed(quick, Path(folder), "replay")
+    return rows
 
 
 if __name__ == "__main__":

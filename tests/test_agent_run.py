@@ -125,10 +125,14 @@ def test_sigkill_then_resume_gives_the_uninterrupted_metrics(assets, reference_r
         np.testing.assert_array_equal(resumed[key], expected[key], err_msg=key)
 
 
-def test_learning_happens(assets, tmp_path):
-    config = small_config(
-        assets, iterations=500, **{"simulator.spacing_mm": 50.0, "loop.checkpoint_every": 500}
-    )
+def test_learning_happens_on_the_replay_of_a_small_scan(assets, tmp_path):
+    replay = {
+        "simulator.kind": "replay",
+        "simulator.dataset": str(assets / "images.npz"),
+        "simulator.spacing_mm": 50.0,
+        "loop.checkpoint_every": 500,
+    }
+    config = small_config(assets, iterations=500, **replay)
     summary = start_run(config, tmp_path / "learn", progress=False)
     m = metrics(tmp_path / "learn")
     assert summary["forward_mse"]["last"] < 0.2 * summary["forward_mse"]["first"]
