@@ -70,6 +70,7 @@ class CAE(nn.Module):
         if preset not in PRESETS:
             raise ValueError(f"CAE preset {preset!r} is unknown; choose one of {', '.join(PRESETS)}")
         self.preset = preset
+        self.trained_on: dict = {}  # train settings and image count, when loaded from training
         make_encoder, make_decoder = _BUILDERS[preset]
         self.encoder = make_encoder()
         self.decoder = make_decoder()
@@ -135,4 +136,5 @@ def load_cae(path: Path, preset: str | None = None, device: str = "cpu") -> CAE:
         )
     model = CAE(state["preset"])
     model.load_state_dict(state["model"])
+    model.trained_on = {key: state[key] for key in ("train_config", "images") if key in state}
     return model.to(device, memory_format=torch.channels_last).eval()

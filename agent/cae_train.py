@@ -49,6 +49,17 @@ def split(count: int, held_out: float, seed: int) -> tuple[np.ndarray, np.ndarra
     return np.sort(order[n_held:]), np.sort(order[:n_held])
 
 
+def held_out_of(cae: CAE, count: int) -> np.ndarray:
+    """Indices of the images (of a set of ``count``) that ``cae`` was not trained on."""
+    info = cae.trained_on
+    if info.get("images") != count:
+        raise ValueError(
+            f"data.test_from = 'cae-held-out' needs a CAE trained by lettuce-agent on this image set of "
+            f"{count} images (this one: {info.get('images', 'unknown')}); use data.test_from = 'all'"
+        )
+    return split(count, info["train_config"]["held_out"], info["train_config"]["seed"])[1]
+
+
 def held_out_mse(model: CAE, gray: np.ndarray) -> float:
     """Mean squared reconstruction error per pixel, images scaled to [0, 1]."""
     decoded = np.concatenate([model.reconstruct(gray[i : i + 256]) for i in range(0, len(gray), 256)])

@@ -62,8 +62,12 @@ class DataConfig:
     """Rendered grid: spacing in mm (15 mm gives 51 x 51 = 2601 images)."""
     test_size: int = 50
     """Test images with known positions for the forward/inverse MSE."""
+    test_from: str = "all"
+    """``all``: any image of the set (the paper); ``cae-held-out``: only images the CAE was not
+    trained on (needs a CAE trained by lettuce-agent on this image set)."""
 
     def __post_init__(self) -> None:
+        _check_choice("data", "test_from", self.test_from, ("all", "cae-held-out"))
         _check_range("data", "grid_spacing_mm", self.grid_spacing_mm, 1.0, 750.0)
         _check_range("data", "test_size", self.test_size, 1)
 

@@ -21,6 +21,7 @@ import torch
 from tqdm import tqdm
 
 from agent.cae import CAE
+from agent.cae_train import held_out_of
 from agent.checkpoint import atomic_write, load_checkpoint, save_json, save_npz, save_torch
 from agent.config import RunConfig, load_config, to_toml
 from agent.data import WORKSPACE_MM, ImageSet
@@ -45,7 +46,12 @@ def make_targets(
             f"{config.data.test_size + config.goals.count} are needed (use a finer data.grid_spacing_mm)"
         )
     codes = cae.encode(images.gray)
-    test = rng.choice(len(images), config.data.test_size, replace=False)
+    pool = np.arange(len(images)) if config.data.test_from == "all" else held_out_of(cae, len(images))
+    if len(pool) < config.data.test_size:
+        raise ValueError(
+            f"data.test_size = {config.data.test_size} exceeds the {len(pool)} images to test on"
+        )
+    test = pool[rng.choice(len(pool), config.data.test_size, replace=False)]
     rest = np.setdiff1d(np.arange(len(images)), test)
     goals = rest[choose_goals(codes[rest], config.goals.count, config.goals.strategy, rng)]
     targets = Targets(

@@ -84,6 +84,20 @@ def test_a_fit_every_16_samples_on_new_samples_plus_memory(assets):
     assert len(state.batcher.motor) == total % 16
 
 
+def test_test_images_can_be_held_out_of_the_cae_training(assets):
+    from agent.cae_train import split
+
+    images, cae = load_images(assets / "images.npz"), load_cae(assets / "cae" / "cae.pt")
+    config = small_config(assets, **{"data.test_from": "cae-held-out", "data.test_size": 20})
+    _, saved = make_targets(config, images, cae, np.random.default_rng(0))
+    held_out = split(len(images), 0.1, 0)[1]
+    assert set(saved["test_index"]) <= set(held_out) and len(saved["test_index"]) == 20
+    with pytest.raises(ValueError, match="exceeds the 26 images"):
+        make_targets(
+            small_config(assets, **{"data.test_from": "cae-held-out"}), images, cae, np.random.default_rng(0)
+        )
+
+
 def test_same_seed_same_metrics(assets, reference_run, tmp_path):
     start_run(small_config(assets), tmp_path / "again", progress=False)
     first, second = metrics(reference_run), metrics(tmp_path / "again")
