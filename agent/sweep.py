@@ -33,7 +33,7 @@ from tqdm import tqdm
 
 from agent.checkpoint import save_json
 from agent.config import RunConfig, load_config, resolve_config_path, with_overrides
-from agent.run import resume_run, start_run
+from agent.run import configure_torch, resume_run, start_run
 
 SWEEP_FORMAT = "lettuce-agent-sweep/1"
 SWEEP_KEYS = {"base", "seeds", "grid", "set"}
@@ -204,6 +204,7 @@ def prepare_shared_inputs(runs: list[PlannedRun]) -> None:
         if key in seen or run_status(run.run_dir) == "done":
             continue
         seen.add(key)
+        configure_torch(run.config)  # the runs' thread count: more threads only contend on a busy CPU
         sim = make_simulator(run.config.simulator)
         try:
             trained_cae(run.config, image_set(run.config, sim, progress=True), progress=True)
