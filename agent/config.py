@@ -79,7 +79,7 @@ class CAEConfig:
     checkpoint: str = ""
     """A CAE checkpoint; empty uses (and if needed trains) one cached for the image set."""
     preset: str = "auto"
-    """``paper``, ``fast``, or ``auto`` (paper with CUDA, fast without)."""
+    """``paper``, ``fast``, or ``auto``: paper with CUDA, fast without, or whatever ``checkpoint`` holds."""
     epochs: int = 50
     """Training epochs when the CAE has to be trained (paper: 50)."""
     batch_size: int = 16

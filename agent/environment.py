@@ -98,10 +98,14 @@ def cae_preset(config: RunConfig) -> str:
 
 
 def trained_cae(config: RunConfig, images: ImageSet, progress: bool = True) -> CAE:
-    """The configured CAE checkpoint, or one trained on ``images`` and cached (resumable)."""
-    preset = cae_preset(config)
+    """The configured CAE checkpoint, or one trained on ``images`` and cached (resumable).
+
+    A checkpoint is checked against ``cae.preset`` unless that is ``auto``.
+    """
     if config.cae.checkpoint:
-        return load_cae(Path(config.cae.checkpoint), preset)
+        expected = None if config.cae.preset == "auto" else config.cae.preset
+        return load_cae(Path(config.cae.checkpoint), expected)
+    preset = cae_preset(config)
     train = CAETrainConfig(preset=preset, epochs=config.cae.epochs, batch_size=config.cae.batch_size)
     if config.data.images:
         source = _path_key(config.data.images)
