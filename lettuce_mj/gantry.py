@@ -8,13 +8,17 @@
   ``sample_interval_s`` of simulated time until the move settles, and once settled.
 - ``endpoint``: only the target is rendered (what the authors' code effectively did).
 
-Cost: each sample is one render (about 3 ms for a 64x64 grayscale image of a plant
-bed on a 2-core CPU), so a move's cost grows with its length / ``spacing_mm``; in
-physics mode stepping adds about 0.5 ms per simulated 0.1 s.
+Cost: each sample is one render (2-3 ms for a 64x64 grayscale image of a plant bed on
+a 2-core CPU), so a move's cost grows with its length / ``spacing_mm``; in physics mode
+stepping adds about 0.5 ms per simulated 0.1 s. Software rendering pays for every
+triangle it is sent, so before each sample the objects whose bounding sphere cannot
+reach the view are hidden (``GantryConfig.cull``); the pixels are those of the full scene.
 """
 
 from __future__ import annotations
 
+from collections.abc import Iterator
+from contextlib import contextmanager, nullcontext
 from dataclasses import dataclass, field
 from typing import Literal
 
@@ -53,6 +57,8 @@ class GantryConfig:
     """(height, width) of the RGB images, when rendered."""
     channels: tuple[Channel, ...] = ("gray",)
     """What each sample renders. Depth and segmentation use ``gray_size``."""
+    cull: bool = True
+    """Skip drawing objects that cannot be in view (same pixels, fewer triangles)."""
 
     def __post_init__(self) -> None:
         if self.mode not in SAMPLE_MODES:
@@ -63,6 +69,38 @@ class GantryConfig:
         for name in ("spacing_mm", "sample_interval_s", "settle_tolerance_mm", "max_move_s"):
             if not getattr(self, name) > 0:
                 raise ValueError(f"{name}={getattr(self, name)} must be > 0")
+
+
+class ViewCuller:
+    """Hides, for one render, the objects whose footprint cannot reach the camera's view.
+
+    The test is conservative: a geom's bounding sphere against the view's footprint on
+    the bed (its widest extent, since objects stand on the bed below the camera).
+    Geoms are moved to a group the renderer does not draw and restored right after.
+    """
+
+    HIDDEN_GROUP = 5  # MuJoCo's default visual options draw geom groups 0-2 only
+    MARGIN_MM = 10.0
+
+    def __init__(self, scene: Scene, data: mujoco.MjData, aspect: float) -> None:
+        model = scene.model
+        self._model = model
+        self._geoms = np.flatnonzero(scene.object_of_geom >= 0)
+        self._groups = model.geom_group[self._geoms].copy()
+        self._xy_mm = data.geom_xpos[self._geoms, :2] * 1000.0  # objects are static
+        fovy = np.radians(model.cam_fovy[scene.camera_id])
+        half_height_mm = scene.camera_height_m * 1000.0 * np.tan(fovy / 2)
+        half_view_mm = np.array([half_height_mm * aspect, half_height_mm])
+        self._reach_mm = half_view_mm + model.geom_rbound[self._geoms, None] * 1000.0 + self.MARGIN_MM
+
+    @contextmanager
+    def only_near(self, camera_mm: np.ndarray) -> Iterator[None]:
+        visible = np.all(np.abs(self._xy_mm - camera_mm) <= self._reach_mm, axis=1)
+        self._model.geom_group[self._geoms] = np.where(visible, self._groups, self.HIDDEN_GROUP)
+        try:
+            yield
+        finally:
+            self._model.geom_group[self._geoms] = self._groups
 
 
 @dataclass
@@ -93,12 +131,16 @@ class Gantry:
         self.model = scene.model
         self.data = mujoco.MjData(self.model)
         self.camera = CameraRenderer(scene)
+        self._culler: ViewCuller | None = None
         joint = mujoco.mjtObj.mjOBJ_JOINT
         actuator = mujoco.mjtObj.mjOBJ_ACTUATOR
         self._qpos = [self.model.jnt_qposadr[mujoco.mj_name2id(self.model, joint, n)] for n in "xy"]
         self._qvel = [self.model.jnt_dofadr[mujoco.mj_name2id(self.model, joint, n)] for n in "xy"]
         self._ctrl = [mujoco.mj_name2id(self.model, actuator, n) for n in "xy"]
         self.reset()
+        if self.config.cull:
+            sizes = [self.config.gray_size, self.config.rgb_size]
+            self._culler = ViewCuller(scene, self.data, max(w / h for h, w in sizes))
 
     def reset(self) -> None:
         """Back to the ``home`` keyframe (0, 0) at time 0."""
@@ -116,14 +158,14 @@ class Gantry:
     def teleport(self, *target: float, clip: bool = False) -> np.ndarray:
         """Put the carriages at ``(x, y)`` mm at rest, without dynamics; return the position."""
         target_mm, _ = check_target(parse_target(target), clip)
-        self._set_state(target_mm)
+        self.place(target_mm)
         return self.position()
 
     def render_at(self, *target: float, clip: bool = False) -> MoveSamples:
         """Teleport to ``(x, y)`` mm and render one sample there."""
         target_mm, clipped = check_target(parse_target(target), clip)
-        self._set_state(target_mm)
-        return self._samples([self._observe()], target_mm, clipped)
+        self.place(target_mm)
+        return self._samples([self.observe()], target_mm, clipped)
 
     def move_to(self, *target: float, clip: bool = False) -> MoveSamples:
         """Move to ``(x, y)`` mm and return the camera samples along the way.
@@ -143,11 +185,12 @@ class Gantry:
             )
             observations = []
             for point in path:
-                self._set_state(point)
-                observations.append(self._observe())
+                self.place(point)
+                observations.append(self.observe())
         return self._samples(observations, target_mm, clipped)
 
-    def _set_state(self, position_mm: np.ndarray) -> None:
+    def place(self, position_mm: np.ndarray) -> None:
+        """Put the carriages at rest at ``position_mm``, unchecked (scans go past the soft limits)."""
         self.data.qpos[self._qpos] = position_mm / 1000.0
         self.data.qvel[self._qvel] = 0.0
         self.data.ctrl[self._ctrl] = position_mm / 1000.0
@@ -165,8 +208,8 @@ class Gantry:
             if self._settled(target_mm):
                 break
             if steps % steps_per_sample == 0:
-                observations.append(self._observe())
-        observations.append(self._observe())
+                observations.append(self.observe())
+        observations.append(self.observe())
         return observations
 
     def _settled(self, target_mm: np.ndarray) -> bool:
@@ -174,9 +217,17 @@ class Gantry:
         speed_mm_s = np.abs(self.data.qvel[self._qvel]).max() * 1000.0
         return error_mm <= self.config.settle_tolerance_mm and speed_mm_s < 5.0
 
-    def _observe(self) -> dict:
+    def observe(self) -> dict:
+        """One sample at the current state: position, time and the configured channels."""
+        position_mm = self.position()
+        observation = {"position_mm": position_mm, "time_s": self.time_s}
+        with self._culler.only_near(position_mm) if self._culler else nullcontext():
+            observation |= self._render_channels()
+        return observation
+
+    def _render_channels(self) -> dict[str, np.ndarray]:
         config, data, camera = self.config, self.data, self.camera
-        observation = {"position_mm": self.position(), "time_s": self.time_s}
+        observation = {}
         for channel in config.channels:
             if channel == "gray":
                 observation[channel] = camera.gray(data, *config.gray_size)

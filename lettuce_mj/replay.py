@@ -74,7 +74,7 @@ class ReplaySimulator(Gantry):
         _, index = self._tree.query(np.asarray(positions_mm, dtype=np.float64))
         return index
 
-    def _observe(self) -> dict:
+    def observe(self) -> dict:
         position = self.position()
         index = int(self.nearest_index(position))
         observation = {"position_mm": position, "time_s": self.time_s}

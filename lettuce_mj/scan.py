@@ -15,7 +15,6 @@ dynamics is involved.
 
 from __future__ import annotations
 
-import math
 import os
 import platform
 import shutil
@@ -44,9 +43,6 @@ from lettuce_mj.gantry import CHANNELS, Gantry, GantryConfig
 from lettuce_mj.layout import layout_from_dict, load_layout
 from lettuce_mj.resources import asset_path
 from lettuce_mj.scene import CAMERA_NAME, DEFAULT_CAMERA_HEIGHT_M, Scene
-
-_HIDDEN_GROUP = 5  # MuJoCo's default visual options draw geom groups 0-2 only
-_CULL_MARGIN_MM = 10.0
 
 # Metadata that must match for a resumed scan to continue the same one.
 _IDENTITY_KEYS = ("grid", "chunk_len", "channels", "layout", "render", "versions")
@@ -118,14 +114,7 @@ class _Job:
 
 
 class _ChunkRenderer:
-    """A worker's scene and gantry, rendering one chunk of positions at a time.
-
-    Plants that cannot be in the camera's view are hidden before each render (their
-    geoms moved to a geom group the camera does not draw): software rendering pays for
-    every triangle sent, seen or not, and a 64x64 view sees a few of a bed's plants. The
-    test is conservative (a plant's whole horizontal footprint against the view's footprint
-    on the bed, which is its widest), so the pixels are those of a render of the full scene.
-    """
+    """A worker's scene and gantry, rendering one chunk of positions at a time."""
 
     def __init__(self, job: _Job) -> None:
         config = job.config
@@ -135,29 +124,14 @@ class _ChunkRenderer:
         gantry_config = GantryConfig(
             channels=config.channels, gray_size=config.gray_size, rgb_size=config.rgb_size
         )
-        scene = job.source.build(config.camera_height_m)
-        self.gantry = Gantry(scene, gantry_config)
-        plants = scene.metadata.get("plants", [])
-        self._plant_geoms = np.flatnonzero(scene.object_of_geom >= 0)
-        self._owner = scene.object_of_geom[self._plant_geoms]
-        self._groups = scene.model.geom_group[self._plant_geoms].copy()
-        self._plant_mm = np.array([[p["x_mm"], p["y_mm"]] for p in plants]).reshape(-1, 2)
-        fovy_deg = float(scene.model.cam_fovy[scene.camera_id])
-        half_height_mm = scene.camera_height_m * 1000 * math.tan(math.radians(fovy_deg) / 2)
-        aspect = max(w / h for h, w in config.channel_sizes().values())
-        radii = np.array([p["bounding_radius_mm"] for p in plants]).reshape(-1, 1)
-        self._reach_mm = np.array([half_height_mm * aspect, half_height_mm]) + radii + _CULL_MARGIN_MM
+        self.gantry = Gantry(job.source.build(config.camera_height_m), gantry_config)
 
     def render(self, chunk: int) -> dict[str, np.ndarray]:
         observations = []
-        model = self.gantry.model
         for point in self.positions_mm[chunk * self.chunk_len : (chunk + 1) * self.chunk_len]:
-            visible = np.all(np.abs(self._plant_mm - point) <= self._reach_mm, axis=1)
-            model.geom_group[self._plant_geoms] = np.where(visible[self._owner], self._groups, _HIDDEN_GROUP)
-            # The gantry's own state setter and observation, without its workspace check,
-            # so images are exactly what Gantry.render_at gives inside the workspace.
-            self.gantry._set_state(point)
-            observations.append(self.gantry._observe())
+            # place() skips the workspace check: the grid may reach past the soft limits
+            self.gantry.place(point)
+            observations.append(self.gantry.observe())
         return {c: np.stack([o[c] for o in observations]) for c in self.channels}
 
     def close(self) -> None:

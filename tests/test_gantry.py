@@ -5,7 +5,7 @@ import math
 import numpy as np
 import pytest
 
-from lettuce_mj.gantry import GantryConfig
+from lettuce_mj.gantry import Gantry, GantryConfig
 
 
 def test_physics_move_ends_within_half_mm_of_target(make_gantry):
@@ -105,3 +105,20 @@ def test_clip_clamps_and_reports_it(make_gantry):
 def test_bad_gantry_config_is_rejected(config, field):
     with pytest.raises(ValueError, match=field):
         GantryConfig(**config)
+
+
+def test_view_culling_draws_the_same_pixels():
+    from lettuce_mj.bed import load_scene
+
+    scene = load_scene()
+    channels = ("gray", "rgb", "depth", "segmentation")
+    culled = Gantry(scene, GantryConfig(channels=channels, rgb_size=(64, 96)))
+    full = Gantry(scene, GantryConfig(channels=channels, rgb_size=(64, 96), cull=False))
+    rng = np.random.default_rng(1)
+    for position in [(0.0, 0.0), (750.0, 750.0), *rng.uniform(0, 750, (20, 2))]:
+        a, b = culled.render_at(*position), full.render_at(*position)
+        for channel in channels:
+            np.testing.assert_array_equal(a.images[channel], b.images[channel], err_msg=f"{position} {channel}")
+    assert np.array_equal(scene.model.geom_group, full.model.geom_group)  # groups restored after each render
+    culled.close()
+    full.close()
