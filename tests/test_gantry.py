@@ -111,6 +111,7 @@ def test_view_culling_draws_the_same_pixels():
     from lettuce_mj.bed import load_scene
 
     scene = load_scene()
+    groups_before = scene.model.geom_group.copy()
     channels = ("gray", "rgb", "depth", "segmentation")
     culled = Gantry(scene, GantryConfig(channels=channels, rgb_size=(64, 96)))
     full = Gantry(scene, GantryConfig(channels=channels, rgb_size=(64, 96), cull=False))
@@ -118,7 +119,9 @@ def test_view_culling_draws_the_same_pixels():
     for position in [(0.0, 0.0), (750.0, 750.0), *rng.uniform(0, 750, (20, 2))]:
         a, b = culled.render_at(*position), full.render_at(*position)
         for channel in channels:
-            np.testing.assert_array_equal(a.images[channel], b.images[channel], err_msg=f"{position} {channel}")
-    assert np.array_equal(scene.model.geom_group, full.model.geom_group)  # groups restored after each render
+            np.testing.assert_array_equal(
+                a.images[channel], b.images[channel], err_msg=f"{channel} at {position}"
+            )
+    np.testing.assert_array_equal(scene.model.geom_group, groups_before)  # restored after each render
     culled.close()
     full.close()
