@@ -1,0 +1,85 @@
+"""Sweep benchmark: one small sweep on the local pool with 1 and 2 workers and on local Ray.
+
+    python scripts/bench_sweep.py [--quick]
+
+The sweep is the paper's grid (mem_size {0, 10, 20} x p_em {0.1, 0.01}) at 2 seeds and
+few iterations, on live rendering of the default bed, with a pre-rendered image set and a
+briefly trained fast CAE shared by all runs. Ray's overhead per run is (Ray wall time -
+2-worker pool wall time) / runs.
+"""
+
+from __future__ import annotations
+
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+from agent.cae_train import CAETrainConfig, train_cae
+from agent.config import SimulatorConfig
+from agent.data import render_grid, save_images
+from agent.environment import make_simulator
+from agent.sweep import SweepSpec, run_sweep
+
+
+def _shared_inputs(folder: Path) -> dict:
+    sim = make_simulator(SimulatorConfig())
+    try:
+        images = render_grid(sim, 50.0, progress=False)
+    finally:
+        sim.close()
+    save_images(folder / "images.npz", images)
+    train_cae(images.gray, CAETrainConfig(epochs=1, batch_size=32), folder / "cae", progress=False)
+    return {"data.images": str(folder / "images.npz"), "cae.checkpoint": str(folder / "cae" / "cae.pt")}
+
+
+def run(quick: bool = False) -> list[dict]:
+    iterations = 100 if quick else 500
+    rows = []
+    with tempfile.TemporaryDirectory() as temp:
+        folder = Path(temp)
+        spec = SweepSpec(
+            base="paper",
+            seeds=(0, 1),
+            grid={"memory.mem_size": (0, 10, 20), "memory.p_em": (0.1, 0.01)},
+            overrides={"iterations": iterations, "loop.checkpoint_every": 100} | _shared_inputs(folder),
+        )
+        runs = len(spec.seeds) * 6
+        seconds = {}
+        for name, options in (
+            ("pool, 1 worker", {"workers": 1}),
+            ("pool, 2 workers", {"workers": 2}),
+            ("Ray local (2 CPUs)", {"use_ray": True}),
+        ):
+            started = time.perf_counter()
+            run_sweep(spec, folder / name.replace(" ", "_").replace(",", ""), progress=False, **options)
+            seconds[name] = time.perf_counter() - started
+            rows.append(
+                {
+                    "benchmark": f"sweep {runs} runs x {iterations} it, {name}",
+                    "value": seconds[name],
+                    "unit": "s",
+                }
+            )
+        rows.append(
+            {
+                "benchmark": "pool speed-up, 2 workers vs 1",
+                "value": seconds["pool, 1 worker"] / seconds["pool, 2 workers"],
+                "unit": "ratio",
+            }
+        )
+        rows.append(
+            {
+                "benchmark": "Ray overhead per run vs 2-worker pool",
+                "value": (seconds["Ray local (2 CPUs)"] - seconds["pool, 2 workers"]) / runs,
+                "unit": "s/run",
+            }
+        )
+    return rows
+
+
+if __name__ == "__main__":
+    sys.path.insert(0, str(Path(__file__).parent))
+    from bench import print_rows
+
+    print_rows(run(quick="--quick" in sys.argv))
