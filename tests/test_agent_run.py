@@ -12,30 +12,16 @@ import numpy as np
 import pytest
 
 from agent.cae import load_cae
-from agent.cae_train import CAETrainConfig, train_cae
-from agent.config import RunConfig, SimulatorConfig, to_toml, with_overrides
-from agent.data import load_images, render_grid, save_images
+from agent.config import RunConfig, to_toml, with_overrides
+from agent.data import load_images
 from agent.environment import make_simulator
 from agent.figures import run_figures
 from agent.loop import new_state, run_iterations
 from agent.run import configure_torch, make_targets, resume_run, start_run
 
 
-@pytest.fixture(scope="module")
-def assets(tmp_path_factory):
-    """A 16 x 16 grid of the default bed (50 mm apart) and a fast CAE trained on it briefly."""
-    root = tmp_path_factory.mktemp("agent-assets")
-    sim = make_simulator(SimulatorConfig())
-    try:
-        save_images(root / "images.npz", render_grid(sim, 50.0, progress=False))
-    finally:
-        sim.close()
-    images = load_images(root / "images.npz")
-    train_cae(images.gray, CAETrainConfig(epochs=3, batch_size=32), root / "cae", progress=False)
-    return root
-
-
 def small_config(assets, **overrides) -> RunConfig:
+    """A short run on the ``assets`` fixture's grid and CAE (tests/conftest.py)."""
     values = {
         "data.images": str(assets / "images.npz"),
         "cae.checkpoint": str(assets / "cae" / "cae.pt"),
