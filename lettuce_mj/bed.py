@@ -14,7 +14,6 @@ from __future__ import annotations
 
 import math
 import os
-import tempfile
 import warnings
 from pathlib import Path
 
@@ -22,6 +21,7 @@ import cv2
 import numpy as np
 
 from lettuce_mj._gl import import_mujoco
+from lettuce_mj.files import atomic_write
 from lettuce_mj.layout import Layout, Plant, Soil, load_layout
 from lettuce_mj.plants import DEFAULT_LOD, PlantMesh, PlantParams, generate_plant, params_key
 from lettuce_mj.resources import asset_path
@@ -41,18 +41,6 @@ def cache_dir() -> Path:
     return Path(os.environ.get("LETTUCE_MJ_CACHE") or Path.home() / ".cache" / "lettuce-mj")
 
 
-def _write_atomic(path: Path, arrays: dict[str, np.ndarray]) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    handle, temporary = tempfile.mkstemp(dir=path.parent, suffix=".npz.tmp")
-    try:
-        with os.fdopen(handle, "wb") as stream:
-            np.savez(stream, **arrays)
-        os.replace(temporary, path)
-    except BaseException:
-        Path(temporary).unlink(missing_ok=True)
-        raise
-
-
 def cached_plant(params: PlantParams, lod: str = DEFAULT_LOD) -> PlantMesh:
     """:func:`generate_plant`, through the on-disk cache."""
     path = cache_dir() / "plants" / f"{params_key(params, lod)}.npz"
@@ -67,10 +55,11 @@ def cached_plant(params: PlantParams, lod: str = DEFAULT_LOD) -> PlantMesh:
             path.unlink(missing_ok=True)  # a corrupt entry is regenerated below
     mesh = generate_plant(params, lod)
     try:
-        _write_atomic(path, {
+        arrays = {
             "vertices": mesh.vertices, "faces": mesh.faces, "texcoords": mesh.texcoords,
             "texture": mesh.texture, "leaf_count": np.array(mesh.leaf_count),
-        })
+        }
+        atomic_write(path, lambda stream: np.savez(stream, **arrays))
     except OSError as error:  # a read-only or full disk only costs regeneration next time
         warnings.warn(f"plant mesh cache {path.parent} is not writable ({error}); set LETTUCE_MJ_CACHE",
                       stacklevel=2)

@@ -12,14 +12,13 @@ from __future__ import annotations
 
 import json
 import math
-import os
-import tempfile
 from dataclasses import asdict, dataclass, field, fields, replace
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from lettuce_mj.files import atomic_write
 from lettuce_mj.plants import (
     AGE_DAYS_RANGE,
     LEAF_COUNT_RANGE,
@@ -298,18 +297,8 @@ def format_layout(layout: Layout) -> str:
 def save_layout(layout: Layout, path: str | Path) -> Path:
     """Validate and write ``layout`` as JSON, atomically (temporary file, then rename)."""
     validate(layout)
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
     text = format_layout(layout)
-    handle, temporary = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(handle, "w") as stream:
-            stream.write(text)
-        os.replace(temporary, path)
-    except BaseException:
-        Path(temporary).unlink(missing_ok=True)
-        raise
-    return path
+    return atomic_write(path, lambda stream: stream.write(text.encode()))
 
 
 # --- generators ---------------------------------------------------------------------------
