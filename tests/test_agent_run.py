@@ -152,3 +152,20 @@ def test_figures_from_a_run_directory(reference_run):
         "mse.png",
     ]
     assert all(p.stat().st_size > 5000 for p in paths)
+
+
+def test_the_authors_preset_runs_one_image_per_move_and_a_sliding_window(assets, tmp_path):
+    from agent.config import load_config
+
+    overrides = {
+        "data.images": str(assets / "images.npz"),
+        "cae.checkpoint": str(assets / "cae" / "cae.pt"),
+        "simulator.kind": "replay",
+        "simulator.dataset": str(assets / "images.npz"),
+        "iterations": 60,
+    }
+    summary = start_run(load_config("authors", overrides), tmp_path / "authors", progress=False)
+    m = metrics(tmp_path / "authors")
+    assert summary["samples"] == 60, "endpoint mode: one image per move"
+    np.testing.assert_array_equal(m["it_fits"], [0] * 15 + [1] * 45)  # a fit per move once 16 exist
+    assert m["eval_memory_fill"][-1] == 320, "each window of 16 is offered to memory again"
