@@ -189,7 +189,7 @@ def _continue(
         "random_command_share": float(np.mean(log.command_random)),
         "seconds_this_session": seconds,
         "iterations_per_s_this_session": (state.iteration - first) / seconds if seconds else None,
-        "seconds_by_part": log.seconds,
+        "seconds_by_part_all_sessions": log.seconds,
     }
     save_json(out_dir / "summary.json", summary)
     return summary

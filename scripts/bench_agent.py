@@ -97,7 +97,7 @@ def loop_speed(quick: bool, folder: Path, simulator: str) -> list[dict]:
             "samples": summary["samples"],
         }
     ]
-    parts = summary["seconds_by_part"]
+    parts = summary["seconds_by_part_all_sessions"]
     parts["bookkeeping"] = loop_seconds - sum(parts.values())
     for part, value in parts.items():
         name = "path + nearest image" if part == "render" and simulator == "replay" else part
