@@ -91,7 +91,7 @@ def train_cae_command(
         float, typer.Option(help="Fraction of images held out for the reconstruction MSE.")
     ] = 0.1,
     seed: Annotated[int, typer.Option(help="Seed of the split, initial weights and shuffling.")] = 0,
-    resume: Annotated[bool, typer.Option(help="Continue an unfinished cae.pt in --out.")] = True,
+    resume: Annotated[bool, typer.Option(help="Continue the cae.pt in --out (--epochs may grow).")] = True,
     quiet: QuietOption = False,
 ) -> None:
     """Train a CAE offline (Adam, MSE), checkpointing every epoch; write the held-out MSE and a figure."""
