@@ -372,7 +372,8 @@ def run_blueprint() -> rrb.Blueprint:
         rrb.TimeSeriesView(origin=SERIES["lp"], name="LP per goal"),
         rrb.TimeSeriesView(origin=SERIES["pe"], name="PE"),
         rrb.TimeSeriesView(origin=SERIES["goal"], name="selected goal"),
-        rrb.TimeSeriesView(origin="series/mse", name="test MSE (forward, inverse)"),
+        rrb.TimeSeriesView(origin=SERIES["forward"], name="forward test MSE (latent)"),
+        rrb.TimeSeriesView(origin=SERIES["inverse"], name="inverse test MSE (normalised motor)"),
         rrb.TimeSeriesView(origin=SERIES["memory"], name="memory fill"),
     )
     world = rrb.Spatial3DView(origin=WORLD, name="3D", overrides={WORLD_EXPLORED: accumulate})
@@ -382,5 +383,7 @@ def run_blueprint() -> rrb.Blueprint:
             rrb.Vertical(agent, series, row_shares=[1, 3]),
             column_shares=[3, 2],
         ),
-        collapse_panels=True,
+        rrb.BlueprintPanel(state="collapsed"),
+        rrb.SelectionPanel(state="collapsed"),
+        rrb.TimePanel(state="collapsed", timeline="iteration", play_state="following"),
     )

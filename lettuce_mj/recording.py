@@ -234,6 +234,7 @@ class SceneLogger:
     def _set_position(self, position_mm: np.ndarray) -> None:
         self._data.qpos[self._qpos] = np.asarray(position_mm) / 1000.0
         mujoco.mj_kinematics(self.scene.model, self._data)
+        mujoco.mj_camlight(self.scene.model, self._data)  # camera poses are not part of mj_kinematics
 
     def _poses(self, positions_mm: np.ndarray) -> tuple[list[str], np.ndarray, np.ndarray]:
         """Entity paths of the moving bodies and the camera, their translations and wxyz quaternions."""

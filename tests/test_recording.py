@@ -84,6 +84,12 @@ def test_layout_view_has_world_bed_plants_gantry_and_camera(layout_recording, be
         assert archetype in entities[CHANNEL_ENTITIES[channel]].static
     for name in bed_scene.object_names:
         assert "Mesh3D" in entities[f"world/plants/{name}/{name}"].static
+    # The camera hangs over the bed centre at the camera height, looking down (MuJoCo camera axes).
+    centre_m = np.asarray(bed_scene.metadata["bed"]["center_mm"]) / 1000
+    ((translation,),) = entities["world/camera"].columns["Transform3D:translation"]
+    np.testing.assert_allclose(translation, [*centre_m, bed_scene.camera_height_m], atol=1e-6)
+    ((quaternion,),) = entities["world/camera"].columns["Transform3D:quaternion"]
+    np.testing.assert_allclose(np.abs(quaternion), [0, 0, 0, 1], atol=1e-6)
 
 
 def test_plant_meshes_have_the_models_vertex_counts(layout_recording, bed_scene):
