@@ -20,6 +20,7 @@ from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Literal
+from urllib.parse import quote
 
 import rerun as rr
 import rerun.blueprint as rrb
@@ -82,7 +83,8 @@ def open_recording(
     else:
         uri = recording.serve_grpc(default_blueprint=blueprint)
         rr.serve_web_viewer(web_port=WEB_VIEWER_PORT, open_browser=False, connect_to=uri)
-        print(f"rerun: web viewer at http://localhost:{WEB_VIEWER_PORT}/?url={uri}", flush=True)
+        url = f"http://localhost:{WEB_VIEWER_PORT}/?url={quote(uri, safe='')}"
+        print(f"rerun: web viewer at {url}", flush=True)
     try:
         yield recording
         recording.flush()
