@@ -56,12 +56,14 @@ def _scene(layout: str) -> object:
 
 
 def scene_key(config: SimulatorConfig) -> str:
-    """A short name of the scene for cache file names: the layout's content hash, or the replayed scan."""
+    """A short name of the scene for cache file names: the compiled model's hash, or the replayed scan.
+
+    Hashing the compiled model (not the layout file) also renews caches when the plant
+    generator, the gantry model or the camera change.
+    """
     if config.kind == "replay":
         return _path_key(config.dataset)
-    if not config.layout:
-        return "default-bed"
-    return "layout-" + hashlib.sha256(Path(config.layout).read_bytes()).hexdigest()[:12]
+    return f"scene-{_scene(config.layout).fingerprint()}"
 
 
 def _path_key(path: str) -> str:

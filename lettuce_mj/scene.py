@@ -8,6 +8,7 @@ gantry's workspace is; the compiled model is in metres.
 
 from __future__ import annotations
 
+import hashlib
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 
@@ -45,6 +46,12 @@ class Scene:
     object_of_geom: np.ndarray  # int32 per geom: object index, or -1 for the bed and gantry
     camera_height_m: float
     metadata: dict = field(default_factory=dict)
+
+    def fingerprint(self) -> str:
+        """A short hash of the compiled model: equal scenes render equal images."""
+        binary = np.zeros(mujoco.mj_sizeModel(self.model), dtype=np.uint8)
+        mujoco.mj_saveModel(self.model, None, binary)
+        return hashlib.sha256(binary.tobytes()).hexdigest()[:12]
 
     @property
     def camera_id(self) -> int:
