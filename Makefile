@@ -17,7 +17,7 @@ $(STAMP): pyproject.toml
 
 ## demo: a headless curiosity run on the default bed (live rendering), figures + rerun recording in runs/demo
 demo: $(STAMP)
-	$(BIN)/lettuce-agent demo -o runs/demo
+	$(BIN)/lettuce-agent demo -o runs/demo   # figures in runs/demo/figures, recording runs/demo/recording.rrd
 
 ## test: lint, then the whole test suite
 test: $(STAMP)

@@ -202,10 +202,13 @@ def view_command(
 ) -> None:
     """Turn a run directory's logs into a rerun recording: the bed and gantry in 3D, explored
     positions, goals and hull, the series, and camera images re-rendered at the logged positions."""
+    _record_from_logs(run_dir, _rerun_options(rerun, rerun_image_every), quiet)
+
+
+def _record_from_logs(run_dir: Path, options: RerunOptions, quiet: bool) -> None:
     from agent.recording import APPLICATION_ID, check_run_dir, record_run_dir, run_blueprint
     from lettuce_mj.rerun_sink import open_recording
 
-    options = _rerun_options(rerun, rerun_image_every)
     check_run_dir(run_dir)
     with open_recording(options.sink, APPLICATION_ID, run_blueprint()) as recording:
         count = record_run_dir(recording, run_dir, options.image_every, progress=not quiet)
@@ -225,24 +228,38 @@ def figures_command(run_dir: Annotated[Path, typer.Argument(help="A run director
 def demo_command(
     out: Annotated[Path, typer.Option("--out", "-o", help="Run directory.")] = Path("runs/demo"),
     config: ConfigOption = "demo",
+    rerun: Annotated[
+        str | None,
+        typer.Option(
+            "--rerun",
+            help="Where the rerun recording goes: save:PATH.rrd, spawn or serve. "
+            "Default: save:OUT/recording.rrd.",
+        ),
+    ] = None,
+    rerun_image_every: ImageEveryOption = 10,
     quiet: QuietOption = False,
 ) -> None:
-    """A whole headless curiosity run on the default bed with live rendering, then its figures.
+    """A whole headless curiosity run on the default bed with live rendering, then its figures
+    and a rerun recording.
 
     Renders and caches the training images and trains a CAE on first use (cache:
     $LETTUCE_MJ_CACHE/agent or ~/.cache/lettuce-mj/agent). Run again, it resumes an
-    unfinished demo, or only redraws the figures of a finished one.
+    unfinished demo, or only redraws the figures and the recording of a finished one.
     """
     from agent.config import load_config
     from agent.figures import run_figures
     from agent.run import resume_run, start_run
 
-    if (out / "summary.json").exists():
-        typer.echo(f"{out} holds a finished demo; redrawing its figures")
-    elif (out / "config.toml").exists():
-        resume_run(out, progress=not quiet)
+    out.mkdir(parents=True, exist_ok=True)
+    options = _rerun_options(rerun or f"save:{out / 'recording.rrd'}", rerun_image_every)
+    if not (out / "config.toml").exists():
+        start_run(load_config(config), out, progress=not quiet, rerun=options)
     else:
-        start_run(load_config(config), out, progress=not quiet)
+        if (out / "summary.json").exists():
+            typer.echo(f"{out} holds a finished demo; redrawing its figures and recording")
+        else:
+            resume_run(out, progress=not quiet)
+        _record_from_logs(out, options, quiet)  # a live recording would miss the earlier part
     summary = json.loads((out / "summary.json").read_text())
     for path in run_figures(out):
         typer.echo(path)

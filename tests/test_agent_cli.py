@@ -96,3 +96,21 @@ def test_every_command_has_help(monkeypatch, capsys, command):
         main()
     assert exit_info.value.code == 0
     assert "Usage" in capsys.readouterr().out
+
+
+def test_demo_writes_figures_and_a_recording_then_redraws_them(monkeypatch, capsys, assets, tmp_path):
+    config = tmp_path / "demo.toml"
+    config.write_text(
+        f'iterations = 40\n[data]\nimages = "{assets / "images.npz"}"\n'
+        f'[cae]\ncheckpoint = "{assets / "cae" / "cae.pt"}"\n[loop]\ncheckpoint_every = 20\n'
+    )
+    out = tmp_path / "demo"
+    code, _ = lettuce_agent(monkeypatch, capsys, "demo", "-o", str(out), "-c", str(config), "-q")
+    assert code in (0, None)
+    recording = out / "recording.rrd"
+    assert recording.stat().st_size > 100_000
+    assert {p.name for p in (out / "figures").iterdir()} >= {"explored.png", "mse.png"}
+    recording.unlink()
+    code, _ = lettuce_agent(monkeypatch, capsys, "demo", "-o", str(out), "-c", str(config), "-q")
+    assert code in (0, None)
+    assert recording.stat().st_size > 100_000
