@@ -6,14 +6,16 @@ import sys
 
 import typer
 
+from lettuce_mj import cli_layout, cli_scan, cli_view
+
 app = typer.Typer(
     help="Simulate the LettuceThink camera gantry: render beds, build layouts, scan datasets.",
     no_args_is_help=True,
     pretty_exceptions_enable=False,
 )
-app.add_typer(__import__("lettuce_mj.cli_layout").cli_layout.app, name="layout")
-app.add_typer(__import__("lettuce_mj.cli_scan").cli_scan.app, name="scan")
-app.command("view")(__import__("lettuce_mj.cli_view").cli_view.view)
+app.add_typer(cli_layout.app, name="layout")
+app.add_typer(cli_scan.app, name="scan")
+app.command("view")(cli_view.view)
 
 
 def main() -> None:
