@@ -274,6 +274,10 @@ def validate(layout: Layout) -> Layout:
 def load_layout(path: str | Path) -> Layout:
     """Read and validate a layout file."""
     path = Path(path)
+    if not path.is_file():
+        raise LayoutError(
+            f"layout file {path} does not exist; make one with `lettuce-mj layout new -o {path.name}`"
+        )
     try:
         data = json.loads(path.read_text())
     except json.JSONDecodeError as error:

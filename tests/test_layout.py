@@ -221,3 +221,10 @@ def test_cli_new_writes_a_valid_layout_and_rejects_bad_input(tmp_path, monkeypat
 def test_generators_refuse_a_spacing_no_plant_fits():
     with pytest.raises(LayoutError, match="does not fit in 30 mm"):
         grid_layout(seed=0, spacing_mm=30.0)
+
+
+def test_missing_layout_file_names_the_fix(tmp_path):
+    from lettuce_mj.layout import LayoutError, load_layout
+
+    with pytest.raises(LayoutError, match="does not exist; make one with `lettuce-mj layout new"):
+        load_layout(tmp_path / "nope.json")
