@@ -69,6 +69,11 @@ def collect(out_dir: Path) -> list[ConfigResult]:
     return results
 
 
+def roughness(values: np.ndarray) -> np.ndarray:
+    """Mean absolute change between consecutive evaluations (last axis): low means a smooth descent."""
+    return np.abs(np.diff(values, axis=-1)).mean(axis=-1)
+
+
 def _load_metrics(run: PlannedRun) -> dict[str, np.ndarray]:
     path = run.run_dir / "metrics.npz"
     try:
@@ -91,12 +96,13 @@ def _baseline(result: ConfigResult, results: list[ConfigResult]) -> ConfigResult
 
 
 def summary_rows(results: list[ConfigResult]) -> list[dict]:
-    """Per configuration and measure: final and AUC MSE (mean, std over seeds), Welch t-test vs mem 0."""
+    """Per configuration and measure: final MSE, AUC and roughness (mean, std over seeds); Welch t-tests."""
     rows = []
     for result in results:
         baseline = _baseline(result, results)
         for measure, curves in result.curves.items():
             final, auc = curves[:, -1], area_under_curve(result.iterations, curves)
+            rough = roughness(curves)
             row = {
                 "config": result.name,
                 "measure": measure,
@@ -105,6 +111,8 @@ def summary_rows(results: list[ConfigResult]) -> list[dict]:
                 "final_std": float(final.std(ddof=1)) if len(final) > 1 else 0.0,
                 "auc_mean": float(auc.mean()),
                 "auc_std": float(auc.std(ddof=1)) if len(auc) > 1 else 0.0,
+                "roughness_mean": float(rough.mean()),
+                "roughness_std": float(rough.std(ddof=1)) if len(rough) > 1 else 0.0,
                 "final_p_vs_no_memory": None,
                 "auc_p_vs_no_memory": None,
             }
@@ -124,15 +132,16 @@ def _markdown(rows: list[dict]) -> str:
         return "–" if value is None else f"{value:.3g}"
 
     lines = [
-        "| config | measure | seeds | final MSE | mean MSE over run (AUC) "
+        "| config | measure | seeds | final MSE | mean MSE over run (AUC) | roughness "
         "| p final vs mem 0 | p AUC vs mem 0 |",
-        "|---|---|---|---|---|---|---|",
+        "|---|---|---|---|---|---|---|---|",
     ]
     for row in rows:
         lines.append(
             f"| {row['config']} | {row['measure']} | {row['seeds']} "
             f"| {row['final_mean']:.4g} ± {row['final_std']:.2g} "
             f"| {row['auc_mean']:.4g} ± {row['auc_std']:.2g} "
+            f"| {row['roughness_mean']:.3g} ± {row['roughness_std']:.2g} "
             f"| {p(row['final_p_vs_no_memory'])} | {p(row['auc_p_vs_no_memory'])} |"
         )
     return "\n".join(lines) + "\n"

@@ -97,6 +97,8 @@ def test_report_writes_figures_and_a_table_equal_to_the_metrics(pool_sweep, tmp_
         assert row["final_mean"] == pytest.approx(np.mean(finals))
         assert row["final_std"] == pytest.approx(np.std(finals, ddof=1))
         assert row["auc_mean"] == pytest.approx(np.mean(aucs))
+        steps = [np.abs(np.diff(m[key])).mean() for m in runs]
+        assert row["roughness_mean"] == pytest.approx(np.mean(steps))
         if row["config"] == "mem_size-0":
             assert row["final_p_vs_no_memory"] is None
         else:
