@@ -99,8 +99,13 @@ def train_cae(
         optimizer.load_state_dict(state["optimizer"])
         shuffle.set_state(state["shuffle_state"])
         start_epoch, history = state["epoch"], state["history"]
-    bar = tqdm(total=config.epochs * len(train_idx), initial=start_epoch * len(train_idx),
-               unit="img", desc=f"CAE {config.preset}", disable=not progress)
+    bar = tqdm(
+        total=config.epochs * len(train_idx),
+        initial=start_epoch * len(train_idx),
+        unit="img",
+        desc=f"CAE {config.preset}",
+        disable=not progress,
+    )
     for epoch in range(start_epoch, config.epochs):
         model.train()
         order = train_idx[torch.randperm(len(train_idx), generator=shuffle).numpy()]
@@ -115,19 +120,39 @@ def train_cae(
             total += loss.item() * len(batch)
             bar.update(len(batch))
         model.eval()
-        history.append({"epoch": epoch + 1, "train_mse": total / len(order),
-                        "held_out_mse": held_out_mse(model, gray[held_idx])})
+        history.append(
+            {
+                "epoch": epoch + 1,
+                "train_mse": total / len(order),
+                "held_out_mse": held_out_mse(model, gray[held_idx]),
+            }
+        )
         bar.set_postfix(held_out_mse=f"{history[-1]['held_out_mse']:.5f}")
-        save_torch(path, {
-            "format": CHECKPOINT_FORMAT, "preset": config.preset, "model": model.state_dict(),
-            "optimizer": optimizer.state_dict(), "shuffle_state": shuffle.get_state(),
-            "epoch": epoch + 1, "history": history, "train_config": asdict(config), "images": len(gray),
-        })
+        save_torch(
+            path,
+            {
+                "format": CHECKPOINT_FORMAT,
+                "preset": config.preset,
+                "model": model.state_dict(),
+                "optimizer": optimizer.state_dict(),
+                "shuffle_state": shuffle.get_state(),
+                "epoch": epoch + 1,
+                "history": history,
+                "train_config": asdict(config),
+                "images": len(gray),
+            },
+        )
     bar.close()
     model.eval()
-    summary = {"preset": config.preset, "epochs": config.epochs, "train_images": len(train_idx),
-               "held_out_images": len(held_idx), "held_out_mse": held_out_mse(model, gray[held_idx]),
-               "history": history, "checkpoint": str(path)}
+    summary = {
+        "preset": config.preset,
+        "epochs": config.epochs,
+        "train_images": len(train_idx),
+        "held_out_images": len(held_idx),
+        "held_out_mse": held_out_mse(model, gray[held_idx]),
+        "history": history,
+        "checkpoint": str(path),
+    }
     reconstruction_figure(model, gray[held_idx[:8]], out_dir / "reconstruction.png")
     save_json(out_dir / "cae_summary.json", summary)
     return summary

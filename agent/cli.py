@@ -48,6 +48,7 @@ def _rerun_options(rerun: str | None, image_every: int) -> RerunOptions | None:
 
     return RerunOptions(parse_sink(rerun), image_every)
 
+
 app.command("sweep")(sweep_command)
 app.command("report")(report_command)
 

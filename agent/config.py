@@ -320,4 +320,3 @@ def to_toml(config: RunConfig) -> str:
         if isinstance(table, dict):
             lines += ["", f"[{section}]", *(f"{k} = {_toml_value(v)}" for k, v in table.items())]
     return "\n".join(lines) + "\n"
-

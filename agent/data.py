@@ -39,8 +39,10 @@ def render_grid(sim: Simulator, spacing_mm: float, progress: bool = True) -> Ima
         raise ValueError(f"grid spacing {spacing_mm} mm must be in (0, {WORKSPACE_MM:g}]")
     axis = np.arange(0.0, WORKSPACE_MM + 1e-9, spacing_mm)
     points = np.array([(x, y) for y in axis for x in axis])
-    gray = [sim.render_at(x, y).gray[0] for x, y in tqdm(points, desc="render grid", unit="img",
-                                                          disable=not progress)]
+    gray = [
+        sim.render_at(x, y).gray[0]
+        for x, y in tqdm(points, desc="render grid", unit="img", disable=not progress)
+    ]
     return ImageSet(points, np.stack(gray))
 
 

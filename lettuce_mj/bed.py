@@ -48,7 +48,10 @@ def cached_plant(params: PlantParams, lod: str = DEFAULT_LOD) -> PlantMesh:
         try:
             with np.load(path) as stored:
                 return PlantMesh(
-                    stored["vertices"], stored["faces"], stored["texcoords"], stored["texture"],
+                    stored["vertices"],
+                    stored["faces"],
+                    stored["texcoords"],
+                    stored["texture"],
                     int(stored["leaf_count"]),
                 )
         except (OSError, ValueError, KeyError):
@@ -56,13 +59,17 @@ def cached_plant(params: PlantParams, lod: str = DEFAULT_LOD) -> PlantMesh:
     mesh = generate_plant(params, lod)
     try:
         arrays = {
-            "vertices": mesh.vertices, "faces": mesh.faces, "texcoords": mesh.texcoords,
-            "texture": mesh.texture, "leaf_count": np.array(mesh.leaf_count),
+            "vertices": mesh.vertices,
+            "faces": mesh.faces,
+            "texcoords": mesh.texcoords,
+            "texture": mesh.texture,
+            "leaf_count": np.array(mesh.leaf_count),
         }
         atomic_write(path, lambda stream: np.savez(stream, **arrays))
     except OSError as error:  # a read-only or full disk only costs regeneration next time
-        warnings.warn(f"plant mesh cache {path.parent} is not writable ({error}); set LETTUCE_MJ_CACHE",
-                      stacklevel=2)
+        warnings.warn(
+            f"plant mesh cache {path.parent} is not writable ({error}); set LETTUCE_MJ_CACHE", stacklevel=2
+        )
     return mesh
 
 
@@ -92,8 +99,6 @@ def _set_image(texture: object, image: np.ndarray) -> None:
     texture.builtin = mujoco.mjtBuiltin.mjBUILTIN_NONE
     texture.width, texture.height, texture.nchannel = image.shape[1], image.shape[0], 3
     texture.data = np.ascontiguousarray(image).tobytes()
-
-
 
 
 def _configure_bed(spec: mujoco.MjSpec, layout: Layout) -> None:
@@ -140,8 +145,14 @@ def _add_plant(spec: mujoco.MjSpec, index: int, plant: Plant, mesh: PlantMesh) -
         quat=[math.cos(half_angle), 0, 0, math.sin(half_angle)],
     )
     body.add_geom(
-        name=name, type=mujoco.mjtGeom.mjGEOM_MESH, meshname=name, material=name,
-        contype=0, conaffinity=0, density=0, group=0,
+        name=name,
+        type=mujoco.mjtGeom.mjGEOM_MESH,
+        meshname=name,
+        material=name,
+        contype=0,
+        conaffinity=0,
+        density=0,
+        group=0,
     )
 
 
@@ -156,16 +167,18 @@ def build_scene(
     for index, plant in enumerate(layout.plants):
         mesh = cached_plant(plant.params, lod)
         _add_plant(spec, index, plant, mesh)
-        plants_meta.append({
-            "index": index,
-            "species": plant.species,
-            "x_mm": plant.x_mm,
-            "y_mm": plant.y_mm,
-            "bounding_radius_mm": mesh.bounding_radius_m * 1000,
-            "height_mm": mesh.height_m * 1000,
-            "leaf_count": mesh.leaf_count,
-            "triangles": len(mesh.faces),
-        })
+        plants_meta.append(
+            {
+                "index": index,
+                "species": plant.species,
+                "x_mm": plant.x_mm,
+                "y_mm": plant.y_mm,
+                "bounding_radius_mm": mesh.bounding_radius_m * 1000,
+                "height_mm": mesh.height_m * 1000,
+                "leaf_count": mesh.leaf_count,
+                "triangles": len(mesh.faces),
+            }
+        )
     metadata = {
         "plants": plants_meta,
         "bed": {"center_mm": list(layout.bed.center_mm), "size_mm": list(layout.bed.size_mm)},
@@ -178,7 +191,8 @@ def build_scene(
 
 
 def load_scene(
-    layout_path: str | Path | None = None, camera_height_m: float = DEFAULT_CAMERA_HEIGHT_M,
+    layout_path: str | Path | None = None,
+    camera_height_m: float = DEFAULT_CAMERA_HEIGHT_M,
     lod: str = DEFAULT_LOD,
 ) -> Scene:
     """The scene of the layout file at ``layout_path``; None means the shipped default bed."""

@@ -128,13 +128,21 @@ def show(
             corners = overview_pixel(scene, position + half_footprint_mm * np.array([[-1, 1], [1, -1]]), size)
             p0, p1 = (tuple(int(round(v)) for v in c) for c in corners)
             cv2.rectangle(overview, p0, p1, (255, 255, 255), 1)
-            cv2.putText(overview, str(number), (p0[0] + 4, p0[1] + 18), cv2.FONT_HERSHEY_SIMPLEX, 0.55,
-                        (255, 255, 255), 1)
+            cv2.putText(
+                overview,
+                str(number),
+                (p0[0] + 4, p0[1] + 18),
+                cv2.FONT_HERSHEY_SIMPLEX,
+                0.55,
+                (255, 255, 255),
+                1,
+            )
     strip_image = np.concatenate(tiles, axis=1)
     if strip is None:
         scale = size / strip_image.shape[1]
-        strip_image = cv2.resize(strip_image, (size, round(strip_image.shape[0] * scale)),
-                                 interpolation=cv2.INTER_NEAREST)
+        strip_image = cv2.resize(
+            strip_image, (size, round(strip_image.shape[0] * scale)), interpolation=cv2.INTER_NEAREST
+        )
         _write_png(output, np.concatenate([overview, strip_image]))
     else:
         _write_png(output, overview)

@@ -88,8 +88,13 @@ class Plant:
     @property
     def params(self) -> PlantParams:
         return PlantParams(
-            species=self.species, seed=self.seed, age_days=self.age_days, leaf_count=self.leaf_count,
-            size=self.size, ruffle=self.ruffle, color=self.color,
+            species=self.species,
+            seed=self.seed,
+            age_days=self.age_days,
+            leaf_count=self.leaf_count,
+            size=self.size,
+            ruffle=self.ruffle,
+            color=self.color,
         )
 
     @property
@@ -130,6 +135,7 @@ def _as_json(value: Any) -> Any:
 
 
 # --- validation -------------------------------------------------------------------------
+
 
 def _is_number(value: Any) -> bool:
     return isinstance(value, int | float) and not isinstance(value, bool) and math.isfinite(value)
@@ -241,21 +247,36 @@ def layout_from_dict(data: Any) -> Layout:
     allow_overlap = data.get("allow_overlap", False)
     if not isinstance(allow_overlap, bool):
         raise LayoutError(f"layout.allow_overlap: expected true or false, got {allow_overlap!r}")
-    bed = _section(Bed, "bed", data.get("bed", {}), {
-        "center_mm": lambda w, v: _vector(w, v, 2),
-        "size_mm": lambda w, v: _vector(w, v, 2, 1.0),
-    })
-    soil = _section(Soil, "soil", data.get("soil", {}), {
-        "color": lambda w, v: _vector(w, v, 3, 0.0, 1.0),
-        "roughness": lambda w, v: _number(w, v, 0.0, 1.0),
-        "pebbles": lambda w, v: _number(w, v, 0.0, 1.0),
-        "seed": lambda w, v: _integer(w, v, 0),
-    })
-    lighting = _section(Lighting, "lighting", data.get("lighting", {}), {
-        "direction": lambda w, v: _vector(w, v, 3),
-        "intensity": lambda w, v: _number(w, v, 0.0, 2.0),
-        "ambient": lambda w, v: _number(w, v, 0.0, 1.0),
-    })
+    bed = _section(
+        Bed,
+        "bed",
+        data.get("bed", {}),
+        {
+            "center_mm": lambda w, v: _vector(w, v, 2),
+            "size_mm": lambda w, v: _vector(w, v, 2, 1.0),
+        },
+    )
+    soil = _section(
+        Soil,
+        "soil",
+        data.get("soil", {}),
+        {
+            "color": lambda w, v: _vector(w, v, 3, 0.0, 1.0),
+            "roughness": lambda w, v: _number(w, v, 0.0, 1.0),
+            "pebbles": lambda w, v: _number(w, v, 0.0, 1.0),
+            "seed": lambda w, v: _integer(w, v, 0),
+        },
+    )
+    lighting = _section(
+        Lighting,
+        "lighting",
+        data.get("lighting", {}),
+        {
+            "direction": lambda w, v: _vector(w, v, 3),
+            "intensity": lambda w, v: _number(w, v, 0.0, 2.0),
+            "ambient": lambda w, v: _number(w, v, 0.0, 1.0),
+        },
+    )
     if not any(lighting.direction):
         raise LayoutError("lighting.direction: must not be the zero vector")
     if not isinstance(data["plants"], list):
@@ -307,6 +328,7 @@ def save_layout(layout: Layout, path: str | Path) -> Path:
 
 # --- generators ---------------------------------------------------------------------------
 
+
 @dataclass(frozen=True)
 class PlantMix:
     """How generators draw each plant: species (uniformly), age range, size range."""
@@ -353,8 +375,13 @@ def _layout(plants: list[Plant], name: str, bed: Bed | None, soil_seed: int, all
 
 
 def grid_layout(
-    seed: int, columns: int = 5, rows: int = 5, spacing_mm: float = 150.0, mix: PlantMix | None = None,
-    origin_mm: tuple[float, float] | None = None, bed: Bed | None = None,
+    seed: int,
+    columns: int = 5,
+    rows: int = 5,
+    spacing_mm: float = 150.0,
+    mix: PlantMix | None = None,
+    origin_mm: tuple[float, float] | None = None,
+    bed: Bed | None = None,
 ) -> Layout:
     """A ``columns`` x ``rows`` grid at ``spacing_mm``, centred on the workspace by default."""
     mix = mix or PlantMix()
@@ -363,15 +390,22 @@ def grid_layout(
     x0, y0 = origin_mm or (centre - spacing_mm * (columns - 1) / 2, centre - spacing_mm * (rows - 1) / 2)
     plants = [
         mix.draw(rng, x0 + c * spacing_mm, y0 + r * spacing_mm, spacing_mm / 2)
-        for r in range(rows) for c in range(columns)
+        for r in range(rows)
+        for c in range(columns)
     ]
     return _layout(plants, f"grid seed {seed}", bed, seed, False)
 
 
 def rows_layout(
-    seed: int, rows: int = 4, row_spacing_mm: float = 180.0, in_row_spacing_mm: float = 150.0,
-    jitter_mm: float = 10.0, gap_probability: float = 0.1, mix: PlantMix | None = None,
-    extent_mm: tuple[float, float] = (40.0, 710.0), bed: Bed | None = None,
+    seed: int,
+    rows: int = 4,
+    row_spacing_mm: float = 180.0,
+    in_row_spacing_mm: float = 150.0,
+    jitter_mm: float = 10.0,
+    gap_probability: float = 0.1,
+    mix: PlantMix | None = None,
+    extent_mm: tuple[float, float] = (40.0, 710.0),
+    bed: Bed | None = None,
 ) -> Layout:
     """Crop rows along x: ``rows`` rows ``row_spacing_mm`` apart, centred on the workspace in y,
     plants every ``in_row_spacing_mm`` over ``extent_mm`` in x, each moved by up to
@@ -399,8 +433,12 @@ def rows_layout(
 
 
 def random_layout(
-    seed: int, count: int = 25, min_spacing_mm: float = 120.0, mix: PlantMix | None = None,
-    region_mm: tuple[float, float] = (30.0, 720.0), bed: Bed | None = None,
+    seed: int,
+    count: int = 25,
+    min_spacing_mm: float = 120.0,
+    mix: PlantMix | None = None,
+    region_mm: tuple[float, float] = (30.0, 720.0),
+    bed: Bed | None = None,
 ) -> Layout:
     """Up to ``count`` plants placed by Poisson-disk sampling (Bridson's algorithm) over the
     square ``region_mm`` on x and y, no two closer than ``min_spacing_mm``."""
@@ -427,7 +465,7 @@ def _poisson_disk(
         if not (low <= p[0] <= high and low <= p[1] <= high):
             return False
         cx, cy = cell_of(p)
-        near = grid[max(0, cx - 2): cx + 3, max(0, cy - 2): cy + 3]
+        near = grid[max(0, cx - 2) : cx + 3, max(0, cy - 2) : cy + 3]
         return all(math.dist(p, points[k]) >= spacing for k in near[near >= 0])
 
     def add(p: tuple[float, float]) -> None:

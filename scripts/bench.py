@@ -27,8 +27,12 @@ def print_rows(rows: list[dict]) -> None:
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("sections", nargs="*", help=f"sections to run (default: all of {', '.join(SECTIONS)})")
+    parser = argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
+    parser.add_argument(
+        "sections", nargs="*", help=f"sections to run (default: all of {', '.join(SECTIONS)})"
+    )
     parser.add_argument("--quick", action="store_true", help="smaller sizes for a quick check")
     args = parser.parse_args()
     sys.path.insert(0, str(Path(__file__).parent))

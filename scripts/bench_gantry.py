@@ -66,8 +66,12 @@ def run(quick: bool = False) -> list[dict]:
         bare.close()
         project, reference = float(np.median(project_fps)), float(np.median(bare_fps))
         rows.append({"benchmark": f"render {name} (project)", "value": project, "unit": "frames/s"})
-        rows.append({"benchmark": f"render {name} (bare mujoco.Renderer)", "value": reference, "unit": "frames/s"})
-        rows.append({"benchmark": f"render {name} project/bare", "value": project / reference, "unit": "ratio"})
+        rows.append(
+            {"benchmark": f"render {name} (bare mujoco.Renderer)", "value": reference, "unit": "frames/s"}
+        )
+        rows.append(
+            {"benchmark": f"render {name} project/bare", "value": project / reference, "unit": "ratio"}
+        )
 
     physics_data = mujoco.MjData(model)
     physics_data.ctrl[:] = 0.3
@@ -75,14 +79,22 @@ def run(quick: bool = False) -> list[dict]:
     start = time.perf_counter()
     for _ in range(steps):
         mujoco.mj_step(model, physics_data)
-    rows.append({"benchmark": "physics steps", "value": steps / (time.perf_counter() - start), "unit": "steps/s"})
+    rows.append(
+        {"benchmark": "physics steps", "value": steps / (time.perf_counter() - start), "unit": "steps/s"}
+    )
 
     mover = Gantry(scene, GantryConfig(mode="physics"))
     start = time.perf_counter()
     samples = mover.move_to(300.0, 0.0)
-    rows.append({"benchmark": "300 mm physics move (wall)", "value": time.perf_counter() - start, "unit": "s"})
-    rows.append({"benchmark": "300 mm physics move (simulated)", "value": float(samples.times_s[-1]), "unit": "s"})
-    rows.append({"benchmark": "300 mm physics move (samples)", "value": float(len(samples)), "unit": "samples"})
+    rows.append(
+        {"benchmark": "300 mm physics move (wall)", "value": time.perf_counter() - start, "unit": "s"}
+    )
+    rows.append(
+        {"benchmark": "300 mm physics move (simulated)", "value": float(samples.times_s[-1]), "unit": "s"}
+    )
+    rows.append(
+        {"benchmark": "300 mm physics move (samples)", "value": float(len(samples)), "unit": "samples"}
+    )
     mover.close()
     gantry.close()
     return rows

@@ -131,8 +131,19 @@ def test_cli_show_writes_overview_and_strip_or_nothing(tmp_path, monkeypatch, ca
             main()
         return exit_info.value.code or 0, capsys.readouterr().err
 
-    status, err = lettuce_mj("layout", "show", str(layout), "-o", str(overview), "--strip", str(strip),
-                             "--size", "256", "--views", "3")
+    status, err = lettuce_mj(
+        "layout",
+        "show",
+        str(layout),
+        "-o",
+        str(overview),
+        "--strip",
+        str(strip),
+        "--size",
+        "256",
+        "--views",
+        "3",
+    )
     assert status == 0, err
     assert cv2.imread(str(overview)).shape == (256, 256, 3)
     assert cv2.imread(str(strip)).shape == (384, 3 * 196, 3)

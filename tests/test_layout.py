@@ -59,7 +59,7 @@ def test_random_layout_keeps_the_minimum_spacing():
     layout = random_layout(seed=9, count=30, min_spacing_mm=110.0)
     points = [(p.x_mm, p.y_mm) for p in layout.plants]
     assert len(points) >= 20
-    closest = min(math.dist(a, b) for i, a in enumerate(points) for b in points[i + 1:])
+    closest = min(math.dist(a, b) for i, a in enumerate(points) for b in points[i + 1 :])
     assert closest >= 110.0 - 0.1  # positions are rounded to 0.1 mm
 
 
