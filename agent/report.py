@@ -160,6 +160,8 @@ def pivot_figures(results: list[ConfigResult], report_dir: Path) -> list[Path]:
     keys = list(results[0].point)
     written = []
     for varied in keys:
+        if len({repr(r.point[varied]) for r in results}) < 2:
+            continue  # nothing to compare along this key
         fixed_keys = [k for k in keys if k != varied]
         fixed_values = sorted({tuple(r.point[k] for k in fixed_keys) for r in results}, key=repr)
         for fixed in fixed_values:
