@@ -58,13 +58,13 @@ def run(quick: bool = False) -> list[dict]:
             renderer.update_scene(data, camera=scene.camera_id)
             return renderer.render()
 
-        # interleave the two so that machine load affects both alike
+        # interleaved rounds, best of each: load spikes from other processes hit both alike
         project_fps, bare_fps = [], []
-        for _ in range(3):
-            project_fps.append(_rate(project_call, frames // 3))
-            bare_fps.append(_rate(bare_call, frames // 3))
+        for _ in range(5):
+            project_fps.append(_rate(project_call, frames // 5))
+            bare_fps.append(_rate(bare_call, frames // 5))
         bare.close()
-        project, reference = float(np.median(project_fps)), float(np.median(bare_fps))
+        project, reference = max(project_fps), max(bare_fps)
         rows.append({"benchmark": f"render {name} (project)", "value": project, "unit": "frames/s"})
         rows.append(
             {"benchmark": f"render {name} (bare mujoco.Renderer)", "value": reference, "unit": "frames/s"}
@@ -72,6 +72,24 @@ def run(quick: bool = False) -> list[dict]:
         rows.append(
             {"benchmark": f"render {name} project/bare", "value": project / reference, "unit": "ratio"}
         )
+
+    culled = Gantry(scene, GantryConfig(cull=True))
+    full = Gantry(scene, GantryConfig(cull=False))
+    positions = np.random.default_rng(0).uniform(0, 750, (frames // 2, 2))
+    for name, gantry_under_test in (("view culling on", culled), ("view culling off", full)):
+        gantry_under_test.render_at(0.0, 0.0)  # warm-up: GL context creation
+        start = time.perf_counter()
+        for position in positions:
+            gantry_under_test.render_at(*position)
+        rows.append(
+            {
+                "benchmark": f"Gantry.render_at gray 64x64, random positions, {name}",
+                "value": len(positions) / (time.perf_counter() - start),
+                "unit": "frames/s",
+            }
+        )
+    culled.close()
+    full.close()
 
     physics_data = mujoco.MjData(model)
     physics_data.ctrl[:] = 0.3
