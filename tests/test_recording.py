@@ -210,29 +210,6 @@ def test_scan_view_makes_positions_and_images_scrubbable(tmp_path):
     assert "holds gray, segmentation" in str(result.exception)
 
 
-@pytest.fixture(scope="module")
-def agent_assets(tmp_path_factory):
-    """An 11 x 11 grid of the default bed (75 mm apart) and a fast CAE trained on it for one epoch."""
-    from agent.cae_train import CAETrainConfig, train_cae
-    from agent.config import SimulatorConfig
-    from agent.data import load_images, render_grid, save_images
-    from agent.environment import make_simulator
-
-    root = tmp_path_factory.mktemp("agent-rerun")
-    sim = make_simulator(SimulatorConfig())
-    try:
-        save_images(root / "images.npz", render_grid(sim, 75.0, progress=False))
-    finally:
-        sim.close()
-    train_cae(
-        load_images(root / "images.npz").gray,
-        CAETrainConfig(epochs=1, batch_size=32),
-        root / "cae",
-        progress=False,
-    )
-    return root
-
-
 def _agent(*args: str):
     from agent.cli import app as agent_app
 
@@ -240,8 +217,8 @@ def _agent(*args: str):
 
 
 @pytest.fixture(scope="module")
-def live_run(agent_assets):
-    run_dir, path = agent_assets / "run", agent_assets / "live.rrd"
+def live_run(assets):
+    run_dir, path = assets / "run", assets / "live.rrd"
     result = _agent(
         "run",
         "-o",
@@ -250,9 +227,9 @@ def live_run(agent_assets):
         "--iterations",
         "30",
         "--images",
-        str(agent_assets / "images.npz"),
+        str(assets / "images.npz"),
         "--cae",
-        str(agent_assets / "cae" / "cae.pt"),
+        str(assets / "cae" / "cae.pt"),
         "--set",
         "loop.metrics_every=10",
         "--rerun",
@@ -303,7 +280,7 @@ def test_view_of_a_finished_run_gives_the_same_entities(live_run, tmp_path):
     assert viewed[gray].columns["Image:buffer"] == live[gray].columns["Image:buffer"]
 
 
-def test_runs_refuse_a_bad_sink_and_view_a_directory_without_logs(agent_assets, tmp_path):
+def test_runs_refuse_a_bad_sink_and_view_a_directory_without_logs(assets, tmp_path):
     result = _agent("run", "-o", str(tmp_path / "run"), "--rerun", f"save:{tmp_path}/missing/x.rrd")
     assert result.exit_code != 0 and "does not exist" in str(result.exception)
     assert not (tmp_path / "run").exists()
