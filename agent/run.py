@@ -94,10 +94,7 @@ def start_run(
     configure_torch(config)
     sim = make_simulator(config.simulator)
     try:
-        images = image_set(config, sim, progress)
-        cae = trained_cae(config, images, progress)
-        state = new_state(config)
-        targets, saved = make_targets(config, images, cae, state.rngs["setup"])
+        cae, state, targets, saved = _prepare(config, sim, progress)
         save_npz(out_dir / "setup.npz", saved)
         atomic_write(out_dir / "config.toml", lambda file: file.write(to_toml(config).encode()))
         return _continue(config, out_dir, sim, cae, targets, state, progress, rerun)
@@ -120,10 +117,7 @@ def resume_run(out_dir: Path, progress: bool = True, rerun: RerunOptions | None 
     configure_torch(config)
     sim = make_simulator(config.simulator)
     try:
-        images = image_set(config, sim, progress)
-        cae = trained_cae(config, images, progress)
-        state = new_state(config)
-        targets, _ = make_targets(config, images, cae, state.rngs["setup"])
+        cae, state, targets, _ = _prepare(config, sim, progress)
         checkpoint = out_dir / "checkpoint.pt"
         if checkpoint.exists():
             saved = load_checkpoint(
@@ -134,6 +128,15 @@ def resume_run(out_dir: Path, progress: bool = True, rerun: RerunOptions | None 
         return _continue(config, out_dir, sim, cae, targets, state, progress, rerun)
     finally:
         sim.close()
+
+
+def _prepare(config: RunConfig, sim: Simulator, progress: bool) -> tuple[CAE, LoopState, Targets, dict]:
+    """The CAE, a fresh loop state and the goals and test set: the same for a start and a resume."""
+    images = image_set(config, sim, progress)
+    cae = trained_cae(config, images, progress)
+    state = new_state(config)
+    targets, saved = make_targets(config, images, cae, state.rngs["setup"])
+    return cae, state, targets, saved
 
 
 def save_checkpoint(out_dir: Path, state: LoopState, sim: Simulator) -> None:
