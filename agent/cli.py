@@ -113,7 +113,7 @@ def train_cae_command(
     if dataset is not None:
         images = image_set(run_config, None, not quiet)
     else:
-        sim = make_simulator(SimulatorConfig())
+        sim = make_simulator(SimulatorConfig(kind="live"))
         try:
             images = image_set(run_config, sim, not quiet)
         finally:
@@ -264,10 +264,13 @@ def demo_command(
     summary = json.loads((out / "summary.json").read_text())
     for path in run_figures(out):
         typer.echo(path)
-    typer.echo(
-        f"forward MSE {summary['forward_mse']['first']:.3g} -> {summary['forward_mse']['last']:.3g}, "
-        f"inverse MSE {summary['inverse_mse']['first']:.3g} -> {summary['inverse_mse']['last']:.3g}"
-    )
+    for model in ("forward", "inverse"):
+        typer.echo(
+            f"{model} model: test MSE {summary[f'{model}_mse']['first']:.3g} -> "
+            f"{summary[f'{model}_mse']['last']:.3g} (predicting the test mean: "
+            f"{summary[f'{model}_mean_predictor_mse']:.3g}), R² {summary[f'{model}_r2']['last']:.2f}"
+        )
+    typer.echo(f"mean goal error {summary['mean_goal_error_mm']:.0f} mm")
 
 
 def main() -> None:

@@ -34,22 +34,32 @@ def _check_choice(section: str, name: str, value: str, choices: tuple[str, ...])
 class SimulatorConfig:
     """Where observations come from."""
 
-    kind: str = "live"
-    """``live``: MuJoCo rendering of a bed; ``replay``: a recorded grid (lettuce_mj.replay)."""
+    kind: str = "replay"
+    """``replay``: a recorded grid answers every sample with its nearest image (the paper's
+    simulator; lettuce_mj.replay); ``live``: MuJoCo renders every sample."""
     layout: str = ""
-    """Live: a bed layout JSON; empty for the default bed."""
+    """The bed layout JSON; empty for the default bed."""
     mode: str = "kinematic"
-    """Live: sampling along a move: ``kinematic`` (the whole path), ``physics``, or ``endpoint``
+    """Sampling along a move: ``kinematic`` (the whole path), ``physics``, or ``endpoint``
     (only the target, as the authors' code effectively did)."""
-    spacing_mm: float = 100.0
-    """Kinematic mode: distance between samples along a move, in mm."""
+    spacing_mm: float = 5.0
+    """Kinematic mode: distance between samples along a move, in mm (paper: 5, its grid)."""
     dataset: str = ""
-    """Replay: the recorded grid to replay, a Zarr scan (``lettuce-mj scan``) or an image-set ``.npz``."""
+    """Replay: the recorded grid, a Zarr scan (``lettuce-mj scan``) or an image-set ``.npz``;
+    empty scans ``layout`` every ``scan_spacing_mm`` once and caches the scan."""
+    scan_spacing_mm: float = 5.0
+    """Replay without a dataset: spacing of the cached scan of ``layout`` (paper: 5 mm over
+    0..785 mm, 24,964 images)."""
 
     def __post_init__(self) -> None:
         _check_choice("simulator", "kind", self.kind, ("live", "replay"))
         _check_choice("simulator", "mode", self.mode, ("kinematic", "physics", "endpoint"))
         _check_range("simulator", "spacing_mm", self.spacing_mm, 1.0, 750.0)
+        _check_range("simulator", "scan_spacing_mm", self.scan_spacing_mm, 1.0, 750.0)
+        if self.kind == "replay" and self.mode == "physics":
+            raise ValueError(
+                "simulator.mode = 'physics' needs simulator.kind = 'live' (a replay has no dynamics)"
+            )
 
 
 @dataclass(frozen=True)
@@ -121,8 +131,16 @@ class InterestConfig:
     """Probability of a uniformly random motor command instead of the inverse model's."""
     noise_sigma: float = 0.02
     """Std of the Gaussian noise added to the inverse model's command (normalised units)."""
+    mode: str = "lp"
+    """``lp``: goals chosen by learning progress (the paper); the baselines ``random-goal``
+    (a uniformly random goal every iteration, LP ignored) and ``babbling`` (every command
+    uniformly random: motor babbling)."""
+    lp_on_random_command: bool = True
+    """Update the goal's LP also when a random command replaced the inverse model's (paper);
+    the authors' code skipped those updates."""
 
     def __post_init__(self) -> None:
+        _check_choice("interest", "mode", self.mode, ("lp", "random-goal", "babbling"))
         _check_range("interest", "gain", self.gain, 0.0)
         _check_range("interest", "decay", self.decay, 0.0, 1.0)
         _check_range("interest", "floor", self.floor, 0.0, 1.0)
@@ -133,20 +151,27 @@ class InterestConfig:
 
 @dataclass(frozen=True)
 class ModelsConfig:
-    """SGD fits of the forward and inverse models."""
+    """Online fits of the forward and inverse models."""
 
+    optimizer: str = "sgd"
+    """``sgd`` (the paper: momentum SGD) or ``adam`` (torch's defaults: betas 0.9, 0.999)."""
     lr: float = 0.0014
-    """SGD learning rate."""
+    """Learning rate (paper SGD: 0.0014; Adam's usual 0.001)."""
     momentum: float = 0.8
-    """SGD momentum."""
+    """SGD momentum (unused by Adam)."""
     nesterov: bool = False
-    """Nesterov momentum (the authors' code used it)."""
+    """Nesterov momentum (the authors' code used it; SGD only)."""
+    implementation: str = "fused"
+    """``fused``: the hand-written fast path (agent.fused); ``autograd``: the reference
+    torch.optim path. Both compute the same fits, to float rounding."""
     epochs: int = 2
     """Passes over the training data per fit (authors' code: 2)."""
     minibatch: int = 16
     """Minibatch size within a fit (authors' code: 16)."""
 
     def __post_init__(self) -> None:
+        _check_choice("models", "optimizer", self.optimizer, ("sgd", "adam"))
+        _check_choice("models", "implementation", self.implementation, ("fused", "autograd"))
         _check_range("models", "lr", self.lr, 1e-12)
         _check_range("models", "momentum", self.momentum, 0.0, 1.0)
         _check_range("models", "epochs", self.epochs, 1)
@@ -168,12 +193,19 @@ class MemoryConfig:
     update: str = "paper"
     """``paper``: a fit per ``batch`` new samples; ``sliding``: the authors' sliding window of
     the last ``batch`` samples, a fit (and a memory offer of all of them) per observation."""
+    replacement: str = "paper"
+    """Once full, ``paper``: each new sample replaces every element with probability ``p_em``;
+    ``one-slot`` (the authors' code): with probability ``p_em`` it replaces one random element."""
+    train_while_filling: bool = True
+    """Fit and follow the inverse model while memory fills (paper); the authors' code made
+    no fits and only random commands until memory was full."""
 
     def __post_init__(self) -> None:
         _check_range("memory", "mem_size", self.mem_size, 0)
         _check_range("memory", "p_em", self.p_em, 0.0, 1.0)
         _check_range("memory", "batch", self.batch, 1)
         _check_choice("memory", "update", self.update, ("paper", "sliding"))
+        _check_choice("memory", "replacement", self.replacement, ("paper", "one-slot"))
 
 
 @dataclass(frozen=True)

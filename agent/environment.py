@@ -23,17 +23,16 @@ def cache_dir() -> Path:
     return Path(root) / "agent"
 
 
-def make_simulator(config: SimulatorConfig) -> Simulator:
-    """The live MuJoCo gantry over the configured bed, or the replay of a recorded grid."""
+def make_simulator(config: SimulatorConfig, progress: bool = True) -> Simulator:
+    """The live MuJoCo gantry over the configured bed, or the replay of a recorded grid.
+
+    A replay without ``simulator.dataset`` first makes (or reuses) the cached scan of the bed.
+    """
     if config.kind == "replay":
-        if not config.dataset:
-            raise ValueError(
-                "simulator.kind = 'replay' needs simulator.dataset: a scan made by `lettuce-mj scan`"
-            )
         from lettuce_mj.dataset import GridImages
         from lettuce_mj.replay import ReplaySimulator
 
-        path = Path(config.dataset)
+        path = replay_dataset(config, progress)
         if path.is_file():  # an image set of ours (.npz), held in memory
             images = load_images(path)
             source = GridImages(images.positions_mm, {"gray": images.gray})
@@ -43,6 +42,34 @@ def make_simulator(config: SimulatorConfig) -> Simulator:
     from lettuce_mj.gantry import Gantry, GantryConfig
 
     return Gantry(_scene(config.layout), GantryConfig(mode=config.mode, spacing_mm=config.spacing_mm))
+
+
+def replay_dataset(config: SimulatorConfig, progress: bool = True) -> Path:
+    """The replayed grid: ``simulator.dataset``, or the cached scan of the bed (made on first use).
+
+    The cached scan covers 0..785 mm every ``scan_spacing_mm`` (the paper's recorded grid at
+    5 mm) and is keyed by the compiled scene's fingerprint; an interrupted scan resumes.
+    """
+    if config.dataset:
+        return Path(config.dataset)
+    from lettuce_mj.dataset import Grid, open_dataset
+    from lettuce_mj.scan import ScanConfig, SceneSource, scan
+
+    path = cache_dir() / "scans" / f"{_scan_key(config)}.zarr"
+    try:
+        open_dataset(path)
+        return path
+    except ValueError:
+        pass  # not there yet, or unfinished
+    path.parent.mkdir(parents=True, exist_ok=True)
+    source = SceneSource.from_file(config.layout or None)
+    grid = ScanConfig(grid=Grid(spacing_mm=config.scan_spacing_mm))
+    scan(path, source, grid, workers=os.cpu_count() or 1, resume=path.exists(), progress=progress)
+    return path
+
+
+def _scan_key(config: SimulatorConfig) -> str:
+    return f"scene-{_scene(config.layout).fingerprint()}-scan{config.scan_spacing_mm:g}mm"
 
 
 def _scene(layout: str) -> object:
@@ -62,7 +89,7 @@ def scene_key(config: SimulatorConfig) -> str:
     generator, the gantry model or the camera change.
     """
     if config.kind == "replay":
-        return _path_key(config.dataset)
+        return _path_key(config.dataset) if config.dataset else _scan_key(config)
     return f"scene-{_scene(config.layout).fingerprint()}"
 
 
@@ -73,7 +100,9 @@ def _path_key(path: str) -> str:
 
 def image_set(config: RunConfig, sim: Simulator | None, progress: bool = True) -> ImageSet:
     """The configured image set, the replayed scan, or a grid rendered from ``sim`` once and cached."""
-    source = config.data.images or (config.simulator.dataset if config.simulator.kind == "replay" else "")
+    source = config.data.images
+    if not source and config.simulator.kind == "replay":
+        source = str(replay_dataset(config.simulator, progress))
     if source:
         path = Path(source)
         return _load_scan(path) if path.is_dir() else load_images(path)

@@ -14,6 +14,7 @@ from scipy.spatial import ConvexHull, QhullError  # noqa: E402
 
 from agent.checkpoint import atomic_write  # noqa: E402
 from agent.data import WORKSPACE_MM  # noqa: E402
+from agent.metrics import mean_predictor_mse, r_squared  # noqa: E402
 
 PAPER_SNAPSHOTS = (50, 1000, 2000, 3000, 4000, 5000)
 
@@ -112,15 +113,30 @@ def learning_progress(metrics: dict, path: Path) -> None:
     save_figure(figure, path)
 
 
-def mse_curves(metrics: dict, path: Path) -> None:
-    """Forward (latent) and inverse (normalised motor) test-set MSE over iterations."""
-    figure, axes = new_figure(1, 2, (9.0, 3.2))
-    for axis, key, title in (
-        (axes[0], "eval_forward_mse", "forward model (latent)"),
-        (axes[1], "eval_inverse_mse", "inverse model (motor / 750)"),
+def mse_curves(metrics: dict, setup: dict, path: Path) -> None:
+    """Forward (latent) and inverse (normalised motor) test-set MSE over iterations, each
+    with the MSE of predicting the test-set mean; then R² of both (0 = that mean predictor)."""
+    baselines = {
+        "forward": mean_predictor_mse(setup["test_code"]),
+        "inverse": mean_predictor_mse(setup["test_position_mm"] / WORKSPACE_MM),
+    }
+    iterations = metrics["eval_iteration"]
+    figure, axes = new_figure(1, 3, (13.5, 3.2))
+    for axis, model, title in (
+        (axes[0], "forward", "forward model (latent)"),
+        (axes[1], "inverse", "inverse model (motor / 750)"),
     ):
-        axis.plot(metrics["eval_iteration"], metrics[key])
+        mse = metrics[f"eval_{model}_mse"]
+        axis.plot(iterations, mse, label="model")
+        axis.axhline(baselines[model], color="k", ls="--", lw=1, label="predict the test mean")
         axis.set(title=title, xlabel="iteration", ylabel="test MSE", yscale="log")
+        axis.legend(fontsize=7)
+        axes[2].plot(iterations, r_squared(mse, baselines[model]), label=model)
+    axes[2].axhline(0.0, color="k", ls="--", lw=1)
+    low = min(-0.1, float(np.min(axes[2].get_ylim())))
+    axes[2].set(title="R² on the test set", xlabel="iteration", ylabel="R² = 1 - MSE / baseline")
+    axes[2].set_ylim(max(low, -1.0), 1.0)
+    axes[2].legend(fontsize=7)
     save_figure(figure, path)
 
 
@@ -142,5 +158,5 @@ def run_figures(run_dir: Path) -> list[Path]:
     explored_positions(metrics, setup, paths[0])
     goal_predictions(metrics, setup, paths[1])
     learning_progress(metrics, paths[2])
-    mse_curves(metrics, paths[3])
+    mse_curves(metrics, setup, paths[3])
     return paths

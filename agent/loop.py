@@ -15,10 +15,13 @@ import numpy as np
 import torch
 
 from agent.cae import CAE
-from agent.config import RunConfig
+from agent.codes import SampleCodes
+from agent.config import ModelsConfig, RunConfig
 from agent.data import WORKSPACE_MM
+from agent.fused import FusedMLP
 from agent.interest import InterestModel
 from agent.memory import EpisodicMemory, FitBatcher
+from agent.metrics import mean_predictor_mse, r_squared
 from agent.models import OnlineModel, forward_model, inverse_model
 from agent.simulator import Simulator
 
@@ -37,6 +40,16 @@ class Targets:
     test_codes: np.ndarray  # (T, 32)
     test_motor: np.ndarray  # (T, 2) normalised
 
+    @property
+    def forward_baseline(self) -> float:
+        """Test MSE of predicting the test set's mean code (the variance of the test codes)."""
+        return mean_predictor_mse(self.test_codes)
+
+    @property
+    def inverse_baseline(self) -> float:
+        """Test MSE of predicting the test set's mean position (normalised motor units)."""
+        return mean_predictor_mse(self.test_motor)
+
 
 @dataclass
 class Log:
@@ -54,6 +67,9 @@ class Log:
     eval_iteration: list[int] = field(default_factory=list)
     eval_forward_mse: list[float] = field(default_factory=list)
     eval_inverse_mse: list[float] = field(default_factory=list)
+    eval_forward_r2: list[float] = field(default_factory=list)
+    eval_inverse_r2: list[float] = field(default_factory=list)
+    eval_goal_error_mm: list[float] = field(default_factory=list)
     eval_goal_prediction: list[np.ndarray] = field(default_factory=list)
     eval_memory_fill: list[int] = field(default_factory=list)
     seconds: dict[str, float] = field(default_factory=lambda: dict.fromkeys(("render", "encode", "fit"), 0.0))
@@ -83,6 +99,9 @@ class Log:
             "eval_iteration": stack(self.eval_iteration, (), np.int64),
             "eval_forward_mse": stack(self.eval_forward_mse, (), np.float64),
             "eval_inverse_mse": stack(self.eval_inverse_mse, (), np.float64),
+            "eval_forward_r2": stack(self.eval_forward_r2, (), np.float64),
+            "eval_inverse_r2": stack(self.eval_inverse_r2, (), np.float64),
+            "eval_goal_error_mm": stack(self.eval_goal_error_mm, (), np.float64),
             "eval_goal_prediction": stack(self.eval_goal_prediction, goals, np.float64),
             "eval_memory_fill": stack(self.eval_memory_fill, (), np.int64),
         }
@@ -92,8 +111,8 @@ class Log:
 class LoopState:
     """Everything that changes during a run; checkpointing it makes a resume exact."""
 
-    forward: OnlineModel
-    inverse: OnlineModel
+    forward: OnlineModel | FusedMLP
+    inverse: OnlineModel | FusedMLP
     interest: InterestModel
     memory: EpisodicMemory
     batcher: FitBatcher
@@ -127,27 +146,32 @@ class LoopState:
         self.log, self.iteration = state["log"], state["iteration"]
 
 
+def online_model(network: torch.nn.Sequential, m: ModelsConfig) -> OnlineModel | FusedMLP:
+    """``network`` with its optimiser, on the configured fit path (fused or reference)."""
+    kind = FusedMLP if m.implementation == "fused" else OnlineModel
+    return kind(network, m.optimizer, m.lr, m.momentum, m.nesterov, m.epochs, m.minibatch)
+
+
 def new_state(config: RunConfig) -> LoopState:
     """Fresh models, interest, memory and generators, all derived from ``config.seed``."""
     seeds = np.random.SeedSequence(config.seed).spawn(len(RNG_STREAMS) + 2)
     rngs = {name: np.random.default_rng(seed) for name, seed in zip(RNG_STREAMS, seeds, strict=False)}
     torch.manual_seed(int(seeds[-2].generate_state(1)[0]))
-    m = config.models
-    fit_options = {
-        "lr": m.lr,
-        "momentum": m.momentum,
-        "nesterov": m.nesterov,
-        "epochs": m.epochs,
-        "minibatch": m.minibatch,
-    }
-    i = config.interest
+    i, mem = config.interest, config.memory
     return LoopState(
-        forward=OnlineModel(forward_model(), **fit_options),
-        inverse=OnlineModel(inverse_model(), **fit_options),
+        forward=online_model(forward_model(), config.models),
+        inverse=online_model(inverse_model(), config.models),
         interest=InterestModel(
-            config.goals.count, i.gain, i.decay, i.floor, i.p_random_goal, i.p_random_command, i.noise_sigma
+            config.goals.count,
+            i.gain,
+            i.decay,
+            i.floor,
+            i.p_random_goal,
+            i.p_random_command,
+            i.noise_sigma,
+            i.mode,
         ),
-        memory=EpisodicMemory(config.memory.mem_size * config.memory.batch, config.memory.p_em),
+        memory=EpisodicMemory(mem.mem_size * mem.batch, mem.p_em, mem.replacement),
         batcher=FitBatcher(config.memory.batch, config.memory.update),
         rngs=rngs,
         shuffle=torch.Generator().manual_seed(int(seeds[-1].generate_state(1)[0])),
@@ -155,16 +179,22 @@ def new_state(config: RunConfig) -> LoopState:
 
 
 def evaluate(state: LoopState, targets: Targets) -> None:
-    """Log test-set MSEs (mean squared Euclidean error per sample) and goal predictions."""
+    """Log test-set MSEs (mean squared Euclidean error per sample), R² against the
+    mean predictor, and the goal predictions with their mean error in mm."""
     test_motor = torch.from_numpy(targets.test_motor).float()
     test_codes = torch.from_numpy(targets.test_codes).float()
-    forward_error = (state.forward.predict(test_motor) - test_codes).pow(2).sum(1).mean()
-    inverse_error = (state.inverse.predict(test_codes) - test_motor).pow(2).sum(1).mean()
+    forward_error = float((state.forward.predict(test_motor) - test_codes).pow(2).sum(1).mean())
+    inverse_error = float((state.inverse.predict(test_codes) - test_motor).pow(2).sum(1).mean())
+    goal_prediction = state.inverse.predict(torch.from_numpy(targets.goal_codes).float()).numpy()
+    goal_error_mm = np.linalg.norm(goal_prediction - targets.goal_motor, axis=1) * WORKSPACE_MM
     log = state.log
     log.eval_iteration.append(state.iteration)
-    log.eval_forward_mse.append(float(forward_error))
-    log.eval_inverse_mse.append(float(inverse_error))
-    log.eval_goal_prediction.append(state.inverse.predict(torch.from_numpy(targets.goal_codes)).numpy())
+    log.eval_forward_mse.append(forward_error)
+    log.eval_inverse_mse.append(inverse_error)
+    log.eval_forward_r2.append(float(r_squared(forward_error, targets.forward_baseline)))
+    log.eval_inverse_r2.append(float(r_squared(inverse_error, targets.inverse_baseline)))
+    log.eval_goal_error_mm.append(float(goal_error_mm.mean()))
+    log.eval_goal_prediction.append(goal_prediction)
     log.eval_memory_fill.append(state.memory.size)
 
 
@@ -183,15 +213,19 @@ def run_iterations(
     """
     interest, memory, batcher, log = state.interest, state.memory, state.batcher, state.log
     goal_codes = torch.from_numpy(targets.goal_codes).float()
+    codes_of = SampleCodes(sim, cae)
+    fit_while_filling = config.memory.train_while_filling
     if state.iteration == 0 and not log.eval_iteration:
         evaluate(state, targets)
     while state.iteration < config.iterations:
         # 1. (set-up) the goals are encoded images; PE and LP start at 0 in the interest model.
         # 2. The interest model picks a goal: max LP, or a random one.
         goal, goal_random = interest.choose_goal(state.rngs["interest"])
-        # 3. The inverse model maps the goal's code to a command; noise or a random command.
+        # 3. The inverse model maps the goal's code to a command; noise or a random command
+        # (always random while memory fills, if the models wait for a full memory).
         predicted_motor = state.inverse.predict(goal_codes[goal : goal + 1])[0].double().numpy()
-        command, command_random = interest.command(predicted_motor, state.rngs["command"])
+        filling = not (fit_while_filling or memory.full)
+        command, command_random = interest.command(predicted_motor, state.rngs["command"], filling)
         # 4. The forward model predicts the code at the command actually sent.
         predicted_code = state.forward.predict(torch.from_numpy(command[None]).float())[0].numpy()
         # 5. The camera moves; every sample along the path is an observation.
@@ -199,24 +233,27 @@ def run_iterations(
         samples = sim.move_to(*(command * WORKSPACE_MM), clip=True)
         # 6. The images are grabbed and encoded.
         encoded = time.perf_counter()
-        codes = cae.encode(samples.gray)
+        codes = codes_of(samples)
         log.seconds["render"] += encoded - started
         log.seconds["encode"] += time.perf_counter() - encoded
         # 7. PE against the image seen at the target (or, as the authors did, the goal's code).
         reference = targets.goal_codes[goal] if config.loop.pe == "goal" else codes[-1]
         pe = float(np.linalg.norm(predicted_code - reference))
-        # 8. The goal's learning progress is updated with PE.
-        interest.update(goal, pe)
+        # 8. The goal's learning progress is updated with PE (the authors skipped random commands).
+        if config.interest.lp_on_random_command or not command_random:
+            interest.update(goal, pe)
         # 9-10. A fit of both models per batch of new samples, on the batch plus all of memory;
         # 11. then the batch goes to the episodic memory.
         fitted = time.perf_counter()
-        batches = batcher.push(samples.positions_mm / WORKSPACE_MM, codes)
-        for new_motor, new_codes in batches:
-            memory_motor, memory_codes = memory.contents()
-            motor = torch.from_numpy(np.concatenate([new_motor, memory_motor]))
-            code = torch.from_numpy(np.concatenate([new_codes, memory_codes]))
-            state.inverse.fit(code, motor, state.shuffle)
-            state.forward.fit(motor, code, state.shuffle)
+        fits = 0
+        for new_motor, new_codes in batcher.push(samples.positions_mm / WORKSPACE_MM, codes):
+            if fit_while_filling or memory.full:
+                memory_motor, memory_codes = memory.contents()
+                motor = torch.from_numpy(np.concatenate([new_motor, memory_motor]))
+                code = torch.from_numpy(np.concatenate([new_codes, memory_codes]))
+                state.inverse.fit(code, motor, state.shuffle)
+                state.forward.fit(motor, code, state.shuffle)
+                fits += 1
             memory.add(new_motor, new_codes, state.rngs["memory"])
         log.seconds["fit"] += time.perf_counter() - fitted
         # 12. Record, and repeat until the last iteration.
@@ -226,7 +263,7 @@ def run_iterations(
         log.command_random.append(command_random)
         log.pe.append(pe)
         log.lp.append(interest.lp.copy())
-        log.fits.append(len(batches))
+        log.fits.append(fits)
         log.sample_iteration.append(np.full(len(samples.positions_mm), state.iteration))
         log.sample_position_mm.append(np.asarray(samples.positions_mm, np.float64))
         state.iteration += 1

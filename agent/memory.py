@@ -1,8 +1,9 @@
 """Episodic memory of (normalised motor position, latent code) samples, and fit batching.
 
-Paper rule: the memory fills with new samples until it holds ``capacity``; after that,
-each new sample visits every element and replaces it with probability ``p_em`` (so one
-sample can fill several slots: duplicates are intended).
+The memory fills with new samples until it holds ``capacity``. After that, the paper's
+rule: each new sample visits every element and replaces it with probability ``p_em`` (so
+one sample can fill several slots: duplicates are intended). The authors' code
+(``one-slot``): with probability ``p_em`` a new sample replaces one random element.
 """
 
 from __future__ import annotations
@@ -16,25 +17,35 @@ from agent.models import MOTOR_SIZE
 class EpisodicMemory:
     """Fixed-capacity store of samples; ``capacity`` 0 disables it."""
 
-    def __init__(self, capacity: int, p_em: float) -> None:
+    def __init__(self, capacity: int, p_em: float, replacement: str = "paper") -> None:
         self.capacity = capacity
         self.p_em = p_em
+        self.replacement = replacement
         self.motor = np.zeros((capacity, MOTOR_SIZE), np.float32)
         self.code = np.zeros((capacity, LATENT_SIZE), np.float32)
         self.size = 0
 
     def add(self, motor: np.ndarray, code: np.ndarray, rng: np.random.Generator) -> int:
         """Offer samples (in order) to the memory; returns the number of slots written."""
+        if self.capacity == 0:
+            return 0
         written = 0
         for m, c in zip(motor, code, strict=True):
             if self.size < self.capacity:
                 slots = np.array([self.size])
                 self.size += 1
+            elif self.replacement == "one-slot":
+                replace = rng.random() < self.p_em
+                slots = rng.integers(self.capacity, size=int(replace))
             else:
                 slots = np.flatnonzero(rng.random(self.capacity) < self.p_em)
             self.motor[slots], self.code[slots] = m, c
             written += len(slots)
         return written
+
+    @property
+    def full(self) -> bool:
+        return self.size == self.capacity
 
     def contents(self) -> tuple[np.ndarray, np.ndarray]:
         return self.motor[: self.size], self.code[: self.size]

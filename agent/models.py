@@ -35,32 +35,43 @@ def inverse_model() -> nn.Sequential:
 
 
 class OnlineModel:
-    """A network with its SGD optimiser, fitted for a few epochs of minibatches per call."""
+    """The reference fit path: a network and a torch optimiser, plain autograd minibatch steps.
+
+    :class:`agent.fused.FusedMLP` computes the same fits faster; this one is kept as the
+    readable definition that the fused path is tested against.
+    """
 
     def __init__(
-        self, network: nn.Module, lr: float, momentum: float, nesterov: bool, epochs: int, minibatch: int
+        self,
+        network: nn.Module,
+        optimizer: str,
+        lr: float,
+        momentum: float,
+        nesterov: bool,
+        epochs: int,
+        minibatch: int,
     ) -> None:
         self.network = network
-        self.optimizer = torch.optim.SGD(network.parameters(), lr=lr, momentum=momentum, nesterov=nesterov)
+        if optimizer == "adam":
+            self.optimizer = torch.optim.Adam(network.parameters(), lr=lr)
+        else:
+            self.optimizer = torch.optim.SGD(
+                network.parameters(), lr=lr, momentum=momentum, nesterov=nesterov
+            )
         self.epochs = epochs
         self.minibatch = minibatch
 
-    def fit(self, inputs: torch.Tensor, targets: torch.Tensor, generator: torch.Generator) -> float:
-        """``epochs`` shuffled passes of MSE minibatch SGD; returns the mean loss of the last pass."""
-        self.network.train()
-        total = 0.0
+    def fit(self, inputs: torch.Tensor, targets: torch.Tensor, generator: torch.Generator) -> None:
+        """``epochs`` shuffled passes of MSE minibatch steps over (inputs, targets)."""
+        inputs, targets = inputs.float(), targets.float()
         for _ in range(self.epochs):
             order = torch.randperm(len(inputs), generator=generator)
-            total = 0.0
             for start in range(0, len(order), self.minibatch):
                 index = order[start : start + self.minibatch]
                 loss = nn.functional.mse_loss(self.network(inputs[index]), targets[index])
                 self.optimizer.zero_grad(set_to_none=True)
                 loss.backward()
                 self.optimizer.step()
-                total += loss.item() * len(index)
-        self.network.eval()
-        return total / len(inputs)
 
     @torch.inference_mode()
     def predict(self, inputs: torch.Tensor) -> torch.Tensor:

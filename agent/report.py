@@ -1,4 +1,9 @@
-"""A sweep's report: MSE curves mean +- std across seeds, per-run figures, a summary table.
+"""A sweep's report: MSE and R² curves mean +- sd across seeds, per-run figures, tables.
+
+R² is measured against predicting the test set's mean (each seed against its own test
+set); the comparison table tests every configuration against its reference (no memory,
+the LP interest model, p_em 0.1) with Welch's t-test, Benjamini-Hochberg q values over
+the whole table, and bootstrap 95 % intervals.
 
 Everything is recomputed from the run directories' files (``config.toml``,
 ``metrics.npz``, ``setup.npz``), so a report can be redrawn at any time.
@@ -14,15 +19,20 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-from scipy import stats
+from matplotlib.axes import Axes
 
 from agent import figures
 from agent.checkpoint import atomic_write
+from agent.data import WORKSPACE_MM
+from agent.metrics import mean_predictor_mse, r_squared
+from agent.stats import benjamini_hochberg, bootstrap_ci, welch_p
 from agent.sweep import PlannedRun, config_name, grid_points, load_sweep_record, plan, run_status
 
-MEASURES = {"forward": "eval_forward_mse", "inverse": "eval_inverse_mse"}
+MODELS = ("forward", "inverse")
 UNITS = {"forward": "latent units²", "inverse": "normalised motor units²"}
-MEMORY_KEY = "memory.mem_size"
+# Comparisons the table makes: a grid key, and the value every other value is tested against.
+REFERENCES = (("memory.mem_size", 0), ("interest.mode", "lp"), ("memory.p_em", 0.1))
+TESTED = ("final_r2", "mean_r2", "roughness")
 
 
 @dataclass
@@ -33,16 +43,36 @@ class ConfigResult:
     point: dict
     seeds: list[int]
     iterations: np.ndarray  # (E,) evaluation iterations, shared by the seeds
-    curves: dict[str, np.ndarray]  # measure -> (seeds, E)
+    mse: dict[str, np.ndarray]  # model -> (seeds, E) test MSE
+    baseline: dict[str, np.ndarray]  # model -> (seeds,) MSE of predicting the test-set mean
+    goal_error_mm: np.ndarray  # (seeds, E) mean distance of the goal predictions to the goals
     run_dirs: list[Path]
+
+    def r2(self, model: str) -> np.ndarray:
+        """(seeds, E) R² = 1 - MSE / mean-predictor MSE, each seed against its own test set."""
+        return r_squared(self.mse[model], self.baseline[model][:, None])
+
+    def per_seed(self, model: str, statistic: str) -> np.ndarray:
+        """(seeds,) one number per run: ``final_r2``, ``mean_r2`` (over the run) or ``roughness``."""
+        r2 = self.r2(model)
+        if statistic == "final_r2":
+            return r2[:, -1]
+        if statistic == "mean_r2":
+            return area_under_curve(self.iterations, r2)
+        return roughness(r2)
 
 
 def area_under_curve(iterations: np.ndarray, values: np.ndarray) -> np.ndarray:
-    """Mean MSE over the run: the trapezoid area divided by the iteration span (last axis)."""
+    """Mean value over the run: the trapezoid area divided by the iteration span (last axis)."""
     span = iterations[-1] - iterations[0]
     if span <= 0:
         return values[..., -1]
     return np.trapezoid(values, iterations, axis=-1) / span
+
+
+def roughness(values: np.ndarray) -> np.ndarray:
+    """Mean absolute change between consecutive evaluations (last axis): low means a smooth descent."""
+    return np.abs(np.diff(values, axis=-1)).mean(axis=-1)
 
 
 def collect(out_dir: Path) -> list[ConfigResult]:
@@ -55,103 +85,186 @@ def collect(out_dir: Path) -> list[ConfigResult]:
         mine = [run for run in runs if run.config_name == name and run_status(run.run_dir) == "done"]
         if not mine:
             continue
-        metrics = [_load_metrics(run) for run in mine]
-        iterations = metrics[0]["eval_iteration"]
-        for run, values in zip(mine, metrics, strict=True):
+        loaded = [_load_run(run) for run in mine]
+        iterations = loaded[0]["eval_iteration"]
+        for run, values in zip(mine, loaded, strict=True):
             if not np.array_equal(values["eval_iteration"], iterations):
                 raise ValueError(f"{run.run_dir} was evaluated at other iterations than {mine[0].run_dir}")
-        curves = {m: np.stack([values[key] for values in metrics]) for m, key in MEASURES.items()}
         results.append(
-            ConfigResult(name, point, [r.seed for r in mine], iterations, curves, [r.run_dir for r in mine])
+            ConfigResult(
+                name,
+                point,
+                [r.seed for r in mine],
+                iterations,
+                {m: np.stack([v[f"eval_{m}_mse"] for v in loaded]) for m in MODELS},
+                {m: np.array([v[f"{m}_baseline"] for v in loaded]) for m in MODELS},
+                np.stack([v["goal_error_mm"] for v in loaded]),
+                [r.run_dir for r in mine],
+            )
         )
     if not results:
         raise ValueError(f"{out_dir} holds no finished runs yet; run `lettuce-agent sweep` first")
     return results
 
 
-def roughness(values: np.ndarray) -> np.ndarray:
-    """Mean absolute change between consecutive evaluations (last axis): low means a smooth descent."""
-    return np.abs(np.diff(values, axis=-1)).mean(axis=-1)
+def _load_run(run: PlannedRun) -> dict[str, np.ndarray]:
+    """The evaluation series of a run and its mean-predictor baselines (from its test set)."""
+    values = {}
+    for name, keys in (
+        ("metrics.npz", ("eval_iteration", "eval_forward_mse", "eval_inverse_mse", "eval_goal_prediction")),
+        ("setup.npz", ("test_code", "test_position_mm", "goal_position_mm")),
+    ):
+        path = run.run_dir / name
+        try:
+            with np.load(path) as stored:
+                values |= {key: stored[key] for key in keys}
+        except (OSError, KeyError, ValueError) as error:
+            raise ValueError(
+                f"{path} is missing or unreadable ({error}); resume or rerun that run"
+            ) from error
+    values["forward_baseline"] = mean_predictor_mse(values["test_code"])
+    values["inverse_baseline"] = mean_predictor_mse(values["test_position_mm"] / WORKSPACE_MM)
+    offset = values["eval_goal_prediction"] * WORKSPACE_MM - values["goal_position_mm"]
+    values["goal_error_mm"] = np.linalg.norm(offset, axis=2).mean(axis=1)
+    return values
 
 
-def _load_metrics(run: PlannedRun) -> dict[str, np.ndarray]:
-    path = run.run_dir / "metrics.npz"
-    try:
-        with np.load(path) as stored:
-            return {key: stored[key] for key in ("eval_iteration", *MEASURES.values())}
-    except (OSError, KeyError, ValueError) as error:
-        raise ValueError(f"{path} is missing or unreadable ({error}); resume or rerun that run") from error
+def _mean_sd_ci(values: np.ndarray) -> dict:
+    sd = float(np.std(values, ddof=1)) if len(values) > 1 else 0.0
+    return {"mean": float(np.mean(values)), "sd": sd, "ci95": bootstrap_ci(values)}
 
 
-def _baseline(result: ConfigResult, results: list[ConfigResult]) -> ConfigResult | None:
-    """The no-memory configuration matching ``result`` on every other grid key."""
-    if result.point.get(MEMORY_KEY, 0) == 0:
+def summary_rows(results: list[ConfigResult]) -> list[dict]:
+    """Per configuration and model: final MSE and its mean-predictor baseline, final and
+    mean-over-run R², roughness, and (inverse) the final mean goal error in mm; each as
+    mean, sd (ddof 1) and a bootstrap 95 % interval over the seeds."""
+    rows = []
+    for result in results:
+        for model in MODELS:
+            row = {
+                "config": result.name,
+                "model": model,
+                "seeds": len(result.seeds),
+                "final_mse": _mean_sd_ci(result.mse[model][:, -1]),
+                "mean_predictor_mse": _mean_sd_ci(result.baseline[model]),
+            }
+            row |= {statistic: _mean_sd_ci(result.per_seed(model, statistic)) for statistic in TESTED}
+            row["goal_error_mm"] = _mean_sd_ci(result.goal_error_mm[:, -1]) if model == "inverse" else None
+            rows.append(row)
+    return rows
+
+
+def _reference(
+    result: ConfigResult, key: str, value: object, results: list[ConfigResult]
+) -> ConfigResult | None:
+    """The configuration equal to ``result`` but for ``key`` = ``value``, if the sweep has it."""
+    if key not in result.point or result.point[key] == value:
         return None
+    if key == "memory.p_em" and result.point.get("memory.mem_size") == 0:
+        return None  # p_em is unused without memory: those runs are the same runs
     for other in results:
-        if other.point.get(MEMORY_KEY) == 0 and all(
-            other.point[k] == v for k, v in result.point.items() if k != MEMORY_KEY
+        if other.point[key] == value and all(
+            other.point[k] == v for k, v in result.point.items() if k != key
         ):
             return other
     return None
 
 
-def summary_rows(results: list[ConfigResult]) -> list[dict]:
-    """Per configuration and measure: final MSE, AUC and roughness (mean, std over seeds); Welch t-tests."""
+def comparison_rows(results: list[ConfigResult]) -> list[dict]:
+    """Each configuration against its reference on every grid key of :data:`REFERENCES`
+    (no memory, the LP interest model, p_em 0.1): per model and statistic, the difference
+    of means with its bootstrap 95 % interval, Welch's p and the Benjamini-Hochberg q over
+    every test of the table."""
     rows = []
     for result in results:
-        baseline = _baseline(result, results)
-        for measure, curves in result.curves.items():
-            final, auc = curves[:, -1], area_under_curve(result.iterations, curves)
-            rough = roughness(curves)
-            row = {
-                "config": result.name,
-                "measure": measure,
-                "seeds": len(result.seeds),
-                "final_mean": float(final.mean()),
-                "final_std": float(final.std(ddof=1)) if len(final) > 1 else 0.0,
-                "auc_mean": float(auc.mean()),
-                "auc_std": float(auc.std(ddof=1)) if len(auc) > 1 else 0.0,
-                "roughness_mean": float(rough.mean()),
-                "roughness_std": float(rough.std(ddof=1)) if len(rough) > 1 else 0.0,
-                "final_p_vs_no_memory": None,
-                "auc_p_vs_no_memory": None,
-            }
-            if baseline is not None and len(final) > 1 and len(baseline.seeds) > 1:
-                base = baseline.curves[measure]
-                row["final_p_vs_no_memory"] = float(
-                    stats.ttest_ind(final, base[:, -1], equal_var=False).pvalue
-                )
-                base_auc = area_under_curve(baseline.iterations, base)
-                row["auc_p_vs_no_memory"] = float(stats.ttest_ind(auc, base_auc, equal_var=False).pvalue)
-            rows.append(row)
+        for key, value in REFERENCES:
+            reference = _reference(result, key, value, results)
+            if reference is None:
+                continue
+            for model in MODELS:
+                for statistic in TESTED:
+                    mine, theirs = result.per_seed(model, statistic), reference.per_seed(model, statistic)
+                    rows.append(
+                        {
+                            "config": result.name,
+                            "versus": reference.name,
+                            "model": model,
+                            "statistic": statistic,
+                            "difference": float(mine.mean() - theirs.mean()),
+                            "difference_ci95": bootstrap_ci(mine, theirs),
+                            "p": welch_p(mine, theirs),
+                        }
+                    )
+    for row, q in zip(rows, benjamini_hochberg([row["p"] for row in rows]), strict=True):
+        row["q"] = q
     return rows
 
 
-def _markdown(rows: list[dict]) -> str:
-    def p(value: float | None) -> str:
-        return "–" if value is None else f"{value:.3g}"
+def _number(value: float | None, digits: int = 3) -> str:
+    return "–" if value is None else f"{value:.{digits}g}"
 
+
+def _interval(ci: tuple[float, float] | None, digits: int = 3) -> str:
+    return "–" if ci is None else f"[{ci[0]:.{digits}g}, {ci[1]:.{digits}g}]"
+
+
+def _cell(stat: dict | None, digits: int = 3) -> str:
+    if stat is None:
+        return "–"
+    return f"{stat['mean']:.{digits}g} ± {stat['sd']:.2g} {_interval(stat['ci95'], digits)}"
+
+
+def _markdown(rows: list[dict], tests: list[dict]) -> str:
     lines = [
-        "| config | measure | seeds | final MSE | mean MSE over run (AUC) | roughness "
-        "| p final vs mem 0 | p AUC vs mem 0 |",
-        "|---|---|---|---|---|---|---|---|",
+        "| config | model | seeds | final MSE | mean predictor MSE | final R² | mean R² over run "
+        "| roughness of R² | final goal error (mm) |",
+        "|---|---|---|---|---|---|---|---|---|",
     ]
     for row in rows:
         lines.append(
-            f"| {row['config']} | {row['measure']} | {row['seeds']} "
-            f"| {row['final_mean']:.4g} ± {row['final_std']:.2g} "
-            f"| {row['auc_mean']:.4g} ± {row['auc_std']:.2g} "
-            f"| {row['roughness_mean']:.3g} ± {row['roughness_std']:.2g} "
-            f"| {p(row['final_p_vs_no_memory'])} | {p(row['auc_p_vs_no_memory'])} |"
+            f"| {row['config']} | {row['model']} | {row['seeds']} | {_cell(row['final_mse'], 4)} "
+            f"| {_cell(row['mean_predictor_mse'], 4)} | {_cell(row['final_r2'], 2)} "
+            f"| {_cell(row['mean_r2'], 2)} | {_cell(row['roughness'], 2)} | {_cell(row['goal_error_mm'])} |"
         )
+    if tests:
+        lines += [
+            "",
+            "| config | versus | model | statistic | difference [95 % CI] | p (Welch) | q (BH) |",
+            "|---|---|---|---|---|---|---|",
+        ]
+        for t in tests:
+            lines.append(
+                f"| {t['config']} | {t['versus']} | {t['model']} | {t['statistic']} "
+                f"| {t['difference']:.3g} {_interval(t['difference_ci95'])} | {_number(t['p'])} "
+                f"| {_number(t['q'])} |"
+            )
     return "\n".join(lines) + "\n"
+
+
+def _flat(row: dict) -> dict:
+    """One CSV line: nested statistics as ``name_mean``, ``name_sd``, ``name_ci95_low`` ..."""
+    flat = {}
+    for key, value in row.items():
+        if isinstance(value, dict):
+            ci = value["ci95"] or (None, None)
+            flat |= {f"{key}_mean": value["mean"], f"{key}_sd": value["sd"]}
+            flat |= {f"{key}_ci95_low": ci[0], f"{key}_ci95_high": ci[1]}
+        elif key.endswith("ci95"):
+            ci = value or (None, None)
+            flat |= {f"{key}_low": ci[0], f"{key}_high": ci[1]}
+        elif value is None and key == "goal_error_mm":
+            flat |= {f"{key}_{part}": None for part in ("mean", "sd", "ci95_low", "ci95_high")}
+        else:
+            flat[key] = value
+    return flat
 
 
 def _csv(rows: list[dict]) -> str:
     buffer = io.StringIO()
-    writer = csv.DictWriter(buffer, fieldnames=list(rows[0]))
+    flat = [_flat(row) for row in rows]
+    writer = csv.DictWriter(buffer, fieldnames=list(flat[0]))
     writer.writeheader()
-    writer.writerows(rows)
+    writer.writerows(flat)
     return buffer.getvalue()
 
 
@@ -173,21 +286,36 @@ def pivot_figures(results: list[ConfigResult], report_dir: Path) -> list[Path]:
     return written
 
 
+def _band(axis: Axes, iterations: np.ndarray, curves: np.ndarray, label: str) -> str:
+    """Mean ± sd (ddof 1) over seeds on a linear axis; returns the line's colour."""
+    mean = curves.mean(axis=0)
+    sd = curves.std(axis=0, ddof=1) if len(curves) > 1 else np.zeros_like(mean)
+    line = axis.plot(iterations, mean, label=label)[0]
+    axis.fill_between(iterations, mean - sd, mean + sd, color=line.get_color(), alpha=0.2)
+    return line.get_color()
+
+
 def _mse_figure(group: list[ConfigResult], varied: str, label: str, path: Path) -> None:
-    figure, axes = figures.new_figure(1, 2, (11, 3.8))
-    for axis, measure in zip(axes, MEASURES, strict=True):
+    figure, axes = figures.new_figure(2, 2, (11, 7.2))
+    short = varied.rsplit(".", 1)[-1]
+    for column, model in enumerate(MODELS):
+        mse_axis, r2_axis = axes[0, column], axes[1, column]
         for result in group:
-            curves = result.curves[measure]
-            mean, std = curves.mean(axis=0), curves.std(axis=0)
-            line = axis.plot(
-                result.iterations, mean, label=f"{varied.rsplit('.', 1)[-1]} = {result.point[varied]}"
+            colour = _band(
+                mse_axis, result.iterations, result.mse[model], f"{short} = {result.point[varied]}"
             )
-            axis.fill_between(result.iterations, mean - std, mean + std, color=line[0].get_color(), alpha=0.2)
-        axis.set(xlabel="iteration", ylabel=f"{measure} MSE ({UNITS[measure]})", title=f"{measure} model")
-        axis.set_yscale("log")
-        axis.legend(fontsize=8)
+            mse_axis.axhline(result.baseline[model].mean(), color=colour, ls=":", lw=1)
+            _band(r2_axis, result.iterations, result.r2(model), f"{short} = {result.point[varied]}")
+        mse_axis.set(
+            xlabel="iteration",
+            ylabel=f"test MSE ({UNITS[model]})",
+            title=f"{model} model (dotted: test-mean predictor)",
+        )
+        r2_axis.axhline(0.0, color="k", ls="--", lw=1)
+        r2_axis.set(xlabel="iteration", ylabel="R² (0 = test-mean predictor)", ylim=(-0.5, 1.0))
+        mse_axis.legend(fontsize=8)
     seeds = len(group[0].seeds)
-    figure.suptitle(f"test MSE, mean ± std over {seeds} seed(s){', ' + label if label else ''}")
+    figure.suptitle(f"test MSE and R², mean ± sd over {seeds} seed(s){', ' + label if label else ''}")
     figures.save_figure(figure, path)
 
 
@@ -196,16 +324,19 @@ def write_report(out_dir: Path, report_dir: Path) -> dict:
     results = collect(Path(out_dir))
     report_dir = Path(report_dir)
     report_dir.mkdir(parents=True, exist_ok=True)
-    rows = summary_rows(results)
-    atomic_write(report_dir / "summary.md", lambda f: f.write(_markdown(rows).encode()))
+    rows, tests = summary_rows(results), comparison_rows(results)
+    table = {"configurations": rows, "comparisons": tests}
+    atomic_write(report_dir / "summary.md", lambda f: f.write(_markdown(rows, tests).encode()))
     atomic_write(report_dir / "summary.csv", lambda f: f.write(_csv(rows).encode()))
-    atomic_write(report_dir / "summary.json", lambda f: f.write(json.dumps(rows, indent=2).encode()))
+    if tests:
+        atomic_write(report_dir / "comparisons.csv", lambda f: f.write(_csv(tests).encode()))
+    atomic_write(report_dir / "summary.json", lambda f: f.write(json.dumps(table, indent=2).encode()))
     written = pivot_figures(results, report_dir)
-    with_memory = [r for r in results if r.point.get(MEMORY_KEY, 0) > 0]
-    without = [r for r in results if r.point.get(MEMORY_KEY, 0) == 0]
+    with_memory = [r for r in results if r.point.get("memory.mem_size", 0) > 0]
+    without = [r for r in results if r.point.get("memory.mem_size", 0) == 0]
     for tag, chosen in (("with_memory", with_memory), ("without_memory", without)):
         if chosen:
             for drawn in figures.run_figures(chosen[0].run_dirs[0]):
                 written.append(report_dir / f"{tag}_{drawn.name}")
                 shutil.copyfile(drawn, written[-1])
-    return {"rows": rows, "figures": [str(p) for p in written]}
+    return {"rows": rows, "comparisons": tests, "figures": [str(p) for p in written]}

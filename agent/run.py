@@ -184,9 +184,14 @@ def _continue(
         "fits": int(sum(log.fits)),
         "forward_mse": {"first": log.eval_forward_mse[0], "last": log.eval_forward_mse[-1]},
         "inverse_mse": {"first": log.eval_inverse_mse[0], "last": log.eval_inverse_mse[-1]},
+        "forward_mean_predictor_mse": targets.forward_baseline,
+        "inverse_mean_predictor_mse": targets.inverse_baseline,
+        "forward_r2": {"first": log.eval_forward_r2[0], "last": log.eval_forward_r2[-1]},
+        "inverse_r2": {"first": log.eval_inverse_r2[0], "last": log.eval_inverse_r2[-1]},
         "goal_error_mm": (
             np.linalg.norm(log.eval_goal_prediction[-1] - targets.goal_motor, axis=1) * WORKSPACE_MM
         ).tolist(),
+        "mean_goal_error_mm": log.eval_goal_error_mm[-1],
         "memory_fill": state.memory.size,
         "random_goal_share": float(np.mean(log.goal_random)),
         "random_command_share": float(np.mean(log.command_random)),

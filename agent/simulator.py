@@ -16,6 +16,7 @@ class Samples(Protocol):
 
     positions_mm: np.ndarray  # (N, 2) float64, Grbl-style WPos in mm
     gray: np.ndarray  # (N, H, W) uint8
+    grid_index: np.ndarray | None  # (N,) recorded-image index on a replay, else None
 
     def __len__(self) -> int: ...
 

@@ -112,6 +112,7 @@ class MoveSamples:
     target_mm: np.ndarray  # (2,) the commanded target, after clipping
     clipped: bool  # True when the requested target was clamped into the workspace
     images: dict[str, np.ndarray] = field(default_factory=dict)  # channel -> (N, ...) array
+    grid_index: np.ndarray | None = None  # replay only: (N,) index of each sample's recorded image
 
     @property
     def gray(self) -> np.ndarray:

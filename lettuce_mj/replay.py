@@ -3,8 +3,11 @@
 This is the simulator the paper's agent ran on: a move's path is sampled exactly as the
 live :class:`~lettuce_mj.gantry.Gantry` samples it (kinematic, physics or endpoint mode,
 the same workspace checks), and each sample gets the stored image of the grid point
-nearest to its position instead of a render. Motion still runs on the MuJoCo gantry model
-(physics mode needs its dynamics), but nothing is rendered and no GL context is created.
+nearest to its position instead of a render. Kinematic and endpoint moves are computed for
+the whole path at once (positions exactly as the joints would report them); physics mode
+steps the MuJoCo gantry model. Nothing is rendered and no GL context is created. Every
+sample carries ``grid_index``, the index of its recorded image, so a learner can look up
+what it computed once per recorded image (the agent's latent codes) instead of per sample.
 
 The replayed channels are held in memory (a default scan's gray images take 102 MB).
 """
@@ -17,8 +20,9 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from lettuce_mj.dataset import Dataset, GridImages, open_dataset
-from lettuce_mj.gantry import Channel, Gantry, GantryConfig, SampleMode
+from lettuce_mj.gantry import Channel, Gantry, GantryConfig, MoveSamples, SampleMode
 from lettuce_mj.scene import DEFAULT_CAMERA_HEIGHT_M, marker_scene
+from lettuce_mj.workspace import check_target, kinematic_path, parse_target
 
 
 class ReplaySimulator(Gantry):
@@ -69,10 +73,44 @@ class ReplaySimulator(Gantry):
         # The bare gantry: moves need its joints and actuators, never its pixels.
         super().__init__(marker_scene([], camera_height_m), gantry_config)
 
+    def recorded_gray(self) -> np.ndarray:
+        """Every recorded gray image, indexed as the samples' ``grid_index``."""
+        return self.recorded.images["gray"]
+
     def nearest_index(self, positions_mm: np.ndarray) -> np.ndarray:
         """Index of the recorded image nearest to each (x, y) in mm."""
         _, index = self._tree.query(np.asarray(positions_mm, dtype=np.float64))
         return index
+
+    def move_to(self, *target: float, clip: bool = False) -> MoveSamples:
+        if self.config.mode == "physics":
+            samples = super().move_to(*target, clip=clip)
+            samples.grid_index = self.nearest_index(samples.positions_mm)
+            return samples
+        target_mm, clipped = check_target(parse_target(target), clip)
+        if self.config.mode == "endpoint":
+            path = target_mm[None]
+        else:
+            path = kinematic_path(self.position(), target_mm, self.config.spacing_mm)
+        self.place(target_mm)
+        return self._recorded_samples(path, target_mm, clipped)
+
+    def render_at(self, *target: float, clip: bool = False) -> MoveSamples:
+        target_mm, clipped = check_target(parse_target(target), clip)
+        self.place(target_mm)
+        return self._recorded_samples(target_mm[None], target_mm, clipped)
+
+    def _recorded_samples(self, path_mm: np.ndarray, target_mm: np.ndarray, clipped: bool) -> MoveSamples:
+        positions_mm = path_mm / 1000.0 * 1000.0  # through metres, as the joints report them
+        index = self.nearest_index(positions_mm)
+        return MoveSamples(
+            positions_mm=positions_mm,
+            times_s=np.full(len(positions_mm), self.time_s),
+            target_mm=target_mm,
+            clipped=clipped,
+            images={c: self.recorded.images[c][index] for c in self.config.channels},
+            grid_index=index,
+        )
 
     def observe(self) -> dict:
         position = self.position()

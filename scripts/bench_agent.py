@@ -62,7 +62,7 @@ def loop_speed(quick: bool, folder: Path, simulator: str) -> list[dict]:
     iterations = 500 if quick else 5000
     images = folder / "images.npz"
     if not images.exists():
-        sim = make_simulator(SimulatorConfig())
+        sim = make_simulator(SimulatorConfig(kind="live"))
         try:
             save_images(images, render_grid(sim, 50.0, progress=False))
         finally:

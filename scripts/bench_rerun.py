@@ -32,7 +32,7 @@ from lettuce_mj.rerun_sink import open_recording, parse_sink
 
 
 def _assets(folder: Path) -> RunConfig:
-    sim = make_simulator(SimulatorConfig())
+    sim = make_simulator(SimulatorConfig(kind="live"))
     try:
         save_images(folder / "images.npz", render_grid(sim, 50.0, progress=False))
     finally:
@@ -43,7 +43,13 @@ def _assets(folder: Path) -> RunConfig:
         {"format": "lettuce-agent-cae", "preset": "fast", "model": CAE("fast").state_dict()},
     )
     return with_overrides(
-        RunConfig(), {"data.images": str(folder / "images.npz"), "cae.checkpoint": str(folder / "cae.pt")}
+        RunConfig(),
+        {
+            "simulator.kind": "live",
+            "simulator.spacing_mm": 100.0,
+            "data.images": str(folder / "images.npz"),
+            "cae.checkpoint": str(folder / "cae.pt"),
+        },
     )
 
 

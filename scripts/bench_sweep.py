@@ -23,7 +23,7 @@ from agent.sweep import SweepSpec, run_sweep
 
 
 def _shared_inputs(folder: Path) -> dict:
-    sim = make_simulator(SimulatorConfig())
+    sim = make_simulator(SimulatorConfig(kind="live"))
     try:
         images = render_grid(sim, 50.0, progress=False)
     finally:

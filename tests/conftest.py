@@ -34,7 +34,7 @@ def assets(tmp_path_factory):
     from agent.environment import make_simulator
 
     root = tmp_path_factory.mktemp("agent-assets")
-    sim = make_simulator(SimulatorConfig())
+    sim = make_simulator(SimulatorConfig(kind="live"))
     try:
         save_images(root / "images.npz", render_grid(sim, 50.0, progress=False))
     finally:

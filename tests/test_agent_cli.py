@@ -52,13 +52,15 @@ def inputs(tmp_path):
             "holds the 'fast' preset, not 'paper'",
         ),
         (["--images", "{d}/images.npz", "--cae", "{d}/corrupt.pt"], "corrupt.pt is corrupt"),
-        (["--set", "simulator.kind=replay"], "needs simulator.dataset"),
+        (["--set", "simulator.mode=physics"], "needs simulator.kind = 'live'"),
+        (["--set", "simulator.dataset={d}/missing.zarr"], "missing.zarr"),
     ],
 )
 def test_run_rejects_bad_input_without_writing(monkeypatch, capsys, inputs, args, message):
     out = inputs / "run"
+    live = [] if any("simulator." in a for a in args) else ["--set", "simulator.kind=live"]
     code, error = lettuce_agent(
-        monkeypatch, capsys, "run", "-o", str(out), "-q", *(a.format(d=inputs) for a in args)
+        monkeypatch, capsys, "run", "-o", str(out), "-q", *live, *(a.format(d=inputs) for a in args)
     )
     assert code == 2
     assert error.startswith("error: ") and len(error.strip().splitlines()) == 1

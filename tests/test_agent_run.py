@@ -23,6 +23,8 @@ from agent.run import configure_torch, make_targets, resume_run, start_run
 def small_config(assets, **overrides) -> RunConfig:
     """A short run on the ``assets`` fixture's grid and CAE (tests/conftest.py)."""
     values = {
+        "simulator.kind": "live",
+        "simulator.spacing_mm": 100.0,
         "data.images": str(assets / "images.npz"),
         "cae.checkpoint": str(assets / "cae" / "cae.pt"),
         "loop.checkpoint_every": 40,
@@ -160,12 +162,32 @@ def test_the_authors_preset_runs_one_image_per_move_and_a_sliding_window(assets,
     overrides = {
         "data.images": str(assets / "images.npz"),
         "cae.checkpoint": str(assets / "cae" / "cae.pt"),
-        "simulator.kind": "replay",
         "simulator.dataset": str(assets / "images.npz"),
+        "memory.mem_size": 1,
         "iterations": 60,
     }
     summary = start_run(load_config("authors", overrides), tmp_path / "authors", progress=False)
     m = metrics(tmp_path / "authors")
     assert summary["samples"] == 60, "endpoint mode: one image per move"
-    np.testing.assert_array_equal(m["it_fits"], [0] * 15 + [1] * 45)  # a fit per move once 16 exist
-    assert m["eval_memory_fill"][-1] == 320, "each window of 16 is offered to memory again"
+    # The window holds 16 samples after 16 moves, and memory (16 slots) is full after its first
+    # offer: no fit before that (the fill phase), then a fit per move on the last 16 samples.
+    np.testing.assert_array_equal(m["it_fits"], [0] * 16 + [1] * 44)
+    assert m["eval_memory_fill"][-1] == 16
+    assert m["it_command_random"][:16].all(), "only random commands while memory fills"
+    assert not m["it_command_random"][16:].all()
+    # No LP update after a random command: every LP stays as it was (no decay either).
+    lp, random_command = m["it_lp"], m["it_command_random"]
+    unchanged = np.all(lp[1:] == lp[:-1], axis=1)
+    np.testing.assert_array_equal(unchanged[random_command[1:]], True)
+    assert not unchanged[~random_command[1:]].all()
+
+
+def test_the_paper_updates_lp_and_fits_while_memory_fills(assets, tmp_path):
+    config = small_config(assets, iterations=40, **{"memory.mem_size": 20})
+    start_run(config, tmp_path / "paper", progress=False)
+    m = metrics(tmp_path / "paper")
+    assert m["eval_memory_fill"][-1] < 320, "memory still filling"
+    assert m["it_fits"].sum() > 0 and not m["it_command_random"].all()
+    lp, random_command = m["it_lp"], m["it_command_random"]
+    changed = ~np.all(lp[1:] == lp[:-1], axis=1)
+    assert changed[random_command[1:]].any(), "random-command iterations update LP too"

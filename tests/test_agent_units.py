@@ -104,6 +104,25 @@ def test_memory_fills_first_then_replaces_with_p_em_per_element():
     assert values.min() >= 1000 + 2000 - 200, "old samples are replaced"
 
 
+def test_one_slot_replacement_changes_at_most_one_element_per_sample():
+    """The authors' rule: with probability p_em a new sample overwrites one random element."""
+    rng = np.random.default_rng(0)
+    memory = EpisodicMemory(capacity=320, p_em=0.1, replacement="one-slot")
+    memory.add(*samples(320), rng)
+    before = memory.contents()[0][:, 0].copy()
+    written = [memory.add(*samples(1, 1000 + i), rng) for i in range(2000)]
+    assert set(written) == {0, 1}
+    assert np.mean(written) == pytest.approx(0.1, abs=0.02)
+    after = memory.contents()[0][:, 0]
+    replaced = after != before
+    assert 0.3 < replaced.mean() < 0.6, "about 1 - exp(-200 / 320) of the slots were overwritten"
+    assert np.all(after[~replaced] == before[~replaced])
+    always = EpisodicMemory(capacity=4, p_em=1.0, replacement="one-slot")
+    always.add(*samples(4), rng)
+    assert always.add(*samples(1, 99), rng) == 1
+    assert np.count_nonzero(always.contents()[0][:, 0] == 99) == 1
+
+
 def test_memory_of_size_zero_stores_nothing():
     memory = EpisodicMemory(capacity=0, p_em=0.1)
     assert memory.add(*samples(16), np.random.default_rng(0)) == 0

@@ -25,6 +25,8 @@ seeds = [0, 1]
 "memory.mem_size" = [0, 2]
 [set]
 iterations = {iterations}
+"simulator.kind" = "live"
+"simulator.spacing_mm" = 100.0
 "data.images" = "{assets / "images.npz"}"
 "cae.checkpoint" = "{assets / "cae" / "cae.pt"}"
 "loop.metrics_every" = 25
@@ -88,21 +90,26 @@ def test_report_writes_figures_and_a_table_equal_to_the_metrics(pool_sweep, tmp_
         "with_memory_learning_progress.png",
     }
     table = json.loads((tmp_path / "report" / "summary.json").read_text())
-    assert len(table) == 4  # 2 configurations x forward/inverse
-    for row in table:
+    rows, tests = table["configurations"], table["comparisons"]
+    assert len(rows) == 4  # 2 configurations x forward/inverse
+    for row in rows:
         runs = [metrics(pool_sweep / "pool" / row["config"] / f"seed-{s}") for s in (0, 1)]
-        key = f"eval_{row['measure']}_mse"
-        finals = [m[key][-1] for m in runs]
-        aucs = [area_under_curve(m["eval_iteration"], m[key]) for m in runs]
-        assert row["final_mean"] == pytest.approx(np.mean(finals))
-        assert row["final_std"] == pytest.approx(np.std(finals, ddof=1))
-        assert row["auc_mean"] == pytest.approx(np.mean(aucs))
-        steps = [np.abs(np.diff(m[key])).mean() for m in runs]
-        assert row["roughness_mean"] == pytest.approx(np.mean(steps))
-        if row["config"] == "mem_size-0":
-            assert row["final_p_vs_no_memory"] is None
-        else:
-            assert 0.0 <= row["final_p_vs_no_memory"] <= 1.0
+        finals = [m[f"eval_{row['model']}_mse"][-1] for m in runs]
+        assert row["final_mse"]["mean"] == pytest.approx(np.mean(finals))
+        assert row["final_mse"]["sd"] == pytest.approx(np.std(finals, ddof=1))
+        r2 = [m[f"eval_{row['model']}_r2"] for m in runs]  # as the runs logged them
+        assert row["final_r2"]["mean"] == pytest.approx(np.mean([c[-1] for c in r2]))
+        mean_r2 = [area_under_curve(m["eval_iteration"], c) for m, c in zip(runs, r2, strict=True)]
+        assert row["mean_r2"]["mean"] == pytest.approx(np.mean(mean_r2))
+        assert row["roughness"]["mean"] == pytest.approx(np.mean([np.abs(np.diff(c)).mean() for c in r2]))
+        low, high = row["final_r2"]["ci95"]
+        assert min(c[-1] for c in r2) <= low <= high <= max(c[-1] for c in r2)
+        assert (row["goal_error_mm"] is None) == (row["model"] == "forward")
+    # mem_size 2 against mem_size 0: 2 models x 3 statistics, each with p and BH q >= p.
+    assert len(tests) == 6
+    assert {(t["config"], t["versus"]) for t in tests} == {("mem_size-2", "mem_size-0")}
+    for t in tests:
+        assert 0.0 <= t["p"] <= t["q"] <= 1.0
     assert "mem_size-2 | forward" in (tmp_path / "report" / "summary.md").read_text()
 
 
