@@ -70,6 +70,7 @@ class FusedMLP:
         self._buffers: dict[int, _Buffers] = {}
 
     def _fresh_optimizer_state(self) -> dict:
+        self._denominator = torch.empty_like(self.flat)  # Adam's scratch
         if self.optimizer == "adam":
             return {"step": 0, "m": torch.zeros_like(self.flat), "v": torch.zeros_like(self.flat)}
         return {"step": 0, "momentum": torch.zeros_like(self.flat)}
@@ -111,11 +112,10 @@ class FusedMLP:
             torch.sum(delta, 0, out=self.bias_grads[i])
             if i == 0:
                 break
-            upstream, square = b.gradients[i - 1], b.hidden[i - 1]
+            upstream, summed = b.gradients[i - 1], b.hidden[i - 1]
             torch.mm(delta, self.weights[i], out=upstream)
-            torch.mul(below, below, out=square)  # tanh' = 1 - tanh^2
-            torch.addcmul(upstream, upstream, square, value=-1.0, out=square)
-            delta = square
+            torch.ops.aten.tanh_backward.grad_input(upstream, below, grad_input=summed)
+            delta = summed
 
     def _update(self) -> None:
         state, grad, flat = self.state, self.grad, self.flat
@@ -125,14 +125,15 @@ class FusedMLP:
             m, v, step = state["m"], state["v"], state["step"]
             m.lerp_(grad, 1 - beta1)
             v.mul_(beta2).addcmul_(grad, grad, value=1 - beta2)
-            denom = (v.sqrt() / math.sqrt(1 - beta2**step)).add_(ADAM_EPS)
+            denom = torch.sqrt(v, out=self._denominator)
+            denom.mul_(1 / math.sqrt(1 - beta2**step)).add_(ADAM_EPS)
             flat.addcdiv_(m, denom, value=-self.lr / (1 - beta1**step))
             return
         buf = state["momentum"]
         if self.momentum == 0:
             flat.add_(grad, alpha=-self.lr)
             return
-        buf.mul_(self.momentum).add_(grad)
+        torch.add(grad, buf, alpha=self.momentum, out=buf)  # buf = momentum * buf + grad
         if self.nesterov:
             flat.add_(grad, alpha=-self.lr).add_(buf, alpha=-self.lr * self.momentum)
         else:

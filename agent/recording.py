@@ -67,6 +67,8 @@ SERIES = {
     "lp": "series/lp",
     "forward": "series/mse/forward",
     "inverse": "series/mse/inverse",
+    "forward_r2": "series/r2/forward",
+    "inverse_r2": "series/r2/inverse",
     "memory": "series/memory_fill",
 }
 RUN_FILES = ("config.toml", "setup.npz", "metrics.npz")
@@ -157,6 +159,8 @@ class RunLogger:
             ("pe", "PE"),
             ("forward", "forward MSE"),
             ("inverse", "inverse MSE"),
+            ("forward_r2", "forward R² (0: predicting the test mean)"),
+            ("inverse_r2", "inverse R² (0: predicting the test mean)"),
             ("memory", "memory fill (samples)"),
         ):
             rec.log(SERIES[key], rr.SeriesLines(names=[name]), static=True)
@@ -209,6 +213,8 @@ class RunLogger:
         for key, column in (
             ("forward", "eval_forward_mse"),
             ("inverse", "eval_inverse_mse"),
+            ("forward_r2", "eval_forward_r2"),
+            ("inverse_r2", "eval_inverse_r2"),
             ("memory", "eval_memory_fill"),
         ):
             rec.send_columns(
@@ -374,6 +380,7 @@ def run_blueprint() -> rrb.Blueprint:
         rrb.TimeSeriesView(origin=SERIES["goal"], name="selected goal"),
         rrb.TimeSeriesView(origin=SERIES["forward"], name="forward test MSE (latent)"),
         rrb.TimeSeriesView(origin=SERIES["inverse"], name="inverse test MSE (normalised motor)"),
+        rrb.TimeSeriesView(origin="series/r2", name="test R² (forward, inverse)"),
         rrb.TimeSeriesView(origin=SERIES["memory"], name="memory fill"),
     )
     world = rrb.Spatial3DView(origin=WORLD, name="3D", overrides={WORLD_EXPLORED: accumulate})

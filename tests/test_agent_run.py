@@ -97,6 +97,27 @@ def test_same_seed_same_metrics(assets, reference_run, tmp_path):
     assert not np.array_equal(metrics(other)["it_command"], first["it_command"][:60])
 
 
+@pytest.mark.parametrize("optimizer", ["sgd", "adam"])
+def test_fused_and_autograd_fit_paths_give_the_same_run(assets, tmp_path, optimizer):
+    runs = {}
+    for implementation in ("fused", "autograd"):
+        overrides = {
+            "iterations": 30,
+            "simulator.kind": "replay",
+            "simulator.dataset": str(assets / "images.npz"),
+            "simulator.spacing_mm": 10.0,
+            "models.optimizer": optimizer,
+            "models.lr": 1e-3,
+            "models.implementation": implementation,
+        }
+        start_run(small_config(assets, **overrides), tmp_path / implementation, progress=False)
+        runs[implementation] = metrics(tmp_path / implementation)
+    assert runs["fused"]["it_fits"].sum() > 20
+    for key in ("eval_forward_mse", "eval_inverse_mse", "eval_goal_prediction", "it_command", "it_pe"):
+        fused, autograd = runs["fused"][key], runs["autograd"][key]
+        np.testing.assert_allclose(fused, autograd, rtol=1e-3, atol=1e-4, err_msg=key)
+
+
 def test_sigkill_then_resume_gives_the_uninterrupted_metrics(assets, reference_run, tmp_path):
     config_path = tmp_path / "config.toml"
     config_path.write_text(to_toml(small_config(assets)))

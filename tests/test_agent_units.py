@@ -10,10 +10,11 @@ from agent.cae import CAE, LATENT_SIZE, load_cae
 from agent.checkpoint import save_torch
 from agent.config import RunConfig, config_from_dict, load_config, to_toml, with_overrides
 from agent.data import load_images
+from agent.fused import FusedMLP
 from agent.goals import choose_goals
 from agent.interest import InterestModel
 from agent.memory import EpisodicMemory, FitBatcher
-from agent.models import forward_model, inverse_model
+from agent.models import OnlineModel, forward_model, inverse_model
 
 
 def parameters(module: torch.nn.Module) -> int:
@@ -54,6 +55,43 @@ def test_forward_and_inverse_models_match_the_paper():
     assert parameters(inverse) == (32 * 32 + 32) + (32 * 320 + 320) + (320 * 320 + 320) + (320 * 2 + 2)
     assert forward(torch.rand(5, 2)).shape == (5, 32)
     assert inverse(torch.rand(5, 32)).shape == (5, 2)
+
+
+@pytest.mark.parametrize(
+    ("optimizer", "lr", "nesterov"), [("sgd", 0.0014, False), ("sgd", 0.01, True), ("adam", 1e-3, False)]
+)
+@pytest.mark.parametrize("make", [forward_model, inverse_model])
+def test_fused_fits_equal_the_autograd_reference(make, optimizer, lr, nesterov):
+    torch.manual_seed(0)
+    reference_net, fused_net = make(), make()
+    fused_net.load_state_dict(reference_net.state_dict())
+    options = (optimizer, lr, 0.8, nesterov, 2, 16)
+    reference, fused = OnlineModel(reference_net, *options), FusedMLP(fused_net, *options)
+    size_in, size_out = reference_net[0].in_features, reference_net[-1].out_features
+    generators = torch.Generator().manual_seed(1), torch.Generator().manual_seed(1)
+    data = torch.Generator().manual_seed(2)
+    for rows in (16, 336, 37, 176):  # full and partial minibatches
+        inputs = torch.rand(rows, size_in, generator=data)
+        targets = torch.randn(rows, size_out, generator=data)
+        reference.fit(inputs, targets, generators[0])
+        fused.fit(inputs, targets, generators[1])
+    for a, b in zip(reference_net.parameters(), fused_net.parameters(), strict=True):
+        torch.testing.assert_close(b, a, rtol=1e-4, atol=1e-5)
+    assert generators[0].get_state().equal(generators[1].get_state()), "the same shuffles"
+    probe = torch.rand(8, size_in)
+    torch.testing.assert_close(fused.predict(probe), reference.predict(probe), rtol=1e-4, atol=1e-5)
+
+
+def test_fused_state_round_trips():
+    torch.manual_seed(0)
+    first = FusedMLP(forward_model(), "adam", 1e-3, 0.8, False, 2, 16)
+    inputs, targets = torch.rand(48, 2), torch.randn(48, LATENT_SIZE)
+    first.fit(inputs, targets, torch.Generator().manual_seed(0))
+    second = FusedMLP(forward_model(), "adam", 1e-3, 0.8, False, 2, 16)
+    second.load_state_dict(first.state_dict())
+    for model in (first, second):
+        model.fit(inputs, targets, torch.Generator().manual_seed(1))
+    torch.testing.assert_close(second.flat, first.flat, rtol=0, atol=0)
 
 
 def test_cae_checkpoint_errors_name_the_file(tmp_path):
