@@ -27,7 +27,7 @@ def make_gantry(one_marker_scene):
 
 @pytest.fixture(scope="session")
 def assets(tmp_path_factory):
-    """A 16 x 16 grid of the default bed (50 mm apart) and a fast CAE trained on it briefly."""
+    """A 16 x 16 grid of the default bed (50 mm apart) and a fast CAE trained on it (30 epochs)."""
     from agent.cae_train import CAETrainConfig, train_cae
     from agent.config import SimulatorConfig
     from agent.data import load_images, render_grid, save_images
@@ -40,5 +40,5 @@ def assets(tmp_path_factory):
     finally:
         sim.close()
     images = load_images(root / "images.npz")
-    train_cae(images.gray, CAETrainConfig(epochs=3, batch_size=32), root / "cae", progress=False)
+    train_cae(images.gray, CAETrainConfig(epochs=30, batch_size=32), root / "cae", progress=False)
     return root

@@ -148,22 +148,37 @@ def test_sigkill_then_resume_gives_the_uninterrupted_metrics(assets, reference_r
         np.testing.assert_array_equal(resumed[key], expected[key], err_msg=key)
 
 
-def test_learning_happens_on_the_replay_of_a_small_scan(assets, tmp_path):
+def test_the_forward_model_learns_beyond_the_mean_with_memory(assets, tmp_path):
+    """The configuration docs/results.md recommends (one-slot memory), on a small replay:
+    the forward model beats predicting the test-set mean (R² >= 0.3), memory helps, and
+    R² is what metrics.npz and summary.json report."""
+    from agent.config import load_config
+
     replay = {
-        "simulator.kind": "replay",
+        "data.images": str(assets / "images.npz"),
+        "cae.checkpoint": str(assets / "cae" / "cae.pt"),
         "simulator.dataset": str(assets / "images.npz"),
-        "simulator.spacing_mm": 50.0,
-        "loop.checkpoint_every": 500,
+        "iterations": 1200,
+        "loop.checkpoint_every": 1200,
     }
-    config = small_config(assets, iterations=500, **replay)
-    summary = start_run(config, tmp_path / "learn", progress=False)
-    m = metrics(tmp_path / "learn")
-    assert summary["forward_mse"]["last"] < 0.2 * summary["forward_mse"]["first"]
-    assert summary["inverse_mse"]["last"] < 0.5 * summary["inverse_mse"]["first"]
-    with np.load(tmp_path / "learn" / "setup.npz") as setup:
+    summaries = {}
+    for mem_size in (0, 20):
+        config = load_config("one-slot", replay | {"memory.mem_size": mem_size})
+        summaries[mem_size] = start_run(config, tmp_path / f"mem-{mem_size}", progress=False)
+    m = metrics(tmp_path / "mem-20")
+    with np.load(tmp_path / "mem-20" / "setup.npz") as setup:
+        codes = setup["test_code"]
         truth = setup["goal_position_mm"] / 750
-    error = np.linalg.norm(m["eval_goal_prediction"] - truth, axis=2).mean(axis=1)
-    assert error[-1] < 0.6 * error[0], "inverse predictions of the goals move toward the truth"
+    baseline = ((codes - codes.mean(axis=0)) ** 2).sum(axis=1).mean()
+    np.testing.assert_allclose(m["eval_forward_r2"], 1 - m["eval_forward_mse"] / baseline, rtol=1e-6)
+    assert summaries[20]["forward_mean_predictor_mse"] == pytest.approx(baseline)
+    assert summaries[20]["forward_r2"]["last"] == m["eval_forward_r2"][-1]
+    assert summaries[20]["forward_r2"]["last"] >= 0.3, summaries[20]["forward_r2"]
+    assert summaries[20]["inverse_r2"]["last"] >= 0.3, summaries[20]["inverse_r2"]
+    assert summaries[20]["forward_r2"]["last"] > summaries[0]["forward_r2"]["last"]
+    error = np.linalg.norm(m["eval_goal_prediction"] - truth, axis=2).mean(axis=1) * 750
+    np.testing.assert_allclose(m["eval_goal_error_mm"], error, rtol=1e-5)
+    assert error[-1] < 0.5 * error[0], "inverse predictions of the goals move toward the truth"
 
 
 def test_figures_from_a_run_directory(reference_run):
