@@ -32,8 +32,8 @@ def sweep_command(
     """Run a grid of configurations x seeds; finished runs are skipped, interrupted ones resumed.
 
     The default is the paper's sweep: mem_size {0, 10, 20} x p_em {0.1, 0.01} x 5 seeds x
-    5000 iterations at the paper's density (replay of the default bed's 5 mm scan). Stop it at any time (Ctrl-C) and
-    run the same command again to continue.
+    5000 iterations at the paper's density (replay of the default bed's 5 mm scan). Stop it
+    at any time (Ctrl-C) and run the same command again to continue.
     """
     from agent.sweep import load_sweep, run_sweep
 

@@ -17,6 +17,9 @@ import math
 import torch
 from torch import nn
 
+from agent.config import ModelsConfig
+from agent.models import minibatches
+
 ADAM_BETAS = (0.9, 0.999)
 ADAM_EPS = 1e-8
 
@@ -35,21 +38,13 @@ class _Buffers:
 class FusedMLP:
     """A tanh MLP (``nn.Sequential`` of Linear/Tanh, linear output) with its optimiser, fused."""
 
-    def __init__(
-        self,
-        network: nn.Sequential,
-        optimizer: str,
-        lr: float,
-        momentum: float,
-        nesterov: bool,
-        epochs: int,
-        minibatch: int,
-    ) -> None:
+    def __init__(self, network: nn.Sequential, config: ModelsConfig) -> None:
         self.network = network
         self.linears = [layer for layer in network if isinstance(layer, nn.Linear)]
         self.sizes = [self.linears[0].in_features] + [layer.out_features for layer in self.linears]
-        self.optimizer, self.lr, self.momentum, self.nesterov = optimizer, lr, momentum, nesterov
-        self.epochs, self.minibatch = epochs, minibatch
+        self.optimizer, self.lr = config.optimizer, config.lr
+        self.momentum, self.nesterov = config.momentum, config.nesterov
+        self.epochs, self.minibatch = config.epochs, config.minibatch
         parameters = [p for layer in self.linears for p in (layer.weight, layer.bias)]
         self.flat = torch.cat([p.detach().reshape(-1) for p in parameters])
         self.grad = torch.zeros_like(self.flat)
@@ -83,15 +78,12 @@ class FusedMLP:
     def fit(self, inputs: torch.Tensor, targets: torch.Tensor, generator: torch.Generator) -> None:
         """``epochs`` shuffled passes of minibatch MSE steps over (inputs, targets)."""
         inputs, targets = inputs.float(), targets.float()
-        for _ in range(self.epochs):
-            order = torch.randperm(len(inputs), generator=generator)
-            for start in range(0, len(order), self.minibatch):
-                index = order[start : start + self.minibatch]
-                buffers = self._buffers_for(len(index))
-                torch.index_select(inputs, 0, index, out=buffers.inputs)
-                torch.index_select(targets, 0, index, out=buffers.targets)
-                self._gradient(buffers)
-                self._update()
+        for index in minibatches(len(inputs), self.epochs, self.minibatch, generator):
+            buffers = self._buffers_for(len(index))
+            torch.index_select(inputs, 0, index, out=buffers.inputs)
+            torch.index_select(targets, 0, index, out=buffers.targets)
+            self._gradient(buffers)
+            self._update()
 
     def _gradient(self, b: _Buffers) -> None:
         """Forward and backward of the MSE loss on one minibatch into ``self.grad``."""

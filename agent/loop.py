@@ -149,7 +149,7 @@ class LoopState:
 def online_model(network: torch.nn.Sequential, m: ModelsConfig) -> OnlineModel | FusedMLP:
     """``network`` with its optimiser, on the configured fit path (fused or reference)."""
     kind = FusedMLP if m.implementation == "fused" else OnlineModel
-    return kind(network, m.optimizer, m.lr, m.momentum, m.nesterov, m.epochs, m.minibatch)
+    return kind(network, m)
 
 
 def new_state(config: RunConfig) -> LoopState:

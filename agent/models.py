@@ -6,10 +6,13 @@ Motor values are normalised positions, mm / 750, so in [0, 1]; codes are the CAE
 
 from __future__ import annotations
 
+from collections.abc import Iterator
+
 import torch
 from torch import nn
 
 from agent.cae import LATENT_SIZE
+from agent.config import ModelsConfig
 
 MOTOR_SIZE = 2
 
@@ -34,6 +37,16 @@ def inverse_model() -> nn.Sequential:
     return _mlp([LATENT_SIZE, 32, 320, 320, MOTOR_SIZE])
 
 
+def minibatches(
+    count: int, epochs: int, minibatch: int, generator: torch.Generator
+) -> Iterator[torch.Tensor]:
+    """Index tensors of ``epochs`` shuffled passes over ``count`` samples, ``minibatch`` at a time."""
+    for _ in range(epochs):
+        order = torch.randperm(count, generator=generator)
+        for start in range(0, count, minibatch):
+            yield order[start : start + minibatch]
+
+
 class OnlineModel:
     """The reference fit path: a network and a torch optimiser, plain autograd minibatch steps.
 
@@ -41,37 +54,25 @@ class OnlineModel:
     readable definition that the fused path is tested against.
     """
 
-    def __init__(
-        self,
-        network: nn.Module,
-        optimizer: str,
-        lr: float,
-        momentum: float,
-        nesterov: bool,
-        epochs: int,
-        minibatch: int,
-    ) -> None:
+    def __init__(self, network: nn.Module, config: ModelsConfig) -> None:
         self.network = network
-        if optimizer == "adam":
-            self.optimizer = torch.optim.Adam(network.parameters(), lr=lr)
+        if config.optimizer == "adam":
+            self.optimizer = torch.optim.Adam(network.parameters(), lr=config.lr)
         else:
             self.optimizer = torch.optim.SGD(
-                network.parameters(), lr=lr, momentum=momentum, nesterov=nesterov
+                network.parameters(), lr=config.lr, momentum=config.momentum, nesterov=config.nesterov
             )
-        self.epochs = epochs
-        self.minibatch = minibatch
+        self.epochs = config.epochs
+        self.minibatch = config.minibatch
 
     def fit(self, inputs: torch.Tensor, targets: torch.Tensor, generator: torch.Generator) -> None:
         """``epochs`` shuffled passes of MSE minibatch steps over (inputs, targets)."""
         inputs, targets = inputs.float(), targets.float()
-        for _ in range(self.epochs):
-            order = torch.randperm(len(inputs), generator=generator)
-            for start in range(0, len(order), self.minibatch):
-                index = order[start : start + self.minibatch]
-                loss = nn.functional.mse_loss(self.network(inputs[index]), targets[index])
-                self.optimizer.zero_grad(set_to_none=True)
-                loss.backward()
-                self.optimizer.step()
+        for index in minibatches(len(inputs), self.epochs, self.minibatch, generator):
+            loss = nn.functional.mse_loss(self.network(inputs[index]), targets[index])
+            self.optimizer.zero_grad(set_to_none=True)
+            loss.backward()
+            self.optimizer.step()
 
     @torch.inference_mode()
     def predict(self, inputs: torch.Tensor) -> torch.Tensor:

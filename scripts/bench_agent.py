@@ -26,7 +26,7 @@ import torch
 
 from agent.cae import CAE, autocast, to_tensor
 from agent.checkpoint import save_torch
-from agent.config import RunConfig, SimulatorConfig, with_overrides
+from agent.config import ModelsConfig, RunConfig, SimulatorConfig, with_overrides
 from agent.data import render_grid, save_images
 from agent.environment import make_simulator, replay_dataset
 from agent.fused import FusedMLP
@@ -66,9 +66,8 @@ def fit_speed(quick: bool) -> list[dict]:
     for optimizer, lr in (("sgd", 0.0014), ("adam", 1e-3)):
         paths = {}
         for name, kind in (("fused", FusedMLP), ("autograd", OnlineModel)):
-            models = [
-                kind(make(), optimizer, lr, 0.8, False, 2, 16) for make in (forward_model, inverse_model)
-            ]
+            config = ModelsConfig(optimizer=optimizer, lr=lr)
+            models = [kind(make(), config) for make in (forward_model, inverse_model)]
             shuffle = torch.Generator().manual_seed(1)
 
             def fit(models: list = models, shuffle: torch.Generator = shuffle) -> None:

@@ -3,9 +3,12 @@
     python scripts/bench_sweep.py [--quick]
 
 The sweep is the paper's grid (mem_size {0, 10, 20} x p_em {0.1, 0.01}) at 2 seeds and
-few iterations, on live rendering of the default bed, with a pre-rendered image set and a
-briefly trained fast CAE shared by all runs. Ray's overhead per run is (Ray wall time -
-2-worker pool wall time) / runs.
+300 iterations (60 with --quick), at the paper's density (every 5 mm along a move, on the
+replay of the default bed's cached 5 mm scan), with a 50 mm image set and a briefly
+trained fast CAE shared by all runs for goals and tests. Ray's overhead per run is (Ray
+wall time - 2-worker pool wall time) / runs; the last row checks that all three wrote the
+same metrics. The full 30-run sweep's wall times are in docs/results.md (`time
+lettuce-agent sweep`).
 """
 
 from __future__ import annotations
@@ -14,6 +17,8 @@ import sys
 import tempfile
 import time
 from pathlib import Path
+
+import numpy as np
 
 from agent.cae_train import CAETrainConfig, train_cae
 from agent.config import SimulatorConfig
@@ -34,7 +39,7 @@ def _shared_inputs(folder: Path) -> dict:
 
 
 def run(quick: bool = False) -> list[dict]:
-    iterations = 100 if quick else 500
+    iterations = 60 if quick else 300
     rows = []
     with tempfile.TemporaryDirectory() as temp:
         folder = Path(temp)
@@ -45,15 +50,17 @@ def run(quick: bool = False) -> list[dict]:
             overrides={"iterations": iterations, "loop.checkpoint_every": 100} | _shared_inputs(folder),
         )
         runs = len(spec.seeds) * 6
-        seconds = {}
+        seconds, outs = {}, []
         for name, options in (
             ("pool, 1 worker", {"workers": 1}),
             ("pool, 2 workers", {"workers": 2}),
             ("Ray local (2 CPUs)", {"use_ray": True}),
         ):
             started = time.perf_counter()
-            run_sweep(spec, folder / name.replace(" ", "_").replace(",", ""), progress=False, **options)
+            out = folder / name.replace(" ", "_").replace(",", "").replace("(", "").replace(")", "")
+            run_sweep(spec, out, progress=False, **options)
             seconds[name] = time.perf_counter() - started
+            outs.append(out)
             rows.append(
                 {
                     "benchmark": f"sweep {runs} runs x {iterations} it, {name}",
@@ -75,7 +82,26 @@ def run(quick: bool = False) -> list[dict]:
                 "unit": "s/run",
             }
         )
+        rows.append(
+            {
+                "benchmark": "identical metrics, pool 1 / pool 2 / Ray",
+                "value": _identical(outs),
+                "unit": "yes=1",
+            }
+        )
     return rows
+
+
+def _identical(outs: list[Path]) -> float:
+    """1.0 when every run directory's metrics.npz is equal across the sweeps in ``outs``."""
+    names = sorted(p.relative_to(outs[0]) for p in outs[0].glob("*/seed-*/metrics.npz"))
+    for name in names:
+        with np.load(outs[0] / name) as first:
+            for other in outs[1:]:
+                with np.load(other / name) as second:
+                    if any(not np.array_equal(first[k], second[k]) for k in first.files):
+                        return 0.0
+    return 1.0 if names else 0.0
 
 
 if __name__ == "__main__":

@@ -8,7 +8,7 @@ import torch
 
 from agent.cae import CAE, LATENT_SIZE, load_cae
 from agent.checkpoint import save_torch
-from agent.config import RunConfig, config_from_dict, load_config, to_toml, with_overrides
+from agent.config import ModelsConfig, RunConfig, config_from_dict, load_config, to_toml, with_overrides
 from agent.data import load_images
 from agent.fused import FusedMLP
 from agent.goals import choose_goals
@@ -65,8 +65,8 @@ def test_fused_fits_equal_the_autograd_reference(make, optimizer, lr, nesterov):
     torch.manual_seed(0)
     reference_net, fused_net = make(), make()
     fused_net.load_state_dict(reference_net.state_dict())
-    options = (optimizer, lr, 0.8, nesterov, 2, 16)
-    reference, fused = OnlineModel(reference_net, *options), FusedMLP(fused_net, *options)
+    options = ModelsConfig(optimizer=optimizer, lr=lr, nesterov=nesterov)
+    reference, fused = OnlineModel(reference_net, options), FusedMLP(fused_net, options)
     size_in, size_out = reference_net[0].in_features, reference_net[-1].out_features
     generators = torch.Generator().manual_seed(1), torch.Generator().manual_seed(1)
     data = torch.Generator().manual_seed(2)
@@ -84,10 +84,11 @@ def test_fused_fits_equal_the_autograd_reference(make, optimizer, lr, nesterov):
 
 def test_fused_state_round_trips():
     torch.manual_seed(0)
-    first = FusedMLP(forward_model(), "adam", 1e-3, 0.8, False, 2, 16)
+    adam = ModelsConfig(optimizer="adam", lr=1e-3)
+    first = FusedMLP(forward_model(), adam)
     inputs, targets = torch.rand(48, 2), torch.randn(48, LATENT_SIZE)
     first.fit(inputs, targets, torch.Generator().manual_seed(0))
-    second = FusedMLP(forward_model(), "adam", 1e-3, 0.8, False, 2, 16)
+    second = FusedMLP(forward_model(), adam)
     second.load_state_dict(first.state_dict())
     for model in (first, second):
         model.fit(inputs, targets, torch.Generator().manual_seed(1))
