@@ -55,6 +55,38 @@ def _matmul_floor(network: torch.nn.Sequential, rows: int) -> callable:
     return step
 
 
+def lockstep_speed(quick: bool, runs: int = 5) -> list[dict]:
+    """The largest product of a step (16 x 320 by 320 x 320) for ``runs`` runs: one batched
+    ``bmm`` (runs trained in lockstep as one stacked model) against one ``mm`` per run."""
+    torch.set_num_threads(1)
+    stacked = torch.randn(runs, 16, 320), torch.randn(runs, 320, 320), torch.empty(runs, 16, 320)
+    single = [(torch.randn(16, 320), torch.randn(320, 320), torch.empty(16, 320)) for _ in range(runs)]
+    cases = {
+        "bmm": lambda: torch.bmm(stacked[0], stacked[1], out=stacked[2]),
+        "mm": lambda: [torch.mm(a, w, out=o) for a, w, o in single],
+    }
+    best = dict.fromkeys(cases, float("inf"))
+    for _ in range(3 if quick else 7):
+        for name, case in cases.items():
+            case()
+            started = time.perf_counter()
+            for _ in range(200):
+                case()
+            best[name] = min(best[name], (time.perf_counter() - started) / 200 * 1e6)
+    return [
+        {
+            "benchmark": f"lockstep: 320x320 product of {runs} runs, one bmm",
+            "value": best["bmm"],
+            "unit": "us",
+        },
+        {
+            "benchmark": f"lockstep: 320x320 product of {runs} runs, {runs} mm",
+            "value": best["mm"],
+            "unit": "us",
+        },
+    ]
+
+
 def fit_speed(quick: bool) -> list[dict]:
     """Milliseconds per minibatch step of both models: fused, autograd, and the matmul floor."""
     torch.set_num_threads(1)
@@ -198,7 +230,7 @@ def loop_speed(quick: bool, folder: Path, simulator: str, mem_size: int = 20) ->
 
 def run(quick: bool) -> list[dict]:
     """Every agent benchmark as rows {benchmark, value, unit, ...}."""
-    rows = fit_speed(quick) + cae_speed("fast", quick) + cae_speed("paper", quick)
+    rows = fit_speed(quick) + lockstep_speed(quick) + cae_speed("fast", quick) + cae_speed("paper", quick)
     with tempfile.TemporaryDirectory() as folder:
         rows += loop_speed(quick, Path(folder), "live")
         for mem_size in (0, 10, 20):
