@@ -133,6 +133,7 @@ def resume_run(out_dir: Path, progress: bool = True, rerun: RerunOptions | None 
 def _prepare(config: RunConfig, sim: Simulator, progress: bool) -> tuple[CAE, LoopState, Targets, dict]:
     """The CAE, a fresh loop state and the goals and test set: the same for a start and a resume."""
     images = image_set(config, sim, progress)
+    sim.render_at(0.0, 0.0)  # home: rendering the image set on first use moved the camera
     cae = trained_cae(config, images, progress)
     state = new_state(config)
     targets, saved = make_targets(config, images, cae, state.rngs["setup"])

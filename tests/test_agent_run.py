@@ -227,3 +227,17 @@ def test_the_paper_updates_lp_and_fits_while_memory_fills(assets, tmp_path):
     lp, random_command = m["it_lp"], m["it_command_random"]
     changed = ~np.all(lp[1:] == lp[:-1], axis=1)
     assert changed[random_command[1:]].any(), "random-command iterations update LP too"
+
+
+def test_a_cold_image_cache_gives_the_same_run_as_a_warm_one(assets, tmp_path, monkeypatch):
+    """Rendering the image grid on first use moves the camera; the run must not start there."""
+    monkeypatch.setenv("LETTUCE_MJ_CACHE", str(tmp_path / "cache"))
+    config = with_overrides(
+        small_config(assets, iterations=20),
+        {"data.images": "", "data.grid_spacing_mm": 100.0, "loop.checkpoint_every": 20},
+    )
+    start_run(config, tmp_path / "cold", progress=False)  # renders and caches the grid
+    start_run(config, tmp_path / "warm", progress=False)
+    cold, warm = metrics(tmp_path / "cold"), metrics(tmp_path / "warm")
+    for key in cold:
+        np.testing.assert_array_equal(cold[key], warm[key], err_msg=key)
