@@ -50,12 +50,21 @@ def save_npz(path: Path, arrays: dict[str, np.ndarray]) -> None:
     atomic_write(path, lambda file: file.write(buffer.getvalue()))
 
 
+def _check_crc(path: Path) -> None:
+    """A torch file is a zip archive: every member's CRC-32 must match (torch.load never checks)."""
+    with zipfile.ZipFile(path) as archive:
+        damaged = archive.testzip()
+    if damaged is not None:
+        raise zipfile.BadZipFile(f"CRC mismatch in {damaged}")
+
+
 def load_checkpoint(path: Path, kind: str, remedy: str) -> dict:
     """Load a checkpoint written with ``{"format": kind, ...}``; ValueError naming ``path`` otherwise."""
     path = Path(path)
     if not path.is_file():
         raise FileNotFoundError(f"checkpoint {path} does not exist; create it with {remedy}")
     try:
+        _check_crc(path)
         state = torch.load(path, map_location="cpu", weights_only=False)
     except (pickle.UnpicklingError, RuntimeError, EOFError, zipfile.BadZipFile, OSError) as error:
         raise ValueError(

@@ -113,6 +113,20 @@ def test_cae_checkpoint_errors_name_the_file(tmp_path):
         load_cae(tmp_path / "missing.pt")
 
 
+def test_a_flipped_bit_in_a_checkpoint_is_refused(tmp_path):
+    good = tmp_path / "cae.pt"
+    model = CAE("fast").state_dict()
+    save_torch(good, {"format": "lettuce-agent-cae", "preset": "fast", "model": model})
+    data = bytearray(good.read_bytes())
+    data[len(data) // 2] ^= 0x10  # inside the weights, far from the zip's headers
+    flipped = tmp_path / "flipped.pt"
+    flipped.write_bytes(bytes(data))
+    loaded = torch.load(flipped, weights_only=False)  # torch itself does not notice
+    assert any(not torch.equal(loaded["model"][k], model[k]) for k in model)
+    with pytest.raises(ValueError, match="flipped.pt is corrupt"):
+        load_cae(flipped)
+
+
 def test_a_dataset_without_positions_is_rejected(tmp_path):
     path = tmp_path / "images.npz"
     np.savez(path, gray=np.zeros((4, 64, 64), np.uint8))
