@@ -58,15 +58,36 @@ def _check_crc(path: Path) -> None:
         raise zipfile.BadZipFile(f"CRC mismatch in {damaged}")
 
 
-def load_checkpoint(path: Path, kind: str, remedy: str) -> dict:
-    """Load a checkpoint written with ``{"format": kind, ...}``; ValueError naming ``path`` otherwise."""
+# What the project's checkpoints hold besides tensors and plain containers: numpy arrays.
+_NUMPY_TYPES = [
+    np.dtype,
+    np.ndarray,
+    np._core.multiarray._reconstruct,
+    *(getattr(np.dtypes, name) for name in dir(np.dtypes) if name.endswith("DType")),
+]
+
+
+def load_checkpoint(path: Path, kind: str, remedy: str, allowed: tuple[type, ...] = ()) -> dict:
+    """Load a checkpoint written with ``{"format": kind, ...}``; ValueError naming ``path`` otherwise.
+
+    Only tensors, numpy arrays, plain containers and the ``allowed`` classes are unpickled
+    (``weights_only``): a file carrying any other object is refused, its code never run.
+    """
     path = Path(path)
     if not path.is_file():
         raise FileNotFoundError(f"checkpoint {path} does not exist; create it with {remedy}")
     try:
         _check_crc(path)
-        state = torch.load(path, map_location="cpu", weights_only=False)
-    except (pickle.UnpicklingError, RuntimeError, EOFError, zipfile.BadZipFile, OSError) as error:
+        with torch.serialization.safe_globals([*_NUMPY_TYPES, *allowed]):
+            state = torch.load(path, map_location="cpu", weights_only=True)
+    except pickle.UnpicklingError as error:
+        if "Weights only load failed" not in str(error):
+            raise ValueError(f"checkpoint {path} is corrupt ({error}); recreate it with {remedy}") from error
+        raise ValueError(
+            f"checkpoint {path} holds objects other than tensors and arrays; it was refused "
+            f"because loading it could run code. Recreate it with {remedy}"
+        ) from error
+    except (RuntimeError, EOFError, zipfile.BadZipFile, OSError) as error:
         raise ValueError(
             f"checkpoint {path} is corrupt or not a torch file ({error}); recreate it with {remedy}"
         ) from error

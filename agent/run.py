@@ -27,7 +27,7 @@ from agent.config import RunConfig, load_config, to_toml
 from agent.data import WORKSPACE_MM, ImageSet
 from agent.environment import image_set, make_simulator, trained_cae
 from agent.goals import choose_goals
-from agent.loop import LoopState, Targets, new_state, run_iterations
+from agent.loop import Log, LoopState, Targets, new_state, run_iterations
 from agent.simulator import Simulator
 
 if TYPE_CHECKING:
@@ -121,7 +121,7 @@ def resume_run(out_dir: Path, progress: bool = True, rerun: RerunOptions | None 
         checkpoint = out_dir / "checkpoint.pt"
         if checkpoint.exists():
             saved = load_checkpoint(
-                checkpoint, CHECKPOINT_FORMAT, "`lettuce-agent run` (start the run again)"
+                checkpoint, CHECKPOINT_FORMAT, "`lettuce-agent run` (start the run again)", (Log,)
             )
             state.load_state_dict(saved["state"])
             sim.render_at(*saved["position_mm"])  # put the camera back where the run left it

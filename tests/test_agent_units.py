@@ -127,6 +127,27 @@ def test_a_flipped_bit_in_a_checkpoint_is_refused(tmp_path):
         load_cae(flipped)
 
 
+class _Payload:
+    """Unpickling this makes a directory: what a hostile checkpoint could do instead."""
+
+    def __init__(self, marker):
+        self.marker = str(marker)
+
+    def __reduce__(self):
+        import os
+
+        return os.mkdir, (self.marker,)
+
+
+def test_a_checkpoint_that_carries_code_is_refused_without_running_it(tmp_path):
+    marker = tmp_path / "payload-ran"
+    path = tmp_path / "cae.pt"
+    save_torch(path, {"format": "lettuce-agent-cae", "preset": "fast", "payload": _Payload(marker)})
+    with pytest.raises(ValueError, match="cae.pt holds objects other than tensors and arrays"):
+        load_cae(path)
+    assert not marker.exists(), "the payload must not have run"
+
+
 def test_a_dataset_without_positions_is_rejected(tmp_path):
     path = tmp_path / "images.npz"
     np.savez(path, gray=np.zeros((4, 64, 64), np.uint8))
