@@ -23,7 +23,7 @@ from tqdm import tqdm
 from agent.cae import CAE
 from agent.cae_train import held_out_of
 from agent.checkpoint import atomic_write, load_checkpoint, save_json, save_npz, save_torch
-from agent.config import RunConfig, load_config, to_toml
+from agent.config import RunConfig, load_config, to_dict, to_toml
 from agent.data import WORKSPACE_MM, ImageSet
 from agent.environment import image_set, make_simulator, trained_cae
 from agent.goals import choose_goals
@@ -114,20 +114,50 @@ def resume_run(out_dir: Path, progress: bool = True, rerun: RerunOptions | None 
             f"the run in {out_dir} has finished already (summary.json exists); nothing to resume"
         )
     config = load_config(out_dir / "config.toml")
+    checkpoint = out_dir / "checkpoint.pt"
+    saved = None
+    if checkpoint.exists():
+        saved = load_checkpoint(
+            checkpoint, CHECKPOINT_FORMAT, "`lettuce-agent run` (start the run again)", (Log,)
+        )
+        _check_same_config(saved.get("config"), config, out_dir)
     configure_torch(config)
     sim = make_simulator(config.simulator)
     try:
         cae, state, targets, _ = _prepare(config, sim, progress)
-        checkpoint = out_dir / "checkpoint.pt"
-        if checkpoint.exists():
-            saved = load_checkpoint(
-                checkpoint, CHECKPOINT_FORMAT, "`lettuce-agent run` (start the run again)", (Log,)
-            )
+        if saved is not None:
             state.load_state_dict(saved["state"])
             sim.render_at(*saved["position_mm"])  # put the camera back where the run left it
         return _continue(config, out_dir, sim, cae, targets, state, progress, rerun)
     finally:
         sim.close()
+
+
+def _flat(values: dict, prefix: str = "") -> dict:
+    flat = {}
+    for key, value in values.items():
+        flat |= _flat(value, f"{prefix}{key}.") if isinstance(value, dict) else {f"{prefix}{key}": value}
+    return flat
+
+
+def _check_same_config(saved: dict | None, config: RunConfig, out_dir: Path) -> None:
+    """Refuse to resume when config.toml is not the config the checkpoint was written with."""
+    if saved is None:
+        raise ValueError(
+            f"{out_dir}/checkpoint.pt records no config (written by an older version); "
+            f"start the run again with `lettuce-agent run`"
+        )
+    before, now = _flat(saved), _flat(to_dict(config))
+    differing = [
+        f"{key} (checkpoint {before.get(key, 'absent')!r}, config.toml {now.get(key, 'absent')!r})"
+        for key in sorted(set(before) | set(now))
+        if before.get(key) != now.get(key)
+    ]
+    if differing:
+        raise ValueError(
+            f"{out_dir}/config.toml differs from the config its checkpoint was written with: "
+            f"{'; '.join(differing)}. Restore config.toml, or start a new run with `lettuce-agent run`"
+        )
 
 
 def _prepare(config: RunConfig, sim: Simulator, progress: bool) -> tuple[CAE, LoopState, Targets, dict]:
@@ -140,11 +170,16 @@ def _prepare(config: RunConfig, sim: Simulator, progress: bool) -> tuple[CAE, Lo
     return cae, state, targets, saved
 
 
-def save_checkpoint(out_dir: Path, state: LoopState, sim: Simulator) -> None:
+def save_checkpoint(out_dir: Path, config: RunConfig, state: LoopState, sim: Simulator) -> None:
     save_npz(out_dir / "metrics.npz", state.log.arrays())
     save_torch(
         out_dir / "checkpoint.pt",
-        {"format": CHECKPOINT_FORMAT, "state": state.state_dict(), "position_mm": sim.position().tolist()},
+        {
+            "format": CHECKPOINT_FORMAT,
+            "config": to_dict(config),
+            "state": state.state_dict(),
+            "position_mm": sim.position().tolist(),
+        },
     )
 
 
@@ -165,7 +200,7 @@ def _continue(
     def after_iteration(state: LoopState) -> None:
         bar.update(1)
         if state.iteration % config.loop.checkpoint_every == 0 or state.iteration == config.iterations:
-            save_checkpoint(out_dir, state, sim)
+            save_checkpoint(out_dir, config, state, sim)
             bar.set_postfix(
                 fwd=f"{state.log.eval_forward_mse[-1]:.3g}",
                 inv=f"{state.log.eval_inverse_mse[-1]:.3g}",

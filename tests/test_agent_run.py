@@ -241,3 +241,21 @@ def test_a_cold_image_cache_gives_the_same_run_as_a_warm_one(assets, tmp_path, m
     cold, warm = metrics(tmp_path / "cold"), metrics(tmp_path / "warm")
     for key in cold:
         np.testing.assert_array_equal(cold[key], warm[key], err_msg=key)
+
+
+@pytest.mark.parametrize(
+    ("edit", "named"),
+    [
+        (lambda text: text.replace("mem_size = 20", "mem_size = 5"), "memory.mem_size (checkpoint 20"),
+        (lambda text: text.split("[memory]")[0], "loop.checkpoint_every (checkpoint 10, config.toml 500)"),
+    ],
+)
+def test_resume_refuses_a_config_that_differs_from_the_checkpoint(assets, tmp_path, edit, named):
+    run_dir = tmp_path / "run"
+    start_run(small_config(assets, iterations=20, **{"loop.checkpoint_every": 10}), run_dir, progress=False)
+    (run_dir / "summary.json").unlink()  # as if killed after its last checkpoint
+    config = run_dir / "config.toml"
+    config.write_text(edit(config.read_text()))
+    with pytest.raises(ValueError, match="config.toml differs from the config its checkpoint") as error:
+        resume_run(run_dir, progress=False)
+    assert named in str(error.value)
