@@ -1,17 +1,21 @@
 # Set-up and the two everyday commands. `make demo` and `make test` create .venv on first
 # use: the pinned CPU build of torch first (a plain `torch` pulls a multi-GB CUDA build),
-# then the project with its dev extras.
+# from PyTorch's CPU wheel index when it is reachable, else the pin alone (machines with a
+# local CPU wheel), then the project with its dev extras.
 VENV ?= .venv
 PYTHON ?= python3
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
+TORCH_CPU_INDEX := https://download.pytorch.org/whl/cpu
 
 .PHONY: demo test lint bench system-deps clean
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet --upgrade pip
-	$(BIN)/python -m pip install --quiet torch==2.13.0
+	if $(BIN)/python -c "import urllib.request as u; u.urlopen('$(TORCH_CPU_INDEX)/torch/', timeout=5)" 2>/dev/null; \
+	then $(BIN)/python -m pip install --quiet torch==2.13.0 --extra-index-url $(TORCH_CPU_INDEX); \
+	else $(BIN)/python -m pip install --quiet torch==2.13.0; fi
 	$(BIN)/python -m pip install --quiet -e ".[dev]"
 	touch $@
 
