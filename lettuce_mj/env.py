@@ -56,8 +56,11 @@ class GantryTask(control.Task):
 
     def get_observation(self, physics: dm_mujoco.Physics) -> OrderedDict:
         assert self._camera is not None, "initialize_episode runs before the first observation"
+        # The joint limits are soft constraints: at the ends of travel a carriage can sit a few
+        # nanometres past them. Report the position within the travel, as Grbl's WPos would.
+        position_mm = np.clip(physics.named.data.qpos[["x", "y"]] * 1000.0, *WORKSPACE_MM)
         return OrderedDict(
-            position_mm=physics.named.data.qpos[["x", "y"]] * 1000.0,
+            position_mm=position_mm,
             gray=self._camera.gray(physics.data.ptr, *self._gray_size),
         )
 

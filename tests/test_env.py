@@ -2,6 +2,8 @@
 
 import numpy as np
 import pytest
+from absl.testing import absltest
+from dm_env import test_utils
 
 from lettuce_mj.env import GantryEnvironment
 
@@ -39,3 +41,25 @@ def test_out_of_workspace_action_is_rejected(env):
     env.reset()
     with pytest.raises(ValueError, match="outside the workspace"):
         env.step(np.array([900.0, 0.0]))
+
+
+def test_observations_stay_within_their_specs_at_the_corners(env):
+    env.reset()
+    spec = env.observation_spec()
+    for corner in ([750.0, 750.0], [0.0, 0.0], [750.0, 0.0]):
+        for _ in range(2):
+            step = env.step(np.array(corner))
+            for name, value in step.observation.items():
+                spec[name].validate(value)
+
+
+class TestDmEnvContract(test_utils.EnvironmentTestMixin, absltest.TestCase):
+    """dm_env's own checks: specs hold on reset, on a fresh step and over long random runs."""
+
+    def make_object_under_test(self):
+        from lettuce_mj.scene import Marker, marker_scene
+
+        scene = marker_scene([Marker(x_mm=300.0, y_mm=400.0, radius_mm=20.0, height_mm=10.0)])
+        environment = GantryEnvironment(scene, control_timestep_s=0.5, time_limit_s=5.0)
+        self.addCleanup(environment.close)
+        return environment
