@@ -14,6 +14,7 @@ unknown mode or an unwritable path), then :func:`open_recording` it around the w
 from __future__ import annotations
 
 import os
+import sys
 import time
 from collections.abc import Iterator
 from contextlib import contextmanager
@@ -46,9 +47,23 @@ def parse_sink(text: str) -> RerunSink:
     mode, _, argument = text.partition(":")
     if mode == "save":
         return RerunSink("save", _check_writable(argument))
-    if mode in ("spawn", "serve") and not argument:
+    if mode == "spawn" and not argument:
+        _check_display()
+        return RerunSink(mode)
+    if mode == "serve" and not argument:
         return RerunSink(mode)
     raise ValueError(f"--rerun {text!r} is not a rerun sink; use save:PATH.rrd, spawn or serve")
+
+
+def _check_display() -> None:
+    """A native viewer needs a screen; without one rerun's spawn fails and the command hangs."""
+    if sys.platform.startswith("linux") and not (
+        os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")
+    ):
+        raise ValueError(
+            "--rerun spawn needs a display (neither DISPLAY nor WAYLAND_DISPLAY is set); on a "
+            "headless machine use save:PATH.rrd or serve"
+        )
 
 
 def _check_writable(argument: str) -> Path:

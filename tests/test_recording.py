@@ -159,6 +159,27 @@ def test_bad_sinks_are_refused_with_a_clear_message(text, message):
         parse_sink(text)
 
 
+def test_spawn_without_a_display_is_refused_instead_of_hanging(monkeypatch):
+    import subprocess
+    import sys
+
+    for name in ("DISPLAY", "WAYLAND_DISPLAY"):
+        monkeypatch.delenv(name, raising=False)
+    with pytest.raises(ValueError, match="needs a display.*save:PATH.rrd or serve"):
+        parse_sink("spawn")
+    command = [
+        sys.executable,
+        "-c",
+        "from lettuce_mj.cli import main; main()",
+        "view",
+        "assets/default_bed.json",
+    ]
+    result = subprocess.run(
+        command, capture_output=True, text=True, timeout=120, cwd=Path(__file__).parents[1]
+    )
+    assert result.returncode == 2 and "needs a display" in result.stderr, result.stderr
+
+
 def test_unwritable_and_directory_paths_are_refused(tmp_path):
     blocker = tmp_path / "file"
     blocker.write_text("")
