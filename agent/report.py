@@ -314,7 +314,8 @@ def _mse_figure(group: list[ConfigResult], varied: str, label: str, path: Path) 
         r2_axis.axhline(0.0, color="k", ls="--", lw=1)
         r2_axis.set(xlabel="iteration", ylabel="R² (0 = test-mean predictor)", ylim=(-0.5, 1.0))
         mse_axis.legend(fontsize=8)
-    seeds = len(group[0].seeds)
+    counts = sorted({len(result.seeds) for result in group})
+    seeds = f"{counts[0]}" if len(counts) == 1 else f"{counts[0]}-{counts[-1]}"
     figure.suptitle(f"test MSE and R², mean ± sd over {seeds} seed(s){', ' + label if label else ''}")
     figures.save_figure(figure, path)
 
