@@ -259,3 +259,42 @@ def test_resume_refuses_a_config_that_differs_from_the_checkpoint(assets, tmp_pa
     with pytest.raises(ValueError, match="config.toml differs from the config its checkpoint") as error:
         resume_run(run_dir, progress=False)
     assert named in str(error.value)
+
+
+def test_paper_defaults_replay_a_cached_scan_every_5_mm(assets, tmp_path, monkeypatch):
+    """With no dataset the default replay scans the bed once, caches it, and samples every 5 mm."""
+    from agent.config import SimulatorConfig
+    from agent.environment import replay_dataset
+    from lettuce_mj import scan as scan_module
+    from lettuce_mj.layout import grid_layout, save_layout
+
+    monkeypatch.setenv("LETTUCE_MJ_CACHE", str(tmp_path / "cache"))
+    layout = save_layout(grid_layout(3, columns=2, rows=1, spacing_mm=200.0), tmp_path / "bed.json")
+    simulator = {"simulator.layout": str(layout), "simulator.scan_spacing_mm": 100.0}
+    config = with_overrides(  # the paper's defaults, but for the bed and the given CAE and images
+        RunConfig(),
+        simulator
+        | {
+            "data.images": str(assets / "images.npz"),
+            "cae.checkpoint": str(assets / "cae" / "cae.pt"),
+            "iterations": 12,
+        },
+    )
+    assert (config.simulator.kind, config.simulator.spacing_mm) == ("replay", 5.0)
+    start_run(config, tmp_path / "first", progress=False)
+    stored = replay_dataset(config.simulator)
+    assert stored.parent == tmp_path / "cache" / "agent" / "scans"
+
+    def no_second_scan(*args, **kwargs):
+        raise AssertionError("the cached scan must be reused")
+
+    monkeypatch.setattr(scan_module, "scan", no_second_scan)
+    start_run(config, tmp_path / "second", progress=False)
+    assert replay_dataset(SimulatorConfig(**{k.split(".")[1]: v for k, v in simulator.items()})) == stored
+    m = metrics(tmp_path / "second")
+    start = np.zeros(2)
+    for iteration, command in enumerate(m["it_command"] * 750):
+        length = np.hypot(*(command - start))
+        count = np.count_nonzero(m["sample_iteration"] == iteration)
+        assert count == np.floor(length / 5.0 - 1e-9) + 1 or count == np.floor(length / 5.0) + 1
+        start = m["sample_position_mm"][m["sample_iteration"] == iteration][-1]
