@@ -44,8 +44,9 @@ from lettuce_mj.layout import layout_from_dict, load_layout
 from lettuce_mj.resources import asset_path
 from lettuce_mj.scene import CAMERA_NAME, DEFAULT_CAMERA_HEIGHT_M, Scene
 
-# Metadata that must match for a resumed scan to continue the same one.
-_IDENTITY_KEYS = ("grid", "chunk_len", "channels", "layout", "render", "versions")
+# Metadata that must match for a resumed scan to continue the same one: everything that
+# changes pixels (the camera height and intrinsics included) or the store's layout.
+_IDENTITY_KEYS = ("grid", "chunk_len", "channels", "layout", "camera", "render", "versions")
 
 
 class ScanError(ValueError):

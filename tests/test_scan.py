@@ -1,6 +1,7 @@
 """Grid scans: expected positions, images equal to live renders, resume after SIGKILL,
 parallel and Ray scans byte-identical to serial, and refusals that leave data untouched."""
 
+import dataclasses
 import os
 import signal
 import subprocess
@@ -159,6 +160,15 @@ def test_a_non_empty_output_is_refused_without_resume_or_overwrite(tmp_path, sou
     with pytest.raises(ScanError, match="not a scan store"):
         scan(stranger, source, SMALL, overwrite=True, progress=False)
     assert (stranger / "todo.txt").read_text() == "keep me"
+
+
+def test_a_resume_with_another_camera_height_is_refused(serial_store, source):
+    """The camera height changes every pixel, so it is part of a scan's identity."""
+    before = tree_bytes(serial_store)
+    higher = dataclasses.replace(SMALL, camera_height_m=SMALL.camera_height_m + 0.1)
+    with pytest.raises(ScanError, match="other camera settings"):
+        scan(serial_store, source, higher, resume=True, progress=False)
+    assert tree_bytes(serial_store) == before
 
 
 def test_a_resume_of_a_finished_scan_renders_nothing(serial_store, source):
