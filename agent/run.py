@@ -34,6 +34,12 @@ if TYPE_CHECKING:
     from agent.recording import RerunOptions
 
 CHECKPOINT_FORMAT = "lettuce-agent-run"
+RUN_FILES = ("config.toml", "setup.npz", "metrics.npz", "checkpoint.pt", "summary.json", "figures")
+
+
+def _is_run_file(name: str) -> bool:
+    """A run's own file, its recording, or a temporary file of an atomic write."""
+    return name in RUN_FILES or name.endswith((".rrd", ".tmp"))
 
 
 def make_targets(
@@ -86,6 +92,14 @@ def start_run(
     ``rerun`` (optional) records the run to rerun as it goes (see agent.recording).
     """
     out_dir = Path(out_dir)
+    foreign = (
+        sorted(p.name for p in out_dir.iterdir() if not _is_run_file(p.name)) if out_dir.is_dir() else []
+    )
+    if foreign:
+        raise FileExistsError(
+            f"{out_dir} holds files that are not a run's ({', '.join(foreign[:5])}); "
+            "give an empty or new folder as -o"
+        )
     if (out_dir / "config.toml").exists():
         raise FileExistsError(
             f"{out_dir} already holds a run; continue it with `lettuce-agent resume {out_dir}` "

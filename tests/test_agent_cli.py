@@ -68,6 +68,18 @@ def test_run_rejects_bad_input_without_writing(monkeypatch, capsys, inputs, args
     assert not out.exists()
 
 
+def test_run_into_a_folder_of_other_files_is_refused(monkeypatch, capsys, inputs):
+    out = inputs / "notes"
+    out.mkdir()
+    (out / "metrics.npz").write_bytes(b"someone else's")
+    (out / "todo.txt").write_text("keep me")
+    args = ["--set", "simulator.kind=live", "--images", str(inputs / "images.npz")]
+    code, error = lettuce_agent(monkeypatch, capsys, "run", "-o", str(out), "-q", *args)
+    assert code == 2 and "holds files that are not a run's (todo.txt)" in error, error
+    assert (out / "metrics.npz").read_bytes() == b"someone else's"
+    assert sorted(p.name for p in out.iterdir()) == ["metrics.npz", "todo.txt"]
+
+
 def test_resume_and_figures_of_a_missing_run(monkeypatch, capsys, tmp_path):
     code, error = lettuce_agent(monkeypatch, capsys, "resume", str(tmp_path / "nothing"))
     assert code == 2 and "holds no run" in error
