@@ -34,6 +34,7 @@ from tqdm import tqdm
 from agent.checkpoint import save_json
 from agent.config import RunConfig, load_config, resolve_config_path, with_overrides
 from agent.run import configure_torch, resume_run, start_run
+from lettuce_mj.workers import exit_with_parent  # stdlib only
 
 SWEEP_FORMAT = "lettuce-agent-sweep/1"
 SWEEP_KEYS = {"base", "seeds", "grid", "set"}
@@ -249,7 +250,9 @@ def _run_on_pool(
 ) -> None:
     # spawn, not fork: a forked child would inherit the parent's GL context and torch threads
     context = multiprocessing.get_context("spawn")
-    with ProcessPoolExecutor(max_workers=workers, mp_context=context) as pool:
+    with ProcessPoolExecutor(
+        max_workers=workers, mp_context=context, initializer=exit_with_parent, initargs=(os.getpid(),)
+    ) as pool:
         pending = {pool.submit(execute, run): run for run in runs}
         while pending:
             done, _ = wait(pending, return_when=FIRST_COMPLETED)

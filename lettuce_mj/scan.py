@@ -43,6 +43,7 @@ from lettuce_mj.gantry import CHANNELS, Gantry, GantryConfig
 from lettuce_mj.layout import layout_from_dict, load_layout
 from lettuce_mj.resources import asset_path
 from lettuce_mj.scene import CAMERA_NAME, DEFAULT_CAMERA_HEIGHT_M, Scene
+from lettuce_mj.workers import exit_with_parent
 
 # Metadata that must match for a resumed scan to continue the same one: everything that
 # changes pixels (the camera height and intrinsics included) or the store's layout.
@@ -168,7 +169,9 @@ def _serial(job: _Job, chunks: list[int]) -> Iterator[tuple[int, dict]]:
 
 def _processes(job: _Job, chunks: list[int], workers: int) -> Iterator[tuple[int, dict]]:
     # spawn: a forked child would inherit this process's GL contexts and MuJoCo state.
-    pool = ProcessPoolExecutor(workers, mp_context=get_context("spawn"))
+    pool = ProcessPoolExecutor(
+        workers, mp_context=get_context("spawn"), initializer=exit_with_parent, initargs=(os.getpid(),)
+    )
     pending: set[Future] = set()
     queue = iter(chunks)
     try:

@@ -148,6 +148,29 @@ def test_killed_sweep_resumes_without_redoing_finished_runs(assets, pool_sweep, 
             np.testing.assert_array_equal(values, reference[key])
 
 
+def test_sweep_workers_die_with_their_parent(assets, tmp_path):
+    import psutil
+
+    sweep_file = write_sweep(tmp_path / "tiny.toml", assets, iterations=2000)
+    out = tmp_path / "out"
+    command = [sys.executable, "-c", "from agent.cli import main; main()", "sweep", str(sweep_file)]
+    parent = subprocess.Popen(
+        [*command, "-o", str(out), "-j", "1", "-q"], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL
+    )
+    deadline = time.monotonic() + 240
+    while not list(out.glob("*/seed-*/config.toml")) and time.monotonic() < deadline:
+        time.sleep(0.2)
+    workers = psutil.Process(parent.pid).children(recursive=True)
+    assert workers, "a worker process runs the first run"
+    parent.kill()  # SIGKILL: the parent cannot tell its workers
+    parent.wait()
+    gone, alive = psutil.wait_procs(workers, timeout=15)
+    alive = [p for p in alive if p.status() != psutil.STATUS_ZOMBIE]
+    for process in alive:
+        process.kill()
+    assert not alive, "workers outlived their parent"
+
+
 @pytest.mark.parametrize(
     "extra, message",
     [('colour = "red"', "unknown config key 'colour'"), ('"memory.p_em" = 2.0', "memory.p_em")],
