@@ -137,4 +137,5 @@ def load_cae(path: Path, preset: str | None = None, device: str = "cpu") -> CAE:
     model = CAE(state["preset"])
     model.load_state_dict(state["model"])
     model.trained_on = {key: state[key] for key in ("train_config", "images") if key in state}
+    model.checkpoint_path = Path(path).resolve()
     return model.to(device, memory_format=torch.channels_last).eval()

@@ -28,6 +28,7 @@ from agent.data import WORKSPACE_MM, ImageSet
 from agent.environment import image_set, make_simulator, trained_cae
 from agent.goals import choose_goals
 from agent.loop import Log, LoopState, Targets, new_state, run_iterations
+from agent.provenance import provenance
 from agent.simulator import Simulator
 
 if TYPE_CHECKING:
@@ -108,10 +109,10 @@ def start_run(
     configure_torch(config)
     sim = make_simulator(config.simulator)
     try:
-        cae, state, targets, saved = _prepare(config, sim, progress)
+        cae, state, targets, saved, origin = _prepare(config, sim, progress)
         save_npz(out_dir / "setup.npz", saved)
         atomic_write(out_dir / "config.toml", lambda file: file.write(to_toml(config).encode()))
-        return _continue(config, out_dir, sim, cae, targets, state, progress, rerun)
+        return _continue(config, out_dir, sim, cae, targets, state, origin, progress, rerun)
     finally:
         sim.close()
 
@@ -138,11 +139,11 @@ def resume_run(out_dir: Path, progress: bool = True, rerun: RerunOptions | None 
     configure_torch(config)
     sim = make_simulator(config.simulator)
     try:
-        cae, state, targets, _ = _prepare(config, sim, progress)
+        cae, state, targets, _, origin = _prepare(config, sim, progress)
         if saved is not None:
             state.load_state_dict(saved["state"])
             sim.render_at(*saved["position_mm"])  # put the camera back where the run left it
-        return _continue(config, out_dir, sim, cae, targets, state, progress, rerun)
+        return _continue(config, out_dir, sim, cae, targets, state, origin, progress, rerun)
     finally:
         sim.close()
 
@@ -174,14 +175,15 @@ def _check_same_config(saved: dict | None, config: RunConfig, out_dir: Path) -> 
         )
 
 
-def _prepare(config: RunConfig, sim: Simulator, progress: bool) -> tuple[CAE, LoopState, Targets, dict]:
-    """The CAE, a fresh loop state and the goals and test set: the same for a start and a resume."""
+def _prepare(config: RunConfig, sim: Simulator, progress: bool) -> tuple[CAE, LoopState, Targets, dict, dict]:
+    """The CAE, a fresh loop state, the goals and test set (and the arrays to save), and the
+    provenance of the inputs: the same for a start and a resume."""
     images = image_set(config, sim, progress)
     sim.render_at(0.0, 0.0)  # home: rendering the image set on first use moved the camera
     cae = trained_cae(config, images, progress)
     state = new_state(config)
     targets, saved = make_targets(config, images, cae, state.rngs["setup"])
-    return cae, state, targets, saved
+    return cae, state, targets, saved, provenance(cae.checkpoint_path, images.gray, images.positions_mm)
 
 
 def save_checkpoint(out_dir: Path, config: RunConfig, state: LoopState, sim: Simulator) -> None:
@@ -204,6 +206,7 @@ def _continue(
     cae: CAE,
     targets: Targets,
     state: LoopState,
+    origin: dict,
     progress: bool,
     rerun: RerunOptions | None = None,
 ) -> dict:
@@ -248,6 +251,7 @@ def _continue(
         "seconds_this_session": seconds,
         "iterations_per_s_this_session": (state.iteration - first) / seconds if seconds else None,
         "seconds_by_part_all_sessions": log.seconds,
+        "provenance": origin,
     }
     save_json(out_dir / "summary.json", summary)
     return summary

@@ -298,3 +298,21 @@ def test_paper_defaults_replay_a_cached_scan_every_5_mm(assets, tmp_path, monkey
         count = np.count_nonzero(m["sample_iteration"] == iteration)
         assert count == np.floor(length / 5.0 - 1e-9) + 1 or count == np.floor(length / 5.0) + 1
         start = m["sample_position_mm"][m["sample_iteration"] == iteration][-1]
+
+
+def test_summary_records_versions_code_cae_and_image_set(assets, reference_run):
+    import hashlib
+    import json
+
+    from agent.provenance import arrays_sha256
+
+    origin = json.loads((reference_run / "summary.json").read_text())["provenance"]
+    assert origin["versions"]["torch"].startswith("2.") and origin["versions"]["lettuce-mj"]
+    cae = assets / "cae" / "cae.pt"
+    assert origin["cae_checkpoint"] == {
+        "path": str(cae.resolve()),
+        "sha256": hashlib.sha256(cae.read_bytes()).hexdigest(),
+    }
+    images = load_images(assets / "images.npz")
+    assert origin["image_set_sha256"] == arrays_sha256(images.gray, images.positions_mm)
+    assert origin["git_commit"] is None or len(origin["git_commit"].split("+")[0]) == 40

@@ -1,0 +1,71 @@
+"""What a run's results depend on besides its config: versions, code, CAE and image set."""
+
+from __future__ import annotations
+
+import hashlib
+import platform
+import subprocess
+from importlib import metadata
+from pathlib import Path
+
+import numpy as np
+
+PACKAGES = ("lettuce-mj", "torch", "numpy", "scipy", "mujoco", "dm-control", "zarr", "rerun-sdk")
+
+
+def file_sha256(path: Path) -> str:
+    digest = hashlib.sha256()
+    with open(path, "rb") as file:
+        for block in iter(lambda: file.read(1 << 20), b""):
+            digest.update(block)
+    return digest.hexdigest()
+
+
+def arrays_sha256(*arrays: np.ndarray) -> str:
+    """A digest of arrays' dtypes, shapes and bytes."""
+    digest = hashlib.sha256()
+    for array in arrays:
+        array = np.ascontiguousarray(array)
+        digest.update(f"{array.dtype.str}{array.shape}".encode())
+        digest.update(array.data)
+    return digest.hexdigest()
+
+
+def _version(package: str) -> str | None:
+    try:
+        return metadata.version(package)
+    except metadata.PackageNotFoundError:
+        return None
+
+
+def git_commit() -> str | None:
+    """The commit of the checkout this code runs from, with ``+dirty`` for local changes; None
+    outside a git checkout."""
+    folder = Path(__file__).resolve().parent
+    try:
+        commit = subprocess.run(
+            ["git", "rev-parse", "HEAD"], cwd=folder, capture_output=True, text=True, timeout=10, check=True
+        ).stdout.strip()
+        status = subprocess.run(
+            ["git", "status", "--porcelain", "--untracked-files=no"],
+            cwd=folder,
+            capture_output=True,
+            text=True,
+            timeout=10,
+            check=True,
+        ).stdout
+    except (OSError, subprocess.SubprocessError):
+        return None
+    return commit + ("+dirty" if status.strip() else "")
+
+
+def provenance(cae_checkpoint: Path, gray: np.ndarray, positions_mm: np.ndarray) -> dict:
+    """Package versions, the code's git commit, the CAE checkpoint (path and content hash)
+    and the content hash of the image set the goals and test set come from."""
+    return {
+        "python": platform.python_version(),
+        "versions": {package: _version(package) for package in PACKAGES},
+        "git_commit": git_commit(),
+        "cae_checkpoint": {"path": str(cae_checkpoint), "sha256": file_sha256(cae_checkpoint)},
+        "image_set_sha256": arrays_sha256(gray, positions_mm),
+    }
