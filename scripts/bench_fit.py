@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import sys
 import time
+from collections.abc import Callable
 from pathlib import Path
 
 import torch
@@ -26,7 +27,7 @@ from agent.models import OnlineModel, forward_model, inverse_model
 FIT_ROWS = 336  # a mem-20 fit: 16 new samples + 320 in memory
 
 
-def _matmul_floor(network: torch.nn.Sequential, rows: int) -> callable:
+def _matmul_floor(network: torch.nn.Sequential, rows: int) -> Callable[[], None]:
     """The matrix products of one step of ``network`` on ``rows`` inputs, into fixed tensors."""
     sizes = [network[0].in_features] + [m.out_features for m in network if isinstance(m, torch.nn.Linear)]
     weights = [torch.randn(o, i) for i, o in zip(sizes, sizes[1:], strict=False)]
