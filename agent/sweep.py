@@ -128,11 +128,15 @@ def grid_points(spec: SweepSpec) -> Iterator[dict[str, Any]]:
 
 
 def plan(spec: SweepSpec, out_dir: Path) -> list[PlannedRun]:
-    """Every run of the sweep, configurations in grid order, seeds innermost."""
+    """Every run of the sweep, seed by seed, configurations in grid order within a seed.
+
+    Seeds outermost: a sweep stopped part way has every configuration at its first seeds,
+    which is what a report can compare."""
     base = load_config(resolve_config_path(spec.base), spec.overrides)
+    points = list(grid_points(spec))
     runs = []
-    for point in grid_points(spec):
-        for seed in spec.seeds:
+    for seed in spec.seeds:
+        for point in points:
             config = with_overrides(base, {**point, "seed": seed})
             runs.append(PlannedRun(point, seed, config, out_dir / config_name(point) / f"seed-{seed}"))
     return runs

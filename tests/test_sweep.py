@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 
 from agent.report import area_under_curve, write_report
-from agent.sweep import load_sweep, run_sweep
+from agent.sweep import load_sweep, plan, run_sweep
 
 
 def write_sweep(path, assets, iterations=100, extra=""):
@@ -202,3 +202,9 @@ def test_unreachable_ray_address_is_a_clear_error(pool_sweep, tmp_path):
         run_sweep(
             load_sweep(pool_sweep / "tiny.toml"), tmp_path / "r", ray_address="127.0.0.1:1", use_ray=True
         )
+
+
+def test_plan_runs_seed_by_seed_so_a_partial_sweep_covers_every_configuration(assets, tmp_path):
+    spec = load_sweep(write_sweep(tmp_path / "tiny.toml", assets))
+    order = [(run.seed, run.config_name) for run in plan(spec, tmp_path)]
+    assert order == [(0, "mem_size-0"), (0, "mem_size-2"), (1, "mem_size-0"), (1, "mem_size-2")]
