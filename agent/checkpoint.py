@@ -12,9 +12,9 @@ from typing import Any
 import numpy as np
 import torch
 
-from lettuce_mj.files import atomic_write  # stdlib only: the agent still never loads MuJoCo
+from lettuce_mj.files import atomic_write, exclusive_lock  # stdlib only: no MuJoCo here
 
-__all__ = ["atomic_write", "load_checkpoint", "save_json", "save_npz", "save_torch"]
+__all__ = ["atomic_write", "exclusive_lock", "load_checkpoint", "save_json", "save_npz", "save_torch"]
 
 
 def save_torch(path: Path, obj: Any) -> None:

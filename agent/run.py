@@ -22,7 +22,7 @@ from tqdm import tqdm
 
 from agent.cae import CAE
 from agent.cae_train import held_out_of
-from agent.checkpoint import atomic_write, load_checkpoint, save_json, save_npz, save_torch
+from agent.checkpoint import atomic_write, exclusive_lock, load_checkpoint, save_json, save_npz, save_torch
 from agent.config import RunConfig, load_config, to_dict, to_toml
 from agent.data import WORKSPACE_MM, ImageSet
 from agent.environment import image_set, make_simulator, trained_cae
@@ -93,6 +93,11 @@ def start_run(
     ``rerun`` (optional) records the run to rerun as it goes (see agent.recording).
     """
     out_dir = Path(out_dir)
+    with exclusive_lock(out_dir, "run directory"):
+        return _start_run(config, out_dir, progress, rerun)
+
+
+def _start_run(config: RunConfig, out_dir: Path, progress: bool, rerun: RerunOptions | None) -> dict:
     foreign = (
         sorted(p.name for p in out_dir.iterdir() if not _is_run_file(p.name)) if out_dir.is_dir() else []
     )
@@ -120,6 +125,11 @@ def start_run(
 def resume_run(out_dir: Path, progress: bool = True, rerun: RerunOptions | None = None) -> dict:
     """Continue the run in ``out_dir`` from its last checkpoint (or from the start)."""
     out_dir = Path(out_dir)
+    with exclusive_lock(out_dir, "run directory"):
+        return _resume_run(out_dir, progress, rerun)
+
+
+def _resume_run(out_dir: Path, progress: bool, rerun: RerunOptions | None) -> dict:
     if not (out_dir / "config.toml").exists():
         raise FileNotFoundError(
             f"{out_dir} holds no run (no config.toml); start one with `lettuce-agent run`"
@@ -128,6 +138,8 @@ def resume_run(out_dir: Path, progress: bool = True, rerun: RerunOptions | None 
         raise ValueError(
             f"the run in {out_dir} has finished already (summary.json exists); nothing to resume"
         )
+    for temporary in out_dir.glob(".*.tmp"):  # half-written by a killed run; nobody else writes here
+        temporary.unlink()
     config = load_config(out_dir / "config.toml")
     checkpoint = out_dir / "checkpoint.pt"
     saved = None

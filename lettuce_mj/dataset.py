@@ -132,8 +132,10 @@ class Dataset:
         self.chunk_len: int = self.metadata["chunk_len"]
         self.channels: tuple[str, ...] = tuple(self.metadata["channels"])
         names = (POSITIONS, DONE, *self.channels)
-        config = {"write_empty_chunks": True} if writable else None
-        self._arrays = {name: _open_array(path, name, writable, config) for name in names}
+        # Zarr skips writing a chunk that holds only the fill value (a segmentation chunk of
+        # bare soil) unless told otherwise at open time; every done chunk must have its file.
+        with zarr.config.set({"array.write_empty_chunks": True}):
+            self._arrays = {name: _open_array(path, name, writable) for name in names}
         self.images: dict[str, zarr.Array] = {name: self._arrays[name] for name in self.channels}
         self._check_shapes()
         self.positions_mm: np.ndarray = _read(self._arrays[POSITIONS], slice(None), path, POSITIONS)
@@ -174,6 +176,22 @@ class Dataset:
     def complete(self) -> bool:
         return bool(self.done_chunks().all())
 
+    def missing_chunk_files(self) -> dict[int, list[str]]:
+        """Chunks marked done whose file is missing in some array -> the names of those arrays."""
+        missing: dict[int, list[str]] = {}
+        for chunk in np.flatnonzero(self.done_chunks()):
+            for name in (POSITIONS, *self.channels):
+                array = self._arrays[name]
+                key = array.metadata.encode_chunk_key((int(chunk),) + (0,) * (array.ndim - 1))
+                if not (self.path / name / key).is_file():
+                    missing.setdefault(int(chunk), []).append(name)
+        return missing
+
+    def mark_not_done(self, chunks: list[int]) -> None:
+        """Clear the completion markers of ``chunks`` so that a resumed scan renders them again."""
+        for chunk in chunks:
+            self._arrays[DONE][chunk] = 0
+
     def write_chunk(self, chunk: int, positions_mm: np.ndarray, images: dict[str, np.ndarray]) -> None:
         """Store one chunk's positions and images, then its completion marker."""
         where = self.chunk_slice(chunk)
@@ -205,9 +223,9 @@ class Dataset:
         return None if layout is None else json.dumps(layout, indent=2)
 
 
-def _open_array(path: Path, name: str, writable: bool, config: dict | None) -> zarr.Array:
+def _open_array(path: Path, name: str, writable: bool) -> zarr.Array:
     try:
-        return zarr.open_array(str(path), path=name, mode="r+" if writable else "r", config=config)
+        return zarr.open_array(str(path), path=name, mode="r+" if writable else "r")
     except (
         FileNotFoundError,
         KeyError,
@@ -258,6 +276,11 @@ def _open_group(path: Path, mode: str) -> zarr.Group:
     return group
 
 
+def open_scan_root(path: str | Path) -> dict:
+    """The metadata of the scan store at ``path``, checking only its root (not its arrays)."""
+    return dict(_open_group(Path(path), "r").attrs[METADATA_KEY])
+
+
 def open_dataset(path: str | Path, require_complete: bool = True, writable: bool = False) -> Dataset:
     """Open a scan store, checking its format, arrays and (by default) that the scan finished.
 
@@ -274,13 +297,14 @@ def open_dataset(path: str | Path, require_complete: bool = True, writable: bool
                 f"{path} is an unfinished scan ({int(done.sum())} of {len(done)} chunks done); "
                 "finish it with `lettuce-mj scan run --resume`"
             )
-        for name in (POSITIONS, *dataset.channels):
-            array = dataset._arrays[name]
-            if array.nchunks_initialized != array.nchunks:
-                raise DatasetError(
-                    f"{path}: array {name!r} has {array.nchunks_initialized} of {array.nchunks} chunk files "
-                    "although every chunk is marked done; the store was truncated: rescan it"
-                )
+        missing = dataset.missing_chunk_files()
+        if missing:
+            chunk, names = next(iter(missing.items()))
+            raise DatasetError(
+                f"{path}: {len(missing)} chunk(s) marked done have no file (chunk {chunk} of "
+                f"{', '.join(repr(n) for n in names)}): the store was truncated; "
+                "`lettuce-mj scan run --resume` renders them again"
+            )
         if not np.array_equal(dataset.positions_mm, dataset.grid.positions_mm()):
             raise DatasetError(
                 f"{path}: the stored positions differ from the grid in the metadata; rescan it"

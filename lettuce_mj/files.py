@@ -2,11 +2,18 @@
 
 from __future__ import annotations
 
+import contextlib
+import fcntl
 import os
+import socket
 import tempfile
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import IO, Any
+
+
+class LockedError(ValueError):
+    """Another process holds the lock of a store or run directory."""
 
 
 def _umask() -> int:
@@ -38,3 +45,41 @@ def atomic_write(path: str | Path, write: Callable[[IO[bytes]], Any]) -> Path:
         Path(temporary).unlink(missing_ok=True)
         raise
     return path
+
+
+def lock_path(target: str | Path) -> Path:
+    """The lock file of ``target``: beside it, so the target itself can be created or replaced."""
+    target = Path(target)
+    return target.parent / f".{target.name}.lock"
+
+
+@contextlib.contextmanager
+def exclusive_lock(target: str | Path, what: str) -> Iterator[None]:
+    """Hold the advisory lock of ``target`` (a scan store, a run directory) while writing it.
+
+    A second writer is refused at once with :class:`LockedError` naming the holder's pid and
+    host. The lock is an ``flock`` on :func:`lock_path`: the kernel drops it when its holder
+    exits, even by SIGKILL, so a crash never leaves a stale lock behind.
+    """
+    path = lock_path(target)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with open(path, "a+") as stream:
+        try:
+            fcntl.flock(stream, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            stream.seek(0)
+            holder = stream.read().strip() or "an unknown process"
+            raise LockedError(
+                f"{what} {target} is in use by {holder}; wait for it to finish or stop it "
+                f"(the lock is {path})"
+            ) from None
+        stream.seek(0)
+        stream.truncate()
+        stream.write(f"process {os.getpid()} on {socket.gethostname()}")
+        stream.flush()
+        try:
+            yield
+        finally:
+            stream.seek(0)
+            stream.truncate()
+            fcntl.flock(stream, fcntl.LOCK_UN)

@@ -37,8 +37,10 @@ from lettuce_mj.dataset import (
     chunk_len_for,
     create_dataset,
     open_dataset,
+    open_scan_root,
     store_attributes,
 )
+from lettuce_mj.files import exclusive_lock
 from lettuce_mj.gantry import CHANNELS, Gantry, GantryConfig
 from lettuce_mj.layout import layout_from_dict, load_layout
 from lettuce_mj.resources import asset_path
@@ -278,6 +280,7 @@ def _prepare(output: Path, job: _Job, attrs: dict, resume: bool, overwrite: bool
                     )
             for partial in output.rglob("*.partial"):  # left by a writer killed mid-rename
                 partial.unlink()
+            dataset.mark_not_done(list(dataset.missing_chunk_files()))  # deleted or lost files
             return dataset
         if not overwrite:
             raise ScanError(
@@ -285,7 +288,7 @@ def _prepare(output: Path, job: _Job, attrs: dict, resume: bool, overwrite: bool
                 "or --overwrite to replace it"
             )
         try:
-            open_dataset(output, require_complete=False)
+            open_scan_root(output)  # a store killed while its arrays were created still counts
         except DatasetError as error:
             raise ScanError(f"refusing to overwrite {output}: it is not a scan store ({error})") from error
         shutil.rmtree(output)
@@ -319,7 +322,16 @@ def scan(
         raise ScanError(f"workers={workers} must be >= 1")
     job = _Job(source, config)
     scene = source.build(config.camera_height_m)  # fails here, before any file is touched
-    dataset = _prepare(output, job, scan_metadata(job, scene), resume, overwrite)
+    with exclusive_lock(output, "scan store"):
+        dataset = _prepare(output, job, scan_metadata(job, scene), resume, overwrite)
+        _render_missing_chunks(dataset, job, workers, ray_address, use_ray, progress)
+    return open_dataset(output)
+
+
+def _render_missing_chunks(
+    dataset: Dataset, job: _Job, workers: int, ray_address: str | None, use_ray: bool, progress: bool
+) -> None:
+    config = job.config
     done = dataset.done_chunks()
     todo = [int(c) for c in np.flatnonzero(~done)]
     chunks: Iterable[tuple[int, dict]]
@@ -335,7 +347,7 @@ def scan(
         total=len(dataset),
         initial=initial,
         unit="img",
-        desc=f"scan {output.name}",
+        desc=f"scan {dataset.path.name}",
         disable=not progress,
         smoothing=0.1,
     ) as bar:
@@ -343,4 +355,3 @@ def scan(
             where = dataset.chunk_slice(chunk)
             dataset.write_chunk(chunk, positions[where], images)
             bar.update(where.stop - where.start)
-    return open_dataset(output)

@@ -18,6 +18,7 @@ from agent.environment import make_simulator
 from agent.figures import run_figures
 from agent.loop import new_state, run_iterations
 from agent.run import configure_torch, make_targets, resume_run, start_run
+from lettuce_mj.files import LockedError, exclusive_lock
 
 
 def small_config(assets, **overrides) -> RunConfig:
@@ -316,3 +317,26 @@ def test_summary_records_versions_code_cae_and_image_set(assets, reference_run):
     images = load_images(assets / "images.npz")
     assert origin["image_set_sha256"] == arrays_sha256(images.gray, images.positions_mm)
     assert origin["git_commit"] is None or len(origin["git_commit"].split("+")[0]) == 40
+
+
+def test_a_second_writer_of_a_run_directory_is_refused(assets, tmp_path):
+    run_dir = tmp_path / "run"
+    start_run(small_config(assets, iterations=20, **{"loop.checkpoint_every": 10}), run_dir, progress=False)
+    (run_dir / "summary.json").unlink()  # as if killed after its last checkpoint
+    before = {p.name: p.read_bytes() for p in run_dir.iterdir() if p.is_file()}
+    with exclusive_lock(run_dir, "run directory"):
+        with pytest.raises(LockedError, match="run directory .* is in use by process"):
+            resume_run(run_dir, progress=False)
+        with pytest.raises(LockedError, match="in use by process"):
+            start_run(small_config(assets), tmp_path / "run", progress=False)
+    assert {p.name: p.read_bytes() for p in run_dir.iterdir() if p.is_file()} == before
+
+
+def test_resume_removes_the_temporary_files_a_kill_left(assets, tmp_path):
+    run_dir = tmp_path / "run"
+    start_run(small_config(assets, iterations=20, **{"loop.checkpoint_every": 10}), run_dir, progress=False)
+    (run_dir / "summary.json").unlink()
+    (run_dir / ".checkpoint.pt.k3j4.tmp").write_bytes(b"half a checkpoint")
+    (run_dir / ".metrics.npz.x8y9.tmp").write_bytes(b"half the metrics")
+    resume_run(run_dir, progress=False)
+    assert not list(run_dir.glob("*.tmp")) and (run_dir / "summary.json").exists()

@@ -56,7 +56,7 @@ def test_a_missing_positions_array_is_named(damaged):
 
 def test_a_deleted_chunk_file_is_a_truncated_store(damaged):
     next(p for p in sorted((damaged / "gray" / "c").rglob("*")) if p.is_file()).unlink()
-    with pytest.raises(DatasetError, match="'gray' has 3 of 4 chunk files.*truncated"):
+    with pytest.raises(DatasetError, match=r"chunk\(s\) marked done have no file.*'gray'.*truncated"):
         open_dataset(damaged)
 
 

@@ -3,6 +3,7 @@ parallel and Ray scans byte-identical to serial, and refusals that leave data un
 
 import dataclasses
 import os
+import shutil
 import signal
 import subprocess
 import sys
@@ -11,7 +12,8 @@ import time
 import numpy as np
 import pytest
 
-from lettuce_mj.dataset import Grid, open_dataset, verify_dataset
+from lettuce_mj.dataset import DatasetError, Grid, create_dataset, open_dataset, verify_dataset
+from lettuce_mj.files import exclusive_lock
 from lettuce_mj.gantry import Gantry, GantryConfig
 from lettuce_mj.layout import LayoutError, grid_layout, save_layout
 from lettuce_mj.scan import ScanConfig, ScanError, SceneSource, scan
@@ -204,3 +206,44 @@ def test_a_wrong_layout_file_is_a_clear_error_before_anything_is_written(tmp_pat
     assert result.returncode == 2
     assert "broken.json" in result.stderr and "Traceback" not in result.stderr
     assert not output.exists()
+
+
+def test_a_segmentation_scan_of_bare_soil_is_complete(tmp_path, source):
+    """Chunks that hold only the fill value (-1: no plant in view) are written and counted."""
+    config = ScanConfig(grid=Grid(20.0, 0.0, 40.0), channels=("gray", "segmentation"), chunk_len=3)
+    dataset = scan(tmp_path / "bare.zarr", source, config, progress=False)
+    assert (dataset.read("segmentation", slice(None)) == -1).all()  # nothing but soil in view
+    assert verify_dataset(dataset.path).positions == 9
+
+
+def test_a_resume_renders_again_a_chunk_whose_file_was_deleted(tmp_path, source, serial_store):
+    """A done marker is not trusted over a missing chunk file: delete it, resume, and it is back."""
+    copy = shutil.copytree(serial_store, tmp_path / "copy.zarr")
+    victim = copy / "gray" / "c" / "2" / "0" / "0"
+    victim.unlink()
+    with pytest.raises(DatasetError, match=r"chunk 2 .*'gray'.*--resume"):
+        open_dataset(copy)
+    scan(copy, source, SMALL, resume=True, progress=False)
+    assert tree_bytes(copy) == tree_bytes(serial_store)
+
+
+def test_a_store_killed_while_being_created_can_be_overwritten(tmp_path, source):
+    output = tmp_path / "half.zarr"
+    create_dataset(output, SMALL.grid, SMALL.channel_sizes(), {}, 8)
+    shutil.rmtree(output / "gray")  # killed before the last array was written
+    dataset = scan(output, source, SMALL, overwrite=True, progress=False)
+    assert verify_dataset(dataset.path).positions == 36
+
+
+def test_a_second_writer_of_a_store_is_refused(source, serial_store, layout_file):
+    before = tree_bytes(serial_store)
+    with exclusive_lock(serial_store, "scan store"):
+        command = [sys.executable, "-c", "from lettuce_mj.cli import main; main()", "scan", "run"]
+        result = subprocess.run(
+            [*command, str(serial_store), "-l", str(layout_file), "--chunk-len", "8", "--resume"],
+            capture_output=True,
+            text=True,
+        )
+    assert result.returncode == 2
+    assert "in use by process" in result.stderr and "Traceback" not in result.stderr
+    assert tree_bytes(serial_store) == before
