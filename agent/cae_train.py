@@ -11,6 +11,7 @@ from tqdm import tqdm
 
 from agent.cae import CAE, CHECKPOINT_FORMAT, PRESETS, autocast, to_tensor
 from agent.checkpoint import load_checkpoint, save_json, save_torch
+from agent.provenance import arrays_sha256
 
 
 @dataclass(frozen=True)
@@ -85,10 +86,17 @@ def train_cae(
     model = CAE(config.preset).to(device, memory_format=torch.channels_last)
     optimizer = torch.optim.Adam(model.parameters(), lr=config.lr)
     shuffle = torch.Generator().manual_seed(config.seed)
+    images_sha256 = arrays_sha256(gray)
     start_epoch, history = 0, []
     if resume and path.exists():
         state = load_checkpoint(path, CHECKPOINT_FORMAT, "lettuce-agent train-cae")
         settings = asdict(config) | {"epochs": state["train_config"]["epochs"]}
+        if state.get("images_sha256") != images_sha256:
+            raise ValueError(
+                f"{path} was trained on other images ({state['images']} images, content digest "
+                f"{str(state.get('images_sha256'))[:12]}, these {images_sha256[:12]}); "
+                "use another output folder for another image set"
+            )
         same = state["train_config"] == settings and state["images"] == len(gray)
         if not same or state["epoch"] > config.epochs:
             raise ValueError(
@@ -140,6 +148,7 @@ def train_cae(
                 "history": history,
                 "train_config": asdict(config),
                 "images": len(gray),
+                "images_sha256": images_sha256,
             },
         )
     bar.close()

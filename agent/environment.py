@@ -6,7 +6,6 @@ MuJoCo (on a replay or a real robot).
 
 from __future__ import annotations
 
-import hashlib
 import os
 from pathlib import Path
 
@@ -14,6 +13,7 @@ from agent.cae import CAE, default_preset, load_cae
 from agent.cae_train import CAETrainConfig, train_cae
 from agent.config import RunConfig, SimulatorConfig
 from agent.data import ImageSet, load_images, render_grid, save_images
+from agent.provenance import arrays_sha256
 from agent.simulator import Simulator
 
 
@@ -83,19 +83,12 @@ def _scene(layout: str) -> object:
 
 
 def scene_key(config: SimulatorConfig) -> str:
-    """A short name of the scene for cache file names: the compiled model's hash, or the replayed scan.
+    """A short name of the live scene for cache file names: the compiled model's hash.
 
     Hashing the compiled model (not the layout file) also renews caches when the plant
     generator, the gantry model or the camera change.
     """
-    if config.kind == "replay":
-        return _path_key(config.dataset) if config.dataset else _scan_key(config)
     return f"scene-{_scene(config.layout).fingerprint()}"
-
-
-def _path_key(path: str) -> str:
-    resolved = str(Path(path).resolve())
-    return f"{Path(path).stem}-{hashlib.sha256(resolved.encode()).hexdigest()[:8]}"
 
 
 def image_set(config: RunConfig, sim: Simulator | None, progress: bool = True) -> ImageSet:
@@ -138,12 +131,8 @@ def trained_cae(config: RunConfig, images: ImageSet, progress: bool = True) -> C
         return load_cae(Path(config.cae.checkpoint), expected)
     preset = cae_preset(config)
     train = CAETrainConfig(preset=preset, epochs=config.cae.epochs, batch_size=config.cae.batch_size)
-    if config.data.images:
-        source = _path_key(config.data.images)
-    elif config.simulator.kind == "replay":
-        source = scene_key(config.simulator)
-    else:
-        source = f"{scene_key(config.simulator)}-{config.data.grid_spacing_mm:g}mm"
+    # keyed by the images' content: a store or file rewritten in place gets its own CAE
+    source = f"images-{arrays_sha256(images.gray, images.positions_mm)[:16]}"
     folder = cache_dir() / "cae" / f"{source}-{preset}-e{train.epochs}-b{train.batch_size}"
     path = folder / "cae.pt"
     if not (folder / "cae_summary.json").exists():

@@ -346,3 +346,24 @@ def test_cae_training_checkpoints_each_epoch_and_resumes(tmp_path):
     assert load_cae(tmp_path / "cae.pt", "fast").preset == "fast"
     with pytest.raises(ValueError, match="same settings to resume"):
         train_cae(gray, CAETrainConfig(epochs=2, batch_size=4), tmp_path, progress=False)
+    other_bed = gray[::-1].copy()  # as many images, other content
+    with pytest.raises(ValueError, match="on other images"):
+        train_cae(other_bed, CAETrainConfig(epochs=3, batch_size=8), tmp_path, progress=False)
+
+
+def test_the_cached_cae_is_keyed_by_the_images_content_not_their_path(tmp_path, monkeypatch):
+    """An image set rewritten in place (another bed, same file name) gets a CAE of its own."""
+    from agent.data import ImageSet, load_images, save_images
+    from agent.environment import trained_cae
+
+    monkeypatch.setenv("LETTUCE_MJ_CACHE", str(tmp_path / "cache"))
+    rng = np.random.default_rng(3)
+    path = tmp_path / "bed.npz"
+    config = with_overrides(
+        RunConfig(), {"data.images": str(path), "cae.epochs": 1, "cae.batch_size": 8, "cae.preset": "fast"}
+    )
+    for bed in range(2):
+        positions = rng.uniform(0, 750, (24, 2))
+        save_images(path, ImageSet(positions, rng.integers(0, 255, (24, 64, 64), dtype=np.uint8)))
+        trained_cae(config, load_images(path), progress=False)
+    assert len(list((tmp_path / "cache" / "agent" / "cae").iterdir())) == 2
