@@ -250,6 +250,11 @@ class Gantry:
             images=images,
         )
 
+    def sampling_report(self) -> dict[str, float | int]:
+        """What a run's summary should know about the samples: nothing for live renders
+        (each is exact); the replay reports its distances to the recorded images."""
+        return {}
+
     def close(self) -> None:
         self.camera.close()
 

@@ -10,10 +10,14 @@ sample carries ``grid_index``, the index of its recorded image, so a learner can
 what it computed once per recorded image (the agent's latent codes) instead of per sample.
 
 The replayed channels are held in memory (a default scan's gray images take 102 MB).
+A sample farther than one grid spacing from every recorded image (a move beyond the scanned
+area) still gets the nearest image, with one warning; :meth:`ReplaySimulator.sampling_report`
+counts them and gives the mean and worst distance, for a run's summary.
 """
 
 from __future__ import annotations
 
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -58,6 +62,8 @@ class ReplaySimulator(Gantry):
             )
         self.recorded = source
         self._tree = cKDTree(source.positions_mm)
+        self.spacing_mm = _grid_spacing(self._tree)
+        self._distances = {"samples": 0, "sum_mm": 0.0, "worst_mm": 0.0, "outside": 0}
         sizes = {c: tuple(source.images[c].shape[1:3]) for c in channels}
         gray_size = next(
             (sizes[c] for c in ("gray", "depth", "segmentation") if c in sizes), GantryConfig.gray_size
@@ -82,10 +88,43 @@ class ReplaySimulator(Gantry):
         _, index = self._tree.query(np.asarray(positions_mm, dtype=np.float64))
         return index
 
+    def sampling_report(self) -> dict[str, float | int]:
+        """Samples answered so far, their mean and worst distance to the recorded image they
+        got, and how many were farther than one grid spacing (outside the recording)."""
+        d = self._distances
+        return {
+            "samples": d["samples"],
+            "grid_spacing_mm": self.spacing_mm,
+            "mean_nearest_mm": d["sum_mm"] / d["samples"] if d["samples"] else 0.0,
+            "worst_nearest_mm": d["worst_mm"],
+            "outside_recording": d["outside"],
+        }
+
+    def _answer(self, positions_mm: np.ndarray) -> np.ndarray:
+        """The recorded images' indices for samples at ``positions_mm``, counted for the report."""
+        distance, index = self._tree.query(np.asarray(positions_mm, dtype=np.float64).reshape(-1, 2))
+        outside = distance > self.spacing_mm + 1e-6
+        d = self._distances
+        if outside.any() and not d["outside"]:
+            worst = int(np.argmax(distance))
+            low, high = self.recorded.positions_mm.min(0), self.recorded.positions_mm.max(0)
+            warnings.warn(
+                f"replay: the sample at {np.round(positions_mm[worst], 1).tolist()} mm is "
+                f"{distance[worst]:.0f} mm from the nearest recorded image (the recording covers "
+                f"x {low[0]:g}..{high[0]:g}, y {low[1]:g}..{high[1]:g} mm); samples outside it get "
+                "the nearest edge image. Scan the whole travel, or keep moves inside the recording",
+                stacklevel=3,
+            )
+        d["samples"] += len(distance)
+        d["sum_mm"] += float(distance.sum())
+        d["worst_mm"] = max(d["worst_mm"], float(distance.max(initial=0.0)))
+        d["outside"] += int(outside.sum())
+        return index
+
     def move_to(self, *target: float, clip: bool = False) -> MoveSamples:
         if self.config.mode == "physics":
             samples = super().move_to(*target, clip=clip)
-            samples.grid_index = self.nearest_index(samples.positions_mm)
+            samples.grid_index = self._answer(samples.positions_mm)
             return samples
         target_mm, clipped = check_target(parse_target(target), clip)
         if self.config.mode == "endpoint":
@@ -102,7 +141,7 @@ class ReplaySimulator(Gantry):
 
     def _recorded_samples(self, path_mm: np.ndarray, target_mm: np.ndarray, clipped: bool) -> MoveSamples:
         positions_mm = path_mm / 1000.0 * 1000.0  # through metres, as the joints report them
-        index = self.nearest_index(positions_mm)
+        index = self._answer(positions_mm)
         return MoveSamples(
             positions_mm=positions_mm,
             times_s=np.full(len(positions_mm), self.time_s),
@@ -119,3 +158,11 @@ class ReplaySimulator(Gantry):
         for channel in self.config.channels:
             observation[channel] = self.recorded.images[channel][index]
         return observation
+
+
+def _grid_spacing(tree: cKDTree) -> float:
+    """The recording's grid spacing: the median distance between neighbouring images."""
+    if tree.n < 2:
+        return float("inf")
+    distance, _ = tree.query(tree.data, k=2)
+    return float(np.median(distance[:, 1]))

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import os
 import signal
 import subprocess
@@ -299,6 +300,10 @@ def test_paper_defaults_replay_a_cached_scan_every_5_mm(assets, tmp_path, monkey
         count = np.count_nonzero(m["sample_iteration"] == iteration)
         assert count == np.floor(length / 5.0 - 1e-9) + 1 or count == np.floor(length / 5.0) + 1
         start = m["sample_position_mm"][m["sample_iteration"] == iteration][-1]
+    sampling = json.loads((tmp_path / "second" / "summary.json").read_text())["sampling_this_session"]
+    assert sampling["samples"] == len(m["sample_iteration"]) + 1  # and the start at home
+    assert sampling["grid_spacing_mm"] == 100.0 and sampling["outside_recording"] == 0
+    assert 0 < sampling["mean_nearest_mm"] <= sampling["worst_nearest_mm"] <= 100.0 / np.sqrt(2) + 1e-9
 
 
 def test_summary_records_versions_code_cae_and_image_set(assets, reference_run):

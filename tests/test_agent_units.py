@@ -362,7 +362,7 @@ def test_the_cached_cae_is_keyed_by_the_images_content_not_their_path(tmp_path, 
     config = with_overrides(
         RunConfig(), {"data.images": str(path), "cae.epochs": 1, "cae.batch_size": 8, "cae.preset": "fast"}
     )
-    for bed in range(2):
+    for _bed in range(2):
         positions = rng.uniform(0, 750, (24, 2))
         save_images(path, ImageSet(positions, rng.integers(0, 255, (24, 64, 64), dtype=np.uint8)))
         trained_cae(config, load_images(path), progress=False)

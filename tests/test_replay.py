@@ -1,5 +1,7 @@
 """Recorded-grid replay: the live gantry's paths, answered with the nearest stored images."""
 
+import warnings
+
 import numpy as np
 import pytest
 
@@ -62,7 +64,8 @@ def test_replay_checks_the_workspace_and_renders_at_a_point(store):
             replay.move_to(800.0, 10.0)
         with pytest.raises(ValueError, match="not finite"):
             replay.move_to(float("nan"), 10.0)
-        clipped = replay.move_to(900.0, 300.0, clip=True)
+        with pytest.warns(UserWarning, match="from the nearest recorded image"):
+            clipped = replay.move_to(900.0, 300.0, clip=True)
         assert clipped.clipped and np.allclose(replay.position(), [750.0, 300.0])
         beyond_the_grid = dataset.read("gray", np.array([5 * 16 + 15]))[0]  # nearest point: (400, 300)
         np.testing.assert_array_equal(clipped.gray[-1], beyond_the_grid)
@@ -77,3 +80,22 @@ def test_replay_runs_on_an_image_folder(store, tmp_path):
         samples = replay.move_to(300.0, 320.0)
     nearest = nearest_by_brute_force(recorded.positions_mm, samples.positions_mm)
     np.testing.assert_array_equal(samples.gray, recorded.gray[nearest])
+
+
+def test_replay_far_outside_its_recording_warns_once_and_reports_distances(store):
+    """The store covers 250..400 mm every 10 mm; samples out to 750 mm get the edge images."""
+    with ReplaySimulator(store, spacing_mm=10.0) as replay, warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        replay.render_at(300.0, 300.0)
+        replay.move_to(400.0, 300.0)  # inside: no warning
+        assert not caught and replay.sampling_report()["worst_nearest_mm"] == 0.0
+        samples = replay.move_to(750.0, 300.0)
+        replay.move_to(750.0, 750.0)  # outside again: counted, not warned again
+        report = replay.sampling_report()
+    assert len(caught) == 1
+    assert "sample at [750.0, 300.0] mm is 350 mm from the nearest recorded image" in str(caught[0].message)
+    assert report["grid_spacing_mm"] == 10.0
+    assert report["worst_nearest_mm"] == pytest.approx(np.hypot(350.0, 350.0))
+    assert len(samples) == 35 and report["samples"] == 1 + 10 + 35 + 45
+    assert report["outside_recording"] == 34 + 45  # past 410 mm on the way out, then all of the last move
+    assert 0 < report["mean_nearest_mm"] < report["worst_nearest_mm"]
