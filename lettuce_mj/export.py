@@ -10,7 +10,6 @@ grey levels (quality 95 by default).
 
 from __future__ import annotations
 
-import os
 import re
 import shutil
 from pathlib import Path
@@ -20,6 +19,7 @@ import numpy as np
 from tqdm import tqdm
 
 from lettuce_mj.dataset import Dataset, GridImages, open_dataset
+from lettuce_mj.files import exclusive_lock
 
 FILENAME = re.compile(r"^x(\d{3,})_y(\d{3,})\.jpe?g$")
 
@@ -56,10 +56,17 @@ def export_folder(
         )
     if not 0 <= quality <= 100:
         raise ExportError(f"quality={quality}; JPEG quality is 0..100")
-    if output.exists():
-        _check_replaceable(output, overwrite)
-    staging = output.parent / f".{output.name}.partial-{os.getpid()}"
-    shutil.rmtree(staging, ignore_errors=True)
+    with exclusive_lock(output, "export folder"):
+        if output.exists():
+            _check_replaceable(output, overwrite)
+        for stale in output.parent.glob(f".{output.name}.partial*"):  # a killed export's; we hold the lock
+            shutil.rmtree(stale)
+        return _write_folder(dataset, output, quality, progress)
+
+
+def _write_folder(dataset: Dataset, output: Path, quality: int, progress: bool) -> Path:
+    positions = dataset.positions_mm
+    staging = output.parent / f".{output.name}.partial"
     staging.mkdir(parents=True)
     try:
         with tqdm(total=len(dataset), unit="img", desc=f"export {output.name}", disable=not progress) as bar:

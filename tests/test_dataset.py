@@ -118,4 +118,12 @@ def test_the_export_refuses_to_replace_other_files(store, tmp_path):
     with pytest.raises(ExportError, match="refusing to overwrite"):
         export_folder(store, target, overwrite=True, progress=False)
     assert tree_bytes(target) == before
-    assert not list(tmp_path.glob(".images.partial-*"))
+    assert not list(tmp_path.glob(".images.partial*"))
+
+
+def test_an_export_removes_the_staging_folder_a_killed_export_left(store, tmp_path):
+    stale = tmp_path / ".images.partial-4242"  # a killed export's half-written images
+    stale.mkdir()
+    (stale / "x000_y000.jpeg").write_bytes(b"half")
+    export_folder(store, tmp_path / "images", progress=False)
+    assert sorted(p.name for p in tmp_path.iterdir() if p.name.startswith(".images")) == [".images.lock"]
