@@ -14,7 +14,15 @@ import torch
 
 from lettuce_mj.files import atomic_write, exclusive_lock  # stdlib only: no MuJoCo here
 
-__all__ = ["atomic_write", "exclusive_lock", "load_checkpoint", "save_json", "save_npz", "save_torch"]
+__all__ = [
+    "atomic_write",
+    "exclusive_lock",
+    "load_checkpoint",
+    "load_npz",
+    "save_json",
+    "save_npz",
+    "save_torch",
+]
 
 
 def save_torch(path: Path, obj: Any) -> None:
@@ -29,6 +37,22 @@ def save_npz(path: Path, arrays: dict[str, np.ndarray]) -> None:
     buffer = io.BytesIO()
     np.savez_compressed(buffer, **arrays)
     atomic_write(path, lambda file: file.write(buffer.getvalue()))
+
+
+def load_npz(path: Path, remedy: str, keys: tuple[str, ...] | None = None) -> dict[str, np.ndarray]:
+    """Every array (or only ``keys``) of an ``.npz``, read whole; a missing or damaged file, or
+    a missing key, is an error naming ``path`` and ``remedy``."""
+    path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(f"{path} does not exist; {remedy}")
+    try:
+        with np.load(path, allow_pickle=False) as data:
+            wanted = data.files if keys is None else keys
+            return {key: data[key] for key in wanted}
+    except KeyError as error:
+        raise ValueError(f"{path} has no array {error}; {remedy}") from error
+    except (OSError, ValueError, EOFError, zipfile.BadZipFile) as error:
+        raise ValueError(f"{path} is damaged or not an .npz ({error}); {remedy}") from error
 
 
 def _check_crc(path: Path) -> None:

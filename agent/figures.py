@@ -12,7 +12,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 from scipy.spatial import ConvexHull, QhullError  # noqa: E402
 
-from agent.checkpoint import atomic_write  # noqa: E402
+from agent.checkpoint import atomic_write, load_npz  # noqa: E402
 from agent.data import WORKSPACE_MM  # noqa: E402
 from agent.metrics import mean_predictor_mse, r_squared  # noqa: E402
 
@@ -140,17 +140,11 @@ def mse_curves(metrics: dict, setup: dict, path: Path) -> None:
     save_figure(figure, path)
 
 
-def _load(path: Path) -> dict:
-    if not path.is_file():
-        raise FileNotFoundError(f"{path} does not exist; is {path.parent} a run directory with a checkpoint?")
-    with np.load(path) as data:
-        return {key: data[key] for key in data.files}
-
-
 def run_figures(run_dir: Path) -> list[Path]:
     """Draw every figure of a run into ``run_dir/figures``; returns their paths."""
     run_dir = Path(run_dir)
-    metrics, setup = _load(run_dir / "metrics.npz"), _load(run_dir / "setup.npz")
+    remedy = f"is {run_dir} a run directory? Resume or rerun the run to rewrite it"
+    metrics, setup = load_npz(run_dir / "metrics.npz", remedy), load_npz(run_dir / "setup.npz", remedy)
     out = run_dir / "figures"
     paths = [
         out / name for name in ("explored.png", "goal_predictions.png", "learning_progress.png", "mse.png")

@@ -34,6 +34,7 @@ import torch
 from scipy.spatial import ConvexHull, QhullError
 
 from agent.cae import CAE
+from agent.checkpoint import load_npz
 from agent.data import WORKSPACE_MM
 from agent.simulator import Samples, Simulator
 from lettuce_mj.recording import (
@@ -46,6 +47,8 @@ from lettuce_mj.recording import (
 )
 from lettuce_mj.rerun_sink import RerunSink, open_recording
 from lettuce_mj.scene import Scene
+
+RUN_FILE_REMEDY = "is it a run directory of `lettuce-agent run`? Resume or rerun the run"
 
 if TYPE_CHECKING:
     from agent.loop import LoopState
@@ -302,15 +305,10 @@ class RunRecorder:
         self._sent = state.iteration
 
 
-def _load_npz(path: Path) -> dict[str, np.ndarray]:
-    with np.load(path) as data:
-        return {key: data[key] for key in data.files}
-
-
 @contextmanager
 def run_recorder(options: RerunOptions, out_dir: Path, sim: Simulator, cae: CAE) -> Iterator[RunRecorder]:
     """A live recorder for the run in ``out_dir``, connected to ``options.sink``."""
-    setup = _load_npz(Path(out_dir) / "setup.npz")
+    setup = load_npz(Path(out_dir) / "setup.npz", RUN_FILE_REMEDY)
     with open_recording(options.sink, APPLICATION_ID, run_blueprint()) as recording:
         recorder = RunRecorder(recording, sim, cae, setup, options.image_every)
         yield recorder
@@ -342,7 +340,8 @@ def record_run_dir(
     run_dir = Path(run_dir)
     check_run_dir(run_dir)
     config = load_config(run_dir / "config.toml")
-    setup, arrays = _load_npz(run_dir / "setup.npz"), _load_npz(run_dir / "metrics.npz")
+    setup = load_npz(run_dir / "setup.npz", RUN_FILE_REMEDY)
+    arrays = load_npz(run_dir / "metrics.npz", RUN_FILE_REMEDY)
     sim = make_simulator(config.simulator)
     try:
         cae = trained_cae(config, image_set(config, sim, progress), progress)

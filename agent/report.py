@@ -22,7 +22,7 @@ import numpy as np
 from matplotlib.axes import Axes
 
 from agent import figures
-from agent.checkpoint import atomic_write
+from agent.checkpoint import atomic_write, load_npz
 from agent.data import WORKSPACE_MM
 from agent.metrics import mean_predictor_mse, r_squared
 from agent.stats import benjamini_hochberg, bootstrap_ci, welch_p
@@ -114,14 +114,7 @@ def _load_run(run: PlannedRun) -> dict[str, np.ndarray]:
         ("metrics.npz", ("eval_iteration", "eval_forward_mse", "eval_inverse_mse", "eval_goal_prediction")),
         ("setup.npz", ("test_code", "test_position_mm", "goal_position_mm")),
     ):
-        path = run.run_dir / name
-        try:
-            with np.load(path) as stored:
-                values |= {key: stored[key] for key in keys}
-        except (OSError, KeyError, ValueError) as error:
-            raise ValueError(
-                f"{path} is missing or unreadable ({error}); resume or rerun that run"
-            ) from error
+        values |= load_npz(run.run_dir / name, "resume or rerun that run", keys)
     values["forward_baseline"] = mean_predictor_mse(values["test_code"])
     values["inverse_baseline"] = mean_predictor_mse(values["test_position_mm"] / WORKSPACE_MM)
     offset = values["eval_goal_prediction"] * WORKSPACE_MM - values["goal_position_mm"]

@@ -153,11 +153,23 @@ def _resume_run(out_dir: Path, progress: bool, rerun: RerunOptions | None) -> di
     try:
         cae, state, targets, _, origin = _prepare(config, sim, progress)
         if saved is not None:
-            state.load_state_dict(saved["state"])
+            _restore(state, saved, checkpoint)
             sim.render_at(*saved["position_mm"])  # put the camera back where the run left it
         return _continue(config, out_dir, sim, cae, targets, state, origin, progress, rerun)
     finally:
         sim.close()
+
+
+def _restore(state: LoopState, saved: dict, checkpoint: Path) -> None:
+    """Load a checkpoint's loop state, or say plainly that the file does not hold one."""
+    try:
+        state.load_state_dict(saved["state"])
+        np.asarray(saved["position_mm"], dtype=float).reshape(2)
+    except (KeyError, TypeError, ValueError, IndexError, RuntimeError, MemoryError) as error:
+        raise ValueError(
+            f"{checkpoint} does not hold a whole run state ({type(error).__name__}: {error}); "
+            "it is damaged: delete it and resume to start the run again from iteration 0"
+        ) from error
 
 
 def _flat(values: dict, prefix: str = "") -> dict:

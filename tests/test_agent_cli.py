@@ -128,3 +128,19 @@ def test_demo_writes_figures_and_a_recording_then_redraws_them(monkeypatch, caps
     code, _ = lettuce_agent(monkeypatch, capsys, "demo", "-o", str(out), "-c", str(config), "-q")
     assert code in (0, None)
     assert recording.stat().st_size > 100_000
+
+
+@pytest.mark.parametrize("damage", ["truncate", "flip"])
+def test_figures_of_a_damaged_metrics_file_is_one_line(monkeypatch, capsys, tmp_path, damage):
+    run_dir = tmp_path / "run"
+    run_dir.mkdir()
+    np.savez(run_dir / "metrics.npz", eval_iteration=np.arange(1000.0))
+    data = bytearray((run_dir / "metrics.npz").read_bytes())
+    if damage == "truncate":
+        data = data[: len(data) // 3]
+    else:
+        data[len(data) // 2] ^= 0xFF
+    (run_dir / "metrics.npz").write_bytes(bytes(data))
+    code, error = lettuce_agent(monkeypatch, capsys, "figures", str(run_dir))
+    assert code == 2 and len(error.strip().splitlines()) == 1, error
+    assert "metrics.npz is damaged or not an .npz" in error and "Resume or rerun" in error

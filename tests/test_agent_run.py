@@ -11,8 +11,10 @@ import time
 
 import numpy as np
 import pytest
+import torch
 
 from agent.cae import load_cae
+from agent.checkpoint import save_torch
 from agent.config import RunConfig, to_toml, with_overrides
 from agent.data import load_images
 from agent.environment import make_simulator
@@ -345,3 +347,15 @@ def test_resume_removes_the_temporary_files_a_kill_left(assets, tmp_path):
     (run_dir / ".metrics.npz.x8y9.tmp").write_bytes(b"half the metrics")
     resume_run(run_dir, progress=False)
     assert not list(run_dir.glob("*.tmp")) and (run_dir / "summary.json").exists()
+
+
+@pytest.mark.parametrize("part", ["state", "memory"])
+def test_resume_of_a_checkpoint_missing_part_of_its_state_is_a_clear_error(assets, tmp_path, part):
+    run_dir = tmp_path / "run"
+    start_run(small_config(assets, iterations=20, **{"loop.checkpoint_every": 10}), run_dir, progress=False)
+    (run_dir / "summary.json").unlink()
+    saved = torch.load(run_dir / "checkpoint.pt", weights_only=False)
+    del (saved if part == "state" else saved["state"])[part]
+    save_torch(run_dir / "checkpoint.pt", saved)
+    with pytest.raises(ValueError, match=f"checkpoint.pt does not hold a whole run state .*{part}"):
+        resume_run(run_dir, progress=False)
