@@ -17,6 +17,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from scipy.spatial import cKDTree
 
 from lettuce_mj.files import atomic_write
 from lettuce_mj.plants import (
@@ -214,18 +215,25 @@ def _parse_plant(index: int, data: Any, bed: Bed) -> Plant:
 
 
 def check_overlaps(plants: tuple[Plant, ...]) -> None:
-    """Raise LayoutError for the first pair of plants whose canopy circles intersect."""
+    """Raise LayoutError for the first pair of plants whose canopy circles intersect.
+
+    Candidate pairs come from a k-d tree (within twice the largest radius), so a bed of
+    hundreds of thousands of plants is checked in memory proportional to its size.
+    """
     if len(plants) < 2:
         return
     xy = np.array([(p.x_mm, p.y_mm) for p in plants])
     radius = np.array([p.radius_mm for p in plants])
-    distance = np.hypot(*(xy[:, None, :] - xy[None, :, :]).transpose(2, 0, 1))
-    clash = np.triu(distance < radius[:, None] + radius[None, :], k=1)
-    if clash.any():
-        i, j = map(int, np.argwhere(clash)[0])
+    pairs = cKDTree(xy).query_pairs(2 * radius.max(), output_type="ndarray")
+    i, j = pairs.min(axis=1), pairs.max(axis=1)
+    distance = np.hypot(*(xy[i] - xy[j]).T)
+    clash = np.flatnonzero(distance < radius[i] + radius[j])
+    if clash.size:
+        first = clash[np.lexsort((j[clash], i[clash]))[0]]
+        a, b = int(i[first]), int(j[first])
         raise LayoutError(
-            f"plants[{j}].x_mm/y_mm: canopy (radius {radius[j]:.0f} mm) overlaps plants[{i}] "
-            f"(radius {radius[i]:.0f} mm, {distance[i, j]:.0f} mm apart); move them apart, make them "
+            f"plants[{b}].x_mm/y_mm: canopy (radius {radius[b]:.0f} mm) overlaps plants[{a}] "
+            f"(radius {radius[a]:.0f} mm, {distance[first]:.0f} mm apart); move them apart, make them "
             "younger or smaller, or set allow_overlap: true"
         )
 
@@ -369,6 +377,17 @@ class PlantMix:
         return plant
 
 
+def _check_generator(**values: float) -> None:
+    """Generator arguments: spacings and counts > 0, a jitter >= 0, all finite."""
+    for name, value in values.items():
+        least = 0 if name == "jitter_mm" else None
+        if not (isinstance(value, int | float) and math.isfinite(value)) or (
+            value < least if least is not None else value <= 0
+        ):
+            bound = ">= 0" if least is not None else "> 0"
+            raise LayoutError(f"{name}={value}: must be a finite number {bound}")
+
+
 def _layout(plants: list[Plant], name: str, bed: Bed | None, soil_seed: int, allow_overlap: bool) -> Layout:
     layout = Layout(tuple(plants), bed or Bed(), Soil(seed=soil_seed), Lighting(), allow_overlap, name)
     return validate(layout)
@@ -384,6 +403,7 @@ def grid_layout(
     bed: Bed | None = None,
 ) -> Layout:
     """A ``columns`` x ``rows`` grid at ``spacing_mm``, centred on the workspace by default."""
+    _check_generator(columns=columns, rows=rows, spacing_mm=spacing_mm)
     mix = mix or PlantMix()
     rng = np.random.default_rng(seed)
     centre = sum(WORKSPACE_MM) / 2
@@ -412,8 +432,9 @@ def rows_layout(
     ``jitter_mm`` and missing with ``gap_probability`` (failed germination)."""
     if not 0 <= gap_probability < 1:
         raise LayoutError(f"gap_probability={gap_probability}: must be in [0, 1)")
-    if jitter_mm < 0:
-        raise LayoutError(f"jitter_mm={jitter_mm}: must be >= 0")
+    _check_generator(
+        rows=rows, row_spacing_mm=row_spacing_mm, in_row_spacing_mm=in_row_spacing_mm, jitter_mm=jitter_mm
+    )
     mix = mix or PlantMix()
     rng = np.random.default_rng(seed)
     centre = sum(WORKSPACE_MM) / 2
@@ -442,6 +463,7 @@ def random_layout(
 ) -> Layout:
     """Up to ``count`` plants placed by Poisson-disk sampling (Bridson's algorithm) over the
     square ``region_mm`` on x and y, no two closer than ``min_spacing_mm``."""
+    _check_generator(count=count, min_spacing_mm=min_spacing_mm)
     mix = mix or PlantMix()
     rng = np.random.default_rng(seed)
     points = _poisson_disk(rng, region_mm, min_spacing_mm, count)

@@ -14,6 +14,7 @@ from lettuce_mj.layout import (
     LayoutError,
     Plant,
     PlantMix,
+    check_overlaps,
     grid_layout,
     layout_from_dict,
     load_layout,
@@ -228,3 +229,33 @@ def test_missing_layout_file_names_the_fix(tmp_path):
 
     with pytest.raises(LayoutError, match="does not exist; make one with `lettuce-mj layout new"):
         load_layout(tmp_path / "nope.json")
+
+
+@pytest.mark.parametrize(
+    ("make", "message"),
+    [
+        (lambda: random_layout(0, min_spacing_mm=0), "min_spacing_mm=0: must be a finite number > 0"),
+        (lambda: random_layout(0, min_spacing_mm=-5), "min_spacing_mm=-5: must be"),
+        (lambda: rows_layout(0, jitter_mm=float("nan")), "jitter_mm=nan: must be a finite number >= 0"),
+        (lambda: grid_layout(0, spacing_mm=float("inf")), "spacing_mm=inf"),
+        (lambda: grid_layout(0, columns=0), "columns=0"),
+    ],
+)
+def test_generators_reject_degenerate_arguments(make, message):
+    with pytest.raises(LayoutError, match=message):
+        make()
+
+
+def test_overlaps_of_a_quarter_million_plants_are_checked_in_bounded_memory():
+    """The pairwise check was O(n^2) in memory: 250k plants needed 500 GB."""
+    side = 500
+    plants = tuple(
+        Plant("butterhead", x_mm=float(x), y_mm=float(y), age_days=10.0, size=0.85)
+        for x in range(0, 300 * side, 300)
+        for y in range(0, 300 * side, 300)
+    )
+    check_overlaps(plants)  # 300 mm apart: none touch
+    moved = replace(plants[7], x_mm=plants[6].x_mm + 10.0, y_mm=plants[6].y_mm)
+    clash = (*plants[:7], moved, *plants[8:])
+    with pytest.raises(LayoutError, match=r"plants\[7\].*overlaps plants\[6\]"):
+        check_overlaps(clash)
