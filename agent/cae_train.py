@@ -11,7 +11,7 @@ from tqdm import tqdm
 
 from agent.cae import CAE, CHECKPOINT_FORMAT, PRESETS, autocast, to_tensor
 from agent.checkpoint import load_checkpoint, save_json, save_torch
-from agent.provenance import arrays_sha256
+from lettuce_mj.files import arrays_sha256
 
 
 @dataclass(frozen=True)

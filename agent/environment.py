@@ -13,8 +13,8 @@ from agent.cae import CAE, default_preset, load_cae
 from agent.cae_train import CAETrainConfig, train_cae
 from agent.config import RunConfig, SimulatorConfig
 from agent.data import ImageSet, load_images, render_grid, save_images
-from agent.provenance import arrays_sha256
 from agent.simulator import Simulator
+from lettuce_mj.files import arrays_sha256
 
 
 def cache_dir() -> Path:

@@ -10,6 +10,8 @@ from pathlib import Path
 
 import numpy as np
 
+from lettuce_mj.files import arrays_sha256  # stdlib + numpy only
+
 PACKAGES = ("lettuce-mj", "torch", "numpy", "scipy", "mujoco", "dm-control", "zarr", "rerun-sdk")
 
 
@@ -18,16 +20,6 @@ def file_sha256(path: Path) -> str:
     with open(path, "rb") as file:
         for block in iter(lambda: file.read(1 << 20), b""):
             digest.update(block)
-    return digest.hexdigest()
-
-
-def arrays_sha256(*arrays: np.ndarray) -> str:
-    """A digest of arrays' dtypes, shapes and bytes."""
-    digest = hashlib.sha256()
-    for array in arrays:
-        array = np.ascontiguousarray(array)
-        digest.update(f"{array.dtype.str}{array.shape}".encode())
-        digest.update(array.data)
     return digest.hexdigest()
 
 

@@ -15,13 +15,14 @@ from __future__ import annotations
 import math
 import os
 import warnings
+import zipfile
 from pathlib import Path
 
 import cv2
 import numpy as np
 
 from lettuce_mj._gl import import_mujoco
-from lettuce_mj.files import atomic_write
+from lettuce_mj.files import arrays_sha256, atomic_write
 from lettuce_mj.layout import Layout, Plant, Soil, load_layout
 from lettuce_mj.plants import DEFAULT_LOD, PlantMesh, PlantParams, generate_plant, params_key
 from lettuce_mj.resources import asset_path
@@ -41,31 +42,35 @@ def cache_dir() -> Path:
     return Path(os.environ.get("LETTUCE_MJ_CACHE") or Path.home() / ".cache" / "lettuce-mj")
 
 
+_MESH_ARRAYS = ("vertices", "faces", "texcoords", "texture", "leaf_count")
+
+
+def _entry_digest(key: str, arrays: dict[str, np.ndarray]) -> str:
+    """The digest stored in a cache entry: of its arrays and of the plant they belong to."""
+    return arrays_sha256(np.frombuffer(key.encode(), np.uint8), *arrays.values())
+
+
 def cached_plant(params: PlantParams, lod: str = DEFAULT_LOD) -> PlantMesh:
-    """:func:`generate_plant`, through the on-disk cache."""
-    path = cache_dir() / "plants" / f"{params_key(params, lod)}.npz"
+    """:func:`generate_plant`, through the on-disk cache.
+
+    An entry is used only if its arrays match the content digest stored with them; a
+    truncated, bit-flipped or foreign file is regenerated (and rewritten)."""
+    key = params_key(params, lod)
+    path = cache_dir() / "plants" / f"{key}.npz"
     if path.is_file():
         try:
-            with np.load(path) as stored:
-                return PlantMesh(
-                    stored["vertices"],
-                    stored["faces"],
-                    stored["texcoords"],
-                    stored["texture"],
-                    int(stored["leaf_count"]),
-                )
-        except (OSError, ValueError, KeyError):
-            path.unlink(missing_ok=True)  # a corrupt entry is regenerated below
+            with np.load(path, allow_pickle=False) as stored:
+                arrays = {name: stored[name] for name in _MESH_ARRAYS}
+                if str(stored["sha256"]) == _entry_digest(key, arrays):
+                    return PlantMesh(**arrays | {"leaf_count": int(arrays["leaf_count"])})
+        except (OSError, ValueError, KeyError, EOFError, zipfile.BadZipFile):
+            pass  # a damaged or foreign entry is regenerated below
+        path.unlink(missing_ok=True)
     mesh = generate_plant(params, lod)
     try:
-        arrays = {
-            "vertices": mesh.vertices,
-            "faces": mesh.faces,
-            "texcoords": mesh.texcoords,
-            "texture": mesh.texture,
-            "leaf_count": np.array(mesh.leaf_count),
-        }
-        atomic_write(path, lambda stream: np.savez(stream, **arrays))
+        arrays = {name: np.asarray(getattr(mesh, name)) for name in _MESH_ARRAYS}
+        digest = np.array(_entry_digest(key, arrays))
+        atomic_write(path, lambda stream: np.savez(stream, **arrays, sha256=digest))
     except OSError as error:  # a read-only or full disk only costs regeneration next time
         warnings.warn(
             f"plant mesh cache {path.parent} is not writable ({error}); set LETTUCE_MJ_CACHE", stacklevel=2

@@ -4,12 +4,15 @@ from __future__ import annotations
 
 import contextlib
 import fcntl
+import hashlib
 import os
 import socket
 import tempfile
 from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import IO, Any
+
+import numpy as np
 
 
 class LockedError(ValueError):
@@ -83,3 +86,13 @@ def exclusive_lock(target: str | Path, what: str) -> Iterator[None]:
             stream.seek(0)
             stream.truncate()
             fcntl.flock(stream, fcntl.LOCK_UN)
+
+
+def arrays_sha256(*arrays: np.ndarray) -> str:
+    """A digest of arrays' dtypes, shapes and bytes: the content key of caches and records."""
+    digest = hashlib.sha256()
+    for array in arrays:
+        array = np.ascontiguousarray(array)
+        digest.update(f"{array.dtype.str}{array.shape}".encode())
+        digest.update(array.data)
+    return digest.hexdigest()

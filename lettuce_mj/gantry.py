@@ -25,7 +25,7 @@ from typing import Literal
 import numpy as np
 
 from lettuce_mj._gl import import_mujoco
-from lettuce_mj.camera import CameraRenderer
+from lettuce_mj.camera import CameraRenderer, check_image_size
 from lettuce_mj.scene import Scene
 from lettuce_mj.workspace import check_target, kinematic_path, parse_target
 
@@ -69,6 +69,8 @@ class GantryConfig:
         for name in ("spacing_mm", "sample_interval_s", "settle_tolerance_mm", "max_move_s"):
             if not getattr(self, name) > 0:
                 raise ValueError(f"{name}={getattr(self, name)} must be > 0")
+        check_image_size("gray_size", self.gray_size)
+        check_image_size("rgb_size", self.rgb_size)
 
 
 class ViewCuller:

@@ -29,13 +29,14 @@ import numpy as np
 from tqdm import tqdm
 
 from lettuce_mj.bed import DEFAULT_BED, build_scene
-from lettuce_mj.camera import CameraRenderer
+from lettuce_mj.camera import CameraRenderer, check_image_size
 from lettuce_mj.dataset import (
     Dataset,
     DatasetError,
     Grid,
     chunk_len_for,
     create_dataset,
+    image_nbytes,
     open_dataset,
     open_scan_root,
     store_attributes,
@@ -49,6 +50,7 @@ from lettuce_mj.workers import exit_with_parent
 
 # Metadata that must match for a resumed scan to continue the same one: everything that
 # changes pixels (the camera height and intrinsics included) or the store's layout.
+MAX_CHUNK_BYTES = 2**30
 _IDENTITY_KEYS = ("grid", "chunk_len", "channels", "layout", "camera", "render", "versions")
 
 
@@ -79,8 +81,20 @@ class ScanConfig:
             raise ScanError(
                 f"channels {list(self.channels)}: choose distinct ones from {', '.join(CHANNELS)}"
             )
+        for name in ("gray_size", "rgb_size"):
+            try:
+                check_image_size(name, getattr(self, name))
+            except ValueError as error:
+                raise ScanError(str(error)) from None
         if self.chunk_len is not None and self.chunk_len < 1:
             raise ScanError(f"chunk_len={self.chunk_len} must be >= 1")
+        largest = max(image_nbytes(name, size) for name, size in self.channel_sizes().items())
+        if self.resolved_chunk_len * largest > MAX_CHUNK_BYTES:
+            raise ScanError(
+                f"chunk_len={self.chunk_len} makes chunks of {self.resolved_chunk_len * largest / 2**30:.1f} "
+                f"GiB (a chunk is held in memory while it is written); use at most "
+                f"{MAX_CHUNK_BYTES // largest} positions per chunk, or leave it unset (about 8 MiB)"
+            )
 
     def channel_sizes(self) -> dict[str, tuple[int, int]]:
         return {c: tuple(self.rgb_size if c == "rgb" else self.gray_size) for c in self.channels}

@@ -312,7 +312,7 @@ def test_summary_records_versions_code_cae_and_image_set(assets, reference_run):
     import hashlib
     import json
 
-    from agent.provenance import arrays_sha256
+    from lettuce_mj.files import arrays_sha256
 
     origin = json.loads((reference_run / "summary.json").read_text())["provenance"]
     assert origin["versions"]["torch"].startswith("2.") and origin["versions"]["lettuce-mj"]

@@ -100,6 +100,26 @@ def test_plant_meshes_are_cached_by_content(tmp_path, monkeypatch):
     np.testing.assert_array_equal(first.model.mesh_vert, third.model.mesh_vert)
 
 
+@pytest.mark.parametrize("damage", ["flip", "truncate", "foreign"])
+def test_a_damaged_or_foreign_mesh_cache_entry_is_regenerated(tmp_path, monkeypatch, damage):
+    monkeypatch.setenv("LETTUCE_MJ_CACHE", str(tmp_path))
+    layout = Layout((Plant("butterhead", 300.0, 300.0, seed=4), Plant("romaine", 500.0, 500.0, seed=4)))
+    first = build_scene(layout)
+    entry, other = sorted((cache_dir() / "plants").glob("*.npz"))
+    data = bytearray(entry.read_bytes())
+    if damage == "flip":
+        data[len(data) // 2] ^= 0xFF
+    elif damage == "truncate":
+        data = data[: len(data) - 100]
+    else:  # a valid entry, but another plant's
+        data = bytearray(other.read_bytes())
+    entry.write_bytes(bytes(data))
+    again = build_scene(layout)
+    np.testing.assert_array_equal(first.model.mesh_vert, again.model.mesh_vert)
+    np.testing.assert_array_equal(first.model.mesh_face, again.model.mesh_face)
+    assert entry.read_bytes() != bytes(data)  # rewritten
+
+
 def test_soil_texture_is_seeded_and_not_flat():
     soil = Soil(seed=3)
     image = soil_texture(soil, 128, 96)

@@ -100,6 +100,9 @@ def test_clip_clamps_and_reports_it(make_gantry):
         ({"mode": "teleport"}, "mode"),
         ({"spacing_mm": 0.0}, "spacing_mm"),
         ({"channels": ("ir",)}, "channels"),
+        ({"gray_size": (0, 0)}, r"gray_size=\(0, 0\): give \(height, width\)"),
+        ({"rgb_size": (64.5, 64)}, "rgb_size"),
+        ({"gray_size": (64, 100_000)}, "from 1 to 4096"),
     ],
 )
 def test_bad_gantry_config_is_rejected(config, field):

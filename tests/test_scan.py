@@ -247,3 +247,14 @@ def test_a_second_writer_of_a_store_is_refused(source, serial_store, layout_file
     assert result.returncode == 2
     assert "in use by process" in result.stderr and "Traceback" not in result.stderr
     assert tree_bytes(serial_store) == before
+
+
+def test_a_chunk_too_big_to_hold_in_memory_is_refused_in_one_line(tmp_path):
+    output = tmp_path / "huge.zarr"
+    command = [sys.executable, "-c", "from lettuce_mj.cli import main; main()", "scan", "run", str(output)]
+    result = subprocess.run([*command, "--chunk-len", "100000000"], capture_output=True, text=True)
+    assert result.returncode == 2 and len(result.stderr.strip().splitlines()) == 1, result.stderr
+    assert "chunk_len=100000000 makes chunks of 381.5 GiB" in result.stderr
+    assert not output.exists()
+    with pytest.raises(ScanError, match=r"gray_size=\(0, 64\)"):
+        ScanConfig(gray_size=(0, 64))
