@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import json
-import sys
 import tomllib
 from pathlib import Path
 from typing import TYPE_CHECKING, Annotated, Any
@@ -11,6 +10,8 @@ from typing import TYPE_CHECKING, Annotated, Any
 import typer
 
 from agent.cli_sweep import report_command, sweep_command
+from agent.config import shipped_presets
+from lettuce_mj.cli_errors import run_app
 
 if TYPE_CHECKING:
     from agent.recording import RerunOptions
@@ -22,7 +23,10 @@ app = typer.Typer(
 )
 
 ConfigOption = Annotated[
-    str, typer.Option("--config", "-c", help="A TOML config file, or a shipped preset: paper, authors, demo.")
+    str,
+    typer.Option(
+        "--config", "-c", help=f"A TOML config file, or a shipped preset: {', '.join(shipped_presets())}."
+    ),
 ]
 OutOption = Annotated[Path, typer.Option("--out", "-o", help="Run directory to create.")]
 QuietOption = Annotated[bool, typer.Option("--quiet", "-q", help="No progress bars.")]
@@ -274,12 +278,5 @@ def demo_command(
 
 
 def main() -> None:
-    """Console entry point: user errors print one line and exit with status 2."""
-    try:
-        app()
-    except (ValueError, FileNotFoundError, FileExistsError, NotImplementedError) as error:
-        typer.echo(f"error: {error}", err=True)
-        sys.exit(2)
-    except RuntimeError as error:  # no rendering backend and friends
-        typer.echo(f"error: {error}", err=True)
-        sys.exit(3)
+    """Console entry point: user errors print one line and exit with status 2 (see cli_errors)."""
+    run_app(app)

@@ -2,8 +2,8 @@
 
 A TOML file has one table per section (``[memory]``, ``[interest]``, ...) and ``seed`` and
 ``iterations`` at the top. Unknown keys, wrong types and out-of-range values are rejected
-with the dotted field name. Shipped presets live in ``agent/configs`` (``paper``,
-``authors``) and can be named instead of a path.
+with the dotted field name. Shipped presets live in ``agent/configs`` (see
+:func:`shipped_presets`) and can be named instead of a path.
 """
 
 from __future__ import annotations
@@ -284,15 +284,20 @@ def config_from_dict(values: dict) -> RunConfig:
     return _build(RunConfig, values, "")
 
 
+def shipped_presets() -> list[str]:
+    """The names of the config presets in ``agent/configs``."""
+    return sorted(p.stem for p in CONFIG_DIR.glob("*.toml"))
+
+
 def resolve_config_path(name: str | Path) -> Path:
-    """A path as given, or the shipped preset of that name (``paper``, ``authors``)."""
+    """A path as given, or the shipped preset of that name (see :func:`shipped_presets`)."""
     path = Path(name)
     if path.is_file():
         return path
     shipped = CONFIG_DIR / f"{name}.toml"
     if shipped.is_file():
         return shipped
-    presets = ", ".join(sorted(p.stem for p in CONFIG_DIR.glob("*.toml")))
+    presets = ", ".join(shipped_presets())
     raise FileNotFoundError(f"config {name} is neither a file nor a shipped preset ({presets})")
 
 

@@ -2,11 +2,10 @@
 
 from __future__ import annotations
 
-import sys
-
 import typer
 
 from lettuce_mj import cli_layout, cli_scan, cli_view
+from lettuce_mj.cli_errors import run_app
 
 app = typer.Typer(
     help="Simulate the LettuceThink camera gantry: render beds, build layouts, scan datasets.",
@@ -19,12 +18,5 @@ app.command("view")(cli_view.view)
 
 
 def main() -> None:
-    """Console entry point: user errors print one line and exit with status 2."""
-    try:
-        app()
-    except (ValueError, FileNotFoundError, FileExistsError) as error:
-        typer.echo(f"error: {error}", err=True)
-        sys.exit(2)
-    except RuntimeError as error:  # RenderBackendError and friends
-        typer.echo(f"error: {error}", err=True)
-        sys.exit(3)
+    """Console entry point: user errors print one line and exit with status 2 (see cli_errors)."""
+    run_app(app)

@@ -144,3 +144,21 @@ def test_figures_of_a_damaged_metrics_file_is_one_line(monkeypatch, capsys, tmp_
     code, error = lettuce_agent(monkeypatch, capsys, "figures", str(run_dir))
     assert code == 2 and len(error.strip().splitlines()) == 1, error
     assert "metrics.npz is damaged or not an .npz" in error and "Resume or rerun" in error
+
+
+@pytest.mark.parametrize(
+    ("error", "message"),
+    [
+        (OSError(28, "No space left on device", "runs/m20/metrics.npz"), "free some space"),
+        (OSError(30, "Read-only file system", "runs/m20"), "choose a folder you can write to"),
+        (MemoryError(), "out of memory"),
+    ],
+)
+def test_disk_and_memory_errors_are_one_line_with_exit_2(monkeypatch, capsys, tmp_path, error, message):
+    def fail(*args, **kwargs):
+        raise error
+
+    monkeypatch.setattr("agent.figures.run_figures", fail)
+    code, text = lettuce_agent(monkeypatch, capsys, "figures", str(tmp_path))
+    assert code == 2 and text.startswith("error: ") and len(text.strip().splitlines()) == 1, text
+    assert message in text

@@ -1,0 +1,46 @@
+"""How both command-line tools end on an error: one line on stderr and an exit status.
+
+2: bad input or a file problem the user can fix (named in the message); 3: no rendering
+backend or another environment problem. Tracebacks are kept for bugs.
+"""
+
+from __future__ import annotations
+
+import errno
+import sys
+
+import typer
+
+USER_ERRORS = (ValueError, FileNotFoundError, FileExistsError, NotImplementedError)
+
+
+def _os_message(error: OSError) -> str:
+    where = f" {error.filename}" if error.filename else ""
+    reason = error.strerror or str(error)
+    if error.errno in (errno.ENOSPC, errno.EDQUOT):
+        return f"cannot write{where}: {reason}; free some space or write elsewhere"
+    if error.errno in (errno.EROFS, errno.EACCES, errno.EPERM):
+        return f"cannot write{where}: {reason}; choose a folder you can write to"
+    return f"{reason}{':' + where if where else ''}"
+
+
+def run_app(app: typer.Typer) -> None:
+    """Run ``app``; user errors print ``error: ...`` and exit 2, environment errors exit 3."""
+    try:
+        app()
+    except USER_ERRORS as error:
+        typer.echo(f"error: {error}", err=True)
+        sys.exit(2)
+    except OSError as error:  # a full or read-only disk, a permission
+        typer.echo(f"error: {_os_message(error)}", err=True)
+        sys.exit(2)
+    except MemoryError as error:
+        typer.echo(
+            f"error: out of memory ({error or 'an allocation failed'}): a damaged file or too large a "
+            "setting",
+            err=True,
+        )
+        sys.exit(2)
+    except RuntimeError as error:  # RenderBackendError and friends
+        typer.echo(f"error: {error}", err=True)
+        sys.exit(3)
