@@ -75,6 +75,10 @@ class CameraRenderer:
         return CameraIntrinsics(height, width, fovy)
 
     def _renderer(self, height: int, width: int, mode: str) -> mujoco.Renderer:
+        if not self._finalizer.alive:
+            raise RuntimeError(
+                "the camera was closed (Gantry.close or the end of its with block); open a new one"
+            )
         key = (height, width, mode)
         renderer = self._renderers.get(key)
         if renderer is None:

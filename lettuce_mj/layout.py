@@ -39,6 +39,9 @@ class LayoutError(ValueError):
     """A layout that does not follow the schema; the message names the field at fault."""
 
 
+MAX_BED_SIDE_MM = 100_000.0  # 100 m: past ~180 m MuJoCo refuses the overview camera's field of view
+
+
 @dataclass(frozen=True)
 class Bed:
     """The soil rectangle, in workspace mm. The default extends past the 0..750 mm workspace
@@ -244,7 +247,7 @@ def layout_from_dict(data: Any) -> Layout:
     _check_keys("layout", data, top, {"schema", "version", "plants"})
     if data["schema"] != SCHEMA_NAME:
         raise LayoutError(f"layout.schema: expected {SCHEMA_NAME!r}, got {data['schema']!r}")
-    if data["version"] != SCHEMA_VERSION:
+    if type(data["version"]) is not int or data["version"] != SCHEMA_VERSION:  # not true, not 1.0
         raise LayoutError(
             f"layout.version: this lettuce-mj reads version {SCHEMA_VERSION}, "
             f"the file has {data['version']!r}"
@@ -261,7 +264,7 @@ def layout_from_dict(data: Any) -> Layout:
         data.get("bed", {}),
         {
             "center_mm": lambda w, v: _vector(w, v, 2),
-            "size_mm": lambda w, v: _vector(w, v, 2, 1.0),
+            "size_mm": lambda w, v: _vector(w, v, 2, 1.0, MAX_BED_SIDE_MM),
         },
     )
     soil = _section(
@@ -303,12 +306,16 @@ def validate(layout: Layout) -> Layout:
 def load_layout(path: str | Path) -> Layout:
     """Read and validate a layout file."""
     path = Path(path)
+    if path.is_dir():
+        raise LayoutError(f"{path} is a folder; give the path of a layout .json file")
     if not path.is_file():
         raise LayoutError(
             f"layout file {path} does not exist; make one with `lettuce-mj layout new -o {path.name}`"
         )
     try:
-        data = json.loads(path.read_text())
+        data = json.loads(path.read_text(encoding="utf-8"))
+    except UnicodeDecodeError as error:
+        raise LayoutError(f"{path}: not a UTF-8 text file ({error}); a layout is JSON text") from error
     except json.JSONDecodeError as error:
         raise LayoutError(f"{path}: not valid JSON ({error})") from error
     try:

@@ -10,6 +10,10 @@ WORKSPACE_MM = (0.0, 750.0)  # soft limits on x and y, as Grbl enforces them
 def parse_target(target: tuple) -> np.ndarray:
     """Accept ``(x, y)`` as two numbers or one array-like of shape (2,); return float64 (2,)."""
     values = target[0] if len(target) == 1 else target
+    if isinstance(values, str) or any(
+        isinstance(v, str | bytes) for v in np.ravel(np.asarray(values, object))
+    ):
+        raise ValueError(f"command {values!r} holds text; give x and y in mm as numbers")
     try:
         array = np.asarray(values, dtype=np.float64)
     except (TypeError, ValueError) as error:

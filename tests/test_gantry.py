@@ -72,7 +72,8 @@ def test_teleport_and_position(make_gantry):
         ((10.0, float("inf")), "not finite"),
         (((1.0, 2.0, 3.0),), "shape"),
         ((np.zeros((2, 2)),), "shape"),
-        (("a", "b"), "not numeric"),
+        (("a", "b"), "holds text"),
+        ((object(), 1.0), "not numeric"),
     ],
 )
 def test_bad_commands_raise_clear_errors(make_gantry, target, message):
@@ -128,3 +129,19 @@ def test_view_culling_draws_the_same_pixels():
     np.testing.assert_array_equal(scene.model.geom_group, groups_before)  # restored after each render
     culled.close()
     full.close()
+
+
+def test_text_commands_are_refused(make_gantry):
+    gantry = make_gantry(mode="endpoint")
+    with pytest.raises(ValueError, match="holds text; give x and y in mm as numbers"):
+        gantry.move_to("100", "200")
+    with pytest.raises(ValueError, match="holds text"):
+        gantry.move_to(["100", 200.0])
+
+
+def test_a_closed_gantry_does_not_reopen_its_camera(make_gantry):
+    gantry = make_gantry(mode="endpoint")
+    gantry.render_at(100.0, 100.0)
+    gantry.close()
+    with pytest.raises(RuntimeError, match="the camera was closed"):
+        gantry.render_at(200.0, 200.0)

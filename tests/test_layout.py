@@ -259,3 +259,24 @@ def test_overlaps_of_a_quarter_million_plants_are_checked_in_bounded_memory():
     clash = (*plants[:7], moved, *plants[8:])
     with pytest.raises(LayoutError, match=r"plants\[7\].*overlaps plants\[6\]"):
         check_overlaps(clash)
+
+
+@pytest.mark.parametrize("version", [True, 1.0, "1"])
+def test_the_schema_version_must_be_the_integer(version):
+    document = small_layout()
+    document["version"] = version
+    rejected(document, "layout.version: this lettuce-mj reads version 1")
+
+
+def test_a_bed_too_large_to_render_is_rejected_by_check():
+    document = small_layout()
+    document["bed"] = {"size_mm": [200_000.0, 1150.0]}
+    rejected(document, r"bed.size_mm\[0\]: 200000.0 is outside \[1, 100000\]")
+
+
+def test_unreadable_layout_paths_name_the_problem(tmp_path):
+    (tmp_path / "latin1.json").write_bytes('{"name": "Gärtnerei"}'.encode("latin-1"))
+    with pytest.raises(LayoutError, match=r"latin1.json: not a UTF-8 text file"):
+        load_layout(tmp_path / "latin1.json")
+    with pytest.raises(LayoutError, match="is a folder; give the path of a layout .json file"):
+        load_layout(tmp_path)
