@@ -224,6 +224,12 @@ def run_iterations(
         # 3. The inverse model maps the goal's code to a command; noise or a random command
         # (always random while memory fills, if the models wait for a full memory).
         predicted_motor = state.inverse.predict(goal_codes[goal : goal + 1])[0].double().numpy()
+        if not np.isfinite(predicted_motor).all():
+            raise ValueError(
+                f"the models diverged by iteration {state.iteration} (the inverse model's command "
+                f"is {predicted_motor.tolist()}); lower models.lr (now {config.models.lr:g}) and "
+                "start again in a new -o folder (this run's checkpoint holds the diverged models)"
+            )
         filling = not (fit_while_filling or memory.full)
         command, command_random = interest.command(predicted_motor, state.rngs["command"], filling)
         # 4. The forward model predicts the code at the command actually sent.

@@ -17,10 +17,12 @@ again skips finished runs and resumes interrupted ones.
 
 from __future__ import annotations
 
+import hashlib
 import itertools
 import json
 import multiprocessing
 import os
+import re
 import socket
 import tomllib
 from collections.abc import Callable, Iterator
@@ -115,10 +117,22 @@ def load_sweep(path: str | Path) -> SweepSpec:
 
 
 def config_name(point: dict[str, Any]) -> str:
-    """A folder name for a grid point, e.g. ``mem_size-20_p_em-0.1``."""
+    """A folder name for a grid point, e.g. ``mem_size-20_p_em-0.1``.
+
+    A value that is not a plain word or number (a path, say) is shortened to its safe
+    characters plus a digest, so a name never holds a separator or ``..``.
+    """
     if not point:
         return "base"
-    return "_".join(f"{key.rsplit('.', 1)[-1]}-{value}" for key, value in point.items())
+    return "_".join(f"{key.rsplit('.', 1)[-1]}-{_name_part(value)}" for key, value in point.items())
+
+
+def _name_part(value: Any) -> str:
+    text = str(value)
+    if re.fullmatch(r"[A-Za-z0-9+-]+(\.[A-Za-z0-9+-]+)*", text):
+        return text
+    safe = re.sub(r"[^A-Za-z0-9+-]+", ".", text).strip(".")[-24:]
+    return f"{safe}.{hashlib.sha256(text.encode()).hexdigest()[:8]}".lstrip(".")
 
 
 def grid_points(spec: SweepSpec) -> Iterator[dict[str, Any]]:

@@ -359,3 +359,10 @@ def test_resume_of_a_checkpoint_missing_part_of_its_state_is_a_clear_error(asset
     save_torch(run_dir / "checkpoint.pt", saved)
     with pytest.raises(ValueError, match=f"checkpoint.pt does not hold a whole run state .*{part}"):
         resume_run(run_dir, progress=False)
+
+
+def test_diverging_models_stop_the_run_with_a_clear_error(assets, tmp_path):
+    config = small_config(assets, iterations=400, **{"models.lr": 10.0, "memory.mem_size": 2})
+    diverged = r"the models diverged by iteration \d+ .*lower models.lr \(now 10\)"
+    with pytest.raises(ValueError, match=diverged):
+        start_run(config, tmp_path / "run", progress=False)

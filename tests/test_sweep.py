@@ -208,3 +208,18 @@ def test_plan_runs_seed_by_seed_so_a_partial_sweep_covers_every_configuration(as
     spec = load_sweep(write_sweep(tmp_path / "tiny.toml", assets))
     order = [(run.seed, run.config_name) for run in plan(spec, tmp_path)]
     assert order == [(0, "mem_size-0"), (0, "mem_size-2"), (1, "mem_size-0"), (1, "mem_size-2")]
+
+
+def test_grid_values_that_are_paths_stay_inside_the_sweep_folder(assets, tmp_path):
+    layouts = '"simulator.layout" = ["../../escape/bed.json", "beds/a.json", "beds_a.json"]'
+    path = write_sweep(tmp_path / "paths.toml", assets)
+    path.write_text(
+        path.read_text().replace('"memory.mem_size" = [0, 2]', f'"memory.mem_size" = [0, 2]\n{layouts}')
+    )
+    spec = load_sweep(path)
+    out = tmp_path / "out"
+    dirs = [run.run_dir for run in plan(spec, out)]
+    assert len(set(dirs)) == len(dirs) == 2 * 2 * 3
+    for run_dir in dirs:
+        assert run_dir.resolve().parent.parent == out.resolve() and ".." not in run_dir.parent.name
+        assert "/" not in run_dir.parent.name
