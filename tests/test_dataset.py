@@ -2,6 +2,8 @@
 
 import json
 import shutil
+import subprocess
+import sys
 
 import numpy as np
 import pytest
@@ -127,3 +129,14 @@ def test_an_export_removes_the_staging_folder_a_killed_export_left(store, tmp_pa
     (stale / "x000_y000.jpeg").write_bytes(b"half")
     export_folder(store, tmp_path / "images", progress=False)
     assert sorted(p.name for p in tmp_path.iterdir() if p.name.startswith(".images")) == [".images.lock"]
+
+
+def test_verify_of_a_store_with_several_damaged_chunks_is_one_line(damaged):
+    for chunk in sorted(p for p in (damaged / "gray" / "c").rglob("*") if p.is_file())[:3]:
+        data = bytearray(chunk.read_bytes())
+        data[len(data) // 2] ^= 0xFF
+        chunk.write_bytes(bytes(data))
+    command = [sys.executable, "-c", "from lettuce_mj.cli import main; main()", "scan", "verify", str(damaged)]
+    result = subprocess.run(command, capture_output=True, text=True)
+    assert result.returncode == 2 and len(result.stderr.strip().splitlines()) == 1, result.stderr
+    assert "reading array 'gray' failed" in result.stderr and "--resume after deleting it" in result.stderr
