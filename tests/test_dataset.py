@@ -136,7 +136,14 @@ def test_verify_of_a_store_with_several_damaged_chunks_is_one_line(damaged):
         data = bytearray(chunk.read_bytes())
         data[len(data) // 2] ^= 0xFF
         chunk.write_bytes(bytes(data))
-    command = [sys.executable, "-c", "from lettuce_mj.cli import main; main()", "scan", "verify", str(damaged)]
+    command = [
+        sys.executable,
+        "-c",
+        "from lettuce_mj.cli import main; main()",
+        "scan",
+        "verify",
+        str(damaged),
+    ]
     result = subprocess.run(command, capture_output=True, text=True)
     assert result.returncode == 2 and len(result.stderr.strip().splitlines()) == 1, result.stderr
     assert "reading array 'gray' failed" in result.stderr and "--resume after deleting it" in result.stderr
