@@ -39,6 +39,27 @@ CHANNEL_FORMATS: dict[str, tuple[str, tuple[int, ...], int | float]] = {
     "segmentation": ("int32", (), -1),
 }
 
+# What xarray shows for each array (CF-style ``units``, ``long_name``; ``coordinates`` makes
+# x and y coordinates of the position dimension).
+ARRAY_ATTRIBUTES: dict[str, dict[str, str]] = {
+    POSITIONS: {"units": "mm", "long_name": "camera position (x, y) on the bed", "coordinates": "y x"},
+    "x": {"units": "mm", "long_name": "camera x position"},
+    "y": {"units": "mm", "long_name": "camera y position"},
+    "gray": {
+        "units": "1",
+        "long_name": "gray level (ITU-R BT.601 luma of the RGB render)",
+        "coordinates": "y x",
+    },
+    "rgb": {"units": "1", "long_name": "RGB render", "coordinates": "y x"},
+    "depth": {"units": "m", "long_name": "distance along the optical axis", "coordinates": "y x"},
+    "segmentation": {
+        "units": "1",
+        "long_name": "layout plant index, -1 for bed, gantry and sky",
+        "coordinates": "y x",
+    },
+    DONE: {"long_name": "chunk completely written (1) or not (0)"},
+}
+
 
 class DatasetError(ValueError):
     """A store that is not a readable, complete lettuce-mj scan."""
@@ -350,7 +371,19 @@ def create_dataset(
         fill_value=float("nan"),
         compressors=compressor,
         dimension_names=("position", "axis"),
+        attributes=ARRAY_ATTRIBUTES[POSITIONS],
     )
+    for axis, values in zip(("x", "y"), grid.positions_mm().T, strict=True):  # coordinates for xarray
+        coordinate = group.create_array(
+            axis,
+            shape=(count,),
+            chunks=(count,),
+            dtype="float64",
+            compressors=compressor,
+            dimension_names=("position",),
+            attributes=ARRAY_ATTRIBUTES[axis],
+        )
+        coordinate[:] = values
     group.create_array(
         DONE,
         shape=(nchunks,),
@@ -359,10 +392,12 @@ def create_dataset(
         fill_value=0,
         compressors=None,
         dimension_names=("chunk",),
+        attributes=ARRAY_ATTRIBUTES[DONE],
     )
     for name, (height, width) in channels.items():
         dtype, trailing, fill = CHANNEL_FORMATS[name]
-        dims = ("position", "row", "column", "rgb")[: 3 + len(trailing)]
+        # RGB has its own image size, so its own row and column dimensions for xarray
+        dims = ("position", "rgb_row", "rgb_column", "channel") if trailing else ("position", "row", "column")
         group.create_array(
             name,
             shape=(count, height, width, *trailing),
@@ -371,6 +406,7 @@ def create_dataset(
             fill_value=fill,
             compressors=compressor,
             dimension_names=dims,
+            attributes=ARRAY_ATTRIBUTES[name],
         )
     return Dataset(path, group, writable=True)
 

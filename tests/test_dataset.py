@@ -147,3 +147,15 @@ def test_verify_of_a_store_with_several_damaged_chunks_is_one_line(damaged):
     result = subprocess.run(command, capture_output=True, text=True)
     assert result.returncode == 2 and len(result.stderr.strip().splitlines()) == 1, result.stderr
     assert "reading array 'gray' failed" in result.stderr and "--resume after deleting it" in result.stderr
+
+
+def test_xarray_opens_a_scan_and_selects_images_by_position(store):
+    xr = pytest.importorskip("xarray")
+    ds = xr.open_zarr(store, consolidated=False).set_index(position=("y", "x"))
+    dataset = open_dataset(store)
+    index = int(np.flatnonzero((dataset.positions_mm == [300.0, 260.0]).all(axis=1))[0])
+    np.testing.assert_array_equal(
+        ds.gray.sel(x=300.0, y=260.0), dataset.read("gray", slice(index, index + 1))[0]
+    )
+    assert ds.depth.attrs["units"] == "m" and ds.x.attrs["units"] == "mm"
+    assert ds.depth.mean("position").dims == ("row", "column")

@@ -1,0 +1,89 @@
+"""The Gymnasium environment: check_env on every registered id, a vector env, actions in mm."""
+
+import warnings
+
+import gymnasium
+import numpy as np
+import pytest
+from gymnasium.utils.env_checker import check_env
+
+from lettuce_mj.dataset import Grid
+from lettuce_mj.gym import GantryGymEnv
+from lettuce_mj.layout import grid_layout, save_layout
+from lettuce_mj.scan import ScanConfig, SceneSource, scan
+
+
+@pytest.fixture(scope="module")
+def layout(tmp_path_factory):
+    return str(save_layout(grid_layout(2, columns=2, rows=2), tmp_path_factory.mktemp("bed") / "bed.json"))
+
+
+@pytest.fixture(scope="module")
+def store(tmp_path_factory, layout):
+    path = tmp_path_factory.mktemp("scan") / "scan.zarr"
+    config = ScanConfig(grid=Grid(75.0, 0.0, 750.0), channels=("gray", "segmentation"))
+    scan(path, SceneSource.from_file(layout), config, progress=False)
+    return str(path)
+
+
+def made(env_id, **kwargs):
+    return gymnasium.make(f"lettuce_mj.gym:{env_id}", **kwargs)
+
+
+@pytest.mark.parametrize(
+    ("env_id", "kwargs"),
+    [
+        ("LettuceGantry-v0", {"observations": ("gray", "depth", "segmentation", "position")}),
+        ("LettuceGantry-v0", {"observations": ("rgb", "position"), "render_mode": "rgb_array"}),
+        ("LettuceGantryReplay-v0", {"observations": ("gray", "segmentation", "position")}),
+    ],
+)
+def test_every_registered_id_passes_check_env_without_warnings(env_id, kwargs, layout, store):
+    kwargs = kwargs | ({"dataset": store} if "Replay" in env_id else {"layouts": (layout,)})
+    env = made(env_id, **kwargs)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        check_env(env.unwrapped, skip_render_check=kwargs.get("render_mode") is None)
+    obs, info = env.reset(seed=3)
+    assert env.observation_space.contains(obs) and info["samples"] == 1
+    if kwargs.get("render_mode"):
+        assert env.render().shape == (128, 128, 3)
+    env.close()
+
+
+def test_actions_map_onto_the_workspace_and_episodes_truncate(layout):
+    env = made("LettuceGantry-v0", layouts=(layout,), max_episode_steps=3)
+    np.testing.assert_array_equal(GantryGymEnv.action_to_mm(np.array([-1.0, 1.0])), [0.0, 750.0])
+    env.reset(seed=0, options={"start_mm": (100.0, 100.0)})
+    obs, reward, terminated, truncated, info = env.step(np.array([0.0, -0.5], np.float32))
+    np.testing.assert_allclose(obs["position"], [375.0, 187.5], atol=1e-3)
+    assert reward == 0.0 and not terminated and not truncated
+    env.step(env.action_space.sample())
+    assert env.step(env.action_space.sample())[3], "truncated after max_episode_steps"
+    env.close()
+
+
+def test_reset_seeds_the_start_and_the_layout_choice(layout, tmp_path):
+    other = str(save_layout(grid_layout(9, columns=1, rows=1), tmp_path / "one.json"))
+    env = made("LettuceGantry-v0", layouts=(layout, other))
+    first = [(env.reset(seed=s)[0]["position"].tolist(), env.unwrapped._layout) for s in range(6)]
+    again = [(env.reset(seed=s)[0]["position"].tolist(), env.unwrapped._layout) for s in range(6)]
+    assert first == again and {chosen for _, chosen in first} == {layout, other}
+    env.close()
+
+
+def test_a_vector_env_of_two_steps(layout):
+    envs = gymnasium.make_vec("lettuce_mj.gym:LettuceGantry-v0", num_envs=2, layouts=(layout,))
+    obs, _ = envs.reset(seed=1)
+    assert obs["gray"].shape == (2, 64, 64) and not np.array_equal(obs["position"][0], obs["position"][1])
+    for _ in range(2):
+        obs, reward, terminated, truncated, _ = envs.step(envs.action_space.sample())
+    assert obs["position"].shape == (2, 2) and reward.tolist() == [0.0, 0.0]
+    envs.close()
+
+
+def test_the_replay_id_needs_a_store_and_bad_keys_are_named():
+    with pytest.raises(ValueError, match="needs dataset="):
+        made("LettuceGantryReplay-v0")
+    with pytest.raises(ValueError, match=r"observations \['ir'\]: choose from gray, rgb"):
+        GantryGymEnv(observations=("ir",))
