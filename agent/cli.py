@@ -11,7 +11,7 @@ import typer
 
 from agent.cli_sweep import report_command, sweep_command
 from agent.config import shipped_presets
-from lettuce_mj.cli_errors import run_app
+from lettuce_mj.cli_app import run_app
 
 if TYPE_CHECKING:
     from agent.recording import RerunOptions
@@ -278,5 +278,5 @@ def demo_command(
 
 
 def main() -> None:
-    """Console entry point: user errors print one line and exit with status 2 (see cli_errors)."""
+    """Console entry point: user errors print one line and exit with status 2 (see lettuce_mj.cli_app)."""
     run_app(app)

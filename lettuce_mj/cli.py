@@ -5,7 +5,7 @@ from __future__ import annotations
 import typer
 
 from lettuce_mj import cli_layout, cli_scan, cli_view
-from lettuce_mj.cli_errors import run_app
+from lettuce_mj.cli_app import run_app
 
 app = typer.Typer(
     help="Simulate the LettuceThink camera gantry: render beds, build layouts, scan datasets.",
@@ -18,5 +18,5 @@ app.command("view")(cli_view.view)
 
 
 def main() -> None:
-    """Console entry point: user errors print one line and exit with status 2 (see cli_errors)."""
+    """Console entry point: user errors print one line and exit with status 2 (see lettuce_mj.cli_app)."""
     run_app(app)

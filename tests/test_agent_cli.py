@@ -162,3 +162,16 @@ def test_disk_and_memory_errors_are_one_line_with_exit_2(monkeypatch, capsys, tm
     code, text = lettuce_agent(monkeypatch, capsys, "figures", str(tmp_path))
     assert code == 2 and text.startswith("error: ") and len(text.strip().splitlines()) == 1, text
     assert message in text
+
+
+@pytest.mark.parametrize("tool", ["lettuce_mj.cli", "agent.cli"])
+def test_both_tools_print_the_package_version(tool):
+    import subprocess
+    from importlib.metadata import version
+
+    result = subprocess.run(
+        [sys.executable, "-c", f"from {tool} import main; main()", "--version"],
+        capture_output=True,
+        text=True,
+    )
+    assert result.returncode == 0 and result.stdout.strip() == f"lettuce-mj {version('lettuce-mj')}"

@@ -1,15 +1,19 @@
-"""How both command-line tools end on an error: one line on stderr and an exit status.
+"""What both command-line tools share: ``--version``, and how they end on an error.
 
-2: bad input or a file problem the user can fix (named in the message); 3: no rendering
-backend or another environment problem. Tracebacks are kept for bugs.
+An error ends in one line on stderr and an exit status: 2 for bad input or a file problem
+the user can fix (named in the message), 3 for no rendering backend or another
+environment problem. Tracebacks are kept for bugs.
 """
 
 from __future__ import annotations
 
 import errno
 import sys
+from typing import Annotated
 
 import typer
+
+from lettuce_mj import __version__
 
 USER_ERRORS = (ValueError, FileNotFoundError, FileExistsError, NotImplementedError)
 
@@ -24,8 +28,28 @@ def _os_message(error: OSError) -> str:
     return f"{reason}{':' + where if where else ''}"
 
 
+def _print_version(value: bool) -> None:
+    if value:
+        typer.echo(f"lettuce-mj {__version__}")
+        raise typer.Exit()
+
+
+def _root_options(
+    version: Annotated[
+        bool,
+        typer.Option(
+            "--version", help="Print the lettuce-mj version and exit.", callback=_print_version, is_eager=True
+        ),
+    ] = False,
+) -> None:
+    """Options every tool has before its command."""
+
+
 def run_app(app: typer.Typer) -> None:
-    """Run ``app``; user errors print ``error: ...`` and exit 2, environment errors exit 3."""
+    """Run ``app`` with ``--version``; user errors print ``error: ...`` and exit 2, environment
+    errors exit 3."""
+    if app.registered_callback is None:
+        app.callback()(_root_options)
     try:
         app()
     except USER_ERRORS as error:
