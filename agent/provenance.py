@@ -30,6 +30,11 @@ def _version(package: str) -> str | None:
         return None
 
 
+def package_versions() -> dict[str, str | None]:
+    """The installed version of each package a result depends on (None: not installed)."""
+    return {package: _version(package) for package in PACKAGES}
+
+
 def git_commit() -> str | None:
     """The commit of the checkout this code runs from, with ``+dirty`` for local changes; None
     outside a git checkout."""
@@ -56,7 +61,7 @@ def provenance(cae_checkpoint: Path, gray: np.ndarray, positions_mm: np.ndarray)
     and the content hash of the image set the goals and test set come from."""
     return {
         "python": platform.python_version(),
-        "versions": {package: _version(package) for package in PACKAGES},
+        "versions": package_versions(),
         "git_commit": git_commit(),
         "cae_checkpoint": {"path": str(cae_checkpoint), "sha256": file_sha256(cae_checkpoint)},
         "image_set_sha256": arrays_sha256(gray, positions_mm),

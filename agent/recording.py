@@ -21,6 +21,8 @@ logged positions (the simulator is deterministic).
 
 from __future__ import annotations
 
+import tomllib
+import uuid
 from collections.abc import Iterator
 from contextlib import contextmanager
 from dataclasses import dataclass
@@ -305,11 +307,36 @@ class RunRecorder:
         self._sent = state.iteration
 
 
+def run_identity(run_dir: Path) -> dict:
+    """``open_recording`` keywords naming a run: a recording id derived from the run directory
+    and its config (so a resumed run's recording merges with the first one's in the viewer),
+    a name, and the config, seed, layout and package versions as recording properties."""
+    from agent.provenance import git_commit, package_versions
+
+    run_dir = Path(run_dir).resolve()
+    config_text = (run_dir / "config.toml").read_text()
+    config = tomllib.loads(config_text)
+    layout = config.get("simulator", {}).get("layout") or "the default bed"
+    versions = " ".join(f"{name}={version}" for name, version in package_versions().items() if version)
+    return {
+        "recording_id": str(uuid.uuid5(uuid.NAMESPACE_URL, f"lettuce-agent:{run_dir}:{config_text}")),
+        "name": f"{run_dir.name} (seed {config.get('seed', 0)})",
+        "properties": {
+            "run_dir": str(run_dir),
+            "seed": str(config.get("seed", 0)),
+            "layout": str(layout),
+            "config_toml": config_text,
+            "versions": versions,
+            "git_commit": git_commit() or "",
+        },
+    }
+
+
 @contextmanager
 def run_recorder(options: RerunOptions, out_dir: Path, sim: Simulator, cae: CAE) -> Iterator[RunRecorder]:
     """A live recorder for the run in ``out_dir``, connected to ``options.sink``."""
     setup = load_npz(Path(out_dir) / "setup.npz", RUN_FILE_REMEDY)
-    with open_recording(options.sink, APPLICATION_ID, run_blueprint()) as recording:
+    with open_recording(options.sink, APPLICATION_ID, run_blueprint(), **run_identity(out_dir)) as recording:
         recorder = RunRecorder(recording, sim, cae, setup, options.image_every)
         yield recorder
         recorder.flush()

@@ -84,10 +84,19 @@ def _check_writable(argument: str) -> Path:
 
 @contextmanager
 def open_recording(
-    sink: RerunSink, application_id: str, blueprint: rrb.Blueprint | None = None
+    sink: RerunSink,
+    application_id: str,
+    blueprint: rrb.Blueprint | None = None,
+    recording_id: str | None = None,
+    name: str | None = None,
+    properties: dict[str, str] | None = None,
 ) -> Iterator[rr.RecordingStream]:
-    """A recording stream connected to ``sink`` for the duration of the ``with`` block."""
-    recording = rr.RecordingStream(application_id)
+    """A recording stream connected to ``sink`` for the duration of the ``with`` block.
+
+    ``recording_id`` (default: a new one) lets the viewer merge recordings of the same
+    thing; ``name`` and ``properties`` (strings, under the property ``run``) are shown with
+    the recording."""
+    recording = rr.RecordingStream(application_id, recording_id=recording_id)
     temporary = None
     if sink.mode == "save":
         assert sink.path is not None
@@ -100,6 +109,10 @@ def open_recording(
         rr.serve_web_viewer(web_port=WEB_VIEWER_PORT, open_browser=False, connect_to=uri)
         url = f"http://localhost:{WEB_VIEWER_PORT}/?url={quote(uri, safe='')}"
         print(f"rerun: web viewer at {url}", flush=True)
+    if name:
+        recording.send_recording_name(name)
+    if properties:
+        recording.send_property("run", rr.AnyValues(**properties))
     try:
         yield recording
         recording.flush()

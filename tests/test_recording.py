@@ -263,11 +263,25 @@ def live_run(assets):
         "10",
     )
     assert result.exit_code == 0, result.output
-    return run_dir, read_recording(path)
+    return run_dir, read_recording(path), path
+
+
+def recording_identity(path: Path) -> tuple[str, dict[str, str], str]:
+    """A recording's id, its ``run`` properties and its name."""
+    (entry,) = RrdReader(path).recordings()
+    properties, name = {}, None
+    for chunk in RrdReader(path).stream():
+        if chunk.entity_path == "/__properties/run":
+            (row,) = chunk.to_record_batch().to_pylist()
+            properties = {key: values[0] for key, values in row.items() if key != "rerun.controls.RowId"}
+        elif chunk.entity_path == "/__properties":
+            (row,) = chunk.to_record_batch().to_pylist()
+            name = row["RecordingInfo:name"][0] if "RecordingInfo:name" in row else name
+    return entry.recording_id, properties, name
 
 
 def test_a_live_run_records_world_agent_and_series(live_run):
-    run_dir, entities = live_run
+    run_dir, entities, _ = live_run
     with np.load(run_dir / "metrics.npz") as metrics:
         samples = len(metrics["sample_iteration"])
         goals = metrics["it_lp"].shape[1]
@@ -290,7 +304,7 @@ def test_a_live_run_records_world_agent_and_series(live_run):
 
 
 def test_view_of_a_finished_run_gives_the_same_entities(live_run, tmp_path):
-    run_dir, live = live_run
+    run_dir, live, live_path = live_run
     path = tmp_path / "view.rrd"
     result = _agent("view", str(run_dir), "-q", "--rerun", f"save:{path}")
     assert result.exit_code == 0, result.output
@@ -303,6 +317,20 @@ def test_view_of_a_finished_run_gives_the_same_entities(live_run, tmp_path):
     # The simulator is deterministic: images re-rendered at the logged positions are the live ones.
     gray = "world/camera/image/gray"
     assert viewed[gray].columns["Image:buffer"] == live[gray].columns["Image:buffer"]
+    # Both recordings carry the run's identity: one recording id, its config, seed and versions.
+    assert recording_identity(path) == recording_identity(live_path)
+
+
+def test_a_run_recording_carries_the_run_as_properties(live_run):
+    from importlib.metadata import version
+
+    run_dir, _, path = live_run
+    recording_id, properties, name = recording_identity(path)
+    assert name == f"{run_dir.name} (seed 0)" and len(recording_id) == 36
+    assert properties["config_toml"] == (run_dir / "config.toml").read_text()
+    assert properties["seed"] == "0" and properties["layout"] == "the default bed"
+    assert f"mujoco={version('mujoco')}" in properties["versions"]
+    assert properties["run_dir"] == str(run_dir.resolve())
 
 
 def test_runs_refuse_a_bad_sink_and_view_a_directory_without_logs(assets, tmp_path):
