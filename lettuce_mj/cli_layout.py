@@ -24,7 +24,7 @@ from lettuce_mj.plants import AGE_DAYS_RANGE, LEAF_COUNT_RANGE, RUFFLE_RANGE, SI
 from lettuce_mj.workspace import WORKSPACE_MM
 
 app = typer.Typer(
-    help="Plant-bed layouts: generate one (grid, crop rows, random), picture it, list the species.",
+    help="Plant-bed layouts: generate one (grid, crop rows, random), picture, export, list species.",
     no_args_is_help=True,
 )
 
@@ -174,6 +174,21 @@ def check(layout: Annotated[Path, typer.Argument(help="Layout JSON file to valid
     counts = {s: sum(p.species == s for p in loaded.plants) for s in SPECIES}
     summary = ", ".join(f"{n} {s}" for s, n in counts.items() if n)
     typer.echo(f"{layout}: valid, {len(loaded.plants)} plants ({summary or 'none'})")
+
+
+@app.command("export")
+def export(
+    layout: Annotated[Path, typer.Argument(help="Layout JSON file.")],
+    output: Annotated[Path, typer.Option("--output", "-o", help="bed.glb (glTF binary) or bed.ply.")],
+    force: Annotated[bool, typer.Option(help="Replace an existing output file.")] = False,
+) -> None:
+    """Export the bed's plants and soil for Blender, Gazebo, Isaac and other 3D tools (GLB or PLY)."""
+    from lettuce_mj.bed_export import export_bed
+
+    loaded = load_layout(layout)
+    _refuse_overwrite(output, force)
+    export_bed(loaded, output)
+    typer.echo(f"wrote {len(loaded.plants)} plants and the soil to {output}")
 
 
 @app.command("species")

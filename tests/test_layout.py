@@ -5,6 +5,7 @@ import math
 import sys
 from dataclasses import replace
 
+import numpy as np
 import pytest
 
 from lettuce_mj.cli import main
@@ -280,3 +281,40 @@ def test_unreadable_layout_paths_name_the_problem(tmp_path):
         load_layout(tmp_path / "latin1.json")
     with pytest.raises(LayoutError, match="is a folder; give the path of a layout .json file"):
         load_layout(tmp_path)
+
+
+@pytest.mark.parametrize("suffix", [".glb", ".ply"])
+def test_a_bed_exports_to_glb_and_ply_with_every_plant(tmp_path, suffix, monkeypatch, capsys):
+    import trimesh
+
+    monkeypatch.setenv("LETTUCE_MJ_CACHE", str(tmp_path / "cache"))
+    layout = save_layout(grid_layout(4, columns=3, rows=2), tmp_path / "bed.json")
+    output = tmp_path / f"bed{suffix}"
+    monkeypatch.setattr(sys, "argv", ["lettuce-mj", "layout", "export", str(layout), "-o", str(output)])
+    with pytest.raises(SystemExit) as exit_info:
+        main()
+    assert exit_info.value.code in (0, None), capsys.readouterr().err
+    loaded = load_layout(layout)
+    if suffix == ".glb":
+        scene = trimesh.load(output)
+        plants = sorted(name for name in scene.geometry if name.startswith("plant_"))
+        assert plants == [f"plant_{i}" for i in range(6)] and "soil" in scene.geometry
+        for index, plant in enumerate(loaded.plants):
+            geometry = scene.geometry[f"plant_{index}"]
+            assert geometry.metadata["species"] == plant.species
+            centre = geometry.vertices[:, :2].mean(axis=0) * 1000
+            assert np.hypot(*(centre - [plant.x_mm, plant.y_mm])) < 40  # the rosette around its stem
+    else:
+        vertices = trimesh.load(output, process=False).metadata["_ply_raw"]["vertex"]["data"]
+        assert sorted(set(vertices["plant"].tolist())) == [-1, 0, 1, 2, 3, 4, 5]
+
+
+def test_a_bed_export_refuses_another_format(tmp_path):
+    from lettuce_mj.bed_export import export_bed
+
+    with pytest.raises(ValueError, match=r"bed.obj: export to .glb or .ply"):
+        export_bed(
+            load_layout(save_layout(grid_layout(1, columns=1, rows=1), tmp_path / "b.json")),
+            tmp_path / "bed.obj",
+        )
+    assert not (tmp_path / "bed.obj").exists()
