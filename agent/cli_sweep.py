@@ -12,7 +12,11 @@ from agent.sweep import DEFAULT_SWEEP
 
 def sweep_command(
     sweep_file: Annotated[
-        Path, typer.Argument(help=f"A sweep TOML file (the paper's: {DEFAULT_SWEEP}).")
+        Path,
+        typer.Argument(
+            help="A sweep TOML file; default: the paper's sweep, agent/sweeps/paper.toml in the package.",
+            show_default=False,
+        ),
     ] = DEFAULT_SWEEP,
     out: Annotated[Path, typer.Option("--out", "-o", help="Folder of the sweep's run directories.")] = Path(
         "runs/paper"

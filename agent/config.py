@@ -8,6 +8,7 @@ with the dotted field name. Shipped presets live in ``agent/configs`` (see
 
 from __future__ import annotations
 
+import difflib
 import tomllib
 from dataclasses import dataclass, field, fields, is_dataclass
 from pathlib import Path
@@ -251,13 +252,25 @@ class RunConfig:
         _check_range("run", "iterations", self.iterations, 1)
 
 
+_TYPE_NAMES = {
+    int: "an integer",
+    float: "a number",
+    str: "a string",
+    bool: "a boolean (true or false)",
+    list: "a list",
+}
+
+
 def _coerce(name: str, value: Any, default: Any) -> Any:
     """``value`` as the type of ``default``; ints are accepted for floats."""
     kind = type(default)
     if kind is float and isinstance(value, int) and not isinstance(value, bool):
         return float(value)
     if type(value) is not kind:
-        raise ValueError(f"{name} = {value!r} is a {type(value).__name__}; it must be a {kind.__name__}")
+        raise ValueError(
+            f"{name} = {value!r} is {_TYPE_NAMES.get(type(value), type(value).__name__)}; "
+            f"it must be {_TYPE_NAMES.get(kind, kind.__name__)}"
+        )
     return value
 
 
@@ -323,12 +336,27 @@ def with_overrides(config: RunConfig, overrides: dict[str, Any]) -> RunConfig:
         table = values
         for section in sections:
             if not isinstance(table.get(section), dict):
-                raise ValueError(f"unknown config key {dotted!r}; sections: {', '.join(_sections())}")
+                raise ValueError(
+                    f"unknown config key {dotted!r}{_did_you_mean(dotted, values)}; "
+                    f"sections: {', '.join(_sections())}"
+                )
             table = table[section]
         if key not in table:
-            raise ValueError(f"unknown config key {dotted!r}; known keys here: {', '.join(table)}")
+            hint = _did_you_mean(dotted, values)
+            raise ValueError(f"unknown config key {dotted!r}{hint}; known keys here: {', '.join(table)}")
         table[key] = value
     return config_from_dict(values)
+
+
+def _did_you_mean(dotted: str, values: dict) -> str:
+    """`` (did you mean 'memory.mem_size'?)`` for the closest known dotted key, or nothing."""
+    known = [
+        f"{section}.{key}" if isinstance(table, dict) else section
+        for section, table in values.items()
+        for key in (table if isinstance(table, dict) else [None])
+    ]
+    match = difflib.get_close_matches(dotted, known, n=1, cutoff=0.6)
+    return f" (did you mean {match[0]!r}?)" if match else ""
 
 
 def _sections() -> list[str]:

@@ -18,7 +18,7 @@ def view(
     ] = "gray",
 ) -> None:
     """Show a layout (the bed in 3D with its plants, the camera's view from the bed centre) or a
-    scan (the bed, every grid position, and the gantry and its images scrubbable on the ``sample``
+    scan (the bed, every grid position, and the gantry and its images scrubbable on the 'sample'
     timeline) in rerun."""
     sink = parse_sink(rerun)
     if target.is_dir():

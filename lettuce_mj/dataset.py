@@ -315,7 +315,7 @@ def open_dataset(path: str | Path, require_complete: bool = True, writable: bool
         done = dataset.done_chunks()
         if not done.all():
             raise DatasetError(
-                f"{path} is an unfinished scan ({int(done.sum())} of {len(done)} chunks done); "
+                f"{path} is an unfinished scan ({int(done.sum())} of {len(done)} chunk(s) done); "
                 "finish it with `lettuce-mj scan run --resume`"
             )
         missing = dataset.missing_chunk_files()
@@ -418,7 +418,8 @@ class VerifyReport:
     channels: tuple[str, ...]
 
     def __str__(self) -> str:
-        return f"{self.positions} positions in {self.chunks} chunks, channels {', '.join(self.channels)}: OK"
+        chunks = f"{self.chunks} chunk" + ("s" if self.chunks != 1 else "")
+        return f"{self.positions} positions in {chunks}, channels {', '.join(self.channels)}: OK"
 
 
 def verify_dataset(path: str | Path) -> VerifyReport:

@@ -277,6 +277,31 @@ def scan_metadata(job: _Job, scene: Scene) -> dict:
     }
 
 
+def _differences(stored: object, wanted: object, where: str, limit: int = 3) -> str:
+    """The first few settings that differ, as ``where.key: stored -> wanted``."""
+    found: list[str] = []
+
+    def walk(a: object, b: object, path: str) -> None:
+        if len(found) >= limit or a == b:
+            return
+        if isinstance(a, dict) and isinstance(b, dict):
+            for key in sorted(set(a) | set(b), key=str):
+                walk(a.get(key), b.get(key), f"{path}.{key}")
+        elif isinstance(a, list) and isinstance(b, list) and len(a) == len(b):
+            for index, (x, y) in enumerate(zip(a, b, strict=True)):
+                walk(x, y, f"{path}[{index}]")
+        else:
+            found.append(f"{path}: store {_short(a)}, now {_short(b)}")
+
+    walk(stored, wanted, where)
+    return "; ".join(found)
+
+
+def _short(value: object, width: int = 40) -> str:
+    text = repr(value)
+    return text if len(text) <= width else text[: width - 3] + "..."
+
+
 def _prepare(output: Path, job: _Job, attrs: dict, resume: bool, overwrite: bool) -> Dataset:
     """Create the store, or reopen it for resume; refuse to touch anything else."""
     config = job.config
@@ -289,8 +314,9 @@ def _prepare(output: Path, job: _Job, attrs: dict, resume: bool, overwrite: bool
             for key in _IDENTITY_KEYS:
                 if dataset.metadata.get(key) != expected[key]:
                     raise ScanError(
-                        f"{output} holds a scan with other {key} settings than this one; resume with the "
-                        "same layout and options, or pass --overwrite to replace it"
+                        f"{output} holds a scan with other {key} settings than this one "
+                        f"({_differences(dataset.metadata.get(key), expected[key], key)}); resume with "
+                        "the same layout and options, or pass --overwrite to replace it"
                     )
             for partial in output.rglob("*.partial"):  # left by a writer killed mid-rename
                 partial.unlink()

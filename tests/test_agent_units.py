@@ -313,7 +313,7 @@ def test_paper_config_is_the_default_and_round_trips(tmp_path):
         ({"memory": {"mem_szie": 3}}, "unknown config key 'memory.mem_szie'"),
         ({"memory": {"mem_size": -1}}, r"memory.mem_size = -1 is out of range"),
         ({"memory": {"p_em": 1.5}}, r"memory.p_em = 1.5 is out of range; it must be in \[0, 1\]"),
-        ({"interest": {"gain": "two"}}, "interest.gain = 'two' is a str"),
+        ({"interest": {"gain": "two"}}, "interest.gain = 'two' is a string; it must be a number"),
         ({"iterations": 0}, "run.iterations = 0 is out of range"),
         ({"loop": {"pe": "nearest"}}, "loop.pe = 'nearest'; choose one of observation, goal"),
         ({"colour": 1}, "unknown config key 'colour'"),
@@ -328,6 +328,12 @@ def test_overrides_are_validated():
     assert with_overrides(RunConfig(), {"memory.p_em": 0.01}).memory.p_em == 0.01
     with pytest.raises(ValueError, match="unknown config key 'memry.p_em'"):
         with_overrides(RunConfig(), {"memry.p_em": 0.01})
+    with pytest.raises(
+        ValueError, match=r"unknown config key 'memory.mem_szie' \(did you mean 'memory.mem_size'\?\)"
+    ):
+        with_overrides(RunConfig(), {"memory.mem_szie": 3})
+    with pytest.raises(ValueError, match="memory.mem_size = 'x' is a string; it must be an integer"):
+        with_overrides(RunConfig(), {"memory.mem_size": "x"})
     with pytest.raises(ValueError, match="memory.p_em = -0.1"):
         with_overrides(RunConfig(), {"memory.p_em": -0.1})
 

@@ -168,7 +168,9 @@ def test_a_resume_with_another_camera_height_is_refused(serial_store, source):
     """The camera height changes every pixel, so it is part of a scan's identity."""
     before = tree_bytes(serial_store)
     higher = dataclasses.replace(SMALL, camera_height_m=SMALL.camera_height_m + 0.1)
-    with pytest.raises(ScanError, match="other camera settings"):
+    with pytest.raises(
+        ScanError, match=r"other camera settings than this one \(camera.height_m: store 0.4, now 0.5"
+    ):
         scan(serial_store, source, higher, resume=True, progress=False)
     assert tree_bytes(serial_store) == before
 
