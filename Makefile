@@ -6,16 +6,13 @@ VENV ?= .venv
 PYTHON ?= python3
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
-TORCH_CPU_INDEX := https://download.pytorch.org/whl/cpu
 
 .PHONY: demo test lint bench system-deps clean
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet --upgrade pip
-	if $(BIN)/python -c "import urllib.request as u; u.urlopen('$(TORCH_CPU_INDEX)/torch/', timeout=5)" 2>/dev/null; \
-	then $(BIN)/python -m pip install --quiet torch==2.13.0 --extra-index-url $(TORCH_CPU_INDEX); \
-	else $(BIN)/python -m pip install --quiet torch==2.13.0; fi
+	$(BIN)/python scripts/install_torch.py
 	$(BIN)/python -m pip install --quiet -e ".[dev]"
 	touch $@
 
