@@ -31,6 +31,8 @@ from tqdm import tqdm
 from lettuce_mj.bed import DEFAULT_BED, build_scene
 from lettuce_mj.camera import CameraRenderer, check_image_size
 from lettuce_mj.dataset import (
+    DONE,
+    POSITIONS,
     Dataset,
     DatasetError,
     Grid,
@@ -328,9 +330,16 @@ def _prepare(output: Path, job: _Job, attrs: dict, resume: bool, overwrite: bool
                 "or --overwrite to replace it"
             )
         try:
-            open_scan_root(output)  # a store killed while its arrays were created still counts
+            metadata = open_scan_root(output)  # a store killed while its arrays were created still counts
         except DatasetError as error:
             raise ScanError(f"refusing to overwrite {output}: it is not a scan store ({error})") from error
+        own = {"zarr.json", POSITIONS, DONE, "x", "y", *metadata.get("channels", {})}
+        foreign = sorted(entry.name for entry in output.iterdir() if entry.name not in own)
+        if foreign:
+            raise ScanError(
+                f"refusing to overwrite {output}: it holds files that are not the store's "
+                f"({', '.join(foreign[:5])}); move them out first"
+            )
         shutil.rmtree(output)
     return create_dataset(output, config.grid, config.channel_sizes(), attrs, config.resolved_chunk_len)
 

@@ -260,3 +260,12 @@ def test_a_chunk_too_big_to_hold_in_memory_is_refused_in_one_line(tmp_path):
     assert not output.exists()
     with pytest.raises(ScanError, match=r"gray_size=\(0, 64\)"):
         ScanConfig(gray_size=(0, 64))
+
+
+def test_an_overwrite_keeps_foreign_files_inside_the_store(tmp_path, source, serial_store):
+    copy = shutil.copytree(serial_store, tmp_path / "copy.zarr")
+    (copy / "notes.txt").write_text("keep me")
+    before = tree_bytes(copy)
+    with pytest.raises(ScanError, match=r"holds files that are not the store's \(notes.txt\)"):
+        scan(copy, source, SMALL, overwrite=True, progress=False)
+    assert tree_bytes(copy) == before
