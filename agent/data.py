@@ -1,7 +1,7 @@
 """Image sets with known positions: the CAE's training images, the goals and the test set.
 
-Until the project's Zarr scans land, an image set is rendered with ``render_at`` over a
-grid (:func:`render_grid`) and cached as an ``.npz`` with ``positions_mm`` and ``gray``.
+An image set comes from a scan store (the replay's), an ``.npz`` with ``positions_mm`` and
+``gray``, or is rendered with ``render_at`` over a grid (:func:`render_grid`) and cached.
 """
 
 from __future__ import annotations
@@ -16,7 +16,7 @@ from tqdm import tqdm
 from agent.checkpoint import save_npz
 from agent.simulator import Simulator
 
-WORKSPACE_MM = 750.0  # motor values are normalised as mm / WORKSPACE_MM
+WORKSPACE_MM = 750.0  # the travel (lettuce_mj.workspace); motor values are mm / WORKSPACE_MM
 
 
 @dataclass
@@ -28,9 +28,6 @@ class ImageSet:
 
     def __len__(self) -> int:
         return len(self.gray)
-
-    def subset(self, index: np.ndarray) -> ImageSet:
-        return ImageSet(self.positions_mm[index], self.gray[index])
 
 
 def render_grid(sim: Simulator, spacing_mm: float, progress: bool = True) -> ImageSet:

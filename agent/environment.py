@@ -1,7 +1,7 @@
 """Build what a run needs from its config: the simulator, the image set and the CAE (cached).
 
-The only place that imports ``lettuce_mj``, lazily, so the rest of the agent runs without
-MuJoCo (on a replay or a real robot).
+The agent's door to ``lettuce_mj``'s simulators, imported lazily here so that the learner's
+modules load without MuJoCo.
 """
 
 from __future__ import annotations
@@ -73,12 +73,8 @@ def _scan_key(config: SimulatorConfig) -> str:
 
 
 def _scene(layout: str) -> object:
-    try:
-        from lettuce_mj.bed import load_scene
-    except ImportError:  # before plant beds exist, the shipped marker scene
-        from lettuce_mj.scene import placeholder_scene
+    from lettuce_mj.bed import load_scene
 
-        return placeholder_scene()
     return load_scene(layout or None)
 
 

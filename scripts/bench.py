@@ -41,13 +41,7 @@ def main() -> None:
         parser.error(f"unknown section(s) {sorted(unknown)}; choose from {', '.join(SECTIONS)}")
     print(f"# {platform.processor() or platform.machine()}, Python {platform.python_version()}")
     for section in args.sections or SECTIONS:
-        try:
-            module = importlib.import_module(f"bench_{section}")
-        except ModuleNotFoundError as error:
-            if error.name != f"bench_{section}":
-                raise
-            print(f"\n## {section}: not available yet")
-            continue
+        module = importlib.import_module(f"bench_{section}")
         print(f"\n## {section}")
         print_rows(module.run(quick=args.quick))
 

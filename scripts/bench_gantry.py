@@ -10,20 +10,10 @@ import time
 import numpy as np
 
 from lettuce_mj._gl import import_mujoco
+from lettuce_mj.bed import load_scene
 from lettuce_mj.gantry import Gantry, GantryConfig
 
 mujoco = import_mujoco()
-
-
-def default_scene():
-    """The default plant bed when the plant module is installed, else the placeholder scene."""
-    try:
-        from lettuce_mj.bed import load_scene
-    except ImportError:
-        from lettuce_mj.scene import placeholder_scene
-
-        return placeholder_scene()
-    return load_scene()
 
 
 def _rate(function, frames: int) -> float:
@@ -36,7 +26,7 @@ def _rate(function, frames: int) -> float:
 
 def run(quick: bool = False) -> list[dict]:
     frames = 200 if quick else 1000
-    scene = default_scene()
+    scene = load_scene()
     gantry = Gantry(scene, GantryConfig())
     gantry.teleport(375.0, 375.0)
     model, data, camera = scene.model, gantry.data, gantry.camera
