@@ -39,16 +39,8 @@ from agent.cae import CAE
 from agent.checkpoint import load_npz
 from agent.data import WORKSPACE_MM
 from agent.simulator import Samples, Simulator
-from lettuce_mj.recording import (
-    CHANNEL_ENTITIES,
-    WORLD,
-    SceneLogger,
-    camera_view,
-    image_archetype,
-    object_color,
-)
+from lettuce_mj.rerun_entities import CHANNEL_ENTITIES, WORLD, camera_view, image_archetype, object_color
 from lettuce_mj.rerun_sink import RerunSink, open_recording
-from lettuce_mj.scene import Scene
 
 RUN_FILE_REMEDY = "is it a run directory of `lettuce-agent run`? Resume or rerun the run"
 
@@ -130,8 +122,7 @@ class RunLogger:
 
     def __init__(self, recording: rr.RecordingStream, sim: Simulator, setup: dict[str, np.ndarray]) -> None:
         self.recording = recording
-        scene = getattr(sim, "scene", None)
-        self.scene = SceneLogger(recording, scene) if isinstance(scene, Scene) else None
+        self.scene = sim.world_view(recording)
         self.goal_count = len(setup["goal_position_mm"])
         self._hull = np.zeros((0, 2))
         self._log_static(setup)

@@ -315,7 +315,8 @@ def open_dataset(path: str | Path, require_complete: bool = True, writable: bool
         done = dataset.done_chunks()
         if not done.all():
             raise DatasetError(
-                f"{path} is an unfinished scan ({int(done.sum())} of {len(done)} chunk(s) done); "
+                f"{path} is an unfinished scan ({int(done.sum())} of {len(done)} "
+                f"chunk{'s' if len(done) != 1 else ''} done); "
                 "finish it with `lettuce-mj scan run --resume`"
             )
         missing = dataset.missing_chunk_files()

@@ -252,6 +252,13 @@ class Gantry:
             images=images,
         )
 
+    def world_view(self, recording: object) -> object:
+        """A :class:`lettuce_mj.recording.SceneLogger` of this gantry's scene on ``recording``:
+        what a learner's recording logs the world through, without importing MuJoCo itself."""
+        from lettuce_mj.recording import SceneLogger  # rerun and the scene's meshes, on demand
+
+        return SceneLogger(recording, self.scene)
+
     def sampling_report(self) -> dict[str, float | int]:
         """What a run's summary should know about the samples: nothing for live renders
         (each is exact); the replay reports its distances to the recorded images."""

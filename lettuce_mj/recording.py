@@ -18,7 +18,6 @@ callers pass whatever :class:`rr.TimeColumn` they need to the ``send_*`` methods
 
 from __future__ import annotations
 
-import colorsys
 import math
 
 import cv2
@@ -32,38 +31,27 @@ from lettuce_mj.camera import CameraIntrinsics
 from lettuce_mj.dataset import Dataset
 from lettuce_mj.gantry import CHANNELS, Gantry, GantryConfig, MoveSamples
 from lettuce_mj.layout import layout_from_dict
+from lettuce_mj.rerun_entities import (
+    CAMERA,
+    CHANNEL_ENTITIES,
+    IMAGE,
+    RGB_IMAGE,
+    SCAN_POSITIONS,
+    WORLD,
+    camera_view,
+    class_ids,
+    image_archetype,
+    object_color,
+)
 from lettuce_mj.scene import Scene
 
 mujoco = import_mujoco()
 
-WORLD = "world"
-CAMERA = "world/camera"
-IMAGE = "world/camera/image"
-RGB_IMAGE = "world/camera/rgb"
-SCAN_POSITIONS = "world/scan_positions"
-CHANNEL_ENTITIES = {
-    "gray": f"{IMAGE}/gray",
-    "depth": f"{IMAGE}/depth",
-    "segmentation": f"{IMAGE}/segmentation",
-    "rgb": f"{RGB_IMAGE}/image",
-}
-CHANNEL_TITLES = {
-    "gray": "camera (gray)",
-    "depth": "depth",
-    "segmentation": "segmentation",
-    "rgb": "camera (RGB)",
-}
 VISIBLE_GEOM_GROUPS = 3  # MuJoCo's default visualiser shows geom groups 0, 1 and 2
 MAX_PLANE_TEXTURE_PX = 1024
 _DEFAULT_GEOM_RGBA = (0.5, 0.5, 0.5, 1.0)
 _GEOM = mujoco.mjtGeom
 _TEXROLE_RGB = int(mujoco.mjtTextureRole.mjTEXROLE_RGB)
-
-
-def object_color(index: int) -> tuple[int, int, int]:
-    """A distinct, deterministic colour for object ``index`` (golden-ratio hues)."""
-    r, g, b = colorsys.hsv_to_rgb((index * 0.618034) % 1.0, 0.65, 0.95)
-    return round(r * 255), round(g * 255), round(b * 255)
 
 
 def _quat_xyzw(quat_wxyz: np.ndarray) -> np.ndarray:
@@ -276,7 +264,7 @@ class SceneLogger:
         """A whole series of one channel's images, (N, H, W[, 3]), in one call."""
         entity = CHANNEL_ENTITIES[channel]
         if channel == "segmentation":
-            images = _class_ids(images)
+            images = class_ids(images)
         height, width = images.shape[1:3]
         color_model = {"gray": "L", "rgb": "RGB"}.get(channel)
         datatype = rr.ChannelDatatype.from_np_dtype(images.dtype)
@@ -304,20 +292,6 @@ class SceneLogger:
         self.log_images({channel: stack[-1] for channel, stack in samples.images.items()})
 
 
-def image_archetype(channel: str, image: np.ndarray) -> rr.AsComponents:
-    """The rerun archetype of one camera image of ``channel``."""
-    if channel == "depth":
-        return rr.DepthImage(image, meter=1.0)
-    if channel == "segmentation":
-        return rr.SegmentationImage(_class_ids(image))
-    return rr.Image(image, color_model="L" if channel == "gray" else "RGB")
-
-
-def _class_ids(labels: np.ndarray) -> np.ndarray:
-    """Segmentation labels (-1 background, i object) as rerun class ids (0, i + 1)."""
-    return (np.asarray(labels) + 1).astype(np.uint16)
-
-
 def _tiled(texture: np.ndarray, repeat: np.ndarray) -> np.ndarray:
     """``texture`` repeated ``repeat`` (x, y) times, as MuJoCo maps it over a plane, at most 1024 px."""
     rx, ry = (max(1.0, float(r)) for r in repeat)
@@ -327,14 +301,6 @@ def _tiled(texture: np.ndarray, repeat: np.ndarray) -> np.ndarray:
     if scale < 1.0:
         tiled = cv2.resize(tiled, None, fx=scale, fy=scale, interpolation=cv2.INTER_AREA)
     return tiled
-
-
-def camera_view(channel: str) -> rrb.Spatial2DView:
-    """A 2D view of one camera channel, inside its pinhole."""
-    origin = RGB_IMAGE if channel == "rgb" else IMAGE
-    return rrb.Spatial2DView(
-        origin=origin, contents=f"{CHANNEL_ENTITIES[channel]}/**", name=CHANNEL_TITLES[channel]
-    )
 
 
 def scene_blueprint() -> rrb.Blueprint:

@@ -1,0 +1,37 @@
+"""The layering: the learner loads without MuJoCo; the simulator without torch or the agent."""
+
+import subprocess
+import sys
+
+import pytest
+
+LEARNER = ("agent.loop", "agent.run", "agent.recording", "agent.cli", "agent.sweep", "agent.report")
+SIMULATOR = (
+    "lettuce_mj.cli",
+    "lettuce_mj.gantry",
+    "lettuce_mj.replay",
+    "lettuce_mj.scan",
+    "lettuce_mj.recording",
+    "lettuce_mj.env",
+    "lettuce_mj.gym",
+    "lettuce_mj.bed_export",
+)
+
+
+def loaded_after_import(module: str, watched: tuple[str, ...]) -> list[str]:
+    code = (
+        f"import sys, {module}; watched = {watched!r}; "
+        "print(' '.join(w for w in watched if any(m == w or m.startswith(w + '.') for m in sys.modules)))"
+    )
+    result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    return result.stdout.split()
+
+
+@pytest.mark.parametrize("module", LEARNER)
+def test_the_learner_loads_without_mujoco(module):
+    assert loaded_after_import(module, ("mujoco", "dm_control")) == []
+
+
+@pytest.mark.parametrize("module", SIMULATOR)
+def test_the_simulator_loads_without_torch_or_the_agent(module):
+    assert loaded_after_import(module, ("torch", "agent")) == []
