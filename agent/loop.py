@@ -7,9 +7,9 @@ Units: positions on the simulator side are mm; the networks see normalised motor
 from __future__ import annotations
 
 import time
-from collections.abc import Callable
+from collections.abc import Sequence
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING
+from typing import Protocol
 
 import numpy as np
 import torch
@@ -23,10 +23,7 @@ from agent.interest import InterestModel
 from agent.memory import EpisodicMemory, FitBatcher
 from agent.metrics import mean_predictor_mse, r_squared
 from agent.models import OnlineModel, forward_model, inverse_model
-from agent.simulator import Simulator
-
-if TYPE_CHECKING:
-    from agent.recording import RunRecorder
+from agent.simulator import Samples, Simulator
 
 RNG_STREAMS = ("setup", "interest", "command", "memory")
 
@@ -198,19 +195,27 @@ def evaluate(state: LoopState, targets: Targets) -> None:
     log.eval_memory_fill.append(state.memory.size)
 
 
+class IterationObserver(Protocol):
+    """Something that follows the loop: progress and checkpoints, a rerun recording."""
+
+    def on_iteration(
+        self, state: LoopState, samples: Samples, predicted_code: np.ndarray, codes: np.ndarray
+    ) -> None:
+        """After iteration ``state.iteration - 1``, its log written: its camera samples, the
+        forward model's prediction for its command and the codes of its samples."""
+        ...
+
+
 def run_iterations(
     state: LoopState,
     config: RunConfig,
     sim: Simulator,
     cae: CAE,
     targets: Targets,
-    after_iteration: Callable[[LoopState], None] = lambda state: None,
-    recorder: RunRecorder | None = None,
+    observers: Sequence[IterationObserver] = (),
 ) -> None:
-    """Run the loop from ``state.iteration`` to ``config.iterations``; call ``after_iteration`` after each.
-
-    ``recorder`` (optional) logs each iteration to rerun (see agent.recording).
-    """
+    """Run the loop from ``state.iteration`` to ``config.iterations``, telling each observer,
+    in order, after every iteration."""
     interest, memory, batcher, log = state.interest, state.memory, state.batcher, state.log
     goal_codes = torch.from_numpy(targets.goal_codes).float()
     codes_of = SampleCodes(sim, cae)
@@ -275,6 +280,5 @@ def run_iterations(
         state.iteration += 1
         if state.iteration % config.loop.metrics_every == 0 or state.iteration == config.iterations:
             evaluate(state, targets)
-        if recorder is not None:
-            recorder.log_iteration(state, samples, predicted_code, codes)
-        after_iteration(state)
+        for observer in observers:
+            observer.on_iteration(state, samples, predicted_code, codes)

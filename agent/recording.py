@@ -259,7 +259,7 @@ class RunRecorder:
         self._sent: int | None = None  # the first iteration not sent yet
         self._samples: list[tuple[np.ndarray, np.ndarray, np.ndarray]] = []  # (positions, iterations, times)
 
-    def log_iteration(
+    def on_iteration(
         self, state: LoopState, samples: Samples, predicted_code: np.ndarray, codes: np.ndarray
     ) -> None:
         """After iteration ``state.iteration - 1``: images when due; a send every ``image_every``."""

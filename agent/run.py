@@ -223,6 +223,24 @@ def save_checkpoint(out_dir: Path, config: RunConfig, state: LoopState, sim: Sim
     )
 
 
+class _Checkpoints:
+    """The loop's observer that advances the progress bar and checkpoints the run when due."""
+
+    def __init__(self, out_dir: Path, config: RunConfig, sim: Simulator, bar: tqdm) -> None:
+        self.out_dir, self.config, self.sim, self.bar = out_dir, config, sim, bar
+
+    def on_iteration(self, state: LoopState, *_: object) -> None:
+        self.bar.update(1)
+        config = self.config
+        if state.iteration % config.loop.checkpoint_every == 0 or state.iteration == config.iterations:
+            save_checkpoint(self.out_dir, config, state, self.sim)
+            self.bar.set_postfix(
+                fwd=f"{state.log.eval_forward_mse[-1]:.3g}",
+                inv=f"{state.log.eval_inverse_mse[-1]:.3g}",
+                mem=state.memory.size,
+            )
+
+
 def _continue(
     config: RunConfig,
     out_dir: Path,
@@ -237,21 +255,12 @@ def _continue(
     started = time.perf_counter()
     first = state.iteration
     bar = tqdm(total=config.iterations, initial=first, unit="it", desc="curiosity", disable=not progress)
-
-    def after_iteration(state: LoopState) -> None:
-        bar.update(1)
-        if state.iteration % config.loop.checkpoint_every == 0 or state.iteration == config.iterations:
-            save_checkpoint(out_dir, config, state, sim)
-            bar.set_postfix(
-                fwd=f"{state.log.eval_forward_mse[-1]:.3g}",
-                inv=f"{state.log.eval_inverse_mse[-1]:.3g}",
-                mem=state.memory.size,
-            )
-
+    checkpoints = _Checkpoints(out_dir, config, sim, bar)
     if rerun is not None:
         from agent.recording import run_recorder  # rerun is imported only when asked for
     with nullcontext() if rerun is None else run_recorder(rerun, out_dir, sim, cae) as recorder:
-        run_iterations(state, config, sim, cae, targets, after_iteration, recorder)
+        observers = [checkpoints] if recorder is None else [recorder, checkpoints]
+        run_iterations(state, config, sim, cae, targets, observers)
     bar.close()
     seconds = time.perf_counter() - started
     log = state.log
