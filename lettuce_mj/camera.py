@@ -15,19 +15,6 @@ from lettuce_mj.scene import Scene
 mujoco = import_mujoco()
 
 DEFAULT_GRAY_SIZE = (64, 64)  # (height, width), the agent's input
-MAX_IMAGE_SIDE = 4096  # pixels; beyond this offscreen buffers fail on common GL drivers
-
-
-def check_image_size(name: str, size: object) -> None:
-    """``size`` must be (height, width): two whole numbers in 1..MAX_IMAGE_SIDE."""
-    if not (
-        isinstance(size, tuple | list)
-        and len(size) == 2
-        and all(isinstance(side, int) and 1 <= side <= MAX_IMAGE_SIDE for side in size)
-    ):
-        raise ValueError(
-            f"{name}={size!r}: give (height, width) as two whole numbers from 1 to {MAX_IMAGE_SIDE}"
-        )
 
 
 @dataclass(frozen=True)

@@ -17,60 +17,18 @@ reach the view are hidden (``GantryConfig.cull``); the pixels are those of the f
 
 from __future__ import annotations
 
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from contextlib import contextmanager, nullcontext
-from dataclasses import dataclass, field
-from typing import Literal
 
 import numpy as np
 
 from lettuce_mj._gl import import_mujoco
-from lettuce_mj.camera import CameraRenderer, check_image_size
+from lettuce_mj.camera import CameraRenderer
+from lettuce_mj.sampling import GantryConfig, MoveSamples
 from lettuce_mj.scene import Scene
 from lettuce_mj.workspace import check_target, kinematic_path, parse_target
 
 mujoco = import_mujoco()
-
-SampleMode = Literal["kinematic", "physics", "endpoint"]
-Channel = Literal["gray", "rgb", "depth", "segmentation"]
-SAMPLE_MODES = ("kinematic", "physics", "endpoint")
-CHANNELS = ("gray", "rgb", "depth", "segmentation")
-
-
-@dataclass(frozen=True)
-class GantryConfig:
-    """How moves are sampled and what each sample renders."""
-
-    mode: SampleMode = "kinematic"
-    """Sampling along a move: kinematic, physics or endpoint (see module docstring)."""
-    spacing_mm: float = 100.0
-    """Kinematic mode: distance between samples along the path, in mm."""
-    sample_interval_s: float = 0.1
-    """Physics mode: simulated time between samples, in seconds."""
-    settle_tolerance_mm: float = 0.5
-    """Physics mode: a move has settled when both axes are within this of the target."""
-    max_move_s: float = 3.0
-    """Physics mode: simulated-time limit of one move."""
-    gray_size: tuple[int, int] = (64, 64)
-    """(height, width) of the grayscale images."""
-    rgb_size: tuple[int, int] = (256, 256)
-    """(height, width) of the RGB images, when rendered."""
-    channels: tuple[Channel, ...] = ("gray",)
-    """What each sample renders. Depth and segmentation use ``gray_size``."""
-    cull: bool = True
-    """Skip drawing objects that cannot be in view (same pixels, fewer triangles)."""
-
-    def __post_init__(self) -> None:
-        if self.mode not in SAMPLE_MODES:
-            raise ValueError(f"mode={self.mode!r}; choose one of {', '.join(SAMPLE_MODES)}")
-        unknown = set(self.channels) - set(CHANNELS)
-        if unknown or not self.channels:
-            raise ValueError(f"channels={self.channels!r}; choose from {', '.join(CHANNELS)}")
-        for name in ("spacing_mm", "sample_interval_s", "settle_tolerance_mm", "max_move_s"):
-            if not getattr(self, name) > 0:
-                raise ValueError(f"{name}={getattr(self, name)} must be > 0")
-        check_image_size("gray_size", self.gray_size)
-        check_image_size("rgb_size", self.rgb_size)
 
 
 class ViewCuller:
@@ -103,26 +61,6 @@ class ViewCuller:
             yield
         finally:
             self._model.geom_group[self._geoms] = self._groups
-
-
-@dataclass
-class MoveSamples:
-    """Camera samples of one move, in path order. Positions are Grbl-style WPos in mm."""
-
-    positions_mm: np.ndarray  # (N, 2) float64
-    times_s: np.ndarray  # (N,) simulated time of each sample
-    target_mm: np.ndarray  # (2,) the commanded target, after clipping
-    clipped: bool  # True when the requested target was clamped into the workspace
-    images: dict[str, np.ndarray] = field(default_factory=dict)  # channel -> (N, ...) array
-    grid_index: np.ndarray | None = None  # replay only: (N,) index of each sample's recorded image
-
-    @property
-    def gray(self) -> np.ndarray:
-        """(N, H, W) uint8."""
-        return self.images["gray"]
-
-    def __len__(self) -> int:
-        return len(self.positions_mm)
 
 
 class Gantry:
@@ -178,7 +116,7 @@ class Gantry:
         """
         target_mm, clipped = check_target(parse_target(target), clip)
         if self.config.mode == "physics":
-            observations = self._physics_move(target_mm)
+            observations = self.drive(target_mm, self.observe)
         else:
             start = self.position()
             path = (
@@ -199,7 +137,9 @@ class Gantry:
         self.data.ctrl[self._ctrl] = position_mm / 1000.0
         mujoco.mj_forward(self.model, self.data)
 
-    def _physics_move(self, target_mm: np.ndarray) -> list[dict]:
+    def drive(self, target_mm: np.ndarray, observe: Callable[[], dict]) -> list[dict]:
+        """Run the position actuators towards ``target_mm`` (checked by the caller), calling
+        ``observe`` every ``sample_interval_s`` of simulated time and once settled."""
         config = self.config
         self.data.ctrl[self._ctrl] = target_mm / 1000.0
         steps_per_sample = max(1, round(config.sample_interval_s / self.model.opt.timestep))
@@ -211,8 +151,8 @@ class Gantry:
             if self._settled(target_mm):
                 break
             if steps % steps_per_sample == 0:
-                observations.append(self.observe())
-        observations.append(self.observe())
+                observations.append(observe())
+        observations.append(observe())
         return observations
 
     def _settled(self, target_mm: np.ndarray) -> bool:

@@ -30,8 +30,9 @@ import numpy as np
 from gymnasium import spaces
 
 from lettuce_mj.bed import load_scene
-from lettuce_mj.gantry import Gantry, GantryConfig, SampleMode
+from lettuce_mj.gantry import Gantry
 from lettuce_mj.replay import ReplaySimulator
+from lettuce_mj.sampling import GantryConfig, SampleMode
 from lettuce_mj.workspace import WORKSPACE_MM
 
 OBSERVATION_KEYS = ("gray", "rgb", "depth", "segmentation", "position")

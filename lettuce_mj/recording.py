@@ -29,7 +29,7 @@ from lettuce_mj._gl import import_mujoco
 from lettuce_mj.bed import build_scene
 from lettuce_mj.camera import CameraIntrinsics
 from lettuce_mj.dataset import Dataset
-from lettuce_mj.gantry import CHANNELS, Gantry, GantryConfig, MoveSamples
+from lettuce_mj.gantry import Gantry
 from lettuce_mj.layout import layout_from_dict
 from lettuce_mj.rerun_entities import (
     CAMERA,
@@ -43,6 +43,7 @@ from lettuce_mj.rerun_entities import (
     image_archetype,
     object_color,
 )
+from lettuce_mj.sampling import CHANNELS, GantryConfig, MoveSamples
 from lettuce_mj.scene import Scene
 
 mujoco = import_mujoco()

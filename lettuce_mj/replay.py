@@ -18,26 +18,31 @@ counts them and gives the mean and worst distance, for a run's summary.
 from __future__ import annotations
 
 import warnings
+from dataclasses import replace
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 from scipy.spatial import cKDTree
 
 from lettuce_mj.dataset import Dataset, GridImages, open_dataset
-from lettuce_mj.gantry import Channel, Gantry, GantryConfig, MoveSamples, SampleMode
-from lettuce_mj.scene import DEFAULT_CAMERA_HEIGHT_M, marker_scene
+from lettuce_mj.sampling import Channel, GantryConfig, MoveSamples, SampleMode
 from lettuce_mj.workspace import check_target, kinematic_path, parse_target
 
+if TYPE_CHECKING:
+    from lettuce_mj.gantry import Gantry
 
-class ReplaySimulator(Gantry):
-    """A gantry whose camera returns the nearest recorded image.
+
+class ReplaySimulator:
+    """The gantry's interface, answered with the nearest recorded image (no rendering).
 
     ``source`` is a scan store (a path or an open :class:`Dataset`) or images already in
     memory (:class:`GridImages`, e.g. from :func:`lettuce_mj.export.load_image_folder`).
     ``mode`` and ``spacing_mm`` sample moves as :class:`GantryConfig` does; further
     ``GantryConfig`` fields may be given as keywords. Positions in the returned samples are
     the gantry's positions along the path; the images are those of the nearest grid points
-    (see :meth:`nearest_index`).
+    (see :meth:`nearest_index`). Only ``mode="physics"`` builds a MuJoCo model: the bare
+    gantry, whose actuators drive the moves.
     """
 
     def __init__(
@@ -48,7 +53,7 @@ class ReplaySimulator(Gantry):
         channels: tuple[Channel, ...] = ("gray",),
         **config: object,
     ) -> None:
-        camera_height_m = DEFAULT_CAMERA_HEIGHT_M
+        camera_height_m = None  # the scene's default
         if isinstance(source, str | Path):
             source = open_dataset(source)
         if isinstance(source, Dataset):
@@ -76,8 +81,38 @@ class ReplaySimulator(Gantry):
             rgb_size=sizes.get("rgb", GantryConfig.rgb_size),
             **config,
         )
-        # The bare gantry: moves need its joints and actuators, never its pixels.
-        super().__init__(marker_scene([], camera_height_m), gantry_config)
+        self.config = gantry_config
+        self.camera_height_m = camera_height_m
+        self._position_mm = np.zeros(2)
+        self._physics = self._bare_gantry() if mode == "physics" else None
+
+    def _bare_gantry(self) -> Gantry:
+        """The gantry without plants: physics moves need its joints and actuators, never its pixels."""
+        from lettuce_mj.gantry import Gantry
+        from lettuce_mj.scene import DEFAULT_CAMERA_HEIGHT_M, marker_scene
+
+        scene = marker_scene([], self.camera_height_m or DEFAULT_CAMERA_HEIGHT_M)
+        return Gantry(scene, replace(self.config, channels=("gray",)))
+
+    def position(self) -> np.ndarray:
+        """Current (x, y) in mm, as the joints would report it."""
+        return self._physics.position() if self._physics else self._position_mm.copy()
+
+    @property
+    def time_s(self) -> float:
+        return self._physics.time_s if self._physics else 0.0
+
+    def _place(self, target_mm: np.ndarray) -> None:
+        if self._physics:
+            self._physics.place(target_mm)
+        else:
+            self._position_mm = target_mm / 1000.0 * 1000.0  # through metres, as the joints report them
+
+    def teleport(self, *target: float, clip: bool = False) -> np.ndarray:
+        """Put the gantry at ``(x, y)`` mm at rest; return the position."""
+        target_mm, _ = check_target(parse_target(target), clip)
+        self._place(target_mm)
+        return self.position()
 
     def recorded_gray(self) -> np.ndarray:
         """Every recorded gray image, indexed as the samples' ``grid_index``."""
@@ -122,34 +157,60 @@ class ReplaySimulator(Gantry):
         return index
 
     def move_to(self, *target: float, clip: bool = False) -> MoveSamples:
-        if self.config.mode == "physics":
-            samples = super().move_to(*target, clip=clip)
-            samples.grid_index = self._answer(samples.positions_mm)
-            return samples
+        """Move to ``(x, y)`` mm as the live gantry would; every sample gets its nearest image."""
         target_mm, clipped = check_target(parse_target(target), clip)
+        if self._physics:
+            gantry = self._physics
+            driven = gantry.drive(
+                target_mm, lambda: {"position_mm": gantry.position(), "time_s": gantry.time_s}
+            )
+            positions = np.stack([o["position_mm"] for o in driven])
+            times = np.array([o["time_s"] for o in driven])
+            return self._recorded_samples(positions, times, target_mm, clipped)
         if self.config.mode == "endpoint":
             path = target_mm[None]
         else:
             path = kinematic_path(self.position(), target_mm, self.config.spacing_mm)
-        self.place(target_mm)
-        return self._recorded_samples(path, target_mm, clipped)
+        self._place(target_mm)
+        positions = path / 1000.0 * 1000.0  # through metres, as the joints report them
+        return self._recorded_samples(positions, np.full(len(positions), self.time_s), target_mm, clipped)
 
     def render_at(self, *target: float, clip: bool = False) -> MoveSamples:
+        """Jump to ``(x, y)`` mm and return the one sample there."""
         target_mm, clipped = check_target(parse_target(target), clip)
-        self.place(target_mm)
-        return self._recorded_samples(target_mm[None], target_mm, clipped)
+        self._place(target_mm)
+        positions = self.position()[None]
+        return self._recorded_samples(positions, np.full(1, self.time_s), target_mm, clipped)
 
-    def _recorded_samples(self, path_mm: np.ndarray, target_mm: np.ndarray, clipped: bool) -> MoveSamples:
-        positions_mm = path_mm / 1000.0 * 1000.0  # through metres, as the joints report them
+    def _recorded_samples(
+        self, positions_mm: np.ndarray, times_s: np.ndarray, target_mm: np.ndarray, clipped: bool
+    ) -> MoveSamples:
         index = self._answer(positions_mm)
         return MoveSamples(
             positions_mm=positions_mm,
-            times_s=np.full(len(positions_mm), self.time_s),
+            times_s=times_s,
             target_mm=target_mm,
             clipped=clipped,
             images={c: self.recorded.images[c][index] for c in self.config.channels},
             grid_index=index,
         )
+
+    def world_view(self, recording: object) -> object:
+        """A :class:`lettuce_mj.recording.SceneLogger` of the bare gantry (MuJoCo, on demand)."""
+        from lettuce_mj.recording import SceneLogger
+        from lettuce_mj.scene import DEFAULT_CAMERA_HEIGHT_M, marker_scene
+
+        return SceneLogger(recording, marker_scene([], self.camera_height_m or DEFAULT_CAMERA_HEIGHT_M))
+
+    def close(self) -> None:
+        if self._physics:
+            self._physics.close()
+
+    def __enter__(self) -> ReplaySimulator:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
 
     def observe(self) -> dict:
         position = self.position()

@@ -29,7 +29,7 @@ import numpy as np
 from tqdm import tqdm
 
 from lettuce_mj.bed import DEFAULT_BED, build_scene
-from lettuce_mj.camera import CameraRenderer, check_image_size
+from lettuce_mj.camera import CameraRenderer
 from lettuce_mj.dataset import (
     DONE,
     POSITIONS,
@@ -44,9 +44,10 @@ from lettuce_mj.dataset import (
     store_attributes,
 )
 from lettuce_mj.files import exclusive_lock
-from lettuce_mj.gantry import CHANNELS, Gantry, GantryConfig
+from lettuce_mj.gantry import Gantry
 from lettuce_mj.layout import layout_from_dict, load_layout
 from lettuce_mj.resources import asset_path
+from lettuce_mj.sampling import CHANNELS, GantryConfig, check_image_size
 from lettuce_mj.scene import CAMERA_NAME, DEFAULT_CAMERA_HEIGHT_M, Scene
 from lettuce_mj.workers import exit_with_parent
 
