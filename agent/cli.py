@@ -103,7 +103,7 @@ def train_cae_command(
     from agent.cae import default_preset
     from agent.cae_train import CAETrainConfig, train_cae
     from agent.config import DataConfig, RunConfig, SimulatorConfig
-    from agent.environment import image_set, make_simulator
+    from agent.run_inputs import image_set, make_simulator
 
     config = CAETrainConfig(
         preset=preset or default_preset(),

@@ -353,7 +353,7 @@ def record_run_dir(
     from tqdm import tqdm
 
     from agent.config import load_config
-    from agent.environment import image_set, make_simulator, trained_cae
+    from agent.run_inputs import image_set, make_simulator, trained_cae
 
     run_dir = Path(run_dir)
     check_run_dir(run_dir)

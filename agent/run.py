@@ -25,10 +25,10 @@ from agent.cae_train import held_out_of
 from agent.checkpoint import atomic_write, exclusive_lock, load_checkpoint, save_json, save_npz, save_torch
 from agent.config import RunConfig, load_config, to_dict, to_toml
 from agent.data import WORKSPACE_MM, ImageSet
-from agent.environment import image_set, make_simulator, trained_cae
 from agent.goals import choose_goals
 from agent.loop import Log, LoopState, Targets, new_state, run_iterations
 from agent.provenance import provenance
+from agent.run_inputs import image_set, make_simulator, trained_cae
 from agent.simulator import Simulator
 
 if TYPE_CHECKING:

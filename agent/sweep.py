@@ -215,7 +215,7 @@ def load_sweep_record(out_dir: Path) -> SweepSpec:
 
 def prepare_shared_inputs(runs: list[PlannedRun]) -> None:
     """Render the image sets and train the CAEs once, here, so parallel runs only read caches."""
-    from agent.environment import image_set, make_simulator, trained_cae
+    from agent.run_inputs import image_set, make_simulator, trained_cae
 
     seen = set()
     for run in runs:

@@ -25,8 +25,8 @@ from agent.cae import CAE, autocast, to_tensor
 from agent.checkpoint import save_torch
 from agent.config import RunConfig, SimulatorConfig, with_overrides
 from agent.data import render_grid, save_images
-from agent.environment import make_simulator, replay_dataset
 from agent.run import start_run
+from agent.run_inputs import make_simulator, replay_dataset
 
 
 def cae_speed(preset: str, quick: bool) -> list[dict]:

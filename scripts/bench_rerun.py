@@ -25,9 +25,9 @@ from agent.cae import CAE
 from agent.checkpoint import save_torch
 from agent.config import RunConfig, SimulatorConfig, with_overrides
 from agent.data import render_grid, save_images
-from agent.environment import make_simulator
 from agent.recording import APPLICATION_ID, DEFAULT_IMAGE_EVERY, RerunOptions, record_run_dir, run_blueprint
 from agent.run import start_run
+from agent.run_inputs import make_simulator
 from lettuce_mj.rerun_sink import open_recording, parse_sink
 
 

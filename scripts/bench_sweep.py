@@ -23,7 +23,7 @@ import numpy as np
 from agent.cae_train import CAETrainConfig, train_cae
 from agent.config import SimulatorConfig
 from agent.data import render_grid, save_images
-from agent.environment import make_simulator
+from agent.run_inputs import make_simulator
 from agent.sweep import SweepSpec, run_sweep
 
 

@@ -31,7 +31,7 @@ def assets(tmp_path_factory):
     from agent.cae_train import CAETrainConfig, train_cae
     from agent.config import SimulatorConfig
     from agent.data import load_images, render_grid, save_images
-    from agent.environment import make_simulator
+    from agent.run_inputs import make_simulator
 
     root = tmp_path_factory.mktemp("agent-assets")
     sim = make_simulator(SimulatorConfig(kind="live"))

@@ -17,10 +17,10 @@ from agent.cae import load_cae
 from agent.checkpoint import save_torch
 from agent.config import RunConfig, to_toml, with_overrides
 from agent.data import load_images
-from agent.environment import make_simulator
 from agent.figures import run_figures
 from agent.loop import new_state, run_iterations
 from agent.run import configure_torch, make_targets, resume_run, start_run
+from agent.run_inputs import make_simulator
 from lettuce_mj.files import LockedError, exclusive_lock
 
 
@@ -268,7 +268,7 @@ def test_resume_refuses_a_config_that_differs_from_the_checkpoint(assets, tmp_pa
 def test_paper_defaults_replay_a_cached_scan_every_5_mm(assets, tmp_path, monkeypatch):
     """With no dataset the default replay scans the bed once, caches it, and samples every 5 mm."""
     from agent.config import SimulatorConfig
-    from agent.environment import replay_dataset
+    from agent.run_inputs import replay_dataset
     from lettuce_mj import scan as scan_module
     from lettuce_mj.layout import grid_layout, save_layout
 

@@ -360,7 +360,7 @@ def test_cae_training_checkpoints_each_epoch_and_resumes(tmp_path):
 def test_the_cached_cae_is_keyed_by_the_images_content_not_their_path(tmp_path, monkeypatch):
     """An image set rewritten in place (another bed, same file name) gets a CAE of its own."""
     from agent.data import ImageSet, load_images, save_images
-    from agent.environment import trained_cae
+    from agent.run_inputs import trained_cae
 
     monkeypatch.setenv("LETTUCE_MJ_CACHE", str(tmp_path / "cache"))
     rng = np.random.default_rng(3)

@@ -7,6 +7,7 @@ modules load without MuJoCo.
 from __future__ import annotations
 
 import os
+from collections.abc import Callable
 from pathlib import Path
 
 from agent.cae import CAE, default_preset, load_cae
@@ -23,25 +24,33 @@ def cache_dir() -> Path:
     return Path(root) / "agent"
 
 
-def make_simulator(config: SimulatorConfig, progress: bool = True) -> Simulator:
-    """The live MuJoCo gantry over the configured bed, or the replay of a recorded grid.
+def _replay(config: SimulatorConfig, progress: bool) -> Simulator:
+    from lettuce_mj.dataset import GridImages
+    from lettuce_mj.replay import ReplaySimulator
 
-    A replay without ``simulator.dataset`` first makes (or reuses) the cached scan of the bed.
-    """
-    if config.kind == "replay":
-        from lettuce_mj.dataset import GridImages
-        from lettuce_mj.replay import ReplaySimulator
+    path = replay_dataset(config, progress)
+    if path.is_file():  # an image set of ours (.npz), held in memory
+        images = load_images(path)
+        source = GridImages(images.positions_mm, {"gray": images.gray})
+    else:
+        source = path
+    return ReplaySimulator(source, mode=config.mode, spacing_mm=config.spacing_mm)
 
-        path = replay_dataset(config, progress)
-        if path.is_file():  # an image set of ours (.npz), held in memory
-            images = load_images(path)
-            source = GridImages(images.positions_mm, {"gray": images.gray})
-        else:
-            source = path
-        return ReplaySimulator(source, mode=config.mode, spacing_mm=config.spacing_mm)
+
+def _live(config: SimulatorConfig, progress: bool) -> Simulator:
     from lettuce_mj.gantry import Gantry, GantryConfig
 
     return Gantry(_scene(config.layout), GantryConfig(mode=config.mode, spacing_mm=config.spacing_mm))
+
+
+SIMULATORS: dict[str, Callable[[SimulatorConfig, bool], Simulator]] = {"replay": _replay, "live": _live}
+"""``simulator.kind`` -> the factory of that simulator (a real robot's driver would go here)."""
+
+
+def make_simulator(config: SimulatorConfig, progress: bool = True) -> Simulator:
+    """The simulator ``simulator.kind`` names: the live MuJoCo gantry over the configured bed,
+    or the replay of a recorded grid (by default the bed's cached scan, made on first use)."""
+    return SIMULATORS[config.kind](config, progress)
 
 
 def replay_dataset(config: SimulatorConfig, progress: bool = True) -> Path:
