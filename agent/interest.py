@@ -11,34 +11,27 @@ random command every iteration).
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 import numpy as np
 
+from agent.config import InterestConfig
 
-@dataclass
+
 class InterestModel:
-    """Per-goal prediction-error history and learning progress, plus the choice rules."""
+    """Per-goal prediction-error history and learning progress, plus the choice rules of
+    ``config`` (the run's ``[interest]`` section)."""
 
-    goals: int
-    gain: float = 1.0
-    decay: float = 1.0
-    floor: float = 0.0
-    p_random_goal: float = 0.15
-    p_random_command: float = 0.30
-    noise_sigma: float = 0.02
-    mode: str = "lp"
-
-    def __post_init__(self) -> None:
-        self.last_pe = np.zeros(self.goals)
-        self.lp = np.zeros(self.goals)
-        self.attempts = np.zeros(self.goals, dtype=np.int64)
+    def __init__(self, goals: int, config: InterestConfig | None = None) -> None:
+        self.goals = goals
+        self.config = config or InterestConfig()
+        self.last_pe = np.zeros(goals)
+        self.lp = np.zeros(goals)
+        self.attempts = np.zeros(goals, dtype=np.int64)
 
     def update(self, goal: int, pe: float) -> None:
         """Record goal ``goal``'s new prediction error ``pe``."""
-        self.lp *= self.decay
-        self.lp[goal] = np.tanh(self.gain * abs(pe - self.last_pe[goal]))
-        self.lp[self.lp < self.floor] = 0.0
+        self.lp *= self.config.decay
+        self.lp[goal] = np.tanh(self.config.gain * abs(pe - self.last_pe[goal]))
+        self.lp[self.lp < self.config.floor] = 0.0
         self.last_pe[goal] = pe
         self.attempts[goal] += 1
 
@@ -48,8 +41,8 @@ class InterestModel:
         Also uniform for the very first goal, whenever every LP is 0, and always unless
         ``mode`` is ``lp``.
         """
-        explore = rng.random() < self.p_random_goal
-        if explore or self.mode != "lp" or not self.attempts.any() or not self.lp.any():
+        explore = rng.random() < self.config.p_random_goal
+        if explore or self.config.mode != "lp" or not self.attempts.any() or not self.lp.any():
             return int(rng.integers(self.goals)), True
         return int(np.argmax(self.lp)), False
 
@@ -62,9 +55,10 @@ class InterestModel:
         ``force_random``) a uniform command replaces it; otherwise Gaussian noise of
         ``noise_sigma`` is added and the result is clamped.
         """
-        if force_random or self.mode == "babbling" or rng.random() < self.p_random_command:
+        config = self.config
+        if force_random or config.mode == "babbling" or rng.random() < config.p_random_command:
             return rng.random(2), True
-        noisy = predicted + rng.normal(0.0, self.noise_sigma, 2) if self.noise_sigma > 0 else predicted
+        noisy = predicted + rng.normal(0.0, config.noise_sigma, 2) if config.noise_sigma > 0 else predicted
         return np.clip(noisy, 0.0, 1.0), False
 
     def state_dict(self) -> dict:

@@ -154,20 +154,11 @@ def new_state(config: RunConfig) -> LoopState:
     seeds = np.random.SeedSequence(config.seed).spawn(len(RNG_STREAMS) + 2)
     rngs = {name: np.random.default_rng(seed) for name, seed in zip(RNG_STREAMS, seeds, strict=False)}
     torch.manual_seed(int(seeds[-2].generate_state(1)[0]))
-    i, mem = config.interest, config.memory
+    mem = config.memory
     return LoopState(
         forward=online_model(forward_model(), config.models),
         inverse=online_model(inverse_model(), config.models),
-        interest=InterestModel(
-            config.goals.count,
-            i.gain,
-            i.decay,
-            i.floor,
-            i.p_random_goal,
-            i.p_random_command,
-            i.noise_sigma,
-            i.mode,
-        ),
+        interest=InterestModel(config.goals.count, config.interest),
         memory=EpisodicMemory(mem.mem_size * mem.batch, mem.p_em, mem.replacement),
         batcher=FitBatcher(config.memory.batch, config.memory.update),
         rngs=rngs,

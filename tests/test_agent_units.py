@@ -8,7 +8,15 @@ import torch
 
 from agent.cae import CAE, LATENT_SIZE, load_cae
 from agent.checkpoint import save_torch
-from agent.config import ModelsConfig, RunConfig, config_from_dict, load_config, to_toml, with_overrides
+from agent.config import (
+    InterestConfig,
+    ModelsConfig,
+    RunConfig,
+    config_from_dict,
+    load_config,
+    to_toml,
+    with_overrides,
+)
 from agent.data import load_images
 from agent.fused import FusedMLP
 from agent.goals import choose_goals
@@ -234,7 +242,7 @@ def test_learning_progress_formula_with_gain_decay_and_floor():
     paper.update(1, 0.4)
     assert paper.lp[0] == pytest.approx(np.tanh(0.3)), "no decay in the paper"
 
-    authors = InterestModel(3, gain=2.0, decay=0.9, floor=0.01)
+    authors = InterestModel(3, InterestConfig(gain=2.0, decay=0.9, floor=0.01))
     authors.update(0, 0.5)
     authors.update(1, 0.1)
     assert authors.lp[0] == pytest.approx(0.9 * np.tanh(1.0))
@@ -248,7 +256,7 @@ def test_learning_progress_formula_with_gain_decay_and_floor():
 
 def test_first_goal_and_all_zero_lp_are_random():
     rng = np.random.default_rng(1)
-    model = InterestModel(9, p_random_goal=0.0)
+    model = InterestModel(9, InterestConfig(p_random_goal=0.0))
     assert all(model.choose_goal(rng)[1] for _ in range(50))
     assert len({model.choose_goal(rng)[0] for _ in range(200)}) == 9
     model.update(4, 0.0)  # attempted, but LP still all 0
