@@ -12,14 +12,8 @@ import numpy as np
 import typer
 
 from lettuce_mj.files import atomic_write
-from lettuce_mj.layout import (
-    PlantMix,
-    grid_layout,
-    load_layout,
-    random_layout,
-    rows_layout,
-    save_layout,
-)
+from lettuce_mj.layout import load_layout, save_layout
+from lettuce_mj.layout_generators import PlantMix, grid_layout, random_layout, rows_layout
 from lettuce_mj.plants import AGE_DAYS_RANGE, LEAF_COUNT_RANGE, RUFFLE_RANGE, SIZE_RANGE, SPECIES
 from lettuce_mj.workspace import WORKSPACE_MM
 

@@ -270,7 +270,8 @@ def test_paper_defaults_replay_a_cached_scan_every_5_mm(assets, tmp_path, monkey
     from agent.config import SimulatorConfig
     from agent.run_inputs import replay_dataset
     from lettuce_mj import scan as scan_module
-    from lettuce_mj.layout import grid_layout, save_layout
+    from lettuce_mj.layout import save_layout
+    from lettuce_mj.layout_generators import grid_layout
 
     monkeypatch.setenv("LETTUCE_MJ_CACHE", str(tmp_path / "cache"))
     layout = save_layout(grid_layout(3, columns=2, rows=1, spacing_mm=200.0), tmp_path / "bed.json")

@@ -10,7 +10,7 @@ import pytest
 
 from lettuce_mj.dataset import DatasetError, Grid, open_dataset, verify_dataset
 from lettuce_mj.export import ExportError, export_folder, load_image_folder
-from lettuce_mj.layout import grid_layout
+from lettuce_mj.layout_generators import grid_layout
 from lettuce_mj.scan import ScanConfig, SceneSource, scan
 
 

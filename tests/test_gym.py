@@ -9,7 +9,8 @@ from gymnasium.utils.env_checker import check_env
 
 from lettuce_mj.dataset import Grid
 from lettuce_mj.gym import GantryGymEnv
-from lettuce_mj.layout import grid_layout, save_layout
+from lettuce_mj.layout import save_layout
+from lettuce_mj.layout_generators import grid_layout
 from lettuce_mj.scan import ScanConfig, SceneSource, scan
 
 

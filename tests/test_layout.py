@@ -14,15 +14,12 @@ from lettuce_mj.layout import (
     Layout,
     LayoutError,
     Plant,
-    PlantMix,
     check_overlaps,
-    grid_layout,
     layout_from_dict,
     load_layout,
-    random_layout,
-    rows_layout,
     save_layout,
 )
+from lettuce_mj.layout_generators import PlantMix, grid_layout, random_layout, rows_layout
 from lettuce_mj.resources import asset_path
 
 

@@ -8,7 +8,7 @@ import pytest
 from lettuce_mj.dataset import Grid, open_dataset
 from lettuce_mj.export import export_folder, load_image_folder
 from lettuce_mj.gantry import Gantry, GantryConfig
-from lettuce_mj.layout import grid_layout
+from lettuce_mj.layout_generators import grid_layout
 from lettuce_mj.replay import ReplaySimulator
 from lettuce_mj.scan import ScanConfig, SceneSource, scan
 

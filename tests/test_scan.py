@@ -15,7 +15,8 @@ import pytest
 from lettuce_mj.dataset import DatasetError, Grid, create_dataset, open_dataset, verify_dataset
 from lettuce_mj.files import exclusive_lock
 from lettuce_mj.gantry import Gantry, GantryConfig
-from lettuce_mj.layout import LayoutError, grid_layout, save_layout
+from lettuce_mj.layout import LayoutError, save_layout
+from lettuce_mj.layout_generators import grid_layout
 from lettuce_mj.scan import ScanConfig, ScanError, SceneSource, scan
 
 SMALL = ScanConfig(grid=Grid(20.0, 260.0, 360.0), chunk_len=8)  # 6 x 6 positions, 5 chunks
