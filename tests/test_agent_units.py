@@ -381,3 +381,17 @@ def test_the_cached_cae_is_keyed_by_the_images_content_not_their_path(tmp_path, 
         save_images(path, ImageSet(positions, rng.integers(0, 255, (24, 64, 64), dtype=np.uint8)))
         trained_cae(config, load_images(path), progress=False)
     assert len(list((tmp_path / "cache" / "agent" / "cae").iterdir())) == 2
+
+
+def test_the_recommended_preset_is_the_adam_sweeps_configuration():
+    from pathlib import Path
+
+    from agent.sweep import load_sweep, plan
+
+    sweep = load_sweep(Path(__file__).resolve().parents[1] / "agent" / "sweeps" / "one-slot-adam.toml")
+    lp_with_memory = next(
+        run.config
+        for run in plan(sweep, Path("."))
+        if run.config_name == "mode-lp_mem_size-20" and run.seed == 0
+    )
+    assert load_config("one-slot-adam", {"memory.mem_size": 20, "iterations": 5000}) == lp_with_memory
