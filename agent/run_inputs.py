@@ -6,6 +6,7 @@ modules load without MuJoCo.
 
 from __future__ import annotations
 
+import functools
 import os
 from collections.abc import Callable
 from pathlib import Path
@@ -82,6 +83,15 @@ def _scan_key(config: SimulatorConfig) -> str:
 
 
 def _scene(layout: str) -> object:
+    """The compiled scene of ``layout`` (empty: the default bed), compiled once per process
+    and layout file version: a run start asks for it up to three times (simulator, scan key,
+    grid key)."""
+    stamp = Path(layout).stat().st_mtime_ns if layout and Path(layout).is_file() else None
+    return _compiled_scene(layout, stamp)
+
+
+@functools.lru_cache(maxsize=2)
+def _compiled_scene(layout: str, stamp: int | None) -> object:
     from lettuce_mj.bed import load_scene
 
     return load_scene(layout or None)
