@@ -51,7 +51,15 @@ def sweep_command(
         progress=not quiet,
     )
     counts = {what: list(outcomes.values()).count(what) for what in ("ran", "resumed", "skipped")}
-    typer.echo(f"{out}: {counts['ran']} ran, {counts['resumed']} resumed, {counts['skipped']} already done")
+    failed = {run: outcome for run, outcome in outcomes.items() if outcome.startswith("failed")}
+    typer.echo(
+        f"{out}: {counts['ran']} ran, {counts['resumed']} resumed, {counts['skipped']} already done, "
+        f"{len(failed)} failed"
+    )
+    for run, outcome in failed.items():
+        typer.echo(f"  {run}: {outcome}", err=True)
+    if failed:
+        raise typer.Exit(2)
 
 
 def report_command(

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import functools
 import os
+import time
 from collections.abc import Callable
 from pathlib import Path
 
@@ -16,7 +17,7 @@ from agent.cae_train import CAETrainConfig, train_cae
 from agent.config import RunConfig, SimulatorConfig
 from agent.data import ImageSet, load_images, render_grid, save_images
 from agent.simulator import Simulator
-from lettuce_mj.files import arrays_sha256
+from lettuce_mj.files import arrays_sha256, exclusive_lock
 
 
 def cache_dir() -> Path:
@@ -58,24 +59,51 @@ def replay_dataset(config: SimulatorConfig, progress: bool = True) -> Path:
     """The replayed grid: ``simulator.dataset``, or the cached scan of the bed (made on first use).
 
     The cached scan covers 0..785 mm every ``scan_spacing_mm`` (the paper's recorded grid at
-    5 mm) and is keyed by the compiled scene's fingerprint; an interrupted scan resumes.
+    5 mm) and is keyed by the compiled scene's fingerprint; an interrupted scan resumes, one
+    killed while its store was created is made again, and while another process is making
+    it, this one waits for it.
     """
     if config.dataset:
         return Path(config.dataset)
     from lettuce_mj.dataset import Grid, open_dataset
+    from lettuce_mj.files import LockedError
     from lettuce_mj.scan import ScanConfig, SceneSource, scan
 
     path = cache_dir() / "scans" / f"{_scan_key(config)}.zarr"
-    try:
-        open_dataset(path)
-        return path
-    except ValueError:
-        pass  # not there yet, or unfinished
     path.parent.mkdir(parents=True, exist_ok=True)
     source = SceneSource.from_file(config.layout or None)
     grid = ScanConfig(grid=Grid(spacing_mm=config.scan_spacing_mm))
-    scan(path, source, grid, workers=os.cpu_count() or 1, resume=path.exists(), progress=progress)
-    return path
+    while True:
+        try:
+            open_dataset(path)
+            return path
+        except ValueError:
+            pass  # not there yet, unfinished, or half-created
+        try:
+            resumable = _opens(path)
+            scan(
+                path,
+                source,
+                grid,
+                workers=os.cpu_count() or 1,
+                resume=resumable,
+                overwrite=not resumable and path.exists(),
+                progress=progress,
+            )
+            return path
+        except LockedError:
+            time.sleep(2.0)  # another run is making this scan: use it once it is done
+
+
+def _opens(path: Path) -> bool:
+    """Whether a scan store at ``path`` opens (finished or not), i.e. can be resumed."""
+    from lettuce_mj.dataset import open_dataset
+
+    try:
+        open_dataset(path, require_complete=False)
+    except (ValueError, FileNotFoundError):
+        return False
+    return True
 
 
 def _scan_key(config: SimulatorConfig) -> str:
@@ -150,6 +178,7 @@ def trained_cae(config: RunConfig, images: ImageSet, progress: bool = True) -> C
     source = f"images-{arrays_sha256(images.gray, images.positions_mm)[:16]}"
     folder = cache_dir() / "cae" / f"{source}-{preset}-e{train.epochs}-b{train.batch_size}"
     path = folder / "cae.pt"
-    if not (folder / "cae_summary.json").exists():
-        train_cae(images.gray, train, folder, resume=True, progress=progress)
+    with exclusive_lock(folder, "CAE cache", wait=True):  # another run may be training it
+        if not (folder / "cae_summary.json").exists():
+            train_cae(images.gray, train, folder, resume=True, progress=progress)
     return load_cae(path, preset)

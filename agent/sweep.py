@@ -166,15 +166,20 @@ def run_status(run_dir: Path) -> str:
 
 
 def execute(run: PlannedRun) -> str:
-    """Bring one run to completion; returns what was done (``skipped``, ``resumed``, ``ran``)."""
+    """Bring one run to completion; returns what was done (``skipped``, ``resumed``, ``ran``,
+    or ``failed: <why>`` for a run that stopped with a user-level error, e.g. diverging models,
+    so that one bad configuration does not hold up or hide the rest of the sweep)."""
     status = run_status(run.run_dir)
-    if status == "done":
-        return "skipped"
-    if status == "interrupted":
-        resume_run(run.run_dir, progress=False)
-        return "resumed"
-    start_run(run.config, run.run_dir, progress=False)
-    return "ran"
+    try:
+        if status == "done":
+            return "skipped"
+        if status == "interrupted":
+            resume_run(run.run_dir, progress=False)
+            return "resumed"
+        start_run(run.config, run.run_dir, progress=False)
+        return "ran"
+    except (ValueError, FileNotFoundError, FileExistsError) as error:
+        return f"failed: {error}"
 
 
 def prepare_sweep_dir(spec: SweepSpec, out_dir: Path) -> None:

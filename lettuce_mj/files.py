@@ -52,23 +52,25 @@ def atomic_write(path: str | Path, write: Callable[[IO[bytes]], Any]) -> Path:
 
 def lock_path(target: str | Path) -> Path:
     """The lock file of ``target``: beside it, so the target itself can be created or replaced."""
-    target = Path(target)
+    target = Path(target).resolve()  # one lock per folder, whatever name reaches it
     return target.parent / f".{target.name}.lock"
 
 
 @contextlib.contextmanager
-def exclusive_lock(target: str | Path, what: str) -> Iterator[None]:
+def exclusive_lock(target: str | Path, what: str, wait: bool = False) -> Iterator[None]:
     """Hold the advisory lock of ``target`` (a scan store, a run directory) while writing it.
 
     A second writer is refused at once with :class:`LockedError` naming the holder's pid and
-    host. The lock is an ``flock`` on :func:`lock_path`: the kernel drops it when its holder
-    exits, even by SIGKILL, so a crash never leaves a stale lock behind.
+    host, or, with ``wait`` (caches that another process may be filling), waits for the
+    holder to finish. The lock is an ``flock`` on :func:`lock_path`: the kernel drops it when
+    its holder exits, even by SIGKILL, so a crash never leaves a stale lock behind. It is
+    per open file, so a process must not take the same lock twice.
     """
     path = lock_path(target)
     path.parent.mkdir(parents=True, exist_ok=True)
     with open(path, "a+") as stream:
         try:
-            fcntl.flock(stream, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            fcntl.flock(stream, fcntl.LOCK_EX if wait else fcntl.LOCK_EX | fcntl.LOCK_NB)
         except BlockingIOError:
             stream.seek(0)
             holder = stream.read().strip() or "an unknown process"

@@ -63,6 +63,8 @@ class GantryGymEnv(gymnasium.Env):
             raise ValueError(f"render_mode={render_mode!r}; use None or 'rgb_array'")
         if not layouts:
             raise ValueError("layouts is empty; give at least one layout path (None: the default bed)")
+        if dataset is not None and tuple(layouts) != (None,):
+            raise ValueError("give dataset= (a replay of that store) or layouts= (live beds), not both")
         self.observation_keys = tuple(observations)
         self.layouts, self.dataset, self.render_mode = tuple(layouts), dataset, render_mode
         self.random_start = random_start
@@ -85,8 +87,7 @@ class GantryGymEnv(gymnasium.Env):
     def _make_simulator(self) -> Gantry:
         config = self._config
         if self.dataset is not None:
-            extra = {"gray_size": config.gray_size} if "gray" not in config.channels else {}
-            return ReplaySimulator(self.dataset, config.mode, config.spacing_mm, config.channels, **extra)
+            return ReplaySimulator(self.dataset, config.mode, config.spacing_mm, config.channels)
         return Gantry(load_scene(self._layout), config)
 
     def _space(self, key: str) -> spaces.Space:
@@ -148,7 +149,7 @@ class GantryGymEnv(gymnasium.Env):
 
     def render(self) -> np.ndarray | None:
         """``rgb_array``: the camera's last RGB image (a replay without RGB: its gray as RGB)."""
-        if self.render_mode is None:
+        if self.render_mode is None or not self._last:
             return None
         if "rgb" in self._last:
             return self._last["rgb"]

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import os
+import shutil
 import signal
 import subprocess
 import sys
@@ -367,3 +368,41 @@ def test_diverging_models_stop_the_run_with_a_clear_error(assets, tmp_path):
     diverged = r"the models diverged by iteration \d+ .*lower models.lr \(now 10\)"
     with pytest.raises(ValueError, match=diverged):
         start_run(config, tmp_path / "run", progress=False)
+
+
+def test_the_cached_scan_is_remade_when_half_created_and_awaited_when_busy(tmp_path, monkeypatch):
+    import threading
+
+    from agent.config import SimulatorConfig
+    from agent.run_inputs import replay_dataset
+    from lettuce_mj.dataset import Grid, create_dataset, open_dataset
+    from lettuce_mj.layout import save_layout
+    from lettuce_mj.layout_generators import grid_layout
+    from lettuce_mj.scan import ScanConfig
+
+    monkeypatch.setenv("LETTUCE_MJ_CACHE", str(tmp_path / "cache"))
+    layout = save_layout(grid_layout(3, columns=1, rows=1), tmp_path / "bed.json")
+    config = SimulatorConfig(layout=str(layout), scan_spacing_mm=250.0)
+    path = replay_dataset(config)  # made once, to learn its cache path
+    shutil.rmtree(path)
+    grid = ScanConfig(grid=Grid(spacing_mm=250.0))
+    create_dataset(path, grid.grid, grid.channel_sizes(), {}, 4)
+    shutil.rmtree(path / "gray")  # a run killed while the store was being created
+    assert replay_dataset(config) == path and open_dataset(path).complete
+
+    shutil.rmtree(path)
+    held, release = threading.Event(), threading.Event()
+
+    def other_run() -> None:
+        with exclusive_lock(path, "scan store"):
+            held.set()
+            release.wait(10)
+
+    holder = threading.Thread(target=other_run)
+    holder.start()
+    held.wait(10)
+    threading.Timer(1.0, release.set).start()
+    started = time.monotonic()
+    assert replay_dataset(config) == path and open_dataset(path).complete
+    assert time.monotonic() - started >= 1.0  # it waited for the other writer
+    holder.join()

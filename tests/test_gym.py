@@ -37,6 +37,7 @@ def made(env_id, **kwargs):
         ("LettuceGantry-v0", {"observations": ("gray", "depth", "segmentation", "position")}),
         ("LettuceGantry-v0", {"observations": ("rgb", "position"), "render_mode": "rgb_array"}),
         ("LettuceGantryReplay-v0", {"observations": ("gray", "segmentation", "position")}),
+        ("LettuceGantryReplay-v0", {"observations": ("segmentation",)}),
     ],
 )
 def test_every_registered_id_passes_check_env_without_warnings(env_id, kwargs, layout, store):

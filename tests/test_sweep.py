@@ -8,6 +8,7 @@ import signal
 import subprocess
 import sys
 import time
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -223,3 +224,15 @@ def test_grid_values_that_are_paths_stay_inside_the_sweep_folder(assets, tmp_pat
     for run_dir in dirs:
         assert run_dir.resolve().parent.parent == out.resolve() and ".." not in run_dir.parent.name
         assert "/" not in run_dir.parent.name
+
+
+def test_a_diverging_configuration_fails_alone_and_is_reported(assets, tmp_path):
+    path = write_sweep(tmp_path / "lr.toml", assets, iterations=400)
+    text = path.read_text().replace("seeds = [0, 1]", "seeds = [0]")
+    path.write_text(
+        text.replace('"memory.mem_size" = [0, 2]', '"memory.mem_size" = [2]\n"models.lr" = [0.0014, 10.0]')
+    )
+    outcomes = run_sweep(load_sweep(path), tmp_path / "out", workers=2, progress=False)
+    by_config = {Path(run).parent.name: outcome for run, outcome in outcomes.items()}
+    assert by_config["mem_size-2_lr-0.0014"] == "ran"
+    assert by_config["mem_size-2_lr-10.0"].startswith("failed: the models diverged by iteration")
