@@ -91,7 +91,12 @@ def train_cae(
     if resume and path.exists():
         state = load_checkpoint(path, CHECKPOINT_FORMAT, "lettuce-agent train-cae")
         settings = asdict(config) | {"epochs": state["train_config"]["epochs"]}
-        if state.get("images_sha256") != images_sha256:
+        if "images_sha256" not in state:
+            raise ValueError(
+                f"{path} predates content digests of its training images, so it cannot be checked "
+                "against these; use another output folder, or delete it to train again"
+            )
+        if state["images_sha256"] != images_sha256:
             raise ValueError(
                 f"{path} was trained on other images ({state['images']} images, content digest "
                 f"{str(state.get('images_sha256'))[:12]}, these {images_sha256[:12]}); "

@@ -21,6 +21,7 @@ logged positions (the simulator is deterministic).
 
 from __future__ import annotations
 
+import json
 import tomllib
 import uuid
 from collections.abc import Iterator
@@ -306,9 +307,17 @@ def run_identity(run_dir: Path) -> dict:
 
     run_dir = Path(run_dir).resolve()
     config_text = (run_dir / "config.toml").read_text()
-    config = tomllib.loads(config_text)
+    try:
+        config = tomllib.loads(config_text)
+    except tomllib.TOMLDecodeError as error:
+        raise ValueError(f"{run_dir / 'config.toml'} is not valid TOML ({error})") from error
     layout = config.get("simulator", {}).get("layout") or "the default bed"
-    versions = " ".join(f"{name}={version}" for name, version in package_versions().items() if version)
+    # A finished run's own provenance; a run being recorded live runs with this code.
+    summary = run_dir / "summary.json"
+    origin = json.loads(summary.read_text()).get("provenance", {}) if summary.is_file() else {}
+    packages = origin.get("versions") or package_versions()
+    commit = origin.get("git_commit") if origin else git_commit()
+    versions = " ".join(f"{name}={version}" for name, version in packages.items() if version)
     return {
         "recording_id": str(uuid.uuid5(uuid.NAMESPACE_URL, f"lettuce-agent:{run_dir}:{config_text}")),
         "name": f"{run_dir.name} (seed {config.get('seed', 0)})",
@@ -318,7 +327,7 @@ def run_identity(run_dir: Path) -> dict:
             "layout": str(layout),
             "config_toml": config_text,
             "versions": versions,
-            "git_commit": git_commit() or "",
+            "git_commit": commit or "",
         },
     }
 

@@ -148,6 +148,12 @@ def plan(spec: SweepSpec, out_dir: Path) -> list[PlannedRun]:
     which is what a report can compare."""
     base = load_config(resolve_config_path(spec.base), spec.overrides)
     points = list(grid_points(spec))
+    names = [config_name(point) for point in points]
+    if len(set(names)) != len(names):
+        clash = next(name for name in names if names.count(name) > 1)
+        raise ValueError(
+            f"two grid points share the folder name {clash!r}; make the grid values distinct as text"
+        )
     runs = []
     for seed in spec.seeds:
         for point in points:

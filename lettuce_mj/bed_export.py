@@ -1,7 +1,7 @@
 """A bed's plants and soil as a glTF binary (.glb) or PLY file, for other 3D tools.
 
 glTF keeps the structure: one node per plant named ``plant_<index>`` (its layout index,
-the segmentation label) with its species and layout fields in the node's extras, each
+the segmentation label) with its species and layout fields in its mesh's extras, each
 with its own textured material, and the soil as a textured quad named ``soil``. PLY is one
 mesh with per-vertex colours (sampled from the textures) and a per-vertex ``plant``
 attribute (the layout index, -1 for soil). Units are metres, z up, the workspace origin at

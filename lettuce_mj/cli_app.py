@@ -23,8 +23,10 @@ def _os_message(error: OSError) -> str:
     reason = error.strerror or str(error)
     if error.errno in (errno.ENOSPC, errno.EDQUOT):
         return f"cannot write{where}: {reason}; free some space or write elsewhere"
-    if error.errno in (errno.EROFS, errno.EACCES, errno.EPERM):
+    if error.errno == errno.EROFS:
         return f"cannot write{where}: {reason}; choose a folder you can write to"
+    if error.errno in (errno.EACCES, errno.EPERM):
+        return f"no permission for{where}: {reason}; check the owner and mode, or choose another path"
     return f"{reason}{':' + where if where else ''}"
 
 

@@ -10,6 +10,7 @@ grey levels (quality 95 by default).
 
 from __future__ import annotations
 
+import glob
 import re
 import shutil
 from pathlib import Path
@@ -59,8 +60,14 @@ def export_folder(
     with exclusive_lock(output, "export folder"):
         if output.exists():
             _check_replaceable(output, overwrite)
-        for stale in output.parent.glob(f".{output.name}.partial*"):  # a killed export's; we hold the lock
-            shutil.rmtree(stale)
+        pattern = f".{glob.escape(output.name)}.partial*"
+        for stale in output.parent.glob(pattern):  # a killed export's; we hold the lock
+            shutil.rmtree(stale) if stale.is_dir() else stale.unlink()
+        old = output.parent / f".{output.name}.replaced"
+        if old.is_dir() and not output.exists():  # killed between the two renames below
+            old.rename(output)
+        elif old.exists():
+            shutil.rmtree(old)
         return _write_folder(dataset, output, quality, progress)
 
 
@@ -78,9 +85,12 @@ def _write_folder(dataset: Dataset, output: Path, quality: int, progress: bool) 
                     ):
                         raise ExportError(f"writing {staging / image_name(x, y)} failed; check the disk")
                 bar.update(where.stop - where.start)
-        if output.exists():
-            shutil.rmtree(output)
+        old = output.parent / f".{output.name}.replaced"
+        if output.exists():  # set aside, not deleted, until the new folder is in place
+            output.rename(old)
         staging.rename(output)
+        if old.exists():
+            shutil.rmtree(old)
     except BaseException:
         shutil.rmtree(staging, ignore_errors=True)
         raise

@@ -67,7 +67,7 @@ class ReplaySimulator:
             )
         self.recorded = source
         self._tree = cKDTree(source.positions_mm)
-        self.spacing_mm = _grid_spacing(self._tree)
+        self.grid_spacing_mm = _grid_spacing(self._tree)  # of the recording (config: of the sampling)
         self._distances = {"samples": 0, "sum_mm": 0.0, "worst_mm": 0.0, "outside": 0}
         sizes = {c: tuple(source.images[c].shape[1:3]) for c in channels}
         gray_size = next(
@@ -89,10 +89,13 @@ class ReplaySimulator:
     def _bare_gantry(self) -> Gantry:
         """The gantry without plants: physics moves need its joints and actuators, never its pixels."""
         from lettuce_mj.gantry import Gantry
+
+        return Gantry(self._bare_scene(), replace(self.config, channels=("gray",)))
+
+    def _bare_scene(self) -> object:
         from lettuce_mj.scene import DEFAULT_CAMERA_HEIGHT_M, marker_scene
 
-        scene = marker_scene([], self.camera_height_m or DEFAULT_CAMERA_HEIGHT_M)
-        return Gantry(scene, replace(self.config, channels=("gray",)))
+        return marker_scene([], self.camera_height_m or DEFAULT_CAMERA_HEIGHT_M)
 
     def position(self) -> np.ndarray:
         """Current (x, y) in mm, as the joints would report it."""
@@ -129,7 +132,7 @@ class ReplaySimulator:
         d = self._distances
         return {
             "samples": d["samples"],
-            "grid_spacing_mm": self.spacing_mm,
+            "grid_spacing_mm": self.grid_spacing_mm if np.isfinite(self.grid_spacing_mm) else None,
             "mean_nearest_mm": d["sum_mm"] / d["samples"] if d["samples"] else 0.0,
             "worst_nearest_mm": d["worst_mm"],
             "outside_recording": d["outside"],
@@ -138,7 +141,7 @@ class ReplaySimulator:
     def _answer(self, positions_mm: np.ndarray) -> np.ndarray:
         """The recorded images' indices for samples at ``positions_mm``, counted for the report."""
         distance, index = self._tree.query(np.asarray(positions_mm, dtype=np.float64).reshape(-1, 2))
-        outside = distance > self.spacing_mm + 1e-6
+        outside = distance > self.grid_spacing_mm + 1e-6
         d = self._distances
         if outside.any() and not d["outside"]:
             worst = int(np.argmax(distance))
@@ -198,9 +201,8 @@ class ReplaySimulator:
     def world_view(self, recording: object) -> object:
         """A :class:`lettuce_mj.recording.SceneLogger` of the bare gantry (MuJoCo, on demand)."""
         from lettuce_mj.recording import SceneLogger
-        from lettuce_mj.scene import DEFAULT_CAMERA_HEIGHT_M, marker_scene
 
-        return SceneLogger(recording, marker_scene([], self.camera_height_m or DEFAULT_CAMERA_HEIGHT_M))
+        return SceneLogger(recording, self._bare_scene())
 
     def close(self) -> None:
         if self._physics:
@@ -211,14 +213,6 @@ class ReplaySimulator:
 
     def __exit__(self, *exc: object) -> None:
         self.close()
-
-    def observe(self) -> dict:
-        position = self.position()
-        index = int(self.nearest_index(position))
-        observation = {"position_mm": position, "time_s": self.time_s}
-        for channel in self.config.channels:
-            observation[channel] = self.recorded.images[channel][index]
-        return observation
 
 
 def _grid_spacing(tree: cKDTree) -> float:

@@ -380,7 +380,7 @@ def test_the_cached_cae_is_keyed_by_the_images_content_not_their_path(tmp_path, 
         positions = rng.uniform(0, 750, (24, 2))
         save_images(path, ImageSet(positions, rng.integers(0, 255, (24, 64, 64), dtype=np.uint8)))
         trained_cae(config, load_images(path), progress=False)
-    assert len(list((tmp_path / "cache" / "agent" / "cae").iterdir())) == 2
+    assert len([p for p in (tmp_path / "cache" / "agent" / "cae").iterdir() if p.is_dir()]) == 2
 
 
 def test_the_recommended_preset_is_the_adam_sweeps_configuration():
