@@ -20,13 +20,12 @@ from pathlib import Path
 
 import numpy as np
 import torch
+from bench_inputs import grid_and_cae
 
 from agent.cae import CAE, autocast, to_tensor
-from agent.checkpoint import save_torch
 from agent.config import RunConfig, SimulatorConfig, with_overrides
-from agent.data import render_grid, save_images
 from agent.run import start_run
-from agent.run_inputs import make_simulator, replay_dataset
+from agent.run_inputs import replay_dataset
 
 
 def cae_speed(preset: str, quick: bool) -> list[dict]:
@@ -59,27 +58,18 @@ def cae_speed(preset: str, quick: bool) -> list[dict]:
     ]
 
 
+def _inputs_in(folder: Path) -> dict[str, str]:
+    return {"data.images": str(folder / "images.npz"), "cae.checkpoint": str(folder / "cae" / "cae.pt")}
+
+
 def loop_speed(quick: bool, folder: Path, simulator: str, mem_size: int = 20) -> list[dict]:
     """Iterations/s of a run (live every 100 mm, or the paper-density replay) and where its time goes."""
     iterations = 500 if quick else 5000
-    images = folder / "images.npz"
-    if not images.exists():
-        sim = make_simulator(SimulatorConfig(kind="live"))
-        try:
-            save_images(images, render_grid(sim, 50.0, progress=False))
-        finally:
-            sim.close()
-        torch.manual_seed(0)
-        save_torch(
-            folder / "cae.pt",
-            {"format": "lettuce-agent-cae", "preset": "fast", "model": CAE("fast").state_dict()},
-        )
-    overrides = {
+    inputs = grid_and_cae(folder) if not (folder / "images.npz").exists() else _inputs_in(folder)
+    overrides = inputs | {
         "iterations": iterations,
         "memory.mem_size": mem_size,
         "memory.p_em": 0.1,
-        "data.images": str(images),
-        "cae.checkpoint": str(folder / "cae.pt"),
         "simulator.kind": simulator,
     }
     if simulator == "live":

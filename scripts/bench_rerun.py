@@ -19,36 +19,21 @@ import time
 from pathlib import Path
 
 import numpy as np
-import torch
+from bench_inputs import grid_and_cae
 
-from agent.cae import CAE
-from agent.checkpoint import save_torch
-from agent.config import RunConfig, SimulatorConfig, with_overrides
-from agent.data import render_grid, save_images
+from agent.config import RunConfig, with_overrides
 from agent.recording import APPLICATION_ID, DEFAULT_IMAGE_EVERY, RerunOptions, record_run_dir, run_blueprint
 from agent.run import start_run
-from agent.run_inputs import make_simulator
 from lettuce_mj.rerun_sink import open_recording, parse_sink
 
 
 def _assets(folder: Path) -> RunConfig:
-    sim = make_simulator(SimulatorConfig(kind="live"))
-    try:
-        save_images(folder / "images.npz", render_grid(sim, 50.0, progress=False))
-    finally:
-        sim.close()
-    torch.manual_seed(0)
-    save_torch(
-        folder / "cae.pt",
-        {"format": "lettuce-agent-cae", "preset": "fast", "model": CAE("fast").state_dict()},
-    )
     return with_overrides(
         RunConfig(),
-        {
+        grid_and_cae(folder)
+        | {
             "simulator.kind": "live",
             "simulator.spacing_mm": 100.0,
-            "data.images": str(folder / "images.npz"),
-            "cae.checkpoint": str(folder / "cae.pt"),
         },
     )
 

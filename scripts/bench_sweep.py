@@ -19,23 +19,9 @@ import time
 from pathlib import Path
 
 import numpy as np
+from bench_inputs import grid_and_cae
 
-from agent.cae_train import CAETrainConfig, train_cae
-from agent.config import SimulatorConfig
-from agent.data import render_grid, save_images
-from agent.run_inputs import make_simulator
 from agent.sweep import SweepSpec, run_sweep
-
-
-def _shared_inputs(folder: Path) -> dict:
-    sim = make_simulator(SimulatorConfig(kind="live"))
-    try:
-        images = render_grid(sim, 50.0, progress=False)
-    finally:
-        sim.close()
-    save_images(folder / "images.npz", images)
-    train_cae(images.gray, CAETrainConfig(epochs=1, batch_size=32), folder / "cae", progress=False)
-    return {"data.images": str(folder / "images.npz"), "cae.checkpoint": str(folder / "cae" / "cae.pt")}
 
 
 def run(quick: bool = False) -> list[dict]:
@@ -47,7 +33,8 @@ def run(quick: bool = False) -> list[dict]:
             base="paper",
             seeds=(0, 1),
             grid={"memory.mem_size": (0, 10, 20), "memory.p_em": (0.1, 0.01)},
-            overrides={"iterations": iterations, "loop.checkpoint_every": 100} | _shared_inputs(folder),
+            overrides={"iterations": iterations, "loop.checkpoint_every": 100}
+            | grid_and_cae(folder, cae_epochs=1),
         )
         runs = len(spec.seeds) * 6
         seconds, outs = {}, []

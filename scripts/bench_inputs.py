@@ -1,0 +1,36 @@
+"""What several benchmarks share: a live-rendered image grid of the default bed and a CAE.
+
+Not a section of its own (scripts/bench.py does not list it).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import torch
+
+from agent.cae import CAE
+from agent.cae_train import CAETrainConfig, train_cae
+from agent.checkpoint import save_torch
+from agent.config import SimulatorConfig
+from agent.data import render_grid, save_images
+from agent.run_inputs import make_simulator
+
+
+def grid_and_cae(folder: Path, cae_epochs: int = 0) -> dict[str, str]:
+    """Render the default bed every 50 mm into ``folder/images.npz`` and make a ``fast`` CAE
+    (seeded initial weights, or trained ``cae_epochs`` epochs on the grid); return the config
+    overrides that point a run at both."""
+    sim = make_simulator(SimulatorConfig(kind="live"))
+    try:
+        images = render_grid(sim, 50.0, progress=False)
+    finally:
+        sim.close()
+    save_images(folder / "images.npz", images)
+    cae = folder / "cae" / "cae.pt"
+    if cae_epochs:
+        train_cae(images.gray, CAETrainConfig(epochs=cae_epochs, batch_size=32), cae.parent, progress=False)
+    else:
+        torch.manual_seed(0)
+        save_torch(cae, {"format": "lettuce-agent-cae", "preset": "fast", "model": CAE("fast").state_dict()})
+    return {"data.images": str(folder / "images.npz"), "cae.checkpoint": str(cae)}
