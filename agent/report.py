@@ -47,6 +47,7 @@ class ConfigResult:
     baseline: dict[str, np.ndarray]  # model -> (seeds,) MSE of predicting the test-set mean
     goal_error_mm: np.ndarray  # (seeds, E) mean distance of the goal predictions to the goals
     run_dirs: list[Path]
+    loop_seconds: np.ndarray  # (seeds,) each run's own loop time over all its sessions
 
     def r2(self, model: str) -> np.ndarray:
         """(seeds, E) R² = 1 - MSE / mean-predictor MSE, each seed against its own test set."""
@@ -100,11 +101,18 @@ def collect(out_dir: Path) -> list[ConfigResult]:
                 {m: np.array([v[f"{m}_baseline"] for v in loaded]) for m in MODELS},
                 np.stack([v["goal_error_mm"] for v in loaded]),
                 [r.run_dir for r in mine],
+                np.array([_loop_seconds(r.run_dir) for r in mine]),
             )
         )
     if not results:
         raise ValueError(f"{out_dir} holds no finished runs yet; run `lettuce-agent sweep` first")
     return results
+
+
+def _loop_seconds(run_dir: Path) -> float:
+    """A finished run's loop time (its summary.json's time by part, summed over sessions)."""
+    summary = json.loads((run_dir / "summary.json").read_text())
+    return float(sum(summary["seconds_by_part_all_sessions"].values()))
 
 
 def _load_run(run: PlannedRun) -> dict[str, np.ndarray]:
@@ -143,6 +151,8 @@ def summary_rows(results: list[ConfigResult]) -> list[dict]:
             }
             row |= {statistic: _mean_sd_ci(result.per_seed(model, statistic)) for statistic in TESTED}
             row["goal_error_mm"] = _mean_sd_ci(result.goal_error_mm[:, -1]) if model == "inverse" else None
+            row["loop_seconds_min"] = float(result.loop_seconds.min())
+            row["loop_seconds_max"] = float(result.loop_seconds.max())
             rows.append(row)
     return rows
 
@@ -210,14 +220,15 @@ def _cell(stat: dict | None, digits: int = 3) -> str:
 def _markdown(rows: list[dict], tests: list[dict]) -> str:
     lines = [
         "| config | model | seeds | final MSE | mean predictor MSE | final R² | mean R² over run "
-        "| roughness of R² | final goal error (mm) |",
-        "|---|---|---|---|---|---|---|---|---|",
+        "| roughness of R² | final goal error (mm) | loop time per run (s) |",
+        "|---|---|---|---|---|---|---|---|---|---|",
     ]
     for row in rows:
         lines.append(
             f"| {row['config']} | {row['model']} | {row['seeds']} | {_cell(row['final_mse'], 4)} "
             f"| {_cell(row['mean_predictor_mse'], 4)} | {_cell(row['final_r2'], 2)} "
-            f"| {_cell(row['mean_r2'], 2)} | {_cell(row['roughness'], 2)} | {_cell(row['goal_error_mm'])} |"
+            f"| {_cell(row['mean_r2'], 2)} | {_cell(row['roughness'], 2)} | {_cell(row['goal_error_mm'])} "
+            f"| {row['loop_seconds_min']:.0f}–{row['loop_seconds_max']:.0f} |"
         )
     if tests:
         lines += [

@@ -106,6 +106,15 @@ def test_report_writes_figures_and_a_table_equal_to_the_metrics(pool_sweep, tmp_
         low, high = row["final_r2"]["ci95"]
         assert min(c[-1] for c in r2) <= low <= high <= max(c[-1] for c in r2)
         assert (row["goal_error_mm"] is None) == (row["model"] == "forward")
+        loop = [
+            sum(
+                json.loads((pool_sweep / "pool" / row["config"] / f"seed-{s}" / "summary.json").read_text())[
+                    "seconds_by_part_all_sessions"
+                ].values()
+            )
+            for s in (0, 1)
+        ]
+        assert (row["loop_seconds_min"], row["loop_seconds_max"]) == (min(loop), max(loop))
     # mem_size 2 against mem_size 0: 2 models x 3 statistics, each with p and BH q >= p.
     assert len(tests) == 6
     assert {(t["config"], t["versus"]) for t in tests} == {("mem_size-2", "mem_size-0")}
