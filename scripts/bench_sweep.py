@@ -6,13 +6,20 @@ The sweep is the paper's grid (mem_size {0, 10, 20} x p_em {0.1, 0.01}) at 2 see
 300 iterations (60 with --quick), at the paper's density (every 5 mm along a move, on the
 replay of the default bed's cached 5 mm scan), with a 50 mm image set and a briefly
 trained fast CAE shared by all runs for goals and tests. Ray's overhead per run is (Ray
-wall time - 2-worker pool wall time) / runs; the last row checks that all three wrote the
-same metrics. The full 30-run sweep's wall times are in docs/results.md (`time
-lettuce-agent sweep`).
+wall time - 2-worker pool wall time) / runs; a row checks that all three wrote the
+same metrics.
+
+The paper-density rows run the paper sweep itself (agent/sweeps/paper.toml, its cached
+scan and CAE, made first if missing) for one seed: 6 runs x 5000 iterations (500 with
+--quick) on 2 workers. The full sweep (5 seeds, 30 runs) is projected from it: 2 workers
+5x its wall time (seeds take about equally long), Ray that plus 30x Ray's overhead per
+run, 1 worker 5x the sum of its runs' own times (each run had a core to itself).
+Target on a 2-core CPU: the 30-run sweep <= 75 min on 2 workers.
 """
 
 from __future__ import annotations
 
+import json
 import sys
 import tempfile
 import time
@@ -21,10 +28,59 @@ from pathlib import Path
 import numpy as np
 from bench_inputs import grid_and_cae
 
-from agent.sweep import SweepSpec, run_sweep
+from agent.sweep import DEFAULT_SWEEP, SweepSpec, load_sweep, run_sweep
 
 
 def run(quick: bool = False) -> list[dict]:
+    rows = small_sweep(quick)
+    ray_overhead = next(r["value"] for r in rows if r["benchmark"].startswith("Ray overhead"))
+    return rows + paper_density_sweep(quick, ray_overhead)
+
+
+def paper_density_sweep(quick: bool, ray_overhead_s: float) -> list[dict]:
+    """One seed of the paper sweep on 2 workers, and the full sweep projected from it."""
+    spec = load_sweep(DEFAULT_SWEEP)
+    iterations = 500 if quick else spec.overrides["iterations"]
+    one_seed = SweepSpec(
+        base=spec.base,
+        seeds=spec.seeds[:1],
+        grid=spec.grid,
+        overrides=spec.overrides | {"iterations": iterations},
+    )
+    seeds = len(spec.seeds)
+    with tempfile.TemporaryDirectory() as temp:
+        started = time.perf_counter()
+        run_sweep(one_seed, Path(temp), workers=2, progress=False)
+        wall = time.perf_counter() - started
+        run_seconds = [
+            json.loads(p.read_text())["seconds_this_session"]
+            for p in Path(temp).glob("*/seed-*/summary.json")
+        ]
+    runs = len(run_seconds)
+    label = f"paper sweep, 1 seed ({runs} runs x {iterations} it)"
+    return [
+        {"benchmark": f"{label}, 2 workers, wall", "value": wall, "unit": "s"},
+        {"benchmark": f"{label}, its runs' loop times, sum", "value": sum(run_seconds), "unit": "s"},
+        {
+            "benchmark": f"  projected {seeds * runs}-run sweep, 2 workers",
+            "value": seeds * wall / 60,
+            "unit": "min",
+        },
+        {
+            "benchmark": f"  projected {seeds * runs}-run sweep, Ray local (2 CPUs)",
+            "value": (seeds * wall + seeds * runs * ray_overhead_s) / 60,
+            "unit": "min",
+        },
+        {
+            "benchmark": f"  projected {seeds * runs}-run sweep, 1 worker",
+            "value": seeds * sum(run_seconds) / 60,
+            "unit": "min",
+        },
+    ]
+
+
+def small_sweep(quick: bool) -> list[dict]:
+    """A 12-run sweep at 300 iterations on the pool (1 and 2 workers) and on local Ray."""
     iterations = 60 if quick else 300
     rows = []
     with tempfile.TemporaryDirectory() as temp:
