@@ -1,7 +1,7 @@
 """Rerun recordings of curiosity runs: live from the loop (:class:`RunRecorder`), or afterwards
 from a run directory (:func:`record_run_dir`).
 
-Beside the world of :mod:`lettuce_mj.recording` (bed, plants, moving gantry, camera) a run
+Beside the world of :mod:`lettuce_mj.viewing.recording` (bed, plants, moving gantry, camera) a run
 records, on the ``iteration`` timeline:
 
 - ``agent/goals``: the goal images as one mosaic (goal ``i`` at row ``i // 3``, column ``i % 3``);
@@ -36,17 +36,23 @@ import rerun.blueprint as rrb
 import torch
 from scipy.spatial import ConvexHull, QhullError
 
-from agent.cae import CAE
-from agent.checkpoint import load_npz
-from agent.data import WORKSPACE_MM
-from agent.simulator import Samples, Simulator
-from lettuce_mj.rerun_entities import CHANNEL_ENTITIES, WORLD, camera_view, image_archetype, object_color
-from lettuce_mj.rerun_sink import RerunSink, open_recording
+from agent.learner.simulator import Samples, Simulator
+from agent.networks.cae import CAE
+from agent.runs.checkpoint import load_npz
+from agent.runs.data import WORKSPACE_MM
+from lettuce_mj.viewing.rerun_entities import (
+    CHANNEL_ENTITIES,
+    WORLD,
+    camera_view,
+    image_archetype,
+    object_color,
+)
+from lettuce_mj.viewing.rerun_sink import RerunSink, open_recording
 
 RUN_FILE_REMEDY = "is it a run directory of `lettuce-agent run`? Resume or rerun the run"
 
 if TYPE_CHECKING:
-    from agent.loop import LoopState
+    from agent.learner.loop import LoopState
 
 DEFAULT_IMAGE_EVERY = 10
 APPLICATION_ID = "lettuce-agent"
@@ -303,7 +309,7 @@ def run_identity(run_dir: Path) -> dict:
     """``open_recording`` keywords naming a run: a recording id derived from the run directory
     and its config (so a resumed run's recording merges with the first one's in the viewer),
     a name, and the config, seed, layout and package versions as recording properties."""
-    from agent.provenance import git_commit, package_versions
+    from agent.runs.provenance import git_commit, package_versions
 
     run_dir = Path(run_dir).resolve()
     config_text = (run_dir / "config.toml").read_text()
@@ -361,8 +367,8 @@ def record_run_dir(
     """Turn a run directory's logs into ``recording``; return the number of iterations recorded."""
     from tqdm import tqdm
 
-    from agent.config import load_config
-    from agent.run_inputs import image_set, make_simulator, trained_cae
+    from agent.runs.config import load_config
+    from agent.runs.run_inputs import image_set, make_simulator, trained_cae
 
     run_dir = Path(run_dir)
     check_run_dir(run_dir)

@@ -22,10 +22,10 @@ import numpy as np
 import torch
 from bench_inputs import grid_and_cae
 
-from agent.cae import CAE, autocast, to_tensor
-from agent.config import RunConfig, SimulatorConfig, with_overrides
-from agent.run import start_run
-from agent.run_inputs import replay_dataset
+from agent.networks.cae import CAE, autocast, to_tensor
+from agent.runs.config import RunConfig, SimulatorConfig, with_overrides
+from agent.runs.run import start_run
+from agent.runs.run_inputs import replay_dataset
 
 
 def cae_speed(preset: str, quick: bool) -> list[dict]:

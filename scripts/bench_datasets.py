@@ -17,10 +17,10 @@ from pathlib import Path
 
 import numpy as np
 
-from lettuce_mj.dataset import Grid
-from lettuce_mj.gantry import Gantry, GantryConfig
-from lettuce_mj.replay import ReplaySimulator
-from lettuce_mj.scan import ScanConfig, SceneSource, scan
+from lettuce_mj.datasets.dataset import Grid
+from lettuce_mj.datasets.replay import ReplaySimulator
+from lettuce_mj.datasets.scan import ScanConfig, SceneSource, scan
+from lettuce_mj.sim.gantry import Gantry, GantryConfig
 
 
 def bare_render_rate(source: SceneSource, count: int) -> float:

@@ -3,8 +3,8 @@
     python scripts/bench_fit.py [--quick]
 
 One minibatch step of both models (batch 16; a mem-20 fit is 2 epochs over 336 samples,
-42 steps) on the fused path (agent/fused.py), on the autograd reference
-(agent/models.py), and the floor: only the matrix products of a step's shapes, forward
+42 steps) on the fused path (agent/networks/fused.py), on the autograd reference
+(agent/networks/models.py), and the floor: only the matrix products of a step's shapes, forward
 and backward, into preallocated tensors. All on one thread, interleaved rounds, best of
 each. Targets on a 2-core CPU: fused >= 2x faster than autograd, within 1.5x of the
 floor. The lockstep rows time the largest product of 5 runs as one batched ``bmm`` (runs
@@ -20,9 +20,9 @@ from pathlib import Path
 
 import torch
 
-from agent.config import ModelsConfig
-from agent.fused import FusedMLP
-from agent.models import OnlineModel, forward_model, inverse_model
+from agent.networks.fused import FusedMLP
+from agent.networks.models import OnlineModel, forward_model, inverse_model
+from agent.runs.config import ModelsConfig
 
 FIT_ROWS = 336  # a mem-20 fit: 16 new samples + 320 in memory
 

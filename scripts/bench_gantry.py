@@ -9,9 +9,9 @@ import time
 
 import numpy as np
 
-from lettuce_mj._gl import import_mujoco
-from lettuce_mj.bed import load_scene
-from lettuce_mj.gantry import Gantry, GantryConfig
+from lettuce_mj.beds.bed import load_scene
+from lettuce_mj.sim._gl import import_mujoco
+from lettuce_mj.sim.gantry import Gantry, GantryConfig
 
 mujoco = import_mujoco()
 

@@ -9,12 +9,12 @@ from pathlib import Path
 
 import torch
 
-from agent.cae import CAE
-from agent.cae_train import CAETrainConfig, train_cae
-from agent.checkpoint import save_torch
-from agent.config import SimulatorConfig
-from agent.data import render_grid, save_images
-from agent.run_inputs import make_simulator
+from agent.networks.cae import CAE
+from agent.networks.cae_train import CAETrainConfig, train_cae
+from agent.runs.checkpoint import save_torch
+from agent.runs.config import SimulatorConfig
+from agent.runs.data import render_grid, save_images
+from agent.runs.run_inputs import make_simulator
 
 
 def grid_and_cae(folder: Path, cae_epochs: int = 0) -> dict[str, str]:

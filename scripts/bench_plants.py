@@ -13,9 +13,9 @@ import time
 
 import numpy as np
 
-from lettuce_mj.bed import load_scene
-from lettuce_mj.gantry import Gantry
-from lettuce_mj.plants import DEFAULT_LOD, SPECIES, PlantParams, generate_plant
+from lettuce_mj.beds.bed import load_scene
+from lettuce_mj.beds.plants import DEFAULT_LOD, SPECIES, PlantParams, generate_plant
+from lettuce_mj.sim.gantry import Gantry
 
 
 def _seconds(function, repeats: int) -> float:

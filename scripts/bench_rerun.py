@@ -21,10 +21,10 @@ from pathlib import Path
 import numpy as np
 from bench_inputs import grid_and_cae
 
-from agent.config import RunConfig, with_overrides
 from agent.recording import APPLICATION_ID, DEFAULT_IMAGE_EVERY, RerunOptions, record_run_dir, run_blueprint
-from agent.run import start_run
-from lettuce_mj.rerun_sink import open_recording, parse_sink
+from agent.runs.config import RunConfig, with_overrides
+from agent.runs.run import start_run
+from lettuce_mj.viewing.rerun_sink import open_recording, parse_sink
 
 
 def _assets(folder: Path) -> RunConfig:

@@ -28,7 +28,7 @@ from pathlib import Path
 import numpy as np
 from bench_inputs import grid_and_cae
 
-from agent.sweep import DEFAULT_SWEEP, SweepSpec, load_sweep, run_sweep
+from agent.runs.sweep import DEFAULT_SWEEP, SweepSpec, load_sweep, run_sweep
 
 
 def run(quick: bool = False) -> list[dict]:

@@ -2,8 +2,8 @@
 
 import pytest
 
-from lettuce_mj.gantry import Gantry, GantryConfig
-from lettuce_mj.scene import Marker, marker_scene
+from lettuce_mj.sim.gantry import Gantry, GantryConfig
+from lettuce_mj.sim.scene import Marker, marker_scene
 
 
 @pytest.fixture(scope="session")
@@ -28,10 +28,10 @@ def make_gantry(one_marker_scene):
 @pytest.fixture(scope="session")
 def assets(tmp_path_factory):
     """A 16 x 16 grid of the default bed (50 mm apart) and a fast CAE trained on it (30 epochs)."""
-    from agent.cae_train import CAETrainConfig, train_cae
-    from agent.config import SimulatorConfig
-    from agent.data import load_images, render_grid, save_images
-    from agent.run_inputs import make_simulator
+    from agent.networks.cae_train import CAETrainConfig, train_cae
+    from agent.runs.config import SimulatorConfig
+    from agent.runs.data import load_images, render_grid, save_images
+    from agent.runs.run_inputs import make_simulator
 
     root = tmp_path_factory.mktemp("agent-assets")
     sim = make_simulator(SimulatorConfig(kind="live"))

@@ -8,9 +8,9 @@ import sys
 import numpy as np
 import pytest
 
-from agent.cae import CAE
-from agent.checkpoint import save_torch
-from agent.cli import main
+from agent.cli.main import main
+from agent.networks.cae import CAE
+from agent.runs.checkpoint import save_torch
 
 
 def lettuce_agent(monkeypatch, capsys, *args: str) -> tuple[int, str]:
@@ -158,13 +158,13 @@ def test_disk_and_memory_errors_are_one_line_with_exit_2(monkeypatch, capsys, tm
     def fail(*args, **kwargs):
         raise error
 
-    monkeypatch.setattr("agent.figures.run_figures", fail)
+    monkeypatch.setattr("agent.results.figures.run_figures", fail)
     code, text = lettuce_agent(monkeypatch, capsys, "figures", str(tmp_path))
     assert code == 2 and text.startswith("error: ") and len(text.strip().splitlines()) == 1, text
     assert message in text
 
 
-@pytest.mark.parametrize("tool", ["lettuce_mj.cli", "agent.cli"])
+@pytest.mark.parametrize("tool", ["lettuce_mj.cli.main", "agent.cli.main"])
 def test_both_tools_print_the_package_version(tool):
     import subprocess
     from importlib.metadata import version

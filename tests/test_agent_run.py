@@ -14,14 +14,14 @@ import numpy as np
 import pytest
 import torch
 
-from agent.cae import load_cae
-from agent.checkpoint import save_torch
-from agent.config import RunConfig, to_toml, with_overrides
-from agent.data import load_images
-from agent.figures import run_figures
-from agent.loop import new_state, run_iterations
-from agent.run import configure_torch, make_targets, resume_run, start_run
-from agent.run_inputs import make_simulator
+from agent.learner.loop import new_state, run_iterations
+from agent.networks.cae import load_cae
+from agent.results.figures import run_figures
+from agent.runs.checkpoint import save_torch
+from agent.runs.config import RunConfig, to_toml, with_overrides
+from agent.runs.data import load_images
+from agent.runs.run import configure_torch, make_targets, resume_run, start_run
+from agent.runs.run_inputs import make_simulator
 from lettuce_mj.files import LockedError, exclusive_lock
 
 
@@ -78,7 +78,7 @@ def test_a_fit_every_16_samples_on_new_samples_plus_memory(assets):
 
 
 def test_test_images_can_be_held_out_of_the_cae_training(assets):
-    from agent.cae_train import split
+    from agent.networks.cae_train import split
 
     images, cae = load_images(assets / "images.npz"), load_cae(assets / "cae" / "cae.pt")
     config = small_config(assets, **{"data.test_from": "cae-held-out", "data.test_size": 20})
@@ -130,7 +130,7 @@ def test_sigkill_then_resume_gives_the_uninterrupted_metrics(assets, reference_r
     command = [
         sys.executable,
         "-c",
-        "from agent.cli import main; main()",
+        "from agent.cli.main import main; main()",
         "run",
         "--config",
         str(config_path),
@@ -157,7 +157,7 @@ def test_the_forward_model_learns_beyond_the_mean_with_memory(assets, tmp_path):
     """The configuration docs/results.md recommends (one-slot memory), on a small replay:
     the forward model beats predicting the test-set mean (R² >= 0.3), memory helps, and
     R² is what metrics.npz and summary.json report."""
-    from agent.config import load_config
+    from agent.runs.config import load_config
 
     replay = {
         "data.images": str(assets / "images.npz"),
@@ -198,7 +198,7 @@ def test_figures_from_a_run_directory(reference_run):
 
 
 def test_the_authors_preset_runs_one_image_per_move_and_a_sliding_window(assets, tmp_path):
-    from agent.config import load_config
+    from agent.runs.config import load_config
 
     overrides = {
         "data.images": str(assets / "images.npz"),
@@ -268,11 +268,11 @@ def test_resume_refuses_a_config_that_differs_from_the_checkpoint(assets, tmp_pa
 
 def test_paper_defaults_replay_a_cached_scan_every_5_mm(assets, tmp_path, monkeypatch):
     """With no dataset the default replay scans the bed once, caches it, and samples every 5 mm."""
-    from agent.config import SimulatorConfig
-    from agent.run_inputs import replay_dataset
-    from lettuce_mj import scan as scan_module
-    from lettuce_mj.layout import save_layout
-    from lettuce_mj.layout_generators import grid_layout
+    from agent.runs.config import SimulatorConfig
+    from agent.runs.run_inputs import replay_dataset
+    from lettuce_mj.beds.layout import save_layout
+    from lettuce_mj.beds.layout_generators import grid_layout
+    from lettuce_mj.datasets import scan as scan_module
 
     monkeypatch.setenv("LETTUCE_MJ_CACHE", str(tmp_path / "cache"))
     layout = save_layout(grid_layout(3, columns=2, rows=1, spacing_mm=200.0), tmp_path / "bed.json")
@@ -373,12 +373,12 @@ def test_diverging_models_stop_the_run_with_a_clear_error(assets, tmp_path):
 def test_the_cached_scan_is_remade_when_half_created_and_awaited_when_busy(tmp_path, monkeypatch):
     import threading
 
-    from agent.config import SimulatorConfig
-    from agent.run_inputs import replay_dataset
-    from lettuce_mj.dataset import Grid, create_dataset, open_dataset
-    from lettuce_mj.layout import save_layout
-    from lettuce_mj.layout_generators import grid_layout
-    from lettuce_mj.scan import ScanConfig
+    from agent.runs.config import SimulatorConfig
+    from agent.runs.run_inputs import replay_dataset
+    from lettuce_mj.beds.layout import save_layout
+    from lettuce_mj.beds.layout_generators import grid_layout
+    from lettuce_mj.datasets.dataset import Grid, create_dataset, open_dataset
+    from lettuce_mj.datasets.scan import ScanConfig
 
     monkeypatch.setenv("LETTUCE_MJ_CACHE", str(tmp_path / "cache"))
     layout = save_layout(grid_layout(3, columns=1, rows=1), tmp_path / "bed.json")
@@ -406,3 +406,24 @@ def test_the_cached_scan_is_remade_when_half_created_and_awaited_when_busy(tmp_p
     assert replay_dataset(config) == path and open_dataset(path).complete
     assert time.monotonic() - started >= 1.0  # it waited for the other writer
     holder.join()
+
+
+def test_a_checkpoint_naming_the_log_by_its_path_before_the_regroup_still_loads(tmp_path, monkeypatch):
+    import types
+    import zipfile
+
+    from agent.learner.loop import Log
+    from agent.runs.run import CHECKPOINT_FORMAT, load_run_checkpoint
+
+    log = Log(goal=[3, 1])
+    old_module = types.ModuleType("agent.loop")
+    old_module.Log = Log
+    monkeypatch.setitem(sys.modules, "agent.loop", old_module)
+    monkeypatch.setattr(Log, "__module__", "agent.loop")
+    save_torch(tmp_path / "checkpoint.pt", {"format": CHECKPOINT_FORMAT, "log": log})
+    monkeypatch.undo()
+    with zipfile.ZipFile(tmp_path / "checkpoint.pt") as archive:
+        pickled = archive.read(next(n for n in archive.namelist() if n.endswith("data.pkl")))
+    assert b"agent.loop\nLog" in pickled and b"agent.learner" not in pickled
+    loaded = load_run_checkpoint(tmp_path / "checkpoint.pt")
+    assert isinstance(loaded["log"], Log) and loaded["log"].goal == [3, 1]

@@ -6,9 +6,14 @@ import numpy as np
 import pytest
 import torch
 
-from agent.cae import CAE, LATENT_SIZE, load_cae
-from agent.checkpoint import save_torch
-from agent.config import (
+from agent.learner.goals import choose_goals
+from agent.learner.interest import InterestModel
+from agent.learner.memory import EpisodicMemory, FitBatcher
+from agent.networks.cae import CAE, LATENT_SIZE, load_cae
+from agent.networks.fused import FusedMLP
+from agent.networks.models import OnlineModel, forward_model, inverse_model
+from agent.runs.checkpoint import save_torch
+from agent.runs.config import (
     InterestConfig,
     ModelsConfig,
     RunConfig,
@@ -17,12 +22,7 @@ from agent.config import (
     to_toml,
     with_overrides,
 )
-from agent.data import load_images
-from agent.fused import FusedMLP
-from agent.goals import choose_goals
-from agent.interest import InterestModel
-from agent.memory import EpisodicMemory, FitBatcher
-from agent.models import OnlineModel, forward_model, inverse_model
+from agent.runs.data import load_images
 
 
 def parameters(module: torch.nn.Module) -> int:
@@ -347,7 +347,7 @@ def test_overrides_are_validated():
 
 
 def test_cae_training_checkpoints_each_epoch_and_resumes(tmp_path):
-    from agent.cae_train import CAETrainConfig, train_cae
+    from agent.networks.cae_train import CAETrainConfig, train_cae
 
     rng = np.random.default_rng(6)
     gray = (rng.random((40, 64, 64)) * np.linspace(0, 255, 64)).astype(np.uint8)  # learnable gradients
@@ -367,8 +367,8 @@ def test_cae_training_checkpoints_each_epoch_and_resumes(tmp_path):
 
 def test_the_cached_cae_is_keyed_by_the_images_content_not_their_path(tmp_path, monkeypatch):
     """An image set rewritten in place (another bed, same file name) gets a CAE of its own."""
-    from agent.data import ImageSet, load_images, save_images
-    from agent.run_inputs import trained_cae
+    from agent.runs.data import ImageSet, load_images, save_images
+    from agent.runs.run_inputs import trained_cae
 
     monkeypatch.setenv("LETTUCE_MJ_CACHE", str(tmp_path / "cache"))
     rng = np.random.default_rng(3)
@@ -386,7 +386,7 @@ def test_the_cached_cae_is_keyed_by_the_images_content_not_their_path(tmp_path, 
 def test_the_recommended_preset_is_the_adam_sweeps_configuration():
     from pathlib import Path
 
-    from agent.sweep import load_sweep, plan
+    from agent.runs.sweep import load_sweep, plan
 
     sweep = load_sweep(Path(__file__).resolve().parents[1] / "agent" / "sweeps" / "one-slot-adam.toml")
     lp_with_memory = next(

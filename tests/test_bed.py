@@ -7,7 +7,7 @@ import cv2
 import numpy as np
 import pytest
 
-from lettuce_mj.bed import (
+from lettuce_mj.beds.bed import (
     build_scene,
     cache_dir,
     load_scene,
@@ -15,10 +15,10 @@ from lettuce_mj.bed import (
     render_overview,
     soil_texture,
 )
-from lettuce_mj.cli import main
-from lettuce_mj.gantry import Gantry, GantryConfig
-from lettuce_mj.layout import Layout, Lighting, Plant, Soil, load_layout, save_layout
+from lettuce_mj.beds.layout import Layout, Lighting, Plant, Soil, load_layout, save_layout
+from lettuce_mj.cli.main import main
 from lettuce_mj.resources import asset_path
+from lettuce_mj.sim.gantry import Gantry, GantryConfig
 
 OVERVIEW_PX = 512
 

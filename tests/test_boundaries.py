@@ -5,16 +5,23 @@ import sys
 
 import pytest
 
-LEARNER = ("agent.loop", "agent.run", "agent.recording", "agent.cli", "agent.sweep", "agent.report")
+LEARNER = (
+    "agent.learner.loop",
+    "agent.runs.run",
+    "agent.recording",
+    "agent.cli.main",
+    "agent.runs.sweep",
+    "agent.results.report",
+)
 SIMULATOR = (
-    "lettuce_mj.cli",
-    "lettuce_mj.gantry",
-    "lettuce_mj.replay",
-    "lettuce_mj.scan",
-    "lettuce_mj.recording",
-    "lettuce_mj.env",
-    "lettuce_mj.gym",
-    "lettuce_mj.bed_export",
+    "lettuce_mj.cli.main",
+    "lettuce_mj.sim.gantry",
+    "lettuce_mj.datasets.replay",
+    "lettuce_mj.datasets.scan",
+    "lettuce_mj.viewing.recording",
+    "lettuce_mj.envs.dm_env",
+    "lettuce_mj.envs.gym",
+    "lettuce_mj.beds.bed_export",
 )
 
 
@@ -41,8 +48,8 @@ def test_a_kinematic_replay_runs_without_mujoco(tmp_path):
     """The replay needs the path and the recording, not MuJoCo (only physics mode builds a model)."""
     code = (
         "import sys, numpy as np\n"
-        "from lettuce_mj.dataset import GridImages\n"
-        "from lettuce_mj.replay import ReplaySimulator\n"
+        "from lettuce_mj.datasets.dataset import GridImages\n"
+        "from lettuce_mj.datasets.replay import ReplaySimulator\n"
         "grid = np.array([(x, y) for y in range(0, 751, 50) for x in range(0, 751, 50)], float)\n"
         "images = GridImages(grid, {'gray': np.zeros((len(grid), 64, 64), np.uint8)})\n"
         "with ReplaySimulator(images, spacing_mm=5.0) as replay:\n"

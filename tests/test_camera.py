@@ -3,9 +3,9 @@
 import numpy as np
 import pytest
 
-from lettuce_mj.camera import CameraRenderer
-from lettuce_mj.gantry import Gantry, GantryConfig
-from lettuce_mj.scene import Marker, marker_scene
+from lettuce_mj.sim.camera import CameraRenderer
+from lettuce_mj.sim.gantry import Gantry, GantryConfig
+from lettuce_mj.sim.scene import Marker, marker_scene
 
 MARKER = (300.0, 400.0)  # the conftest marker, mm
 

@@ -8,10 +8,10 @@ import sys
 import numpy as np
 import pytest
 
-from lettuce_mj.dataset import DatasetError, Grid, open_dataset, verify_dataset
-from lettuce_mj.export import ExportError, export_folder, load_image_folder
-from lettuce_mj.layout_generators import grid_layout
-from lettuce_mj.scan import ScanConfig, SceneSource, scan
+from lettuce_mj.beds.layout_generators import grid_layout
+from lettuce_mj.datasets.dataset import DatasetError, Grid, open_dataset, verify_dataset
+from lettuce_mj.datasets.export import ExportError, export_folder, load_image_folder
+from lettuce_mj.datasets.scan import ScanConfig, SceneSource, scan
 
 
 @pytest.fixture(scope="module")
@@ -139,7 +139,7 @@ def test_verify_of_a_store_with_several_damaged_chunks_is_one_line(damaged):
     command = [
         sys.executable,
         "-c",
-        "from lettuce_mj.cli import main; main()",
+        "from lettuce_mj.cli.main import main; main()",
         "scan",
         "verify",
         str(damaged),

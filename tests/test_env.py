@@ -5,7 +5,7 @@ import pytest
 from absl.testing import absltest
 from dm_env import test_utils
 
-from lettuce_mj.env import GantryEnvironment
+from lettuce_mj.envs.dm_env import GantryEnvironment
 
 
 @pytest.fixture
@@ -57,7 +57,7 @@ class TestDmEnvContract(test_utils.EnvironmentTestMixin, absltest.TestCase):
     """dm_env's own checks: specs hold on reset, on a fresh step and over long random runs."""
 
     def make_object_under_test(self):
-        from lettuce_mj.scene import Marker, marker_scene
+        from lettuce_mj.sim.scene import Marker, marker_scene
 
         scene = marker_scene([Marker(x_mm=300.0, y_mm=400.0, radius_mm=20.0, height_mm=10.0)])
         environment = GantryEnvironment(scene, control_timestep_s=0.5, time_limit_s=5.0)

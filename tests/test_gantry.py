@@ -5,7 +5,7 @@ import math
 import numpy as np
 import pytest
 
-from lettuce_mj.gantry import Gantry, GantryConfig
+from lettuce_mj.sim.gantry import Gantry, GantryConfig
 
 
 def test_physics_move_ends_within_half_mm_of_target(make_gantry):
@@ -112,7 +112,7 @@ def test_bad_gantry_config_is_rejected(config, field):
 
 
 def test_view_culling_draws_the_same_pixels():
-    from lettuce_mj.bed import load_scene
+    from lettuce_mj.beds.bed import load_scene
 
     scene = load_scene()
     groups_before = scene.model.geom_group.copy()

@@ -6,11 +6,11 @@ import sys
 
 import pytest
 
-from lettuce_mj._gl import backend_problem
+from lettuce_mj.sim._gl import backend_problem
 
 RENDER_SNIPPET = (
-    "from lettuce_mj.scene import placeholder_scene\n"
-    "from lettuce_mj.gantry import Gantry\n"
+    "from lettuce_mj.sim.scene import placeholder_scene\n"
+    "from lettuce_mj.sim.gantry import Gantry\n"
     "Gantry(placeholder_scene()).render_at(10, 10)\n"
 )
 

@@ -7,11 +7,11 @@ import numpy as np
 import pytest
 from gymnasium.utils.env_checker import check_env
 
-from lettuce_mj.dataset import Grid
-from lettuce_mj.gym import GantryGymEnv
-from lettuce_mj.layout import save_layout
-from lettuce_mj.layout_generators import grid_layout
-from lettuce_mj.scan import ScanConfig, SceneSource, scan
+from lettuce_mj.beds.layout import save_layout
+from lettuce_mj.beds.layout_generators import grid_layout
+from lettuce_mj.datasets.dataset import Grid
+from lettuce_mj.datasets.scan import ScanConfig, SceneSource, scan
+from lettuce_mj.envs.gym import GantryGymEnv
 
 
 @pytest.fixture(scope="module")
@@ -28,7 +28,7 @@ def store(tmp_path_factory, layout):
 
 
 def made(env_id, **kwargs):
-    return gymnasium.make(f"lettuce_mj.gym:{env_id}", **kwargs)
+    return gymnasium.make(f"lettuce_mj.envs.gym:{env_id}", **kwargs)
 
 
 @pytest.mark.parametrize(
@@ -75,7 +75,7 @@ def test_reset_seeds_the_start_and_the_layout_choice(layout, tmp_path):
 
 
 def test_a_vector_env_of_two_steps(layout):
-    envs = gymnasium.make_vec("lettuce_mj.gym:LettuceGantry-v0", num_envs=2, layouts=(layout,))
+    envs = gymnasium.make_vec("lettuce_mj.envs.gym:LettuceGantry-v0", num_envs=2, layouts=(layout,))
     obs, _ = envs.reset(seed=1)
     assert obs["gray"].shape == (2, 64, 64) and not np.array_equal(obs["position"][0], obs["position"][1])
     for _ in range(2):

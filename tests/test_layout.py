@@ -8,8 +8,7 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from lettuce_mj.cli import main
-from lettuce_mj.layout import (
+from lettuce_mj.beds.layout import (
     SCHEMA_VERSION,
     Layout,
     LayoutError,
@@ -19,7 +18,8 @@ from lettuce_mj.layout import (
     load_layout,
     save_layout,
 )
-from lettuce_mj.layout_generators import PlantMix, grid_layout, random_layout, rows_layout
+from lettuce_mj.beds.layout_generators import PlantMix, grid_layout, random_layout, rows_layout
+from lettuce_mj.cli.main import main
 from lettuce_mj.resources import asset_path
 
 
@@ -223,7 +223,7 @@ def test_generators_refuse_a_spacing_no_plant_fits():
 
 
 def test_missing_layout_file_names_the_fix(tmp_path):
-    from lettuce_mj.layout import LayoutError, load_layout
+    from lettuce_mj.beds.layout import LayoutError, load_layout
 
     with pytest.raises(LayoutError, match="does not exist; make one with `lettuce-mj layout new"):
         load_layout(tmp_path / "nope.json")
@@ -307,7 +307,7 @@ def test_a_bed_exports_to_glb_and_ply_with_every_plant(tmp_path, suffix, monkeyp
 
 
 def test_a_bed_export_refuses_another_format(tmp_path):
-    from lettuce_mj.bed_export import export_bed
+    from lettuce_mj.beds.bed_export import export_bed
 
     with pytest.raises(ValueError, match=r"bed.obj: export to .glb or .ply"):
         export_bed(

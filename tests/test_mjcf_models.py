@@ -5,8 +5,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from lettuce_mj._gl import import_mujoco
 from lettuce_mj.resources import mjcf_path
+from lettuce_mj.sim._gl import import_mujoco
 
 mujoco = import_mujoco()
 

@@ -6,7 +6,7 @@ import sys
 import numpy as np
 import pytest
 
-from lettuce_mj.plants import (
+from lettuce_mj.beds.plants import (
     GANTRY_MAX_RAY_ANGLE_DEG,
     LEAF_COUNT_RANGE,
     LODS,
@@ -23,7 +23,7 @@ STAGES_DAYS = (15.0, 35.0, 70.0)
 def test_mesh_hash_is_stable_across_processes():
     params = PlantParams("oakleaf", seed=11, age_days=40.0, ruffle=0.4)
     code = (
-        "from lettuce_mj.plants import PlantParams, generate_plant;"
+        "from lettuce_mj.beds.plants import PlantParams, generate_plant;"
         "print(generate_plant(PlantParams('oakleaf', seed=11, age_days=40.0, ruffle=0.4)).digest())"
     )
     other = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)

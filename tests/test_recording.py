@@ -13,11 +13,11 @@ import rerun as rr
 from rerun.chunk import RrdReader
 from typer.testing import CliRunner
 
-from lettuce_mj.bed import load_scene
-from lettuce_mj.cli import app
-from lettuce_mj.gantry import Gantry, GantryConfig
-from lettuce_mj.recording import CHANNEL_ENTITIES, SceneLogger
-from lettuce_mj.rerun_sink import RerunSink, open_recording, parse_sink
+from lettuce_mj.beds.bed import load_scene
+from lettuce_mj.cli.main import app
+from lettuce_mj.sim.gantry import Gantry, GantryConfig
+from lettuce_mj.viewing.recording import CHANNEL_ENTITIES, SceneLogger
+from lettuce_mj.viewing.rerun_sink import RerunSink, open_recording, parse_sink
 
 
 @dataclass
@@ -170,7 +170,7 @@ def test_spawn_without_a_display_is_refused_instead_of_hanging(monkeypatch):
     command = [
         sys.executable,
         "-c",
-        "from lettuce_mj.cli import main; main()",
+        "from lettuce_mj.cli.main import main; main()",
         "view",
         "assets/default_bed.json",
     ]
@@ -209,8 +209,8 @@ def test_a_failed_recording_leaves_no_file(tmp_path):
 
 
 def test_scan_view_makes_positions_and_images_scrubbable(tmp_path):
-    from lettuce_mj.dataset import Grid
-    from lettuce_mj.scan import ScanConfig, SceneSource, scan
+    from lettuce_mj.datasets.dataset import Grid
+    from lettuce_mj.datasets.scan import ScanConfig, SceneSource, scan
 
     config = ScanConfig(grid=Grid(250.0, 0.0, 750.0), channels=("gray", "segmentation"), chunk_len=6)
     dataset = scan(tmp_path / "bed.zarr", SceneSource.from_file(), config, progress=False)
@@ -232,7 +232,7 @@ def test_scan_view_makes_positions_and_images_scrubbable(tmp_path):
 
 
 def _agent(*args: str):
-    from agent.cli import app as agent_app
+    from agent.cli.main import app as agent_app
 
     return CliRunner().invoke(agent_app, list(args))
 

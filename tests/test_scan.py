@@ -12,12 +12,12 @@ import time
 import numpy as np
 import pytest
 
-from lettuce_mj.dataset import DatasetError, Grid, create_dataset, open_dataset, verify_dataset
+from lettuce_mj.beds.layout import LayoutError, save_layout
+from lettuce_mj.beds.layout_generators import grid_layout
+from lettuce_mj.datasets.dataset import DatasetError, Grid, create_dataset, open_dataset, verify_dataset
+from lettuce_mj.datasets.scan import ScanConfig, ScanError, SceneSource, scan
 from lettuce_mj.files import exclusive_lock
-from lettuce_mj.gantry import Gantry, GantryConfig
-from lettuce_mj.layout import LayoutError, save_layout
-from lettuce_mj.layout_generators import grid_layout
-from lettuce_mj.scan import ScanConfig, ScanError, SceneSource, scan
+from lettuce_mj.sim.gantry import Gantry, GantryConfig
 
 SMALL = ScanConfig(grid=Grid(20.0, 260.0, 360.0), chunk_len=8)  # 6 x 6 positions, 5 chunks
 
@@ -104,7 +104,7 @@ def test_a_scan_killed_with_sigkill_resumes_without_gaps_or_duplicates(tmp_path,
     command = [
         sys.executable,
         "-c",
-        "from lettuce_mj.cli import main; main()",
+        "from lettuce_mj.cli.main import main; main()",
         "scan",
         "run",
         str(output),
@@ -195,7 +195,7 @@ def test_a_wrong_layout_file_is_a_clear_error_before_anything_is_written(tmp_pat
         [
             sys.executable,
             "-c",
-            "from lettuce_mj.cli import main; main()",
+            "from lettuce_mj.cli.main import main; main()",
             "scan",
             "run",
             str(output),
@@ -241,7 +241,7 @@ def test_a_store_killed_while_being_created_can_be_overwritten(tmp_path, source)
 def test_a_second_writer_of_a_store_is_refused(source, serial_store, layout_file):
     before = tree_bytes(serial_store)
     with exclusive_lock(serial_store, "scan store"):
-        command = [sys.executable, "-c", "from lettuce_mj.cli import main; main()", "scan", "run"]
+        command = [sys.executable, "-c", "from lettuce_mj.cli.main import main; main()", "scan", "run"]
         result = subprocess.run(
             [*command, str(serial_store), "-l", str(layout_file), "--chunk-len", "8", "--resume"],
             capture_output=True,
@@ -254,7 +254,14 @@ def test_a_second_writer_of_a_store_is_refused(source, serial_store, layout_file
 
 def test_a_chunk_too_big_to_hold_in_memory_is_refused_in_one_line(tmp_path):
     output = tmp_path / "huge.zarr"
-    command = [sys.executable, "-c", "from lettuce_mj.cli import main; main()", "scan", "run", str(output)]
+    command = [
+        sys.executable,
+        "-c",
+        "from lettuce_mj.cli.main import main; main()",
+        "scan",
+        "run",
+        str(output),
+    ]
     result = subprocess.run([*command, "--chunk-len", "100000000"], capture_output=True, text=True)
     assert result.returncode == 2 and len(result.stderr.strip().splitlines()) == 1, result.stderr
     assert "chunk_len=100000000 makes chunks of 381.5 GiB" in result.stderr

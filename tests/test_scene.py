@@ -2,7 +2,7 @@
 
 import numpy as np
 
-from lettuce_mj.scene import Marker, marker_scene, placeholder_scene
+from lettuce_mj.sim.scene import Marker, marker_scene, placeholder_scene
 
 
 def test_markers_label_their_geoms_in_order():

@@ -13,8 +13,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from agent.report import area_under_curve, write_report
-from agent.sweep import load_sweep, plan, run_sweep
+from agent.results.report import area_under_curve, write_report
+from agent.runs.sweep import load_sweep, plan, run_sweep
 
 
 def write_sweep(path, assets, iterations=100, extra=""):
@@ -129,7 +129,7 @@ def test_killed_sweep_resumes_without_redoing_finished_runs(assets, pool_sweep, 
     command = [
         sys.executable,
         "-c",
-        "from agent.cli import main; main()",
+        "from agent.cli.main import main; main()",
         "sweep",
         str(sweep_file),
         "-o",
@@ -163,7 +163,7 @@ def test_sweep_workers_die_with_their_parent(assets, tmp_path):
 
     sweep_file = write_sweep(tmp_path / "tiny.toml", assets, iterations=2000)
     out = tmp_path / "out"
-    command = [sys.executable, "-c", "from agent.cli import main; main()", "sweep", str(sweep_file)]
+    command = [sys.executable, "-c", "from agent.cli.main import main; main()", "sweep", str(sweep_file)]
     parent = subprocess.Popen(
         [*command, "-o", str(out), "-j", "1", "-q"], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL
     )

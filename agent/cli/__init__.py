@@ -1,0 +1,1 @@
+"""The lettuce-agent command line: assembled in main, the sweep commands in sweep."""

@@ -1,0 +1,275 @@
+"""The learning loop of the paper, its twelve steps in order, in :func:`run_iterations`.
+
+Units: positions on the simulator side are mm; the networks see normalised motor values
+(mm / 750) and the CAE's latent codes.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from typing import Protocol
+
+import numpy as np
+import torch
+
+from agent.learner.interest import InterestModel
+from agent.learner.memory import EpisodicMemory, FitBatcher
+from agent.learner.metrics import mean_predictor_mse, r_squared
+from agent.learner.simulator import Samples, Simulator
+from agent.networks.cae import CAE
+from agent.networks.fused import FusedMLP
+from agent.networks.models import OnlineModel, forward_model, inverse_model
+from agent.runs.codes import SampleCodes
+from agent.runs.config import ModelsConfig, RunConfig
+from agent.runs.data import WORKSPACE_MM
+
+RNG_STREAMS = ("setup", "interest", "command", "memory")
+
+
+@dataclass
+class Targets:
+    """What the agent aims at and is tested on: goal codes and a test set with known positions."""
+
+    goal_codes: np.ndarray  # (G, 32)
+    goal_motor: np.ndarray  # (G, 2) normalised ground-truth positions of the goals
+    test_codes: np.ndarray  # (T, 32)
+    test_motor: np.ndarray  # (T, 2) normalised
+
+    @property
+    def forward_baseline(self) -> float:
+        """Test MSE of predicting the test set's mean code (the variance of the test codes)."""
+        return mean_predictor_mse(self.test_codes)
+
+    @property
+    def inverse_baseline(self) -> float:
+        """Test MSE of predicting the test set's mean position (normalised motor units)."""
+        return mean_predictor_mse(self.test_motor)
+
+
+@dataclass
+class Log:
+    """Everything recorded during a run, one list entry per iteration, evaluation or sample."""
+
+    goal: list[int] = field(default_factory=list)
+    goal_random: list[bool] = field(default_factory=list)
+    command: list[np.ndarray] = field(default_factory=list)
+    command_random: list[bool] = field(default_factory=list)
+    pe: list[float] = field(default_factory=list)
+    lp: list[np.ndarray] = field(default_factory=list)
+    fits: list[int] = field(default_factory=list)
+    sample_iteration: list[np.ndarray] = field(default_factory=list)
+    sample_position_mm: list[np.ndarray] = field(default_factory=list)
+    eval_iteration: list[int] = field(default_factory=list)
+    eval_forward_mse: list[float] = field(default_factory=list)
+    eval_inverse_mse: list[float] = field(default_factory=list)
+    eval_forward_r2: list[float] = field(default_factory=list)
+    eval_inverse_r2: list[float] = field(default_factory=list)
+    eval_goal_error_mm: list[float] = field(default_factory=list)
+    eval_goal_prediction: list[np.ndarray] = field(default_factory=list)
+    eval_memory_fill: list[int] = field(default_factory=list)
+    seconds: dict[str, float] = field(default_factory=lambda: dict.fromkeys(("render", "encode", "fit"), 0.0))
+
+    def arrays(self) -> dict[str, np.ndarray]:
+        """Columnar arrays: ``it_*`` per iteration, ``eval_*`` per evaluation, ``sample_*`` per sample."""
+
+        def stack(values: list, shape: tuple, dtype: type) -> np.ndarray:
+            return np.array(values, dtype) if values else np.zeros((0, *shape), dtype)
+
+        lp_shape = (len(self.lp[0]),) if self.lp else (0,)
+        goals = (len(self.eval_goal_prediction[0]), 2) if self.eval_goal_prediction else (0, 2)
+        return {
+            "it_goal": stack(self.goal, (), np.int64),
+            "it_goal_random": stack(self.goal_random, (), bool),
+            "it_command": stack(self.command, (2,), np.float64),
+            "it_command_random": stack(self.command_random, (), bool),
+            "it_pe": stack(self.pe, (), np.float64),
+            "it_lp": stack(self.lp, lp_shape, np.float64),
+            "it_fits": stack(self.fits, (), np.int64),
+            "sample_iteration": np.concatenate(self.sample_iteration)
+            if self.sample_iteration
+            else np.zeros(0, np.int64),
+            "sample_position_mm": np.concatenate(self.sample_position_mm)
+            if self.sample_position_mm
+            else np.zeros((0, 2)),
+            "eval_iteration": stack(self.eval_iteration, (), np.int64),
+            "eval_forward_mse": stack(self.eval_forward_mse, (), np.float64),
+            "eval_inverse_mse": stack(self.eval_inverse_mse, (), np.float64),
+            "eval_forward_r2": stack(self.eval_forward_r2, (), np.float64),
+            "eval_inverse_r2": stack(self.eval_inverse_r2, (), np.float64),
+            "eval_goal_error_mm": stack(self.eval_goal_error_mm, (), np.float64),
+            "eval_goal_prediction": stack(self.eval_goal_prediction, goals, np.float64),
+            "eval_memory_fill": stack(self.eval_memory_fill, (), np.int64),
+        }
+
+
+@dataclass
+class LoopState:
+    """Everything that changes during a run; checkpointing it makes a resume exact."""
+
+    forward: OnlineModel | FusedMLP
+    inverse: OnlineModel | FusedMLP
+    interest: InterestModel
+    memory: EpisodicMemory
+    batcher: FitBatcher
+    rngs: dict[str, np.random.Generator]
+    shuffle: torch.Generator
+    log: Log = field(default_factory=Log)
+    iteration: int = 0
+
+    def state_dict(self) -> dict:
+        return {
+            "forward": self.forward.state_dict(),
+            "inverse": self.inverse.state_dict(),
+            "interest": self.interest.state_dict(),
+            "memory": self.memory.state_dict(),
+            "batcher": self.batcher.state_dict(),
+            "rngs": {name: rng.bit_generator.state for name, rng in self.rngs.items()},
+            "shuffle": self.shuffle.get_state(),
+            "log": self.log,
+            "iteration": self.iteration,
+        }
+
+    def load_state_dict(self, state: dict) -> None:
+        self.forward.load_state_dict(state["forward"])
+        self.inverse.load_state_dict(state["inverse"])
+        self.interest.load_state_dict(state["interest"])
+        self.memory.load_state_dict(state["memory"])
+        self.batcher.load_state_dict(state["batcher"])
+        for name, rng_state in state["rngs"].items():
+            self.rngs[name].bit_generator.state = rng_state
+        self.shuffle.set_state(state["shuffle"])
+        self.log, self.iteration = state["log"], state["iteration"]
+
+
+def online_model(network: torch.nn.Sequential, m: ModelsConfig) -> OnlineModel | FusedMLP:
+    """``network`` with its optimiser, on the configured fit path (fused or reference)."""
+    kind = FusedMLP if m.implementation == "fused" else OnlineModel
+    return kind(network, m)
+
+
+def new_state(config: RunConfig) -> LoopState:
+    """Fresh models, interest, memory and generators, all derived from ``config.seed``."""
+    seeds = np.random.SeedSequence(config.seed).spawn(len(RNG_STREAMS) + 2)
+    rngs = {name: np.random.default_rng(seed) for name, seed in zip(RNG_STREAMS, seeds, strict=False)}
+    torch.manual_seed(int(seeds[-2].generate_state(1)[0]))
+    mem = config.memory
+    return LoopState(
+        forward=online_model(forward_model(), config.models),
+        inverse=online_model(inverse_model(), config.models),
+        interest=InterestModel(config.goals.count, config.interest),
+        memory=EpisodicMemory(mem.mem_size * mem.batch, mem.p_em, mem.replacement),
+        batcher=FitBatcher(config.memory.batch, config.memory.update),
+        rngs=rngs,
+        shuffle=torch.Generator().manual_seed(int(seeds[-1].generate_state(1)[0])),
+    )
+
+
+def evaluate(state: LoopState, targets: Targets) -> None:
+    """Log test-set MSEs (mean squared Euclidean error per sample), R² against the
+    mean predictor, and the goal predictions with their mean error in mm."""
+    test_motor = torch.from_numpy(targets.test_motor).float()
+    test_codes = torch.from_numpy(targets.test_codes).float()
+    forward_error = float((state.forward.predict(test_motor) - test_codes).pow(2).sum(1).mean())
+    inverse_error = float((state.inverse.predict(test_codes) - test_motor).pow(2).sum(1).mean())
+    goal_prediction = state.inverse.predict(torch.from_numpy(targets.goal_codes).float()).numpy()
+    goal_error_mm = np.linalg.norm(goal_prediction - targets.goal_motor, axis=1) * WORKSPACE_MM
+    log = state.log
+    log.eval_iteration.append(state.iteration)
+    log.eval_forward_mse.append(forward_error)
+    log.eval_inverse_mse.append(inverse_error)
+    log.eval_forward_r2.append(float(r_squared(forward_error, targets.forward_baseline)))
+    log.eval_inverse_r2.append(float(r_squared(inverse_error, targets.inverse_baseline)))
+    log.eval_goal_error_mm.append(float(goal_error_mm.mean()))
+    log.eval_goal_prediction.append(goal_prediction)
+    log.eval_memory_fill.append(state.memory.size)
+
+
+class IterationObserver(Protocol):
+    """Something that follows the loop: progress and checkpoints, a rerun recording."""
+
+    def on_iteration(
+        self, state: LoopState, samples: Samples, predicted_code: np.ndarray, codes: np.ndarray
+    ) -> None:
+        """After iteration ``state.iteration - 1``, its log written: its camera samples, the
+        forward model's prediction for its command and the codes of its samples."""
+        ...
+
+
+def run_iterations(
+    state: LoopState,
+    config: RunConfig,
+    sim: Simulator,
+    cae: CAE,
+    targets: Targets,
+    observers: Sequence[IterationObserver] = (),
+) -> None:
+    """Run the loop from ``state.iteration`` to ``config.iterations``, telling each observer,
+    in order, after every iteration."""
+    interest, memory, batcher, log = state.interest, state.memory, state.batcher, state.log
+    goal_codes = torch.from_numpy(targets.goal_codes).float()
+    codes_of = SampleCodes(sim, cae)
+    fit_while_filling = config.memory.train_while_filling
+    if state.iteration == 0 and not log.eval_iteration:
+        evaluate(state, targets)
+    while state.iteration < config.iterations:
+        # 1. (set-up) the goals are encoded images; PE and LP start at 0 in the interest model.
+        # 2. The interest model picks a goal: max LP, or a random one.
+        goal, goal_random = interest.choose_goal(state.rngs["interest"])
+        # 3. The inverse model maps the goal's code to a command; noise or a random command
+        # (always random while memory fills, if the models wait for a full memory).
+        predicted_motor = state.inverse.predict(goal_codes[goal : goal + 1])[0].double().numpy()
+        if not np.isfinite(predicted_motor).all():
+            raise ValueError(
+                f"the models diverged by iteration {state.iteration} (the inverse model's command "
+                f"is {predicted_motor.tolist()}); lower models.lr (now {config.models.lr:g}) and "
+                "start again in a new -o folder (this run's checkpoint holds the diverged models)"
+            )
+        filling = not (fit_while_filling or memory.full)
+        command, command_random = interest.command(predicted_motor, state.rngs["command"], filling)
+        # 4. The forward model predicts the code at the command actually sent.
+        predicted_code = state.forward.predict(torch.from_numpy(command[None]).float())[0].numpy()
+        # 5. The camera moves; every sample along the path is an observation.
+        started = time.perf_counter()
+        samples = sim.move_to(*(command * WORKSPACE_MM), clip=True)
+        # 6. The images are grabbed and encoded.
+        encoded = time.perf_counter()
+        codes = codes_of(samples)
+        log.seconds["render"] += encoded - started
+        log.seconds["encode"] += time.perf_counter() - encoded
+        # 7. PE against the image seen at the target (or, as the authors did, the goal's code).
+        reference = targets.goal_codes[goal] if config.loop.pe == "goal" else codes[-1]
+        pe = float(np.linalg.norm(predicted_code - reference))
+        # 8. The goal's learning progress is updated with PE (the authors skipped random commands).
+        if config.interest.lp_on_random_command or not command_random:
+            interest.update(goal, pe)
+        # 9-10. A fit of both models per batch of new samples, on the batch plus all of memory;
+        # 11. then the batch goes to the episodic memory.
+        fitted = time.perf_counter()
+        fits = 0
+        for new_motor, new_codes in batcher.push(samples.positions_mm / WORKSPACE_MM, codes):
+            if fit_while_filling or memory.full:
+                memory_motor, memory_codes = memory.contents()
+                motor = torch.from_numpy(np.concatenate([new_motor, memory_motor]))
+                code = torch.from_numpy(np.concatenate([new_codes, memory_codes]))
+                state.inverse.fit(code, motor, state.shuffle)
+                state.forward.fit(motor, code, state.shuffle)
+                fits += 1
+            memory.add(new_motor, new_codes, state.rngs["memory"])
+        log.seconds["fit"] += time.perf_counter() - fitted
+        # 12. Record, and repeat until the last iteration.
+        log.goal.append(goal)
+        log.goal_random.append(goal_random)
+        log.command.append(command)
+        log.command_random.append(command_random)
+        log.pe.append(pe)
+        log.lp.append(interest.lp.copy())
+        log.fits.append(fits)
+        log.sample_iteration.append(np.full(len(samples.positions_mm), state.iteration))
+        log.sample_position_mm.append(np.asarray(samples.positions_mm, np.float64))
+        state.iteration += 1
+        if state.iteration % config.loop.metrics_every == 0 or state.iteration == config.iterations:
+            evaluate(state, targets)
+        for observer in observers:
+            observer.on_iteration(state, samples, predicted_code, codes)

@@ -1,0 +1,63 @@
+"""What the agent needs from a simulator: the gantry interface, without mujoco.
+
+``lettuce_mj.sim.gantry.Gantry`` (live rendering) and the recorded-grid replay both satisfy
+it; so could a driver for the real robot.
+"""
+
+from __future__ import annotations
+
+from typing import Protocol
+
+import numpy as np
+
+
+class Samples(Protocol):
+    """Camera samples of one move, in path order."""
+
+    positions_mm: np.ndarray  # (N, 2) float64, Grbl-style WPos in mm
+    times_s: np.ndarray  # (N,) simulated time of each sample
+    gray: np.ndarray  # (N, H, W) uint8
+    images: dict[str, np.ndarray]  # every rendered channel, (N, ...) each
+    grid_index: np.ndarray | None  # (N,) recorded-image index on a replay, else None
+
+    def __len__(self) -> int: ...
+
+
+class WorldView(Protocol):
+    """How a recording shows the simulated world: the static scene, then the gantry's poses."""
+
+    def log_static(self) -> None: ...
+
+    def send_poses(self, positions_mm: np.ndarray, indexes: list) -> None:
+        """Gantry poses at ``positions_mm`` (N, 2) on the given rerun time columns."""
+        ...
+
+    def send_samples(self, positions_mm: np.ndarray, iterations: np.ndarray, times_s: np.ndarray) -> None:
+        """The poses of camera samples, on the ``iteration`` and ``sim_time`` timelines."""
+        ...
+
+
+class Simulator(Protocol):
+    """A camera gantry over a bed: workspace [0, 750] mm on x and y."""
+
+    def position(self) -> np.ndarray:
+        """Current (x, y) in mm."""
+        ...
+
+    def move_to(self, *target: float, clip: bool = False) -> Samples:
+        """Move to (x, y) mm; return every camera sample along the move."""
+        ...
+
+    def render_at(self, *target: float, clip: bool = False) -> Samples:
+        """Jump to (x, y) mm without dynamics and return one sample there."""
+        ...
+
+    def world_view(self, recording: object) -> WorldView | None:
+        """The world as a recording shows it (None: a simulator without a 3D world)."""
+        ...
+
+    def sampling_report(self) -> dict[str, float | int]:
+        """Numbers about the samples given so far, for the run's summary (may be empty)."""
+        ...
+
+    def close(self) -> None: ...

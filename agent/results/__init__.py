@@ -1,0 +1,1 @@
+"""Results: the sweep report, its statistics and figures."""

@@ -1,0 +1,156 @@
+"""The paper's figures, drawn with matplotlib (Agg) from a run directory's files."""
+
+from __future__ import annotations
+
+import io
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+from scipy.spatial import ConvexHull, QhullError  # noqa: E402
+
+from agent.learner.metrics import mean_predictor_mse, r_squared  # noqa: E402
+from agent.runs.checkpoint import atomic_write, load_npz  # noqa: E402
+from agent.runs.data import WORKSPACE_MM  # noqa: E402
+
+PAPER_SNAPSHOTS = (50, 1000, 2000, 3000, 4000, 5000)
+
+
+def new_figure(rows: int, columns: int, size: tuple[float, float], **options: object) -> tuple:
+    """A figure and its axes, off any display."""
+    return plt.subplots(rows, columns, figsize=size, **options)
+
+
+def save_figure(figure: plt.Figure, path: Path) -> None:
+    """Write a PNG atomically and free the figure."""
+    buffer = io.BytesIO()
+    figure.savefig(buffer, format="png", dpi=110, bbox_inches="tight")
+    plt.close(figure)
+    atomic_write(Path(path), lambda file: file.write(buffer.getvalue()))
+
+
+def snapshots(iterations: int) -> list[int]:
+    """The paper's 50, 1000, ..., 5000 when the run is that long, else six evenly spaced points."""
+    if iterations >= PAPER_SNAPSHOTS[-1]:
+        return list(PAPER_SNAPSHOTS)
+    return sorted({max(1, round(iterations * f)) for f in (0.01, 0.2, 0.4, 0.6, 0.8, 1.0)})
+
+
+def explored_positions(metrics: dict, setup: dict, path: Path) -> None:
+    """Sample positions after each snapshot iteration, with the goals and the convex hull."""
+    points, when = metrics["sample_position_mm"], metrics["sample_iteration"]
+    marks = snapshots(len(metrics["it_goal"]))
+    figure, axes = new_figure(1, len(marks), (3.0 * len(marks), 3.2), squeeze=False)
+    for axis, mark in zip(axes[0], marks, strict=True):
+        seen = points[when < mark]
+        axis.scatter(seen[:, 0], seen[:, 1], s=2, c="tab:blue", alpha=0.4, label="explored")
+        if len(seen) >= 3:
+            try:
+                hull = ConvexHull(seen)
+                loop = np.append(hull.vertices, hull.vertices[0])
+                axis.plot(seen[loop, 0], seen[loop, 1], "k-", lw=0.8, label="convex hull")
+            except QhullError:  # all points on a line
+                pass
+        goals = setup["goal_position_mm"]
+        axis.scatter(goals[:, 0], goals[:, 1], marker="*", s=60, c="tab:red", label="goals")
+        axis.set(
+            xlim=(0, WORKSPACE_MM),
+            ylim=(0, WORKSPACE_MM),
+            aspect="equal",
+            title=f"{mark} iterations",
+            xlabel="x (mm)",
+        )
+    axes[0, 0].set_ylabel("y (mm)")
+    axes[0, 0].legend(loc="upper right", fontsize=6)
+    save_figure(figure, path)
+
+
+def goal_predictions(metrics: dict, setup: dict, path: Path) -> None:
+    """The inverse model's prediction of each goal's position over time vs the ground truth."""
+    predicted, iterations = metrics["eval_goal_prediction"] * WORKSPACE_MM, metrics["eval_iteration"]
+    truth = setup["goal_position_mm"]
+    count = len(truth)
+    columns = int(np.ceil(np.sqrt(count)))
+    rows = int(np.ceil(count / columns))
+    figure, axes = new_figure(
+        rows, columns, (3.2 * columns, 2.4 * rows), squeeze=False, sharex=True, sharey=True
+    )
+    for goal, axis in enumerate(axes.flat):
+        if goal >= count:
+            axis.axis("off")
+            continue
+        for coordinate, colour in ((0, "tab:blue"), (1, "tab:red")):
+            axis.axhline(truth[goal, coordinate], color=colour, lw=1)
+            axis.plot(
+                iterations,
+                predicted[:, goal, coordinate],
+                "--",
+                color=colour,
+                lw=1,
+                label=f"{'xy'[coordinate]} predicted",
+            )
+        axis.set_title(f"goal {goal}", fontsize=8)
+    axes[0, 0].legend(fontsize=6)
+    figure.supxlabel("iteration")
+    figure.supylabel("position (mm); solid: ground truth")
+    save_figure(figure, path)
+
+
+def learning_progress(metrics: dict, path: Path) -> None:
+    """The selected goal over time, then each goal's LP over time."""
+    lp, goal = metrics["it_lp"], metrics["it_goal"]
+    count = lp.shape[1]
+    figure, axes = new_figure(count + 1, 1, (8.0, 1.0 * (count + 1)), sharex=True)
+    axes[0].plot(goal, ".", ms=1.5, color="k")
+    axes[0].set_ylabel("goal", fontsize=7)
+    for index in range(count):
+        axes[index + 1].plot(lp[:, index], lw=0.7)
+        axes[index + 1].set_ylabel(f"LP {index}", fontsize=7)
+    axes[-1].set_xlabel("iteration")
+    save_figure(figure, path)
+
+
+def mse_curves(metrics: dict, setup: dict, path: Path) -> None:
+    """Forward (latent) and inverse (normalised motor) test-set MSE over iterations, each
+    with the MSE of predicting the test-set mean; then R² of both (0 = that mean predictor)."""
+    baselines = {
+        "forward": mean_predictor_mse(setup["test_code"]),
+        "inverse": mean_predictor_mse(setup["test_position_mm"] / WORKSPACE_MM),
+    }
+    iterations = metrics["eval_iteration"]
+    figure, axes = new_figure(1, 3, (13.5, 3.2))
+    for axis, model, title in (
+        (axes[0], "forward", "forward model (latent)"),
+        (axes[1], "inverse", "inverse model (motor / 750)"),
+    ):
+        mse = metrics[f"eval_{model}_mse"]
+        axis.plot(iterations, mse, label="model")
+        axis.axhline(baselines[model], color="k", ls="--", lw=1, label="predict the test mean")
+        axis.set(title=title, xlabel="iteration", ylabel="test MSE", yscale="log")
+        axis.legend(fontsize=7)
+        axes[2].plot(iterations, r_squared(mse, baselines[model]), label=model)
+    axes[2].axhline(0.0, color="k", ls="--", lw=1)
+    low = min(-0.1, float(np.min(axes[2].get_ylim())))
+    axes[2].set(title="R² on the test set", xlabel="iteration", ylabel="R² = 1 - MSE / baseline")
+    axes[2].set_ylim(max(low, -1.0), 1.0)
+    axes[2].legend(fontsize=7)
+    save_figure(figure, path)
+
+
+def run_figures(run_dir: Path) -> list[Path]:
+    """Draw every figure of a run into ``run_dir/figures``; returns their paths."""
+    run_dir = Path(run_dir)
+    remedy = f"is {run_dir} a run directory? Resume or rerun the run to rewrite it"
+    metrics, setup = load_npz(run_dir / "metrics.npz", remedy), load_npz(run_dir / "setup.npz", remedy)
+    out = run_dir / "figures"
+    paths = [
+        out / name for name in ("explored.png", "goal_predictions.png", "learning_progress.png", "mse.png")
+    ]
+    explored_positions(metrics, setup, paths[0])
+    goal_predictions(metrics, setup, paths[1])
+    learning_progress(metrics, paths[2])
+    mse_curves(metrics, setup, paths[3])
+    return paths

@@ -1,0 +1,1 @@
+"""Runs: configuration, inputs from the simulator, checkpoints, provenance, sweeps."""

@@ -1,0 +1,387 @@
+"""The run configuration: typed sections whose defaults reproduce the paper, read from TOML.
+
+A TOML file has one table per section (``[memory]``, ``[interest]``, ...) and ``seed`` and
+``iterations`` at the top. Unknown keys, wrong types and out-of-range values are rejected
+with the dotted field name. Shipped presets live in ``agent/configs`` (see
+:func:`shipped_presets`) and can be named instead of a path.
+"""
+
+from __future__ import annotations
+
+import difflib
+import tomllib
+from dataclasses import dataclass, field, fields, is_dataclass
+from pathlib import Path
+from typing import Any
+
+from agent.learner.goals import GOAL_STRATEGIES
+from agent.networks.cae import PRESETS
+
+CONFIG_DIR = Path(__file__).resolve().parents[1] / "configs"
+
+
+def _check_range(section: str, name: str, value: float, low: float, high: float = float("inf")) -> None:
+    if not low <= value <= high:
+        bound = f">= {low:g}" if high == float("inf") else f"in [{low:g}, {high:g}]"
+        raise ValueError(f"{section}.{name} = {value!r} is out of range; it must be {bound}")
+
+
+def _check_choice(section: str, name: str, value: str, choices: tuple[str, ...]) -> None:
+    if value not in choices:
+        raise ValueError(f"{section}.{name} = {value!r}; choose one of {', '.join(choices)}")
+
+
+@dataclass(frozen=True)
+class SimulatorConfig:
+    """Where observations come from."""
+
+    kind: str = "replay"
+    """``replay``: a recorded grid answers every sample with its nearest image (the paper's
+    simulator; lettuce_mj.datasets.replay); ``live``: MuJoCo renders every sample."""
+    layout: str = ""
+    """The bed layout JSON; empty for the default bed."""
+    mode: str = "kinematic"
+    """Sampling along a move: ``kinematic`` (the whole path), ``physics``, or ``endpoint``
+    (only the target, as the authors' code effectively did)."""
+    spacing_mm: float = 5.0
+    """Kinematic mode: distance between samples along a move, in mm (paper: 5, its grid)."""
+    dataset: str = ""
+    """Replay: the recorded grid, a Zarr scan (``lettuce-mj scan``) or an image-set ``.npz``;
+    empty scans ``layout`` every ``scan_spacing_mm`` once and caches the scan."""
+    scan_spacing_mm: float = 5.0
+    """Replay without a dataset: spacing of the cached scan of ``layout`` (paper: 5 mm over
+    0..785 mm, 24,964 images)."""
+
+    def __post_init__(self) -> None:
+        _check_choice("simulator", "kind", self.kind, ("live", "replay"))
+        _check_choice("simulator", "mode", self.mode, ("kinematic", "physics", "endpoint"))
+        _check_range("simulator", "spacing_mm", self.spacing_mm, 1.0, 750.0)
+        _check_range("simulator", "scan_spacing_mm", self.scan_spacing_mm, 1.0, 750.0)
+        if self.kind == "replay" and self.mode == "physics":
+            raise ValueError(
+                "simulator.mode = 'physics' needs simulator.kind = 'live' (a replay has no dynamics)"
+            )
+
+
+@dataclass(frozen=True)
+class DataConfig:
+    """The image set (with positions) that goals and test images are drawn from."""
+
+    images: str = ""
+    """An ``.npz`` with ``gray`` and ``positions_mm``; empty renders a grid of the scene (cached)."""
+    grid_spacing_mm: float = 15.0
+    """Rendered grid: spacing in mm (15 mm gives 51 x 51 = 2601 images)."""
+    test_size: int = 50
+    """Test images with known positions for the forward/inverse MSE."""
+    test_from: str = "all"
+    """``all``: any image of the set (the paper); ``cae-held-out``: only images the CAE was not
+    trained on (needs a CAE trained by lettuce-agent on this image set)."""
+
+    def __post_init__(self) -> None:
+        _check_choice("data", "test_from", self.test_from, ("all", "cae-held-out"))
+        _check_range("data", "grid_spacing_mm", self.grid_spacing_mm, 1.0, 750.0)
+        _check_range("data", "test_size", self.test_size, 1)
+
+
+@dataclass(frozen=True)
+class CAEConfig:
+    """The frozen image encoder."""
+
+    checkpoint: str = ""
+    """A CAE checkpoint; empty uses (and if needed trains) one cached for the image set."""
+    preset: str = "auto"
+    """``paper``, ``fast``, or ``auto``: paper with CUDA, fast without, or whatever ``checkpoint`` holds."""
+    epochs: int = 50
+    """Training epochs when the CAE has to be trained (paper: 50)."""
+    batch_size: int = 16
+    """Training batch when the CAE has to be trained (paper: 16)."""
+
+    def __post_init__(self) -> None:
+        _check_choice("cae", "preset", self.preset, ("auto", *PRESETS))
+        _check_range("cae", "epochs", self.epochs, 1)
+        _check_range("cae", "batch_size", self.batch_size, 1)
+
+
+@dataclass(frozen=True)
+class GoalsConfig:
+    """The goal images."""
+
+    strategy: str = "dataset"
+    """``dataset`` (random images, the paper), ``kmeans`` or ``som`` over the latent codes."""
+    count: int = 9
+    """Number of goals (a square for ``som``)."""
+
+    def __post_init__(self) -> None:
+        _check_choice("goals", "strategy", self.strategy, GOAL_STRATEGIES)
+        _check_range("goals", "count", self.count, 1)
+
+
+@dataclass(frozen=True)
+class InterestConfig:
+    """Learning progress and the choice of goal and command."""
+
+    gain: float = 1.0
+    """LP = tanh(gain * |PE_g(t) - PE_g(t-1)|); paper 1, authors' code 2."""
+    decay: float = 1.0
+    """All LPs are multiplied by this at every update; paper 1 (none), authors' code 0.9."""
+    floor: float = 0.0
+    """LPs below this are set to 0; paper 0, authors' code 0.01."""
+    p_random_goal: float = 0.15
+    """Probability of a uniformly random goal instead of the max-LP one."""
+    p_random_command: float = 0.30
+    """Probability of a uniformly random motor command instead of the inverse model's."""
+    noise_sigma: float = 0.02
+    """Std of the Gaussian noise added to the inverse model's command (normalised units)."""
+    mode: str = "lp"
+    """``lp``: goals chosen by learning progress (the paper); the baselines ``random-goal``
+    (a uniformly random goal every iteration, LP ignored) and ``babbling`` (every command
+    uniformly random: motor babbling)."""
+    lp_on_random_command: bool = True
+    """Update the goal's LP also when a random command replaced the inverse model's (paper);
+    the authors' code skipped those updates."""
+
+    def __post_init__(self) -> None:
+        _check_choice("interest", "mode", self.mode, ("lp", "random-goal", "babbling"))
+        _check_range("interest", "gain", self.gain, 0.0)
+        _check_range("interest", "decay", self.decay, 0.0, 1.0)
+        _check_range("interest", "floor", self.floor, 0.0, 1.0)
+        _check_range("interest", "p_random_goal", self.p_random_goal, 0.0, 1.0)
+        _check_range("interest", "p_random_command", self.p_random_command, 0.0, 1.0)
+        _check_range("interest", "noise_sigma", self.noise_sigma, 0.0)
+
+
+@dataclass(frozen=True)
+class ModelsConfig:
+    """Online fits of the forward and inverse models."""
+
+    optimizer: str = "sgd"
+    """``sgd`` (the paper: momentum SGD) or ``adam`` (torch's defaults: betas 0.9, 0.999)."""
+    lr: float = 0.0014
+    """Learning rate (paper SGD: 0.0014; Adam's usual 0.001)."""
+    momentum: float = 0.8
+    """SGD momentum (unused by Adam)."""
+    nesterov: bool = False
+    """Nesterov momentum (the authors' code used it; SGD only)."""
+    implementation: str = "fused"
+    """``fused``: the hand-written fast path (agent.networks.fused); ``autograd``: the reference
+    torch.optim path. Both compute the same fits, to float rounding."""
+    epochs: int = 2
+    """Passes over the training data per fit (authors' code: 2)."""
+    minibatch: int = 16
+    """Minibatch size within a fit (authors' code: 16)."""
+
+    def __post_init__(self) -> None:
+        _check_choice("models", "optimizer", self.optimizer, ("sgd", "adam"))
+        _check_choice("models", "implementation", self.implementation, ("fused", "autograd"))
+        _check_range("models", "lr", self.lr, 1e-12)
+        _check_range("models", "momentum", self.momentum, 0.0, 1.0)
+        _check_range("models", "epochs", self.epochs, 1)
+        _check_range("models", "minibatch", self.minibatch, 1)
+        if self.nesterov and self.momentum == 0:
+            raise ValueError("models.nesterov = true needs models.momentum > 0")
+
+
+@dataclass(frozen=True)
+class MemoryConfig:
+    """The episodic memory and the batching of fits."""
+
+    mem_size: int = 20
+    """Memory capacity in batches of ``batch`` samples (paper: 0, 10, 20)."""
+    p_em: float = 0.1
+    """Probability that a new sample replaces each memory element once full (paper: 0.1, 0.01)."""
+    batch: int = 16
+    """New samples per fit."""
+    update: str = "paper"
+    """``paper``: a fit per ``batch`` new samples; ``sliding``: the authors' sliding window of
+    the last ``batch`` samples, a fit (and a memory offer of all of them) per observation."""
+    replacement: str = "paper"
+    """Once full, ``paper``: each new sample replaces every element with probability ``p_em``;
+    ``one-slot`` (the authors' code): with probability ``p_em`` it replaces one random element."""
+    train_while_filling: bool = True
+    """Fit and follow the inverse model while memory fills (paper); the authors' code made
+    no fits and only random commands until memory was full."""
+
+    def __post_init__(self) -> None:
+        _check_range("memory", "mem_size", self.mem_size, 0)
+        _check_range("memory", "p_em", self.p_em, 0.0, 1.0)
+        _check_range("memory", "batch", self.batch, 1)
+        _check_choice("memory", "update", self.update, ("paper", "sliding"))
+        _check_choice("memory", "replacement", self.replacement, ("paper", "one-slot"))
+
+
+@dataclass(frozen=True)
+class LoopConfig:
+    """The learning loop's options and bookkeeping."""
+
+    pe: str = "observation"
+    """``observation``: PE = |fwd(P) - code of the image seen| (paper); ``goal``: |fwd(P) - goal code|
+    (authors' code)."""
+    metrics_every: int = 50
+    """Iterations between test-set evaluations."""
+    checkpoint_every: int = 500
+    """Iterations between checkpoints (resume restarts from the last one)."""
+    threads: int = 1
+    """Torch CPU threads (fixed so that results are reproducible; 1 is fastest for these nets)."""
+
+    def __post_init__(self) -> None:
+        _check_choice("loop", "pe", self.pe, ("observation", "goal"))
+        _check_range("loop", "metrics_every", self.metrics_every, 1)
+        _check_range("loop", "checkpoint_every", self.checkpoint_every, 1)
+        _check_range("loop", "threads", self.threads, 1)
+
+
+@dataclass(frozen=True)
+class RunConfig:
+    """One curiosity run."""
+
+    seed: int = 0
+    """Every random draw of the run derives from this."""
+    iterations: int = 5000
+    """Iterations of the loop (paper: 5000)."""
+    simulator: SimulatorConfig = field(default_factory=SimulatorConfig)
+    data: DataConfig = field(default_factory=DataConfig)
+    cae: CAEConfig = field(default_factory=CAEConfig)
+    goals: GoalsConfig = field(default_factory=GoalsConfig)
+    interest: InterestConfig = field(default_factory=InterestConfig)
+    models: ModelsConfig = field(default_factory=ModelsConfig)
+    memory: MemoryConfig = field(default_factory=MemoryConfig)
+    loop: LoopConfig = field(default_factory=LoopConfig)
+
+    def __post_init__(self) -> None:
+        _check_range("run", "seed", self.seed, 0)
+        _check_range("run", "iterations", self.iterations, 1)
+
+
+_TYPE_NAMES = {
+    int: "an integer",
+    float: "a number",
+    str: "a string",
+    bool: "a boolean (true or false)",
+    list: "a list",
+}
+
+
+def _coerce(name: str, value: Any, default: Any) -> Any:
+    """``value`` as the type of ``default``; ints are accepted for floats."""
+    kind = type(default)
+    if kind is float and isinstance(value, int) and not isinstance(value, bool):
+        return float(value)
+    if type(value) is not kind:
+        raise ValueError(
+            f"{name} = {value!r} is {_TYPE_NAMES.get(type(value), type(value).__name__)}; "
+            f"it must be {_TYPE_NAMES.get(kind, kind.__name__)}"
+        )
+    return value
+
+
+def _build(cls: type, values: dict, prefix: str) -> Any:
+    defaults = cls()
+    known = {f.name: f for f in fields(cls)}
+    kwargs = {}
+    for key, value in values.items():
+        name = f"{prefix}{key}"
+        if key not in known:
+            raise ValueError(f"unknown config key {name!r}; known keys here: {', '.join(known)}")
+        default = getattr(defaults, key)
+        if is_dataclass(default):
+            if not isinstance(value, dict):
+                raise ValueError(f"{name} must be a table ([{name}])")
+            kwargs[key] = _build(type(default), value, f"{name}.")
+        else:
+            kwargs[key] = _coerce(name, value, default)
+    return cls(**kwargs)
+
+
+def config_from_dict(values: dict) -> RunConfig:
+    """A validated :class:`RunConfig` from nested dicts (as TOML gives)."""
+    return _build(RunConfig, values, "")
+
+
+def shipped_presets() -> list[str]:
+    """The names of the config presets in ``agent/configs``."""
+    return sorted(p.stem for p in CONFIG_DIR.glob("*.toml"))
+
+
+def resolve_config_path(name: str | Path) -> Path:
+    """A path as given, or the shipped preset of that name (see :func:`shipped_presets`)."""
+    path = Path(name)
+    if path.is_file():
+        return path
+    shipped = CONFIG_DIR / f"{name}.toml"
+    if shipped.is_file():
+        return shipped
+    presets = ", ".join(shipped_presets())
+    raise FileNotFoundError(f"config {name} is neither a file nor a shipped preset ({presets})")
+
+
+def load_config(name: str | Path, overrides: dict[str, Any] | None = None) -> RunConfig:
+    """Read a TOML config (path or preset name) and apply dotted overrides like ``memory.p_em``."""
+    path = resolve_config_path(name)
+    try:
+        values = tomllib.loads(path.read_text())
+    except tomllib.TOMLDecodeError as error:
+        raise ValueError(f"config {path} is not valid TOML: {error}") from error
+    try:
+        config = config_from_dict(values)
+    except ValueError as error:
+        raise ValueError(f"config {path}: {error}") from error
+    return with_overrides(config, overrides or {})
+
+
+def with_overrides(config: RunConfig, overrides: dict[str, Any]) -> RunConfig:
+    """A copy of ``config`` with dotted keys (``seed``, ``memory.mem_size``) replaced, validated."""
+    values = to_dict(config)
+    for dotted, value in overrides.items():
+        *sections, key = dotted.split(".")
+        table = values
+        for section in sections:
+            if not isinstance(table.get(section), dict):
+                raise ValueError(
+                    f"unknown config key {dotted!r}{_did_you_mean(dotted, values)}; "
+                    f"sections: {', '.join(_sections())}"
+                )
+            table = table[section]
+        if key not in table:
+            hint = _did_you_mean(dotted, values)
+            raise ValueError(f"unknown config key {dotted!r}{hint}; known keys here: {', '.join(table)}")
+        table[key] = value
+    return config_from_dict(values)
+
+
+def _did_you_mean(dotted: str, values: dict) -> str:
+    """`` (did you mean 'memory.mem_size'?)`` for the closest known dotted key, or nothing."""
+    known = [
+        f"{section}.{key}" if isinstance(table, dict) else section
+        for section, table in values.items()
+        for key in (table if isinstance(table, dict) else [None])
+    ]
+    match = difflib.get_close_matches(dotted, known, n=1, cutoff=0.6)
+    return f" (did you mean {match[0]!r}?)" if match else ""
+
+
+def _sections() -> list[str]:
+    return [f.name for f in fields(RunConfig) if is_dataclass(getattr(RunConfig(), f.name))]
+
+
+def to_dict(config: Any) -> dict:
+    """Nested dicts of a config dataclass."""
+    values = {f.name: getattr(config, f.name) for f in fields(config)}
+    return {name: to_dict(value) if is_dataclass(value) else value for name, value in values.items()}
+
+
+def _toml_value(value: Any) -> str:
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, str):
+        return '"' + value.replace("\\", "\\\\").replace('"', '\\"') + '"'
+    return repr(value)
+
+
+def to_toml(config: RunConfig) -> str:
+    """The resolved config as TOML that :func:`load_config` reads back to an equal config."""
+    values = to_dict(config)
+    lines = [f"{k} = {_toml_value(v)}" for k, v in values.items() if not isinstance(v, dict)]
+    for section, table in values.items():
+        if isinstance(table, dict):
+            lines += ["", f"[{section}]", *(f"{k} = {_toml_value(v)}" for k, v in table.items())]
+    return "\n".join(lines) + "\n"

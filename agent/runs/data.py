@@ -1,0 +1,73 @@
+"""Image sets with known positions: the CAE's training images, the goals and the test set.
+
+An image set comes from a scan store (the replay's), an ``.npz`` with ``positions_mm`` and
+``gray``, or is rendered with ``render_at`` over a grid (:func:`render_grid`) and cached.
+"""
+
+from __future__ import annotations
+
+import zipfile
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+from tqdm import tqdm
+
+from agent.learner.simulator import Simulator
+from agent.runs.checkpoint import save_npz
+
+WORKSPACE_MM = 750.0  # the travel (lettuce_mj.sim.workspace); motor values are mm / WORKSPACE_MM
+
+
+@dataclass
+class ImageSet:
+    """Grayscale images (N, 64, 64) uint8 and the (N, 2) camera positions in mm they were taken at."""
+
+    positions_mm: np.ndarray
+    gray: np.ndarray
+
+    def __len__(self) -> int:
+        return len(self.gray)
+
+
+def render_grid(sim: Simulator, spacing_mm: float, progress: bool = True) -> ImageSet:
+    """One image at every point of a square grid over the workspace, ``spacing_mm`` apart."""
+    if not 0 < spacing_mm <= WORKSPACE_MM:
+        raise ValueError(f"grid spacing {spacing_mm} mm must be in (0, {WORKSPACE_MM:g}]")
+    axis = np.arange(0.0, WORKSPACE_MM + 1e-9, spacing_mm)
+    points = np.array([(x, y) for y in axis for x in axis])
+    gray = [
+        sim.render_at(x, y).gray[0]
+        for x, y in tqdm(points, desc="render grid", unit="img", disable=not progress)
+    ]
+    return ImageSet(points, np.stack(gray))
+
+
+def save_images(path: Path, images: ImageSet) -> None:
+    save_npz(path, {"positions_mm": images.positions_mm, "gray": images.gray})
+
+
+def load_images(path: Path) -> ImageSet:
+    """An image set from an ``.npz`` with ``gray`` (N, 64, 64) uint8 and ``positions_mm`` (N, 2)."""
+    path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(f"image set {path} does not exist; give an .npz made by lettuce-agent")
+    try:
+        with np.load(path) as data:
+            arrays = {key: data[key] for key in data.files}
+    except (OSError, ValueError, zipfile.BadZipFile) as error:
+        raise ValueError(f"image set {path} is not a readable .npz ({error})") from error
+    for key in ("gray", "positions_mm"):
+        if key not in arrays:
+            raise ValueError(
+                f"image set {path} has no {key!r} array (found {sorted(arrays)}); the agent needs "
+                "64x64 grayscale images with the camera position of each, in mm"
+            )
+    gray, positions = arrays["gray"], arrays["positions_mm"]
+    if gray.ndim != 3 or gray.shape[1:] != (64, 64) or gray.dtype != np.uint8:
+        raise ValueError(f"image set {path}: 'gray' is {gray.dtype} {gray.shape}, expected uint8 (N, 64, 64)")
+    if positions.shape != (len(gray), 2) or not np.all(np.isfinite(positions)):
+        raise ValueError(
+            f"image set {path}: 'positions_mm' is {positions.shape}, expected finite ({len(gray)}, 2)"
+        )
+    return ImageSet(positions.astype(np.float64), gray)

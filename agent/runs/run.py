@@ -1,0 +1,304 @@
+"""Run directories: start, checkpoint, resume and summarise a curiosity run.
+
+A run directory holds::
+
+    config.toml      the resolved config (``lettuce-agent run --config`` reads it back)
+    setup.npz        goal indices, images, codes and positions; test positions and codes
+    metrics.npz      columnar metrics (see :meth:`agent.learner.loop.Log.arrays`), at each checkpoint
+    checkpoint.pt    models, optimisers, memory, interest, RNG states, log (atomic, periodic)
+    summary.json     written when the run finishes
+"""
+
+from __future__ import annotations
+
+import time
+from contextlib import nullcontext
+from pathlib import Path
+from typing import TYPE_CHECKING
+
+import numpy as np
+import torch
+from tqdm import tqdm
+
+from agent.learner.goals import choose_goals
+from agent.learner.loop import Log, LoopState, Targets, new_state, run_iterations
+from agent.learner.simulator import Simulator
+from agent.networks.cae import CAE
+from agent.networks.cae_train import held_out_of
+from agent.runs.checkpoint import (
+    atomic_write,
+    exclusive_lock,
+    load_checkpoint,
+    save_json,
+    save_npz,
+    save_torch,
+)
+from agent.runs.config import RunConfig, load_config, to_dict, to_toml
+from agent.runs.data import WORKSPACE_MM, ImageSet
+from agent.runs.provenance import provenance
+from agent.runs.run_inputs import image_set, make_simulator, trained_cae
+
+if TYPE_CHECKING:
+    from agent.recording import RerunOptions
+
+CHECKPOINT_FORMAT = "lettuce-agent-run"
+RUN_FILES = ("config.toml", "setup.npz", "metrics.npz", "checkpoint.pt", "summary.json", "figures")
+
+
+def _is_run_file(name: str) -> bool:
+    """A run's own file, its recording, or a temporary file of an atomic write."""
+    return name in RUN_FILES or name.endswith((".rrd", ".tmp"))
+
+
+def make_targets(
+    config: RunConfig, images: ImageSet, cae: CAE, rng: np.random.Generator
+) -> tuple[Targets, dict]:
+    """Test set (seeded, disjoint from the goals) and goals from the image set; also the arrays to save."""
+    if len(images) < config.data.test_size + config.goals.count:
+        raise ValueError(
+            f"the image set has {len(images)} images; data.test_size + goals.count = "
+            f"{config.data.test_size + config.goals.count} are needed (use a finer data.grid_spacing_mm)"
+        )
+    codes = cae.encode(images.gray)
+    pool = np.arange(len(images)) if config.data.test_from == "all" else held_out_of(cae, len(images))
+    if len(pool) < config.data.test_size:
+        raise ValueError(
+            f"data.test_size = {config.data.test_size} exceeds the {len(pool)} images to test on"
+        )
+    test = pool[rng.choice(len(pool), config.data.test_size, replace=False)]
+    rest = np.setdiff1d(np.arange(len(images)), test)
+    goals = rest[choose_goals(codes[rest], config.goals.count, config.goals.strategy, rng)]
+    targets = Targets(
+        goal_codes=codes[goals],
+        goal_motor=images.positions_mm[goals] / WORKSPACE_MM,
+        test_codes=codes[test],
+        test_motor=images.positions_mm[test] / WORKSPACE_MM,
+    )
+    saved = {
+        "goal_index": goals,
+        "goal_position_mm": images.positions_mm[goals],
+        "goal_gray": images.gray[goals],
+        "goal_code": codes[goals],
+        "test_index": test,
+        "test_position_mm": images.positions_mm[test],
+        "test_code": codes[test],
+    }
+    return targets, saved
+
+
+def configure_torch(config: RunConfig) -> None:
+    """Fixed thread count and deterministic kernels: same seed, same numbers."""
+    torch.set_num_threads(config.loop.threads)
+    torch.use_deterministic_algorithms(True)
+
+
+def start_run(
+    config: RunConfig, out_dir: Path, progress: bool = True, rerun: RerunOptions | None = None
+) -> dict:
+    """A new run in ``out_dir`` (which must not hold a run yet); returns the summary.
+
+    ``rerun`` (optional) records the run to rerun as it goes (see agent.recording).
+    """
+    out_dir = Path(out_dir)
+    with exclusive_lock(out_dir, "run directory"):
+        return _start_run(config, out_dir, progress, rerun)
+
+
+def _start_run(config: RunConfig, out_dir: Path, progress: bool, rerun: RerunOptions | None) -> dict:
+    foreign = (
+        sorted(p.name for p in out_dir.iterdir() if not _is_run_file(p.name)) if out_dir.is_dir() else []
+    )
+    if foreign:
+        raise FileExistsError(
+            f"{out_dir} holds files that are not a run's ({', '.join(foreign[:5])}); "
+            "give an empty or new folder as -o"
+        )
+    if (out_dir / "config.toml").exists():
+        raise FileExistsError(
+            f"{out_dir} already holds a run; continue it with `lettuce-agent resume {out_dir}` "
+            "or choose another -o"
+        )
+    configure_torch(config)
+    sim = make_simulator(config.simulator)
+    try:
+        cae, state, targets, saved, origin = _prepare(config, sim, progress)
+        save_npz(out_dir / "setup.npz", saved)
+        atomic_write(out_dir / "config.toml", lambda file: file.write(to_toml(config).encode()))
+        return _continue(config, out_dir, sim, cae, targets, state, origin, progress, rerun)
+    finally:
+        sim.close()
+
+
+def resume_run(out_dir: Path, progress: bool = True, rerun: RerunOptions | None = None) -> dict:
+    """Continue the run in ``out_dir`` from its last checkpoint (or from the start)."""
+    out_dir = Path(out_dir)
+    with exclusive_lock(out_dir, "run directory"):
+        return _resume_run(out_dir, progress, rerun)
+
+
+def load_run_checkpoint(path: Path) -> dict:
+    """A run's checkpoint.pt; the log's class is also accepted under ``agent.loop.Log``, its
+    module path in checkpoints written before the agent's modules were grouped by stage."""
+    return load_checkpoint(
+        path, CHECKPOINT_FORMAT, "`lettuce-agent run` (start the run again)", (Log, (Log, "agent.loop.Log"))
+    )
+
+
+def _resume_run(out_dir: Path, progress: bool, rerun: RerunOptions | None) -> dict:
+    if not (out_dir / "config.toml").exists():
+        raise FileNotFoundError(
+            f"{out_dir} holds no run (no config.toml); start one with `lettuce-agent run`"
+        )
+    if (out_dir / "summary.json").exists():
+        raise ValueError(
+            f"the run in {out_dir} has finished already (summary.json exists); nothing to resume"
+        )
+    for temporary in out_dir.glob(".*.tmp"):  # half-written by a killed run; nobody else writes here
+        temporary.unlink()
+    config = load_config(out_dir / "config.toml")
+    checkpoint = out_dir / "checkpoint.pt"
+    saved = None
+    if checkpoint.exists():
+        saved = load_run_checkpoint(checkpoint)
+        _check_same_config(saved.get("config"), config, out_dir)
+    configure_torch(config)
+    sim = make_simulator(config.simulator)
+    try:
+        cae, state, targets, _, origin = _prepare(config, sim, progress)
+        if saved is not None:
+            _restore(state, saved, checkpoint)
+            sim.render_at(*saved["position_mm"])  # put the camera back where the run left it
+        return _continue(config, out_dir, sim, cae, targets, state, origin, progress, rerun)
+    finally:
+        sim.close()
+
+
+def _restore(state: LoopState, saved: dict, checkpoint: Path) -> None:
+    """Load a checkpoint's loop state, or say plainly that the file does not hold one."""
+    try:
+        state.load_state_dict(saved["state"])
+        np.asarray(saved["position_mm"], dtype=float).reshape(2)
+    except (KeyError, TypeError, ValueError, IndexError, RuntimeError, MemoryError) as error:
+        raise ValueError(
+            f"{checkpoint} does not hold a whole run state ({type(error).__name__}: {error}); "
+            "it is damaged: delete it and resume to start the run again from iteration 0"
+        ) from error
+
+
+def _flat(values: dict, prefix: str = "") -> dict:
+    flat = {}
+    for key, value in values.items():
+        flat |= _flat(value, f"{prefix}{key}.") if isinstance(value, dict) else {f"{prefix}{key}": value}
+    return flat
+
+
+def _check_same_config(saved: dict | None, config: RunConfig, out_dir: Path) -> None:
+    """Refuse to resume when config.toml is not the config the checkpoint was written with."""
+    if saved is None:
+        raise ValueError(
+            f"{out_dir}/checkpoint.pt records no config (written by an older version); "
+            f"start the run again with `lettuce-agent run`"
+        )
+    before, now = _flat(saved), _flat(to_dict(config))
+    differing = [
+        f"{key} (checkpoint {before.get(key, 'absent')!r}, config.toml {now.get(key, 'absent')!r})"
+        for key in sorted(set(before) | set(now))
+        if before.get(key) != now.get(key)
+    ]
+    if differing:
+        raise ValueError(
+            f"{out_dir}/config.toml differs from the config its checkpoint was written with: "
+            f"{'; '.join(differing)}. Restore config.toml, or start a new run with `lettuce-agent run`"
+        )
+
+
+def _prepare(config: RunConfig, sim: Simulator, progress: bool) -> tuple[CAE, LoopState, Targets, dict, dict]:
+    """The CAE, a fresh loop state, the goals and test set (and the arrays to save), and the
+    provenance of the inputs: the same for a start and a resume."""
+    images = image_set(config, sim, progress)
+    sim.render_at(0.0, 0.0)  # home: rendering the image set on first use moved the camera
+    cae = trained_cae(config, images, progress)
+    state = new_state(config)
+    targets, saved = make_targets(config, images, cae, state.rngs["setup"])
+    return cae, state, targets, saved, provenance(cae.checkpoint_path, images.gray, images.positions_mm)
+
+
+def save_checkpoint(out_dir: Path, config: RunConfig, state: LoopState, sim: Simulator) -> None:
+    save_npz(out_dir / "metrics.npz", state.log.arrays())
+    save_torch(
+        out_dir / "checkpoint.pt",
+        {
+            "format": CHECKPOINT_FORMAT,
+            "config": to_dict(config),
+            "state": state.state_dict(),
+            "position_mm": sim.position().tolist(),
+        },
+    )
+
+
+class _Checkpoints:
+    """The loop's observer that advances the progress bar and checkpoints the run when due."""
+
+    def __init__(self, out_dir: Path, config: RunConfig, sim: Simulator, bar: tqdm) -> None:
+        self.out_dir, self.config, self.sim, self.bar = out_dir, config, sim, bar
+
+    def on_iteration(self, state: LoopState, *_: object) -> None:
+        self.bar.update(1)
+        config = self.config
+        if state.iteration % config.loop.checkpoint_every == 0 or state.iteration == config.iterations:
+            save_checkpoint(self.out_dir, config, state, self.sim)
+            self.bar.set_postfix(
+                fwd=f"{state.log.eval_forward_mse[-1]:.3g}",
+                inv=f"{state.log.eval_inverse_mse[-1]:.3g}",
+                mem=state.memory.size,
+            )
+
+
+def _continue(
+    config: RunConfig,
+    out_dir: Path,
+    sim: Simulator,
+    cae: CAE,
+    targets: Targets,
+    state: LoopState,
+    origin: dict,
+    progress: bool,
+    rerun: RerunOptions | None = None,
+) -> dict:
+    started = time.perf_counter()
+    first = state.iteration
+    bar = tqdm(total=config.iterations, initial=first, unit="it", desc="curiosity", disable=not progress)
+    checkpoints = _Checkpoints(out_dir, config, sim, bar)
+    if rerun is not None:
+        from agent.recording import run_recorder  # rerun is imported only when asked for
+    with nullcontext() if rerun is None else run_recorder(rerun, out_dir, sim, cae) as recorder:
+        observers = [checkpoints] if recorder is None else [recorder, checkpoints]
+        run_iterations(state, config, sim, cae, targets, observers)
+    bar.close()
+    seconds = time.perf_counter() - started
+    log = state.log
+    summary = {
+        "iterations": state.iteration,
+        "samples": int(sum(len(s) for s in log.sample_iteration)),
+        "fits": int(sum(log.fits)),
+        "forward_mse": {"first": log.eval_forward_mse[0], "last": log.eval_forward_mse[-1]},
+        "inverse_mse": {"first": log.eval_inverse_mse[0], "last": log.eval_inverse_mse[-1]},
+        "forward_mean_predictor_mse": targets.forward_baseline,
+        "inverse_mean_predictor_mse": targets.inverse_baseline,
+        "forward_r2": {"first": log.eval_forward_r2[0], "last": log.eval_forward_r2[-1]},
+        "inverse_r2": {"first": log.eval_inverse_r2[0], "last": log.eval_inverse_r2[-1]},
+        "goal_error_mm": (
+            np.linalg.norm(log.eval_goal_prediction[-1] - targets.goal_motor, axis=1) * WORKSPACE_MM
+        ).tolist(),
+        "mean_goal_error_mm": log.eval_goal_error_mm[-1],
+        "memory_fill": state.memory.size,
+        "random_goal_share": float(np.mean(log.goal_random)),
+        "random_command_share": float(np.mean(log.command_random)),
+        "sampling_this_session": sim.sampling_report(),
+        "seconds_this_session": seconds,
+        "iterations_per_s_this_session": (state.iteration - first) / seconds if seconds else None,
+        "seconds_by_part_all_sessions": log.seconds,
+        "provenance": origin,
+    }
+    save_json(out_dir / "summary.json", summary)
+    return summary

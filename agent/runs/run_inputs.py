@@ -1,0 +1,184 @@
+"""Build what a run needs from its config: the simulator, the image set and the CAE (cached).
+
+The agent's door to ``lettuce_mj``'s simulators, imported lazily here so that the learner's
+modules load without MuJoCo.
+"""
+
+from __future__ import annotations
+
+import functools
+import os
+import time
+from collections.abc import Callable
+from pathlib import Path
+
+from agent.learner.simulator import Simulator
+from agent.networks.cae import CAE, default_preset, load_cae
+from agent.networks.cae_train import CAETrainConfig, train_cae
+from agent.runs.config import RunConfig, SimulatorConfig
+from agent.runs.data import ImageSet, load_images, render_grid, save_images
+from lettuce_mj.files import arrays_sha256, exclusive_lock
+
+
+def cache_dir() -> Path:
+    """``$LETTUCE_MJ_CACHE/agent`` or ``~/.cache/lettuce-mj/agent``."""
+    root = os.environ.get("LETTUCE_MJ_CACHE") or Path.home() / ".cache" / "lettuce-mj"
+    return Path(root) / "agent"
+
+
+def _replay(config: SimulatorConfig, progress: bool) -> Simulator:
+    from lettuce_mj.datasets.dataset import GridImages
+    from lettuce_mj.datasets.replay import ReplaySimulator
+
+    path = replay_dataset(config, progress)
+    if path.is_file():  # an image set of ours (.npz), held in memory
+        images = load_images(path)
+        source = GridImages(images.positions_mm, {"gray": images.gray})
+    else:
+        source = path
+    return ReplaySimulator(source, mode=config.mode, spacing_mm=config.spacing_mm)
+
+
+def _live(config: SimulatorConfig, progress: bool) -> Simulator:
+    from lettuce_mj.sim.gantry import Gantry, GantryConfig
+
+    return Gantry(_scene(config.layout), GantryConfig(mode=config.mode, spacing_mm=config.spacing_mm))
+
+
+SIMULATORS: dict[str, Callable[[SimulatorConfig, bool], Simulator]] = {"replay": _replay, "live": _live}
+"""``simulator.kind`` -> the factory of that simulator (a real robot's driver would go here)."""
+
+
+def make_simulator(config: SimulatorConfig, progress: bool = True) -> Simulator:
+    """The simulator ``simulator.kind`` names: the live MuJoCo gantry over the configured bed,
+    or the replay of a recorded grid (by default the bed's cached scan, made on first use)."""
+    return SIMULATORS[config.kind](config, progress)
+
+
+def replay_dataset(config: SimulatorConfig, progress: bool = True) -> Path:
+    """The replayed grid: ``simulator.dataset``, or the cached scan of the bed (made on first use).
+
+    The cached scan covers 0..785 mm every ``scan_spacing_mm`` (the paper's recorded grid at
+    5 mm) and is keyed by the compiled scene's fingerprint; an interrupted scan resumes, one
+    killed while its store was created is made again, and while another process is making
+    it, this one waits for it.
+    """
+    if config.dataset:
+        return Path(config.dataset)
+    from lettuce_mj.datasets.dataset import Grid, open_dataset
+    from lettuce_mj.datasets.scan import ScanConfig, SceneSource, scan
+    from lettuce_mj.files import LockedError
+
+    path = cache_dir() / "scans" / f"{_scan_key(config)}.zarr"
+    path.parent.mkdir(parents=True, exist_ok=True)
+    source = SceneSource.from_file(config.layout or None)
+    grid = ScanConfig(grid=Grid(spacing_mm=config.scan_spacing_mm))
+    while True:
+        try:
+            open_dataset(path)
+            return path
+        except ValueError:
+            pass  # not there yet, unfinished, or half-created
+        try:
+            resumable = _opens(path)
+            scan(
+                path,
+                source,
+                grid,
+                workers=os.cpu_count() or 1,
+                resume=resumable,
+                overwrite=not resumable and path.exists(),
+                progress=progress,
+            )
+            return path
+        except LockedError:
+            time.sleep(2.0)  # another run is making this scan: use it once it is done
+
+
+def _opens(path: Path) -> bool:
+    """Whether a scan store at ``path`` opens (finished or not), i.e. can be resumed."""
+    from lettuce_mj.datasets.dataset import open_dataset
+
+    try:
+        open_dataset(path, require_complete=False)
+    except (ValueError, FileNotFoundError):
+        return False
+    return True
+
+
+def _scan_key(config: SimulatorConfig) -> str:
+    return f"scene-{_scene(config.layout).fingerprint()}-scan{config.scan_spacing_mm:g}mm"
+
+
+def _scene(layout: str) -> object:
+    """The compiled scene of ``layout`` (empty: the default bed), compiled once per process
+    and layout file version: a run start asks for it up to three times (simulator, scan key,
+    grid key)."""
+    stamp = Path(layout).stat().st_mtime_ns if layout and Path(layout).is_file() else None
+    return _compiled_scene(layout, stamp)
+
+
+@functools.lru_cache(maxsize=2)
+def _compiled_scene(layout: str, stamp: int | None) -> object:
+    from lettuce_mj.beds.bed import load_scene
+
+    return load_scene(layout or None)
+
+
+def scene_key(config: SimulatorConfig) -> str:
+    """A short name of the live scene for cache file names: the compiled model's hash.
+
+    Hashing the compiled model (not the layout file) also renews caches when the plant
+    generator, the gantry model or the camera change.
+    """
+    return f"scene-{_scene(config.layout).fingerprint()}"
+
+
+def image_set(config: RunConfig, sim: Simulator | None, progress: bool = True) -> ImageSet:
+    """The configured image set, the replayed scan, or a grid rendered from ``sim`` once and cached."""
+    source = config.data.images
+    if not source and config.simulator.kind == "replay":
+        source = str(replay_dataset(config.simulator, progress))
+    if source:
+        path = Path(source)
+        return _load_scan(path) if path.is_dir() else load_images(path)
+    path = cache_dir() / "grids" / f"{scene_key(config.simulator)}-{config.data.grid_spacing_mm:g}mm.npz"
+    if path.exists():
+        return load_images(path)
+    if sim is None:
+        raise ValueError("no image set given (data.images) and no simulator to render one")
+    images = render_grid(sim, config.data.grid_spacing_mm, progress)
+    save_images(path, images)
+    return images
+
+
+def _load_scan(path: Path) -> ImageSet:
+    """A Zarr scan written by ``lettuce-mj scan`` (its errors are ValueErrors naming the store)."""
+    from lettuce_mj.datasets.dataset import open_dataset
+
+    loaded = open_dataset(path).load(("gray",))
+    return ImageSet(loaded.positions_mm, loaded.gray)
+
+
+def cae_preset(config: RunConfig) -> str:
+    return default_preset() if config.cae.preset == "auto" else config.cae.preset
+
+
+def trained_cae(config: RunConfig, images: ImageSet, progress: bool = True) -> CAE:
+    """The configured CAE checkpoint, or one trained on ``images`` and cached (resumable).
+
+    A checkpoint is checked against ``cae.preset`` unless that is ``auto``.
+    """
+    if config.cae.checkpoint:
+        expected = None if config.cae.preset == "auto" else config.cae.preset
+        return load_cae(Path(config.cae.checkpoint), expected)
+    preset = cae_preset(config)
+    train = CAETrainConfig(preset=preset, epochs=config.cae.epochs, batch_size=config.cae.batch_size)
+    # keyed by the images' content: a store or file rewritten in place gets its own CAE
+    source = f"images-{arrays_sha256(images.gray, images.positions_mm)[:16]}"
+    folder = cache_dir() / "cae" / f"{source}-{preset}-e{train.epochs}-b{train.batch_size}"
+    path = folder / "cae.pt"
+    with exclusive_lock(folder, "CAE cache", wait=True):  # another run may be training it
+        if not (folder / "cae_summary.json").exists():
+            train_cae(images.gray, train, folder, resume=True, progress=progress)
+    return load_cae(path, preset)

@@ -1,0 +1,331 @@
+"""Sweeps: a grid of configurations x seeds, each a run directory, on a process pool or Ray.
+
+A sweep file (TOML) names a base config, the seeds, the grid and fixed overrides::
+
+    base = "paper"                       # a config preset or a path
+    seeds = [0, 1, 2, 3, 4]
+    [grid]                               # dotted config keys -> values to cross
+    "memory.mem_size" = [0, 10, 20]
+    "memory.p_em" = [0.1, 0.01]
+    [set]                                # dotted config keys -> one value for every run
+    iterations = 5000
+
+The output folder holds ``sweep.json`` (the sweep and the layout version) and one run
+directory per configuration and seed: ``<out>/<config name>/seed-<n>/``. Running a sweep
+again skips finished runs and resumes interrupted ones.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import itertools
+import json
+import multiprocessing
+import os
+import re
+import socket
+import tomllib
+from collections.abc import Callable, Iterator
+from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from tqdm import tqdm
+
+from agent.runs.checkpoint import save_json
+from agent.runs.config import RunConfig, load_config, resolve_config_path, with_overrides
+from agent.runs.run import configure_torch, resume_run, start_run
+from lettuce_mj.workers import exit_with_parent  # stdlib only
+
+SWEEP_FORMAT = "lettuce-agent-sweep/1"
+SWEEP_KEYS = {"base", "seeds", "grid", "set"}
+DEFAULT_SWEEP = Path(__file__).resolve().parents[1] / "sweeps" / "paper.toml"
+
+
+@dataclass(frozen=True)
+class SweepSpec:
+    """What to run: ``base`` config crossed with ``grid``, each at every seed."""
+
+    base: str = "paper"
+    """A config preset name or a TOML path, as for ``lettuce-agent run --config``."""
+    seeds: tuple[int, ...] = (0, 1, 2, 3, 4)
+    """Seeds run for every configuration."""
+    grid: dict[str, tuple[Any, ...]] = field(default_factory=dict)
+    """Dotted config key -> the values to cross."""
+    overrides: dict[str, Any] = field(default_factory=dict)
+    """Dotted config key -> one value for every run (the file's ``[set]`` table)."""
+
+    def to_json(self) -> dict:
+        return {
+            "base": self.base,
+            "seeds": list(self.seeds),
+            "grid": {k: list(v) for k, v in self.grid.items()},
+            "set": self.overrides,
+        }
+
+
+@dataclass(frozen=True)
+class PlannedRun:
+    """One run of a sweep: its grid point, seed, resolved config and directory."""
+
+    point: dict[str, Any]
+    seed: int
+    config: RunConfig
+    run_dir: Path
+
+    @property
+    def config_name(self) -> str:
+        return self.run_dir.parent.name
+
+
+def load_sweep(path: str | Path) -> SweepSpec:
+    """Read and validate a sweep file; every error names the file and the key."""
+    path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(f"sweep file {path} does not exist; the paper's sweep is {DEFAULT_SWEEP}")
+    try:
+        values = tomllib.loads(path.read_text())
+    except tomllib.TOMLDecodeError as error:
+        raise ValueError(f"sweep file {path} is not valid TOML: {error}") from error
+    unknown = set(values) - SWEEP_KEYS
+    if unknown:
+        raise ValueError(
+            f"sweep file {path}: unknown key(s) {', '.join(sorted(unknown))}; "
+            f"a sweep file has {', '.join(sorted(SWEEP_KEYS))}"
+        )
+    seeds = values.get("seeds", list(SweepSpec.seeds))
+    if not (isinstance(seeds, list) and seeds and all(type(s) is int and s >= 0 for s in seeds)):
+        raise ValueError(f"sweep file {path}: seeds must be a non-empty list of integers >= 0")
+    if len(set(seeds)) != len(seeds):
+        raise ValueError(f"sweep file {path}: seeds {seeds} repeat a seed")
+    grid = values.get("grid", {})
+    for key, options in grid.items():
+        if not isinstance(options, list) or not options or len(set(map(repr, options))) != len(options):
+            raise ValueError(f"sweep file {path}: grid.{key} must be a non-empty list of distinct values")
+    spec = SweepSpec(
+        base=str(values.get("base", "paper")),
+        seeds=tuple(seeds),
+        grid={key: tuple(options) for key, options in grid.items()},
+        overrides=dict(values.get("set", {})),
+    )
+    try:
+        plan(spec, Path("."))  # resolves every config: unknown keys and bad values surface now
+    except (ValueError, FileNotFoundError) as error:
+        raise ValueError(f"sweep file {path}: {error}") from error
+    return spec
+
+
+def config_name(point: dict[str, Any]) -> str:
+    """A folder name for a grid point, e.g. ``mem_size-20_p_em-0.1``.
+
+    A value that is not a plain word or number (a path, say) is shortened to its safe
+    characters plus a digest, so a name never holds a separator or ``..``.
+    """
+    if not point:
+        return "base"
+    return "_".join(f"{key.rsplit('.', 1)[-1]}-{_name_part(value)}" for key, value in point.items())
+
+
+def _name_part(value: Any) -> str:
+    text = str(value)
+    if re.fullmatch(r"[A-Za-z0-9+-]+(\.[A-Za-z0-9+-]+)*", text):
+        return text
+    safe = re.sub(r"[^A-Za-z0-9+-]+", ".", text).strip(".")[-24:]
+    return f"{safe}.{hashlib.sha256(text.encode()).hexdigest()[:8]}".lstrip(".")
+
+
+def grid_points(spec: SweepSpec) -> Iterator[dict[str, Any]]:
+    keys = list(spec.grid)
+    for values in itertools.product(*(spec.grid[key] for key in keys)):
+        yield dict(zip(keys, values, strict=True))
+
+
+def plan(spec: SweepSpec, out_dir: Path) -> list[PlannedRun]:
+    """Every run of the sweep, seed by seed, configurations in grid order within a seed.
+
+    Seeds outermost: a sweep stopped part way has every configuration at its first seeds,
+    which is what a report can compare."""
+    base = load_config(resolve_config_path(spec.base), spec.overrides)
+    points = list(grid_points(spec))
+    names = [config_name(point) for point in points]
+    if len(set(names)) != len(names):
+        clash = next(name for name in names if names.count(name) > 1)
+        raise ValueError(
+            f"two grid points share the folder name {clash!r}; make the grid values distinct as text"
+        )
+    runs = []
+    for seed in spec.seeds:
+        for point in points:
+            config = with_overrides(base, {**point, "seed": seed})
+            runs.append(PlannedRun(point, seed, config, out_dir / config_name(point) / f"seed-{seed}"))
+    return runs
+
+
+def run_status(run_dir: Path) -> str:
+    """``done``, ``interrupted`` (started, not finished) or ``new``."""
+    if (run_dir / "summary.json").exists():
+        return "done"
+    if (run_dir / "config.toml").exists():
+        return "interrupted"
+    return "new"
+
+
+def execute(run: PlannedRun) -> str:
+    """Bring one run to completion; returns what was done (``skipped``, ``resumed``, ``ran``,
+    or ``failed: <why>`` for a run that stopped with a user-level error, e.g. diverging models,
+    so that one bad configuration does not hold up or hide the rest of the sweep)."""
+    status = run_status(run.run_dir)
+    try:
+        if status == "done":
+            return "skipped"
+        if status == "interrupted":
+            resume_run(run.run_dir, progress=False)
+            return "resumed"
+        start_run(run.config, run.run_dir, progress=False)
+        return "ran"
+    except (ValueError, FileNotFoundError, FileExistsError) as error:
+        return f"failed: {error}"
+
+
+def prepare_sweep_dir(spec: SweepSpec, out_dir: Path) -> None:
+    """Write ``sweep.json``, or check that an existing one describes this same sweep."""
+    record = out_dir / "sweep.json"
+    if record.exists():
+        if load_sweep_record(out_dir) != spec:
+            raise ValueError(
+                f"{out_dir} holds a different sweep ({record}); use the same sweep file or another -o"
+            )
+    elif out_dir.exists() and any(out_dir.iterdir()):
+        raise FileExistsError(f"{out_dir} is not empty and holds no sweep.json; choose an empty or new -o")
+    save_json(record, {"format": SWEEP_FORMAT, "sweep": spec.to_json()})
+
+
+def load_sweep_record(out_dir: Path) -> SweepSpec:
+    """The sweep that ``out_dir/sweep.json`` records (written by :func:`run_sweep`)."""
+    record = Path(out_dir) / "sweep.json"
+    if not record.is_file():
+        raise FileNotFoundError(f"{out_dir} holds no sweep.json; is it the -o of `lettuce-agent sweep`?")
+    try:
+        found = json.loads(record.read_text())
+    except json.JSONDecodeError as error:
+        raise ValueError(f"{record} is corrupt ({error}); rerun the sweep into a new folder") from error
+    if found.get("format") != SWEEP_FORMAT:
+        raise ValueError(
+            f"{out_dir} holds a sweep of format {found.get('format')!r}, this version reads "
+            f"{SWEEP_FORMAT!r}; rerun it into a new folder (-o)"
+        )
+    sweep = found["sweep"]
+    return SweepSpec(
+        base=sweep["base"],
+        seeds=tuple(sweep["seeds"]),
+        grid={key: tuple(values) for key, values in sweep["grid"].items()},
+        overrides=sweep["set"],
+    )
+
+
+def prepare_shared_inputs(runs: list[PlannedRun]) -> None:
+    """Render the image sets and train the CAEs once, here, so parallel runs only read caches."""
+    from agent.runs.run_inputs import image_set, make_simulator, trained_cae
+
+    seen = set()
+    for run in runs:
+        key = (run.config.simulator, run.config.data, run.config.cae)
+        if key in seen or run_status(run.run_dir) == "done":
+            continue
+        seen.add(key)
+        configure_torch(run.config)  # the runs' thread count: more threads only contend on a busy CPU
+        sim = make_simulator(run.config.simulator)
+        try:
+            trained_cae(run.config, image_set(run.config, sim, progress=True), progress=True)
+        finally:
+            sim.close()
+
+
+def run_sweep(
+    spec: SweepSpec,
+    out_dir: Path,
+    workers: int | None = None,
+    ray_address: str | None = None,
+    use_ray: bool = False,
+    progress: bool = True,
+) -> dict[str, str]:
+    """Run every planned run not yet done; returns run directory -> what was done."""
+    out_dir = Path(out_dir)
+    runs = plan(spec, out_dir)
+    prepare_sweep_dir(spec, out_dir)
+    prepare_shared_inputs(runs)
+    workers = workers or os.cpu_count() or 1
+    if workers < 1:
+        raise ValueError(f"--workers {workers}: use at least 1 worker")
+    bar = tqdm(total=len(runs), unit="run", desc="sweep", disable=not progress)
+    outcomes: dict[str, str] = {}
+
+    def finished(run: PlannedRun, outcome: str, running: int) -> None:
+        outcomes[str(run.run_dir)] = outcome
+        bar.update(1)
+        bar.set_postfix(done=len(outcomes), running=running, left=len(runs) - len(outcomes) - running)
+
+    if use_ray:
+        _run_on_ray(runs, ray_address, finished)
+    else:
+        _run_on_pool(runs, workers, finished)
+    bar.close()
+    return outcomes
+
+
+def _run_on_pool(
+    runs: list[PlannedRun], workers: int, finished: Callable[[PlannedRun, str, int], None]
+) -> None:
+    # spawn, not fork: a forked child would inherit the parent's GL context and torch threads
+    context = multiprocessing.get_context("spawn")
+    with ProcessPoolExecutor(
+        max_workers=workers, mp_context=context, initializer=exit_with_parent, initargs=(os.getpid(),)
+    ) as pool:
+        pending = {pool.submit(execute, run): run for run in runs}
+        while pending:
+            done, _ = wait(pending, return_when=FIRST_COMPLETED)
+            for future in done:
+                run = pending.pop(future)
+                finished(run, future.result(), min(len(pending), workers))
+
+
+def _check_reachable(address: str, timeout_s: float = 5.0) -> None:
+    """Fail fast on a host:port nobody listens on (ray.init would retry for minutes)."""
+    host, _, port = address.removeprefix("ray://").rpartition(":")
+    if host and port.isdigit():
+        with socket.create_connection((host, int(port)), timeout=timeout_s):
+            pass
+
+
+def _run_on_ray(
+    runs: list[PlannedRun], address: str | None, finished: Callable[[PlannedRun, str, int], None]
+) -> None:
+    import ray
+
+    started_here = not ray.is_initialized()
+    if started_here:
+        try:
+            if address:
+                _check_reachable(address)
+                ray.init(address=address, log_to_driver=False)
+            else:
+                ray.init(num_cpus=os.cpu_count(), include_dashboard=False, log_to_driver=False)
+        except (ConnectionError, OSError, RuntimeError, ValueError) as error:
+            raise RuntimeError(
+                f"cannot reach a Ray cluster at {address!r} ({error}); start one with "
+                "`ray start --head` and pass its address (e.g. 127.0.0.1:6379), or omit the "
+                "address to start Ray on this machine"
+            ) from error
+    try:
+        slots = max(1, int(ray.cluster_resources().get("CPU", 1)))
+        remote_execute = ray.remote(num_cpus=1)(execute)
+        pending = {remote_execute.remote(run): run for run in runs}
+        while pending:
+            done, _ = ray.wait(list(pending), num_returns=1)
+            for reference in done:
+                run = pending.pop(reference)
+                finished(run, ray.get(reference), min(len(pending), slots))
+    finally:
+        if started_here:
+            ray.shutdown()

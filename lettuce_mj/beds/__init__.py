@@ -1,0 +1,1 @@
+"""Plant beds: procedural plants, layouts and their generators, bed building and export."""

@@ -1,0 +1,1 @@
+"""The lettuce-mj command line: one module per command group, assembled in main."""

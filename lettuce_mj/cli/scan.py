@@ -1,0 +1,126 @@
+"""``lettuce-mj scan``: scan a layout into a dataset store, verify it, export it."""
+
+from __future__ import annotations
+
+import os
+from enum import StrEnum
+from pathlib import Path
+from typing import Annotated
+
+import typer
+
+app = typer.Typer(
+    help="Grid scans of a layout: render the camera at every grid point into a Zarr store, "
+    "check a store, export it as the original dataset's image folder.",
+    no_args_is_help=True,
+)
+
+
+class ExportFormat(StrEnum):
+    folder = "folder"
+
+
+def _size(text: str) -> tuple[int, int]:
+    """``64`` or ``48x64`` (height x width) -> (height, width)."""
+    parts = text.lower().split("x")
+    try:
+        size = tuple(int(p) for p in parts) * (2 if len(parts) == 1 else 1)
+    except ValueError:
+        size = ()
+    if len(size) != 2 or min(size) < 1:
+        raise typer.BadParameter(f"{text!r}: give a size as N or HEIGHTxWIDTH, e.g. 64 or 48x64")
+    return size
+
+
+@app.command("run")
+def run(
+    output: Annotated[Path, typer.Argument(help="Folder of the Zarr store to write (e.g. bed.zarr).")],
+    layout: Annotated[
+        Path | None,
+        typer.Option("--layout", "-l", help="Layout JSON file; the shipped default bed if omitted."),
+    ] = None,
+    spacing_mm: Annotated[float, typer.Option("--spacing", help="Grid spacing, mm.")] = 5.0,
+    low_mm: Annotated[float, typer.Option("--low", help="First grid coordinate on x and y, mm.")] = 0.0,
+    high_mm: Annotated[
+        float, typer.Option("--high", help="Last grid coordinate on x and y, mm (past 750 is allowed).")
+    ] = 785.0,
+    channels: Annotated[
+        str, typer.Option("--channels", "-c", help="Comma-separated: gray, rgb, depth, segmentation.")
+    ] = "gray",
+    gray_size: Annotated[str, typer.Option(help="Gray, depth and segmentation image size: N or HxW.")] = "64",
+    rgb_size: Annotated[str, typer.Option(help="RGB image size: N or HxW.")] = "256",
+    camera_height_m: Annotated[float, typer.Option("--camera-height", help="Camera above the bed, m.")] = 0.4,
+    workers: Annotated[
+        int, typer.Option("--workers", "-j", help="Render processes (1: this process). Default: all cores.")
+    ] = os.cpu_count() or 1,
+    ray: Annotated[
+        bool, typer.Option("--ray", help="Render in Ray tasks (local Ray unless --ray-address).")
+    ] = False,
+    ray_address: Annotated[
+        str | None,
+        typer.Option("--ray-address", help="Running Ray cluster (implies --ray): auto or host:port."),
+    ] = None,
+    resume: Annotated[bool, typer.Option("--resume", help="Continue an interrupted scan in OUTPUT.")] = False,
+    overwrite: Annotated[bool, typer.Option("--overwrite", help="Replace the scan store at OUTPUT.")] = False,
+    chunk_len: Annotated[
+        int | None,
+        typer.Option(help="Positions per chunk (unit of work and resume); default: ~8 MiB chunks."),
+    ] = None,
+    progress: Annotated[bool, typer.Option(help="Show a progress bar with rate and ETA.")] = True,
+) -> None:
+    """Render the camera at every grid point of a layout and store the images with their positions.
+
+    Default: gray 64x64 every 5 mm over 0..785 mm (158 x 158 = 24,964 images). Stop it
+    at any time (Ctrl-C, or a killed process) and rerun it with --resume.
+    """
+    from lettuce_mj.datasets.dataset import Grid
+    from lettuce_mj.datasets.scan import ScanConfig, SceneSource, scan
+
+    config = ScanConfig(
+        grid=Grid(spacing_mm, low_mm, high_mm),
+        channels=tuple(c.strip() for c in channels.split(",") if c.strip()),
+        gray_size=_size(gray_size),
+        rgb_size=_size(rgb_size),
+        camera_height_m=camera_height_m,
+        chunk_len=chunk_len,
+    )
+    dataset = scan(
+        output,
+        SceneSource.from_file(layout),
+        config,
+        workers=workers,
+        use_ray=ray or ray_address is not None,
+        ray_address=ray_address,
+        resume=resume,
+        overwrite=overwrite,
+        progress=progress,
+    )
+    typer.echo(f"wrote {len(dataset)} positions ({', '.join(dataset.channels)}) to {output}")
+
+
+@app.command("verify")
+def verify(path: Annotated[Path, typer.Argument(help="Scan store to check.")]) -> None:
+    """Check that a scan finished and that every chunk is present, readable and on the grid."""
+    from lettuce_mj.datasets.dataset import verify_dataset
+
+    typer.echo(f"{path}: {verify_dataset(path)}")
+
+
+@app.command("export")
+def export(
+    path: Annotated[Path, typer.Argument(help="Finished scan store to export.")],
+    output: Annotated[Path, typer.Option("--output", "-o", help="Folder to create.")],
+    format: Annotated[
+        ExportFormat,
+        typer.Option("--format", help="folder: one x{XXX}_y{YYY}.jpeg per position, as the original."),
+    ] = ExportFormat.folder,
+    quality: Annotated[int, typer.Option(help="JPEG quality, 0..100.")] = 95,
+    overwrite: Annotated[
+        bool, typer.Option("--overwrite", help="Replace an earlier export at OUTPUT.")
+    ] = False,
+) -> None:
+    """Export a scan's gray images as the original dataset's image folder."""
+    from lettuce_mj.datasets.export import export_folder
+
+    export_folder(path, output, quality=quality, overwrite=overwrite)
+    typer.echo(f"exported {path} to {output} ({format.value})")

@@ -1,0 +1,1 @@
+"""Image datasets: scans to Zarr stores, the store, replay of a store, export."""

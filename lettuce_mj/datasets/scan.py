@@ -1,0 +1,407 @@
+"""Scan a layout: render the gantry camera at every point of a grid into a scan store.
+
+Work is split by store chunk: a worker (this process, a local process pool, or Ray
+tasks) rebuilds the scene from the layout's JSON, renders a chunk's positions and returns
+the images; only this process writes the store, one chunk and then its completion
+marker at a time. Which chunks are done is read back from the markers, so a scan that
+was interrupted (even by SIGKILL) resumes with the chunks it lacks. Every worker renders a
+position the same way, so serial, parallel and Ray scans write byte-identical stores.
+
+Grid points beyond the 750 mm soft limits (the default grid reaches 785 mm, as the
+recorded dataset behind the paper did) are rendered by setting the joint positions
+directly: the image is what the camera sees with the carriages there; no limit, clip or
+dynamics is involved.
+"""
+
+from __future__ import annotations
+
+import os
+import platform
+import shutil
+from collections.abc import Iterable, Iterator
+from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
+from dataclasses import dataclass, field
+from importlib import metadata as importlib_metadata
+from multiprocessing import get_context
+from pathlib import Path
+
+import numpy as np
+from tqdm import tqdm
+
+from lettuce_mj.beds.bed import DEFAULT_BED, build_scene
+from lettuce_mj.beds.layout import layout_from_dict, load_layout
+from lettuce_mj.datasets.dataset import (
+    DONE,
+    POSITIONS,
+    Dataset,
+    DatasetError,
+    Grid,
+    chunk_len_for,
+    create_dataset,
+    image_nbytes,
+    open_dataset,
+    open_scan_root,
+    store_attributes,
+)
+from lettuce_mj.files import exclusive_lock
+from lettuce_mj.resources import asset_path
+from lettuce_mj.sim.camera import CameraRenderer
+from lettuce_mj.sim.gantry import Gantry
+from lettuce_mj.sim.sampling import CHANNELS, GantryConfig, check_image_size
+from lettuce_mj.sim.scene import CAMERA_NAME, DEFAULT_CAMERA_HEIGHT_M, Scene
+from lettuce_mj.workers import exit_with_parent
+
+# Metadata that must match for a resumed scan to continue the same one: everything that
+# changes pixels (the camera height and intrinsics included) or the store's layout.
+MAX_CHUNK_BYTES = 2**30
+_IDENTITY_KEYS = ("grid", "chunk_len", "channels", "layout", "camera", "render", "versions")
+
+
+class ScanError(ValueError):
+    """A scan that cannot start: bad arguments, or an output folder it must not touch."""
+
+
+@dataclass(frozen=True)
+class ScanConfig:
+    """What a scan renders, and where."""
+
+    grid: Grid = field(default_factory=Grid)
+    """Positions: by default every 5 mm over 0..785 mm on x and y (158 x 158)."""
+    channels: tuple[str, ...] = ("gray",)
+    """Any of gray, rgb, depth, segmentation."""
+    gray_size: tuple[int, int] = (64, 64)
+    """(height, width) of gray, depth and segmentation images."""
+    rgb_size: tuple[int, int] = (256, 256)
+    """(height, width) of RGB images."""
+    camera_height_m: float = DEFAULT_CAMERA_HEIGHT_M
+    """Camera height above the bed, in metres."""
+    chunk_len: int | None = None
+    """Positions per chunk (the unit of work and of resume); None sizes chunks to about 8 MiB."""
+
+    def __post_init__(self) -> None:
+        unknown = [c for c in self.channels if c not in CHANNELS]
+        if unknown or not self.channels or len(set(self.channels)) != len(self.channels):
+            raise ScanError(
+                f"channels {list(self.channels)}: choose distinct ones from {', '.join(CHANNELS)}"
+            )
+        for name in ("gray_size", "rgb_size"):
+            try:
+                check_image_size(name, getattr(self, name))
+            except ValueError as error:
+                raise ScanError(str(error)) from None
+        if self.chunk_len is not None and self.chunk_len < 1:
+            raise ScanError(f"chunk_len={self.chunk_len} must be >= 1")
+        largest = max(image_nbytes(name, size) for name, size in self.channel_sizes().items())
+        if self.resolved_chunk_len * largest > MAX_CHUNK_BYTES:
+            raise ScanError(
+                f"chunk_len={self.chunk_len} makes chunks of {self.resolved_chunk_len * largest / 2**30:.1f} "
+                f"GiB (a chunk is held in memory while it is written); use at most "
+                f"{MAX_CHUNK_BYTES // largest} positions per chunk, or leave it unset (about 8 MiB)"
+            )
+
+    def channel_sizes(self) -> dict[str, tuple[int, int]]:
+        return {c: tuple(self.rgb_size if c == "rgb" else self.gray_size) for c in self.channels}
+
+    @property
+    def resolved_chunk_len(self) -> int:
+        return self.chunk_len or chunk_len_for(self.channel_sizes())
+
+
+@dataclass(frozen=True)
+class SceneSource:
+    """A layout as plain JSON data, from which any process can rebuild the scene."""
+
+    layout: dict
+    path: str | None = None  # where it was read from, for the record
+
+    @classmethod
+    def from_file(cls, path: str | Path | None = None) -> SceneSource:
+        """Read and validate a layout file; None is the shipped default bed."""
+        path = asset_path(DEFAULT_BED) if path is None else Path(path)
+        if not path.is_file():
+            raise ScanError(f"layout file {path} does not exist; give the path of a layout JSON file")
+        return cls(load_layout(path).to_dict(), str(path))
+
+    def build(self, camera_height_m: float = DEFAULT_CAMERA_HEIGHT_M) -> Scene:
+        return build_scene(layout_from_dict(self.layout), camera_height_m)
+
+
+@dataclass(frozen=True)
+class _Job:
+    """Everything a worker needs, picklable (the scene is rebuilt, never pickled)."""
+
+    source: SceneSource
+    config: ScanConfig
+
+
+class _ChunkRenderer:
+    """A worker's scene and gantry, rendering one chunk of positions at a time."""
+
+    def __init__(self, job: _Job) -> None:
+        config = job.config
+        self.positions_mm = config.grid.positions_mm()
+        self.chunk_len = config.resolved_chunk_len
+        self.channels = config.channels
+        gantry_config = GantryConfig(
+            channels=config.channels, gray_size=config.gray_size, rgb_size=config.rgb_size
+        )
+        self.gantry = Gantry(job.source.build(config.camera_height_m), gantry_config)
+
+    def render(self, chunk: int) -> dict[str, np.ndarray]:
+        observations = []
+        for point in self.positions_mm[chunk * self.chunk_len : (chunk + 1) * self.chunk_len]:
+            # place() skips the workspace check: the grid may reach past the soft limits
+            self.gantry.place(point)
+            observations.append(self.gantry.observe())
+        return {c: np.stack([o[c] for o in observations]) for c in self.channels}
+
+    def close(self) -> None:
+        self.gantry.close()
+
+
+_worker: tuple[_Job, _ChunkRenderer] | None = None
+
+
+def _render_chunk(job: _Job, chunk: int) -> tuple[int, dict[str, np.ndarray]]:
+    """Render one chunk in this process, reusing its scene across calls for the same job."""
+    global _worker
+    if _worker is None or _worker[0] != job:
+        _release_worker()
+        _worker = (job, _ChunkRenderer(job))
+    return chunk, _worker[1].render(chunk)
+
+
+def _release_worker() -> None:
+    global _worker
+    if _worker is not None:
+        _worker[1].close()
+        _worker = None
+
+
+def _serial(job: _Job, chunks: list[int]) -> Iterator[tuple[int, dict]]:
+    try:
+        for chunk in chunks:
+            yield _render_chunk(job, chunk)
+    finally:
+        _release_worker()
+
+
+def _processes(job: _Job, chunks: list[int], workers: int) -> Iterator[tuple[int, dict]]:
+    # spawn: a forked child would inherit this process's GL contexts and MuJoCo state.
+    pool = ProcessPoolExecutor(
+        workers, mp_context=get_context("spawn"), initializer=exit_with_parent, initargs=(os.getpid(),)
+    )
+    pending: set[Future] = set()
+    queue = iter(chunks)
+    try:
+        while True:
+            pending.update(
+                pool.submit(_render_chunk, job, c) for c in _take(queue, 2 * workers - len(pending))
+            )
+            if not pending:
+                return
+            finished, pending = wait(pending, return_when=FIRST_COMPLETED)
+            for future in finished:
+                yield future.result()
+    finally:
+        pool.shutdown(wait=True, cancel_futures=True)
+
+
+def _ray(
+    job: _Job, chunks: list[int], address: str | None, workers: int | None
+) -> Iterator[tuple[int, dict]]:
+    import ray
+
+    started = not ray.is_initialized()
+    if started:
+        ray.init(address=address, include_dashboard=False, log_to_driver=False)
+    try:
+        task = ray.remote(num_cpus=1)(_render_chunk)
+        in_flight = 2 * (workers or int(ray.cluster_resources().get("CPU", 1)))
+        job_ref = ray.put(job)
+        queue = iter(chunks)
+        pending: list = []
+        while True:
+            pending += [task.remote(job_ref, c) for c in _take(queue, in_flight - len(pending))]
+            if not pending:
+                return
+            finished, pending = ray.wait(pending, num_returns=1)
+            yield ray.get(finished[0])
+    finally:
+        if started:
+            ray.shutdown()
+
+
+def _take(iterator: Iterator[int], count: int) -> list[int]:
+    return [item for _, item in zip(range(max(0, count)), iterator, strict=False)]
+
+
+def _versions() -> dict[str, str]:
+    names = ("lettuce-mj", "mujoco", "numpy", "zarr", "opencv-python-headless")
+    versions = {"python": platform.python_version()}
+    for name in names:
+        try:
+            versions[name] = importlib_metadata.version(name)
+        except importlib_metadata.PackageNotFoundError:
+            versions[name] = "not installed"
+    return versions
+
+
+def scan_metadata(job: _Job, scene: Scene) -> dict:
+    """The store's record of how it was made: layout, scene, camera, render settings, versions."""
+    camera = CameraRenderer(scene)  # creates no GL context until it renders
+    intrinsics = {}
+    for channel, (height, width) in job.config.channel_sizes().items():
+        k = camera.intrinsics(height, width)
+        intrinsics[channel] = {
+            "height": height,
+            "width": width,
+            "fovy_deg": k.fovy_deg,
+            "focal_px": k.focal_px,
+            "principal_point_px": list(k.principal_point),
+        }
+    camera.close()
+    return {
+        "layout": {"json": job.source.layout, "path": job.source.path},
+        "scene": {
+            "objects": scene.object_names,
+            "plants": scene.metadata.get("plants", []),
+            "triangles": scene.metadata.get("triangles"),
+        },
+        "camera": {"name": CAMERA_NAME, "height_m": job.config.camera_height_m, "intrinsics": intrinsics},
+        "render": {
+            "backend": os.environ.get("MUJOCO_GL", ""),
+            "gray": "ITU-R BT.601 luma of the RGB render, uint8",
+            "depth": "metres along the optical axis, float32",
+            "segmentation": "layout plant index per pixel, -1 for bed, gantry and sky, int32",
+            "positions": "joint positions set directly (no dynamics, no soft-limit clip), also beyond 750 mm",
+        },
+        "versions": _versions(),
+    }
+
+
+def _differences(stored: object, wanted: object, where: str, limit: int = 3) -> str:
+    """The first few settings that differ, as ``where.key: stored -> wanted``."""
+    found: list[str] = []
+
+    def walk(a: object, b: object, path: str) -> None:
+        if len(found) >= limit or a == b:
+            return
+        if isinstance(a, dict) and isinstance(b, dict):
+            for key in sorted(set(a) | set(b), key=str):
+                walk(a.get(key), b.get(key), f"{path}.{key}")
+        elif isinstance(a, list) and isinstance(b, list) and len(a) == len(b):
+            for index, (x, y) in enumerate(zip(a, b, strict=True)):
+                walk(x, y, f"{path}[{index}]")
+        else:
+            found.append(f"{path}: store {_short(a)}, now {_short(b)}")
+
+    walk(stored, wanted, where)
+    return "; ".join(found)
+
+
+def _short(value: object, width: int = 40) -> str:
+    text = repr(value)
+    return text if len(text) <= width else text[: width - 3] + "..."
+
+
+def _prepare(output: Path, job: _Job, attrs: dict, resume: bool, overwrite: bool) -> Dataset:
+    """Create the store, or reopen it for resume; refuse to touch anything else."""
+    config = job.config
+    if output.exists() and not output.is_dir():
+        raise ScanError(f"output {output} is a file; give a folder path for the scan store")
+    if output.is_dir() and any(output.iterdir()):
+        if resume:
+            dataset = open_dataset(output, require_complete=False, writable=True)
+            expected = store_attributes(config.grid, config.channel_sizes(), attrs, config.resolved_chunk_len)
+            for key in _IDENTITY_KEYS:
+                if dataset.metadata.get(key) != expected[key]:
+                    raise ScanError(
+                        f"{output} holds a scan with other {key} settings than this one "
+                        f"({_differences(dataset.metadata.get(key), expected[key], key)}); resume with "
+                        "the same layout and options, or pass --overwrite to replace it"
+                    )
+            for partial in output.rglob("*.partial"):  # left by a writer killed mid-rename
+                partial.unlink()
+            dataset.mark_not_done(list(dataset.missing_chunk_files()))  # deleted or lost files
+            return dataset
+        if not overwrite:
+            raise ScanError(
+                f"output folder {output} is not empty; pass --resume to continue the scan in it, "
+                "or --overwrite to replace it"
+            )
+        try:
+            metadata = open_scan_root(output)  # a store killed while its arrays were created still counts
+        except DatasetError as error:
+            raise ScanError(f"refusing to overwrite {output}: it is not a scan store ({error})") from error
+        own = {"zarr.json", POSITIONS, DONE, "x", "y", *metadata.get("channels", {})}
+        foreign = sorted(entry.name for entry in output.iterdir() if entry.name not in own)
+        if foreign:
+            raise ScanError(
+                f"refusing to overwrite {output}: it holds files that are not the store's "
+                f"({', '.join(foreign[:5])}); move them out first"
+            )
+        shutil.rmtree(output)
+    return create_dataset(output, config.grid, config.channel_sizes(), attrs, config.resolved_chunk_len)
+
+
+def scan(
+    output: str | Path,
+    source: SceneSource,
+    config: ScanConfig | None = None,
+    *,
+    workers: int = 1,
+    ray_address: str | None = None,
+    use_ray: bool = False,
+    resume: bool = False,
+    overwrite: bool = False,
+    progress: bool = True,
+) -> Dataset:
+    """Render ``source``'s scene at every grid position of ``config`` into the store ``output``.
+
+    ``workers`` > 1 renders in that many local processes; ``use_ray`` renders in Ray tasks
+    (connecting to ``ray_address``, or starting a local Ray when None and none is running).
+    ``resume`` continues an interrupted scan in ``output``; ``overwrite`` replaces a scan
+    store there. Returns the finished dataset.
+    """
+    config = config or ScanConfig()
+    output = Path(output)
+    if resume and overwrite:
+        raise ScanError("pass either --resume or --overwrite, not both")
+    if workers < 1:
+        raise ScanError(f"workers={workers} must be >= 1")
+    job = _Job(source, config)
+    scene = source.build(config.camera_height_m)  # fails here, before any file is touched
+    with exclusive_lock(output, "scan store"):
+        dataset = _prepare(output, job, scan_metadata(job, scene), resume, overwrite)
+        _render_missing_chunks(dataset, job, workers, ray_address, use_ray, progress)
+    return open_dataset(output)
+
+
+def _render_missing_chunks(
+    dataset: Dataset, job: _Job, workers: int, ray_address: str | None, use_ray: bool, progress: bool
+) -> None:
+    config = job.config
+    done = dataset.done_chunks()
+    todo = [int(c) for c in np.flatnonzero(~done)]
+    chunks: Iterable[tuple[int, dict]]
+    if use_ray:
+        chunks = _ray(job, todo, ray_address, workers if workers > 1 else None)
+    elif workers > 1:
+        chunks = _processes(job, todo, workers)
+    else:
+        chunks = _serial(job, todo)
+    positions = config.grid.positions_mm()
+    initial = len(dataset) - sum(len(positions[dataset.chunk_slice(c)]) for c in todo)
+    with tqdm(
+        total=len(dataset),
+        initial=initial,
+        unit="img",
+        desc=f"scan {dataset.path.name}",
+        disable=not progress,
+        smoothing=0.1,
+    ) as bar:
+        for chunk, images in chunks:
+            where = dataset.chunk_slice(chunk)
+            dataset.write_chunk(chunk, positions[where], images)
+            bar.update(where.stop - where.start)

@@ -1,0 +1,1 @@
+"""Environments over the simulator: dm_env and Gymnasium."""

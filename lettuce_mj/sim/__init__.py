@@ -1,0 +1,1 @@
+"""The simulated gantry: MJCF model, physics, camera, offscreen GL, workspace, scene."""

@@ -1,0 +1,1 @@
+"""Viewing in rerun: the recording sink, the scene's entities, recordings."""
