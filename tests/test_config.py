@@ -1,0 +1,67 @@
+"""Run configuration: the paper default, validation, overrides, presets."""
+
+from __future__ import annotations
+
+import pytest
+
+from agent.runs.config import (
+    RunConfig,
+    config_from_dict,
+    load_config,
+    to_toml,
+    with_overrides,
+)
+
+
+def test_paper_config_is_the_default_and_round_trips(tmp_path):
+    assert load_config("paper") == RunConfig()
+    authors = load_config("authors")
+    assert (authors.interest.gain, authors.interest.decay, authors.interest.floor) == (2.0, 0.9, 0.01)
+    path = tmp_path / "resolved.toml"
+    path.write_text(to_toml(authors))
+    assert load_config(path) == authors
+
+
+@pytest.mark.parametrize(
+    ("values", "message"),
+    [
+        ({"memory": {"mem_szie": 3}}, "unknown config key 'memory.mem_szie'"),
+        ({"memory": {"mem_size": -1}}, r"memory.mem_size = -1 is out of range"),
+        ({"memory": {"p_em": 1.5}}, r"memory.p_em = 1.5 is out of range; it must be in \[0, 1\]"),
+        ({"interest": {"gain": "two"}}, "interest.gain = 'two' is a string; it must be a number"),
+        ({"iterations": 0}, "run.iterations = 0 is out of range"),
+        ({"loop": {"pe": "nearest"}}, "loop.pe = 'nearest'; choose one of observation, goal"),
+        ({"colour": 1}, "unknown config key 'colour'"),
+    ],
+)
+def test_bad_config_values_name_the_field(values, message):
+    with pytest.raises(ValueError, match=message):
+        config_from_dict(values)
+
+
+def test_overrides_are_validated():
+    assert with_overrides(RunConfig(), {"memory.p_em": 0.01}).memory.p_em == 0.01
+    with pytest.raises(ValueError, match="unknown config key 'memry.p_em'"):
+        with_overrides(RunConfig(), {"memry.p_em": 0.01})
+    with pytest.raises(
+        ValueError, match=r"unknown config key 'memory.mem_szie' \(did you mean 'memory.mem_size'\?\)"
+    ):
+        with_overrides(RunConfig(), {"memory.mem_szie": 3})
+    with pytest.raises(ValueError, match="memory.mem_size = 'x' is a string; it must be an integer"):
+        with_overrides(RunConfig(), {"memory.mem_size": "x"})
+    with pytest.raises(ValueError, match="memory.p_em = -0.1"):
+        with_overrides(RunConfig(), {"memory.p_em": -0.1})
+
+
+def test_the_recommended_preset_is_the_adam_sweeps_configuration():
+    from pathlib import Path
+
+    from agent.runs.sweep import load_sweep, plan
+
+    sweep = load_sweep(Path(__file__).resolve().parents[1] / "agent" / "sweeps" / "one-slot-adam.toml")
+    lp_with_memory = next(
+        run.config
+        for run in plan(sweep, Path("."))
+        if run.config_name == "mode-lp_mem_size-20" and run.seed == 0
+    )
+    assert load_config("one-slot-adam", {"memory.mem_size": 20, "iterations": 5000}) == lp_with_memory
