@@ -10,7 +10,8 @@ from typing import TYPE_CHECKING, Annotated, Any
 import typer
 
 from agent.cli.sweep import report_command, sweep_command
-from agent.runs.config import shipped_presets
+from agent.networks.cae_train import CAETrainConfig
+from agent.runs.config import DataConfig, shipped_presets
 from lettuce_mj.cli.app import run_app
 
 if TYPE_CHECKING:
@@ -82,27 +83,33 @@ def train_cae_command(
             "Default: render a grid over the default bed."
         ),
     ] = None,
-    grid_spacing_mm: Annotated[float, typer.Option(help="Grid spacing when no --dataset is given.")] = 15.0,
+    grid_spacing_mm: Annotated[
+        float, typer.Option(help="Grid spacing when no --dataset is given.")
+    ] = DataConfig.grid_spacing_mm,
     preset: Annotated[
         str,
         typer.Option(
             help="fast (light CPU preset) or paper (the paper's CAE). Default: paper with CUDA, fast without."
         ),
     ] = "",
-    epochs: Annotated[int, typer.Option(help="Training epochs (paper: 50).")] = 50,
-    batch_size: Annotated[int, typer.Option(help="Images per Adam step (paper: 16).")] = 16,
-    lr: Annotated[float, typer.Option(help="Adam learning rate.")] = 1e-3,
+    epochs: Annotated[int, typer.Option(help="Training epochs (paper: 50).")] = CAETrainConfig.epochs,
+    batch_size: Annotated[
+        int, typer.Option(help="Images per Adam step (paper: 16).")
+    ] = CAETrainConfig.batch_size,
+    lr: Annotated[float, typer.Option(help="Adam learning rate.")] = CAETrainConfig.lr,
     held_out: Annotated[
         float, typer.Option(help="Fraction of images held out for the reconstruction MSE.")
-    ] = 0.1,
-    seed: Annotated[int, typer.Option(help="Seed of the split, initial weights and shuffling.")] = 0,
+    ] = CAETrainConfig.held_out,
+    seed: Annotated[
+        int, typer.Option(help="Seed of the split, initial weights and shuffling.")
+    ] = CAETrainConfig.seed,
     resume: Annotated[bool, typer.Option(help="Continue the cae.pt in --out (--epochs may grow).")] = True,
     quiet: QuietOption = False,
 ) -> None:
     """Train a CAE offline (Adam, MSE), checkpointing every epoch; write the held-out MSE and a figure."""
     from agent.networks.cae import default_preset
-    from agent.networks.cae_train import CAETrainConfig, train_cae
-    from agent.runs.config import DataConfig, RunConfig, SimulatorConfig
+    from agent.networks.cae_train import train_cae
+    from agent.runs.config import RunConfig, SimulatorConfig
     from agent.runs.run_inputs import image_set, make_simulator
 
     config = CAETrainConfig(

@@ -16,6 +16,7 @@ from typing import Any
 
 from agent.learner.goals import GOAL_STRATEGIES
 from agent.networks.cae import PRESETS
+from agent.networks.cae_train import CAETrainConfig
 
 CONFIG_DIR = Path(__file__).resolve().parents[1] / "configs"
 
@@ -91,9 +92,9 @@ class CAEConfig:
     """A CAE checkpoint; empty uses (and if needed trains) one cached for the image set."""
     preset: str = "auto"
     """``paper``, ``fast``, or ``auto``: paper with CUDA, fast without, or whatever ``checkpoint`` holds."""
-    epochs: int = 50
+    epochs: int = CAETrainConfig.epochs
     """Training epochs when the CAE has to be trained (paper: 50)."""
-    batch_size: int = 16
+    batch_size: int = CAETrainConfig.batch_size
     """Training batch when the CAE has to be trained (paper: 16)."""
 
     def __post_init__(self) -> None:

@@ -20,13 +20,10 @@ from __future__ import annotations
 import hashlib
 import itertools
 import json
-import multiprocessing
 import os
 import re
-import socket
 import tomllib
-from collections.abc import Callable, Iterator
-from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -36,7 +33,7 @@ from tqdm import tqdm
 from agent.runs.checkpoint import save_json
 from agent.runs.config import RunConfig, load_config, resolve_config_path, with_overrides
 from agent.runs.run import configure_torch, resume_run, start_run
-from lettuce_mj.workers import exit_with_parent  # stdlib only
+from lettuce_mj.workers import process_map, ray_map  # stdlib only (Ray imported when used)
 
 SWEEP_FORMAT = "lettuce-agent-sweep/1"
 SWEEP_KEYS = {"base", "seeds", "grid", "set"}
@@ -260,72 +257,11 @@ def run_sweep(
         raise ValueError(f"--workers {workers}: use at least 1 worker")
     bar = tqdm(total=len(runs), unit="run", desc="sweep", disable=not progress)
     outcomes: dict[str, str] = {}
-
-    def finished(run: PlannedRun, outcome: str, running: int) -> None:
+    done = ray_map(execute, runs, ray_address) if use_ray else process_map(execute, runs, workers)
+    for run, outcome in done:
         outcomes[str(run.run_dir)] = outcome
         bar.update(1)
+        running = min(len(runs) - len(outcomes), workers)
         bar.set_postfix(done=len(outcomes), running=running, left=len(runs) - len(outcomes) - running)
-
-    if use_ray:
-        _run_on_ray(runs, ray_address, finished)
-    else:
-        _run_on_pool(runs, workers, finished)
     bar.close()
     return outcomes
-
-
-def _run_on_pool(
-    runs: list[PlannedRun], workers: int, finished: Callable[[PlannedRun, str, int], None]
-) -> None:
-    # spawn, not fork: a forked child would inherit the parent's GL context and torch threads
-    context = multiprocessing.get_context("spawn")
-    with ProcessPoolExecutor(
-        max_workers=workers, mp_context=context, initializer=exit_with_parent, initargs=(os.getpid(),)
-    ) as pool:
-        pending = {pool.submit(execute, run): run for run in runs}
-        while pending:
-            done, _ = wait(pending, return_when=FIRST_COMPLETED)
-            for future in done:
-                run = pending.pop(future)
-                finished(run, future.result(), min(len(pending), workers))
-
-
-def _check_reachable(address: str, timeout_s: float = 5.0) -> None:
-    """Fail fast on a host:port nobody listens on (ray.init would retry for minutes)."""
-    host, _, port = address.removeprefix("ray://").rpartition(":")
-    if host and port.isdigit():
-        with socket.create_connection((host, int(port)), timeout=timeout_s):
-            pass
-
-
-def _run_on_ray(
-    runs: list[PlannedRun], address: str | None, finished: Callable[[PlannedRun, str, int], None]
-) -> None:
-    import ray
-
-    started_here = not ray.is_initialized()
-    if started_here:
-        try:
-            if address:
-                _check_reachable(address)
-                ray.init(address=address, log_to_driver=False)
-            else:
-                ray.init(num_cpus=os.cpu_count(), include_dashboard=False, log_to_driver=False)
-        except (ConnectionError, OSError, RuntimeError, ValueError) as error:
-            raise RuntimeError(
-                f"cannot reach a Ray cluster at {address!r} ({error}); start one with "
-                "`ray start --head` and pass its address (e.g. 127.0.0.1:6379), or omit the "
-                "address to start Ray on this machine"
-            ) from error
-    try:
-        slots = max(1, int(ray.cluster_resources().get("CPU", 1)))
-        remote_execute = ray.remote(num_cpus=1)(execute)
-        pending = {remote_execute.remote(run): run for run in runs}
-        while pending:
-            done, _ = ray.wait(list(pending), num_returns=1)
-            for reference in done:
-                run = pending.pop(reference)
-                finished(run, ray.get(reference), min(len(pending), slots))
-    finally:
-        if started_here:
-            ray.shutdown()

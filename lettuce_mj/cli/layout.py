@@ -15,7 +15,6 @@ from lettuce_mj.beds.layout import load_layout, save_layout
 from lettuce_mj.beds.layout_generators import PlantMix, grid_layout, random_layout, rows_layout
 from lettuce_mj.beds.plants import AGE_DAYS_RANGE, LEAF_COUNT_RANGE, RUFFLE_RANGE, SIZE_RANGE, SPECIES
 from lettuce_mj.files import atomic_write
-from lettuce_mj.sim.workspace import WORKSPACE_MM
 
 app = typer.Typer(
     help="Plant-bed layouts: generate one (grid, crop rows, random), picture, export, list species.",
@@ -96,61 +95,22 @@ def show(
     overview.
     """
     # Imported here: they load mujoco and a GL backend, which `new` and `species` do not need.
-    from lettuce_mj.beds.bed import load_scene, overview_pixel, render_overview
-    from lettuce_mj.sim.gantry import Gantry, GantryConfig
+    from lettuce_mj.beds.bed import load_scene
+    from lettuce_mj.beds.bed_picture import bed_picture, stacked
 
     if not 64 <= size <= 1024:
         raise ValueError(f"--size {size}: use 64..1024 pixels")
     if not 1 <= views <= 12:
         raise ValueError(f"--views {views}: use 1..12")
     scene = load_scene(layout, camera_height_m)
-    overview = np.ascontiguousarray(render_overview(scene, size)[..., ::-1])
-    positions = _view_positions(scene.metadata["plants"], views)
-
-    config = GantryConfig(channels=("rgb", "gray"), rgb_size=(64, 64), gray_size=(64, 64))
-    tiles = []
-    with Gantry(scene, config) as gantry:
-        fovy_rad = np.radians(gantry.camera.intrinsics(64, 64).fovy_deg)
-        half_footprint_mm = camera_height_m * 1000 * np.tan(fovy_rad / 2)
-        for number, position in enumerate(positions, 1):
-            sample = gantry.render_at(position)
-            rgb = sample.images["rgb"][0][..., ::-1]
-            gray = cv2.cvtColor(sample.images["gray"][0], cv2.COLOR_GRAY2BGR)
-            tile = cv2.resize(np.concatenate([rgb, gray]), (192, 384), interpolation=cv2.INTER_NEAREST)
-            cv2.putText(tile, str(number), (6, 22), cv2.FONT_HERSHEY_SIMPLEX, 0.7, (255, 255, 255), 2)
-            tiles.append(np.pad(tile, ((0, 0), (0, 4), (0, 0)), constant_values=255))
-            corners = overview_pixel(scene, position + half_footprint_mm * np.array([[-1, 1], [1, -1]]), size)
-            p0, p1 = (tuple(int(round(v)) for v in c) for c in corners)
-            cv2.rectangle(overview, p0, p1, (255, 255, 255), 1)
-            cv2.putText(
-                overview,
-                str(number),
-                (p0[0] + 4, p0[1] + 18),
-                cv2.FONT_HERSHEY_SIMPLEX,
-                0.55,
-                (255, 255, 255),
-                1,
-            )
-    strip_image = np.concatenate(tiles, axis=1)
+    overview, strip_image = bed_picture(scene, size, views, camera_height_m)
     if strip is None:
-        scale = size / strip_image.shape[1]
-        strip_image = cv2.resize(
-            strip_image, (size, round(strip_image.shape[0] * scale)), interpolation=cv2.INTER_NEAREST
-        )
-        _write_png(output, np.concatenate([overview, strip_image]))
+        _write_png(output, stacked(overview, strip_image))
     else:
         _write_png(output, overview)
         _write_png(strip, strip_image)
         typer.echo(f"wrote {strip}")
     typer.echo(f"wrote {output}: {len(scene.object_names)} plants, {scene.metadata['triangles']} triangles")
-
-
-def _view_positions(plants: list[dict], views: int) -> list[np.ndarray]:
-    """Camera positions (mm): over plants spread through the layout, and one workspace corner."""
-    low, high = WORKSPACE_MM
-    picks = np.linspace(0, len(plants) - 1, max(1, views - 1)).round().astype(int) if plants else []
-    positions = [np.clip([plants[i]["x_mm"], plants[i]["y_mm"]], low, high) for i in picks]
-    return [*positions, np.array([low, low])][:views]
 
 
 def _write_png(path: Path, image: np.ndarray) -> None:

@@ -19,10 +19,8 @@ import os
 import platform
 import shutil
 from collections.abc import Iterable, Iterator
-from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
 from dataclasses import dataclass, field
 from importlib import metadata as importlib_metadata
-from multiprocessing import get_context
 from pathlib import Path
 
 import numpy as np
@@ -49,7 +47,7 @@ from lettuce_mj.sim.camera import CameraRenderer
 from lettuce_mj.sim.gantry import Gantry
 from lettuce_mj.sim.sampling import CHANNELS, GantryConfig, check_image_size
 from lettuce_mj.sim.scene import CAMERA_NAME, DEFAULT_CAMERA_HEIGHT_M, Scene
-from lettuce_mj.workers import exit_with_parent
+from lettuce_mj.workers import process_map, ray_map
 
 # Metadata that must match for a resumed scan to continue the same one: everything that
 # changes pixels (the camera height and intrinsics included) or the store's layout.
@@ -162,13 +160,13 @@ class _ChunkRenderer:
 _worker: tuple[_Job, _ChunkRenderer] | None = None
 
 
-def _render_chunk(job: _Job, chunk: int) -> tuple[int, dict[str, np.ndarray]]:
+def _render_chunk(job: _Job, chunk: int) -> dict[str, np.ndarray]:
     """Render one chunk in this process, reusing its scene across calls for the same job."""
     global _worker
     if _worker is None or _worker[0] != job:
         _release_worker()
         _worker = (job, _ChunkRenderer(job))
-    return chunk, _worker[1].render(chunk)
+    return _worker[1].render(chunk)
 
 
 def _release_worker() -> None:
@@ -181,59 +179,9 @@ def _release_worker() -> None:
 def _serial(job: _Job, chunks: list[int]) -> Iterator[tuple[int, dict]]:
     try:
         for chunk in chunks:
-            yield _render_chunk(job, chunk)
+            yield chunk, _render_chunk(job, chunk)
     finally:
         _release_worker()
-
-
-def _processes(job: _Job, chunks: list[int], workers: int) -> Iterator[tuple[int, dict]]:
-    # spawn: a forked child would inherit this process's GL contexts and MuJoCo state.
-    pool = ProcessPoolExecutor(
-        workers, mp_context=get_context("spawn"), initializer=exit_with_parent, initargs=(os.getpid(),)
-    )
-    pending: set[Future] = set()
-    queue = iter(chunks)
-    try:
-        while True:
-            pending.update(
-                pool.submit(_render_chunk, job, c) for c in _take(queue, 2 * workers - len(pending))
-            )
-            if not pending:
-                return
-            finished, pending = wait(pending, return_when=FIRST_COMPLETED)
-            for future in finished:
-                yield future.result()
-    finally:
-        pool.shutdown(wait=True, cancel_futures=True)
-
-
-def _ray(
-    job: _Job, chunks: list[int], address: str | None, workers: int | None
-) -> Iterator[tuple[int, dict]]:
-    import ray
-
-    started = not ray.is_initialized()
-    if started:
-        ray.init(address=address, include_dashboard=False, log_to_driver=False)
-    try:
-        task = ray.remote(num_cpus=1)(_render_chunk)
-        in_flight = 2 * (workers or int(ray.cluster_resources().get("CPU", 1)))
-        job_ref = ray.put(job)
-        queue = iter(chunks)
-        pending: list = []
-        while True:
-            pending += [task.remote(job_ref, c) for c in _take(queue, in_flight - len(pending))]
-            if not pending:
-                return
-            finished, pending = ray.wait(pending, num_returns=1)
-            yield ray.get(finished[0])
-    finally:
-        if started:
-            ray.shutdown()
-
-
-def _take(iterator: Iterator[int], count: int) -> list[int]:
-    return [item for _, item in zip(range(max(0, count)), iterator, strict=False)]
 
 
 def _versions() -> dict[str, str]:
@@ -386,9 +334,9 @@ def _render_missing_chunks(
     todo = [int(c) for c in np.flatnonzero(~done)]
     chunks: Iterable[tuple[int, dict]]
     if use_ray:
-        chunks = _ray(job, todo, ray_address, workers if workers > 1 else None)
+        chunks = ray_map(_render_chunk, todo, ray_address, job)
     elif workers > 1:
-        chunks = _processes(job, todo, workers)
+        chunks = process_map(_render_chunk, todo, workers, job)
     else:
         chunks = _serial(job, todo)
     positions = config.grid.positions_mm()
