@@ -1,7 +1,7 @@
 <!--
-  Default scene: the X-Carve gantry over a soil bed with a light and a few
-  placeholder markers. Plant beds built from a layout replace the markers
-  (see lettuce_mj.scene). Shadows and offscreen multisampling are off because they
+  The stage: the X-Carve gantry over a bare soil bed with a light. Plants (from a
+  layout) or test markers are added by the code that builds a scene
+  (lettuce_mj.beds.bed, lettuce_mj.sim.scene). Shadows and offscreen multisampling are off because they
   cost about 15x on software (llvmpipe) rendering.
 -->
 <mujoco model="xcarve scene">
@@ -25,13 +25,5 @@
     <light name="sun" pos="0.375 0.375 2.5" dir="0 0 -1" directional="true" castshadow="false"
            diffuse="0.6 0.6 0.6"/>
     <geom name="bed" type="plane" size="0.6 0.6 0.05" pos="0.375 0.375 0" material="soil"/>
-    <body name="marker_0" pos="0.2 0.3 0">
-      <geom name="marker_0" type="cylinder" size="0.03 0.02" pos="0 0 0.02" rgba="0.2 0.7 0.2 1"
-            contype="0" conaffinity="0"/>
-    </body>
-    <body name="marker_1" pos="0.55 0.6 0">
-      <geom name="marker_1" type="cylinder" size="0.04 0.03" pos="0 0 0.03" rgba="0.8 0.2 0.2 1"
-            contype="0" conaffinity="0"/>
-    </body>
   </worldbody>
 </mujoco>

@@ -12,7 +12,7 @@ def test_markers_label_their_geoms_in_order():
     assert scene.object_names == ["marker_0", "marker_1", "marker_2"]
 
 
-def test_placeholder_scene_has_the_shipped_markers():
+def test_placeholder_scene_has_two_labelled_markers():
     scene = placeholder_scene()
     assert scene.object_names == ["marker_0", "marker_1"]
     assert np.count_nonzero(scene.object_of_geom >= 0) == 2

@@ -26,7 +26,7 @@ from lettuce_mj.beds.plants import DEFAULT_LOD, PlantMesh, PlantParams, generate
 from lettuce_mj.files import arrays_sha256, atomic_write
 from lettuce_mj.resources import asset_path
 from lettuce_mj.sim._gl import import_mujoco
-from lettuce_mj.sim.scene import DEFAULT_CAMERA_HEIGHT_M, Scene, compile_scene, gantry_spec, remove_markers
+from lettuce_mj.sim.scene import DEFAULT_CAMERA_HEIGHT_M, Scene, compile_scene, gantry_spec
 
 mujoco = import_mujoco()
 
@@ -166,7 +166,6 @@ def build_scene(
 ) -> Scene:
     """Compile the gantry over ``layout``'s bed; plant ``i`` is segmentation label ``i``."""
     spec = gantry_spec(camera_height_m)
-    remove_markers(spec)
     _configure_bed(spec, layout)
     plants_meta = []
     for index, plant in enumerate(layout.plants):

@@ -37,6 +37,9 @@ class Marker:
     rgba: tuple[float, float, float, float] = (0.2, 0.7, 0.2, 1.0)
 
 
+PLACEHOLDER_MARKERS = (Marker(200.0, 300.0), Marker(550.0, 600.0, 40.0, 30.0, (0.8, 0.2, 0.2, 1.0)))
+
+
 @dataclass
 class Scene:
     """A compiled scene and the map from its geoms to labelled objects."""
@@ -78,13 +81,6 @@ def gantry_spec(camera_height_m: float = DEFAULT_CAMERA_HEIGHT_M) -> mujoco.MjSp
     return spec
 
 
-def remove_markers(spec: mujoco.MjSpec) -> None:
-    """Delete the placeholder markers that ``scene.xml`` puts on the bed."""
-    for body in list(spec.bodies):
-        if body.name.startswith(MARKER_PREFIX):
-            spec.delete(body)
-
-
 def add_marker(spec: mujoco.MjSpec, name: str, marker: Marker) -> None:
     body = spec.worldbody.add_body(name=name, pos=[marker.x_mm / 1000, marker.y_mm / 1000, 0])
     body.add_geom(
@@ -120,7 +116,6 @@ def compile_scene(
 def marker_scene(markers: Sequence[Marker], camera_height_m: float = DEFAULT_CAMERA_HEIGHT_M) -> Scene:
     """The gantry over a bare bed with the given markers, labelled 0..n-1 in order."""
     spec = gantry_spec(camera_height_m)
-    remove_markers(spec)
     names = [f"{MARKER_PREFIX}{i}" for i in range(len(markers))]
     for name, marker in zip(names, markers, strict=True):
         add_marker(spec, name, marker)
@@ -128,7 +123,5 @@ def marker_scene(markers: Sequence[Marker], camera_height_m: float = DEFAULT_CAM
 
 
 def placeholder_scene(camera_height_m: float = DEFAULT_CAMERA_HEIGHT_M) -> Scene:
-    """``scene.xml`` as shipped: the gantry over a bed with two placeholder markers."""
-    spec = gantry_spec(camera_height_m)
-    names = [body.name for body in spec.bodies if body.name.startswith(MARKER_PREFIX)]
-    return compile_scene(spec, names, camera_height_m)
+    """The gantry over a bare bed with two placeholder markers (a green and a red cylinder)."""
+    return marker_scene(PLACEHOLDER_MARKERS, camera_height_m)
