@@ -36,10 +36,10 @@ import rerun.blueprint as rrb
 import torch
 from scipy.spatial import ConvexHull, QhullError
 
+from agent.learner.motor import MotorSpace
 from agent.learner.simulator import Samples, Simulator
 from agent.networks.cae import CAE
 from agent.runs.checkpoint import load_npz
-from agent.runs.data import WORKSPACE_MM
 from lettuce_mj.viewing.rerun_entities import (
     CHANNEL_ENTITIES,
     WORLD,
@@ -92,12 +92,6 @@ class RerunOptions:
             raise ValueError(f"image_every={self.image_every} must be >= 1")
 
 
-def _plane(positions_mm: np.ndarray) -> np.ndarray:
-    """Motor positions (mm) as 2D view coordinates with y up (2D views grow y downwards)."""
-    positions_mm = np.asarray(positions_mm, np.float64)
-    return np.stack([positions_mm[..., 0], WORKSPACE_MM - positions_mm[..., 1]], -1)
-
-
 def _goal_colors(count: int) -> np.ndarray:
     return np.array([object_color(i) for i in range(count)], np.uint8)
 
@@ -131,8 +125,15 @@ class RunLogger:
         self.recording = recording
         self.scene = sim.world_view(recording)
         self.goal_count = len(setup["goal_position_mm"])
+        self.motor = MotorSpace.of_setup(setup)
         self._hull = np.zeros((0, 2))
         self._log_static(setup)
+
+    def _plane(self, positions_mm: np.ndarray) -> np.ndarray:
+        """Positions (mm) as 2D view coordinates with y up (2D views grow y downwards)."""
+        positions_mm = np.asarray(positions_mm, np.float64)
+        flipped_y = self.motor.low_mm + self.motor.high_mm - positions_mm[..., 1]
+        return np.stack([positions_mm[..., 0], flipped_y], -1)
 
     def _log_static(self, setup: dict[str, np.ndarray]) -> None:
         rec, count = self.recording, self.goal_count
@@ -144,12 +145,16 @@ class RunLogger:
                 "world/goals", rr.Points3D(goals_m, radii=0.008, colors=colors, labels=labels), static=True
             )
         rec.log(GOALS, rr.Image(_mosaic(setup["goal_gray"]), color_model="L"), static=True)
-        corners = _plane(np.array([[0, 0], [1, 0], [1, 1], [0, 1], [0, 0]]) * WORKSPACE_MM)
+        corners = self._plane(self.motor.to_mm(np.array([[0, 0], [1, 0], [1, 1], [0, 1], [0, 0]])))
         rec.log(WORKSPACE_OUTLINE, rr.LineStrips2D([corners], colors=(128, 128, 128)), static=True)
         rec.log(
             GOAL_POINTS,
             rr.Points2D(
-                _plane(setup["goal_position_mm"]), radii=9.0, colors=colors, labels=labels, show_labels=True
+                self._plane(setup["goal_position_mm"]),
+                radii=9.0,
+                colors=colors,
+                labels=labels,
+                show_labels=True,
             ),
             static=True,
         )
@@ -194,7 +199,7 @@ class RunLogger:
         rec.send_columns(
             EXPLORED,
             indexes=index,
-            columns=rr.Points2D.columns(positions=_plane(positions)).partition(lengths),
+            columns=rr.Points2D.columns(positions=self._plane(positions)).partition(lengths),
         )
         if self.scene is not None:
             points = np.column_stack([positions / 1000.0, np.full(len(positions), 0.001)])
@@ -223,13 +228,13 @@ class RunLogger:
             rec.send_columns(
                 SERIES[key], indexes=index, columns=rr.Scalars.columns(scalars=arrays[column][chosen])
             )
-        predictions = arrays["eval_goal_prediction"][chosen] * WORKSPACE_MM  # (E, G, 2) mm
+        predictions = self.motor.to_mm(arrays["eval_goal_prediction"][chosen])  # (E, G, 2) mm
         count = predictions.shape[1]
         rec.send_columns(
             INVERSE_PREDICTIONS,
             indexes=index,
             columns=rr.Points2D.columns(
-                positions=_plane(predictions.reshape(-1, 2)),
+                positions=self._plane(predictions.reshape(-1, 2)),
                 colors=np.tile(_goal_colors(count), (len(predictions), 1)),
             ).partition([count] * len(predictions)),
         )
@@ -243,7 +248,7 @@ class RunLogger:
             self._hull = points
             return
         self.recording.set_time("iteration", sequence=iteration)
-        self.recording.log(HULL, rr.LineStrips2D([_plane(np.concatenate([self._hull, self._hull[:1]]))]))
+        self.recording.log(HULL, rr.LineStrips2D([self._plane(np.concatenate([self._hull, self._hull[:1]]))]))
 
 
 class RunRecorder:

@@ -15,6 +15,7 @@ import pytest
 import torch
 
 from agent.learner.loop import new_state, run_iterations
+from agent.learner.motor import MotorSpace
 from agent.networks.cae import load_cae
 from agent.results.figures import run_figures
 from agent.runs.checkpoint import save_torch
@@ -23,6 +24,9 @@ from agent.runs.data import load_images
 from agent.runs.run import configure_torch, make_targets, resume_run, start_run
 from agent.runs.run_inputs import make_simulator
 from lettuce_mj.files import LockedError, exclusive_lock
+from lettuce_mj.sim.workspace import WORKSPACE_MM
+
+MOTOR = MotorSpace(*WORKSPACE_MM)
 
 
 def small_config(assets, **overrides) -> RunConfig:
@@ -56,7 +60,8 @@ def test_a_fit_every_16_samples_on_new_samples_plus_memory(assets):
     sim = make_simulator(config.simulator)
     cae = load_cae(assets / "cae" / "cae.pt")
     state = new_state(config)
-    targets, _ = make_targets(config, load_images(assets / "images.npz"), cae, state.rngs["setup"])
+    images = load_images(assets / "images.npz")
+    targets, _ = make_targets(config, images, cae, state.rngs["setup"], MotorSpace(*sim.workspace_mm))
     fit_sizes, memory_sizes = [], []
     fit = state.inverse.fit
 
@@ -82,12 +87,16 @@ def test_test_images_can_be_held_out_of_the_cae_training(assets):
 
     images, cae = load_images(assets / "images.npz"), load_cae(assets / "cae" / "cae.pt")
     config = small_config(assets, **{"data.test_from": "cae-held-out", "data.test_size": 20})
-    _, saved = make_targets(config, images, cae, np.random.default_rng(0))
+    _, saved = make_targets(config, images, cae, np.random.default_rng(0), MOTOR)
     held_out = split(len(images), 0.1, 0)[1]
     assert set(saved["test_index"]) <= set(held_out) and len(saved["test_index"]) == 20
     with pytest.raises(ValueError, match="exceeds the 26 images"):
         make_targets(
-            small_config(assets, **{"data.test_from": "cae-held-out"}), images, cae, np.random.default_rng(0)
+            small_config(assets, **{"data.test_from": "cae-held-out"}),
+            images,
+            cae,
+            np.random.default_rng(0),
+            MOTOR,
         )
 
 
@@ -427,3 +436,17 @@ def test_a_checkpoint_naming_the_log_by_its_path_before_the_regroup_still_loads(
     assert b"agent.loop\nLog" in pickled and b"agent.learner" not in pickled
     loaded = load_run_checkpoint(tmp_path / "checkpoint.pt")
     assert isinstance(loaded["log"], Log) and loaded["log"].goal == [3, 1]
+
+
+def test_a_simulator_whose_images_the_cae_cannot_take_is_refused_before_anything_is_written(
+    assets, tmp_path, monkeypatch
+):
+    from lettuce_mj.datasets.dataset import GridImages
+    from lettuce_mj.datasets.replay import ReplaySimulator
+
+    grid = np.array([(x, y) for y in (0.0, 750.0) for x in (0.0, 750.0)])
+    small = GridImages(grid, {"gray": np.zeros((4, 32, 32), np.uint8)})
+    monkeypatch.setattr("agent.runs.run.make_simulator", lambda _config: ReplaySimulator(small))
+    with pytest.raises(ValueError, match=r"gray images are 32x32; the CAE takes 64x64: .*--gray-size 64"):
+        start_run(small_config(assets), tmp_path / "run", progress=False)
+    assert not (tmp_path / "run" / "setup.npz").exists()

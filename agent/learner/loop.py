@@ -1,7 +1,7 @@
 """The learning loop of the paper, its twelve steps in order, in :func:`run_iterations`.
 
 Units: positions on the simulator side are mm; the networks see normalised motor values
-(mm / 750) and the CAE's latent codes.
+(:class:`agent.learner.motor.MotorSpace`, [0, 1] over the travel) and the CAE's latent codes.
 """
 
 from __future__ import annotations
@@ -17,13 +17,13 @@ import torch
 from agent.learner.interest import InterestModel
 from agent.learner.memory import EpisodicMemory, FitBatcher
 from agent.learner.metrics import mean_predictor_mse, r_squared
+from agent.learner.motor import MotorSpace
 from agent.learner.simulator import Samples, Simulator
 from agent.networks.cae import CAE
 from agent.networks.fused import FusedMLP
 from agent.networks.models import OnlineModel, forward_model, inverse_model
 from agent.runs.codes import SampleCodes
 from agent.runs.config import ModelsConfig, RunConfig
-from agent.runs.data import WORKSPACE_MM
 
 RNG_STREAMS = ("setup", "interest", "command", "memory")
 
@@ -36,6 +36,7 @@ class Targets:
     goal_motor: np.ndarray  # (G, 2) normalised ground-truth positions of the goals
     test_codes: np.ndarray  # (T, 32)
     test_motor: np.ndarray  # (T, 2) normalised
+    motor: MotorSpace  # how positions map to motor values
 
     @property
     def forward_baseline(self) -> float:
@@ -174,7 +175,7 @@ def evaluate(state: LoopState, targets: Targets) -> None:
     forward_error = float((state.forward.predict(test_motor) - test_codes).pow(2).sum(1).mean())
     inverse_error = float((state.inverse.predict(test_codes) - test_motor).pow(2).sum(1).mean())
     goal_prediction = state.inverse.predict(torch.from_numpy(targets.goal_codes).float()).numpy()
-    goal_error_mm = np.linalg.norm(goal_prediction - targets.goal_motor, axis=1) * WORKSPACE_MM
+    goal_error_mm = np.linalg.norm(goal_prediction - targets.goal_motor, axis=1) * targets.motor.span_mm
     log = state.log
     log.eval_iteration.append(state.iteration)
     log.eval_forward_mse.append(forward_error)
@@ -232,7 +233,7 @@ def run_iterations(
         predicted_code = state.forward.predict(torch.from_numpy(command[None]).float())[0].numpy()
         # 5. The camera moves; every sample along the path is an observation.
         started = time.perf_counter()
-        samples = sim.move_to(*(command * WORKSPACE_MM), clip=True)
+        samples = sim.move_to(*targets.motor.to_mm(command), clip=True)
         # 6. The images are grabbed and encoded.
         encoded = time.perf_counter()
         codes = codes_of(samples)
@@ -248,7 +249,7 @@ def run_iterations(
         # 11. then the batch goes to the episodic memory.
         fitted = time.perf_counter()
         fits = 0
-        for new_motor, new_codes in batcher.push(samples.positions_mm / WORKSPACE_MM, codes):
+        for new_motor, new_codes in batcher.push(targets.motor.to_motor(samples.positions_mm), codes):
             if fit_while_filling or memory.full:
                 memory_motor, memory_codes = memory.contents()
                 motor = torch.from_numpy(np.concatenate([new_motor, memory_motor]))

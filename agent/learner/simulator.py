@@ -38,7 +38,15 @@ class WorldView(Protocol):
 
 
 class Simulator(Protocol):
-    """A camera gantry over a bed: workspace [0, 750] mm on x and y."""
+    """A camera gantry over a bed, moved in mm within its workspace."""
+
+    workspace_mm: tuple[float, float]
+    """Soft limits (low, high) in mm, the same on x and y."""
+
+    @property
+    def gray_shape(self) -> tuple[int, int]:
+        """(height, width) of the gray images the samples carry."""
+        ...
 
     def position(self) -> np.ndarray:
         """Current (x, y) in mm."""

@@ -1,7 +1,7 @@
 """The online forward (motor -> code) and inverse (code -> motor) models, and their fits.
 
-Motor values are normalised positions, mm / 750, so in [0, 1]; codes are the CAE's
-32-d latent vectors, not normalised.
+Motor values are positions scaled to [0, 1] over the workspace's travel
+(:class:`agent.learner.motor.MotorSpace`); codes are the CAE's 32-d latent vectors, not normalised.
 """
 
 from __future__ import annotations

@@ -13,8 +13,8 @@ import numpy as np  # noqa: E402
 from scipy.spatial import ConvexHull, QhullError  # noqa: E402
 
 from agent.learner.metrics import mean_predictor_mse, r_squared  # noqa: E402
+from agent.learner.motor import MotorSpace  # noqa: E402
 from agent.runs.checkpoint import atomic_write, load_npz  # noqa: E402
-from agent.runs.data import WORKSPACE_MM  # noqa: E402
 
 PAPER_SNAPSHOTS = (50, 1000, 2000, 3000, 4000, 5000)
 
@@ -56,9 +56,10 @@ def explored_positions(metrics: dict, setup: dict, path: Path) -> None:
                 pass
         goals = setup["goal_position_mm"]
         axis.scatter(goals[:, 0], goals[:, 1], marker="*", s=60, c="tab:red", label="goals")
+        motor = MotorSpace.of_setup(setup)
         axis.set(
-            xlim=(0, WORKSPACE_MM),
-            ylim=(0, WORKSPACE_MM),
+            xlim=(motor.low_mm, motor.high_mm),
+            ylim=(motor.low_mm, motor.high_mm),
             aspect="equal",
             title=f"{mark} iterations",
             xlabel="x (mm)",
@@ -70,7 +71,8 @@ def explored_positions(metrics: dict, setup: dict, path: Path) -> None:
 
 def goal_predictions(metrics: dict, setup: dict, path: Path) -> None:
     """The inverse model's prediction of each goal's position over time vs the ground truth."""
-    predicted, iterations = metrics["eval_goal_prediction"] * WORKSPACE_MM, metrics["eval_iteration"]
+    predicted = MotorSpace.of_setup(setup).to_mm(metrics["eval_goal_prediction"])
+    iterations = metrics["eval_iteration"]
     truth = setup["goal_position_mm"]
     count = len(truth)
     columns = int(np.ceil(np.sqrt(count)))
@@ -118,13 +120,13 @@ def mse_curves(metrics: dict, setup: dict, path: Path) -> None:
     with the MSE of predicting the test-set mean; then R² of both (0 = that mean predictor)."""
     baselines = {
         "forward": mean_predictor_mse(setup["test_code"]),
-        "inverse": mean_predictor_mse(setup["test_position_mm"] / WORKSPACE_MM),
+        "inverse": mean_predictor_mse(MotorSpace.of_setup(setup).to_motor(setup["test_position_mm"])),
     }
     iterations = metrics["eval_iteration"]
     figure, axes = new_figure(1, 3, (13.5, 3.2))
     for axis, model, title in (
         (axes[0], "forward", "forward model (latent)"),
-        (axes[1], "inverse", "inverse model (motor / 750)"),
+        (axes[1], "inverse", "inverse model (motor, 0-1 over the travel)"),
     ):
         mse = metrics[f"eval_{model}_mse"]
         axis.plot(iterations, mse, label="model")

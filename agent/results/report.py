@@ -22,10 +22,10 @@ import numpy as np
 from matplotlib.axes import Axes
 
 from agent.learner.metrics import mean_predictor_mse, r_squared
+from agent.learner.motor import MotorSpace
 from agent.results import figures
 from agent.results.stats import benjamini_hochberg, bootstrap_ci, welch_p
 from agent.runs.checkpoint import atomic_write, load_npz
-from agent.runs.data import WORKSPACE_MM
 from agent.runs.sweep import PlannedRun, config_name, grid_points, load_sweep_record, plan, run_status
 
 MODELS = ("forward", "inverse")
@@ -122,10 +122,11 @@ def _load_run(run: PlannedRun) -> dict[str, np.ndarray]:
         ("metrics.npz", ("eval_iteration", "eval_forward_mse", "eval_inverse_mse", "eval_goal_prediction")),
         ("setup.npz", ("test_code", "test_position_mm", "goal_position_mm")),
     ):
-        values |= load_npz(run.run_dir / name, "resume or rerun that run", keys)
+        values |= load_npz(run.run_dir / name, "resume or rerun that run", keys, ("workspace_mm",))
+    motor = MotorSpace.of_setup(values)
     values["forward_baseline"] = mean_predictor_mse(values["test_code"])
-    values["inverse_baseline"] = mean_predictor_mse(values["test_position_mm"] / WORKSPACE_MM)
-    offset = values["eval_goal_prediction"] * WORKSPACE_MM - values["goal_position_mm"]
+    values["inverse_baseline"] = mean_predictor_mse(motor.to_motor(values["test_position_mm"]))
+    offset = motor.to_mm(values["eval_goal_prediction"]) - values["goal_position_mm"]
     values["goal_error_mm"] = np.linalg.norm(offset, axis=2).mean(axis=1)
     return values
 

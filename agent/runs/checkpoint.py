@@ -39,15 +39,17 @@ def save_npz(path: Path, arrays: dict[str, np.ndarray]) -> None:
     atomic_write(path, lambda file: file.write(buffer.getvalue()))
 
 
-def load_npz(path: Path, remedy: str, keys: tuple[str, ...] | None = None) -> dict[str, np.ndarray]:
-    """Every array (or only ``keys``) of an ``.npz``, read whole; a missing or damaged file, or
-    a missing key, is an error naming ``path`` and ``remedy``."""
+def load_npz(
+    path: Path, remedy: str, keys: tuple[str, ...] | None = None, optional: tuple[str, ...] = ()
+) -> dict[str, np.ndarray]:
+    """Every array (or only ``keys``, and those of ``optional`` it holds) of an ``.npz``, read
+    whole; a missing or damaged file, or a missing key, is an error naming ``path`` and ``remedy``."""
     path = Path(path)
     if not path.is_file():
         raise FileNotFoundError(f"{path} does not exist; {remedy}")
     try:
         with np.load(path, allow_pickle=False) as data:
-            wanted = data.files if keys is None else keys
+            wanted = data.files if keys is None else [*keys, *(k for k in optional if k in data.files)]
             return {key: data[key] for key in wanted}
     except KeyError as error:
         raise ValueError(f"{path} has no array {error}; {remedy}") from error

@@ -56,8 +56,8 @@ class SimulatorConfig:
     def __post_init__(self) -> None:
         _check_choice("simulator", "kind", self.kind, ("live", "replay"))
         _check_choice("simulator", "mode", self.mode, ("kinematic", "physics", "endpoint"))
-        _check_range("simulator", "spacing_mm", self.spacing_mm, 1.0, 750.0)
-        _check_range("simulator", "scan_spacing_mm", self.scan_spacing_mm, 1.0, 750.0)
+        _check_range("simulator", "spacing_mm", self.spacing_mm, 1.0)
+        _check_range("simulator", "scan_spacing_mm", self.scan_spacing_mm, 1.0)
         if self.kind == "replay" and self.mode == "physics":
             raise ValueError(
                 "simulator.mode = 'physics' needs simulator.kind = 'live' (a replay has no dynamics)"
@@ -80,7 +80,7 @@ class DataConfig:
 
     def __post_init__(self) -> None:
         _check_choice("data", "test_from", self.test_from, ("all", "cae-held-out"))
-        _check_range("data", "grid_spacing_mm", self.grid_spacing_mm, 1.0, 750.0)
+        _check_range("data", "grid_spacing_mm", self.grid_spacing_mm, 1.0)
         _check_range("data", "test_size", self.test_size, 1)
 
 

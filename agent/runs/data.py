@@ -14,14 +14,13 @@ import numpy as np
 from tqdm import tqdm
 
 from agent.learner.simulator import Simulator
+from agent.networks.cae import IMAGE_SIZE
 from agent.runs.checkpoint import save_npz
-
-WORKSPACE_MM = 750.0  # the travel (lettuce_mj.sim.workspace); motor values are mm / WORKSPACE_MM
 
 
 @dataclass
 class ImageSet:
-    """Grayscale images (N, 64, 64) uint8 and the (N, 2) camera positions in mm they were taken at."""
+    """Grayscale images (N, H, W) uint8 and the (N, 2) camera positions in mm they were taken at."""
 
     positions_mm: np.ndarray
     gray: np.ndarray
@@ -32,9 +31,10 @@ class ImageSet:
 
 def render_grid(sim: Simulator, spacing_mm: float, progress: bool = True) -> ImageSet:
     """One image at every point of a square grid over the workspace, ``spacing_mm`` apart."""
-    if not 0 < spacing_mm <= WORKSPACE_MM:
-        raise ValueError(f"grid spacing {spacing_mm} mm must be in (0, {WORKSPACE_MM:g}]")
-    axis = np.arange(0.0, WORKSPACE_MM + 1e-9, spacing_mm)
+    low, high = sim.workspace_mm
+    if not 0 < spacing_mm <= high - low:
+        raise ValueError(f"grid spacing {spacing_mm} mm must be in (0, {high - low:g}]")
+    axis = np.arange(low, high + 1e-9, spacing_mm)
     points = np.array([(x, y) for y in axis for x in axis])
     gray = [
         sim.render_at(x, y).gray[0]
@@ -48,7 +48,8 @@ def save_images(path: Path, images: ImageSet) -> None:
 
 
 def load_images(path: Path) -> ImageSet:
-    """An image set from an ``.npz`` with ``gray`` (N, 64, 64) uint8 and ``positions_mm`` (N, 2)."""
+    """An image set from an ``.npz`` with ``gray`` (N, 64, 64) uint8 (the CAE's input size) and
+    ``positions_mm`` (N, 2)."""
     path = Path(path)
     if not path.is_file():
         raise FileNotFoundError(f"image set {path} does not exist; give an .npz made by lettuce-agent")
@@ -64,8 +65,11 @@ def load_images(path: Path) -> ImageSet:
                 "64x64 grayscale images with the camera position of each, in mm"
             )
     gray, positions = arrays["gray"], arrays["positions_mm"]
-    if gray.ndim != 3 or gray.shape[1:] != (64, 64) or gray.dtype != np.uint8:
-        raise ValueError(f"image set {path}: 'gray' is {gray.dtype} {gray.shape}, expected uint8 (N, 64, 64)")
+    size = IMAGE_SIZE
+    if gray.ndim != 3 or gray.shape[1:] != (size, size) or gray.dtype != np.uint8:
+        raise ValueError(
+            f"image set {path}: 'gray' is {gray.dtype} {gray.shape}, expected uint8 (N, {size}, {size})"
+        )
     if positions.shape != (len(gray), 2) or not np.all(np.isfinite(positions)):
         raise ValueError(
             f"image set {path}: 'positions_mm' is {positions.shape}, expected finite ({len(gray)}, 2)"

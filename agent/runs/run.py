@@ -22,8 +22,9 @@ from tqdm import tqdm
 
 from agent.learner.goals import choose_goals
 from agent.learner.loop import Log, LoopState, Targets, new_state, run_iterations
+from agent.learner.motor import MotorSpace
 from agent.learner.simulator import Simulator
-from agent.networks.cae import CAE
+from agent.networks.cae import CAE, IMAGE_SIZE
 from agent.networks.cae_train import held_out_of
 from agent.runs.checkpoint import (
     atomic_write,
@@ -34,7 +35,7 @@ from agent.runs.checkpoint import (
     save_torch,
 )
 from agent.runs.config import RunConfig, load_config, to_dict, to_toml
-from agent.runs.data import WORKSPACE_MM, ImageSet
+from agent.runs.data import ImageSet
 from agent.runs.provenance import provenance
 from agent.runs.run_inputs import image_set, make_simulator, trained_cae
 
@@ -51,9 +52,10 @@ def _is_run_file(name: str) -> bool:
 
 
 def make_targets(
-    config: RunConfig, images: ImageSet, cae: CAE, rng: np.random.Generator
+    config: RunConfig, images: ImageSet, cae: CAE, rng: np.random.Generator, motor: MotorSpace
 ) -> tuple[Targets, dict]:
-    """Test set (seeded, disjoint from the goals) and goals from the image set; also the arrays to save."""
+    """Test set (seeded, disjoint from the goals) and goals from the image set, as motor values
+    in ``motor``; also the arrays to save."""
     if len(images) < config.data.test_size + config.goals.count:
         raise ValueError(
             f"the image set has {len(images)} images; data.test_size + goals.count = "
@@ -70,9 +72,10 @@ def make_targets(
     goals = rest[choose_goals(codes[rest], config.goals.count, config.goals.strategy, rng)]
     targets = Targets(
         goal_codes=codes[goals],
-        goal_motor=images.positions_mm[goals] / WORKSPACE_MM,
+        goal_motor=motor.to_motor(images.positions_mm[goals]),
         test_codes=codes[test],
-        test_motor=images.positions_mm[test] / WORKSPACE_MM,
+        test_motor=motor.to_motor(images.positions_mm[test]),
+        motor=motor,
     )
     saved = {
         "goal_index": goals,
@@ -82,6 +85,7 @@ def make_targets(
         "test_index": test,
         "test_position_mm": images.positions_mm[test],
         "test_code": codes[test],
+        "workspace_mm": np.array([motor.low_mm, motor.high_mm]),
     }
     return targets, saved
 
@@ -215,11 +219,17 @@ def _check_same_config(saved: dict | None, config: RunConfig, out_dir: Path) -> 
 def _prepare(config: RunConfig, sim: Simulator, progress: bool) -> tuple[CAE, LoopState, Targets, dict, dict]:
     """The CAE, a fresh loop state, the goals and test set (and the arrays to save), and the
     provenance of the inputs: the same for a start and a resume."""
+    if tuple(sim.gray_shape) != (IMAGE_SIZE, IMAGE_SIZE):
+        raise ValueError(
+            f"the simulator's gray images are {'x'.join(map(str, sim.gray_shape))}; the CAE takes "
+            f"{IMAGE_SIZE}x{IMAGE_SIZE}: replay a store scanned with "
+            f"`lettuce-mj scan run --gray-size {IMAGE_SIZE}`"
+        )
     images = image_set(config, sim, progress)
     sim.render_at(0.0, 0.0)  # home: rendering the image set on first use moved the camera
     cae = trained_cae(config, images, progress)
     state = new_state(config)
-    targets, saved = make_targets(config, images, cae, state.rngs["setup"])
+    targets, saved = make_targets(config, images, cae, state.rngs["setup"], MotorSpace(*sim.workspace_mm))
     return cae, state, targets, saved, provenance(cae.checkpoint_path, images.gray, images.positions_mm)
 
 
@@ -288,7 +298,7 @@ def _continue(
         "forward_r2": {"first": log.eval_forward_r2[0], "last": log.eval_forward_r2[-1]},
         "inverse_r2": {"first": log.eval_inverse_r2[0], "last": log.eval_inverse_r2[-1]},
         "goal_error_mm": (
-            np.linalg.norm(log.eval_goal_prediction[-1] - targets.goal_motor, axis=1) * WORKSPACE_MM
+            np.linalg.norm(log.eval_goal_prediction[-1] - targets.goal_motor, axis=1) * targets.motor.span_mm
         ).tolist(),
         "mean_goal_error_mm": log.eval_goal_error_mm[-1],
         "memory_fill": state.memory.size,

@@ -27,7 +27,7 @@ from scipy.spatial import cKDTree
 
 from lettuce_mj.datasets.dataset import Dataset, GridImages, open_dataset
 from lettuce_mj.sim.sampling import Channel, GantryConfig, MoveSamples, SampleMode
-from lettuce_mj.sim.workspace import check_target, kinematic_path, parse_target
+from lettuce_mj.sim.workspace import WORKSPACE_MM, check_target, kinematic_path, parse_target
 
 if TYPE_CHECKING:
     from lettuce_mj.sim.gantry import Gantry
@@ -44,6 +44,8 @@ class ReplaySimulator:
     (see :meth:`nearest_index`). Only ``mode="physics"`` builds a MuJoCo model: the bare
     gantry, whose actuators drive the moves.
     """
+
+    workspace_mm = WORKSPACE_MM
 
     def __init__(
         self,
@@ -96,6 +98,11 @@ class ReplaySimulator:
         from lettuce_mj.sim.scene import DEFAULT_CAMERA_HEIGHT_M, marker_scene
 
         return marker_scene([], self.camera_height_m or DEFAULT_CAMERA_HEIGHT_M)
+
+    @property
+    def gray_shape(self) -> tuple[int, int]:
+        """(height, width) of the recorded gray (or depth, segmentation) images."""
+        return self.config.gray_size
 
     def position(self) -> np.ndarray:
         """Current (x, y) in mm, as the joints would report it."""

@@ -26,7 +26,7 @@ from lettuce_mj.sim._gl import import_mujoco
 from lettuce_mj.sim.camera import CameraRenderer
 from lettuce_mj.sim.sampling import GantryConfig, MoveSamples
 from lettuce_mj.sim.scene import Scene
-from lettuce_mj.sim.workspace import check_target, kinematic_path, parse_target
+from lettuce_mj.sim.workspace import WORKSPACE_MM, check_target, kinematic_path, parse_target
 
 mujoco = import_mujoco()
 
@@ -66,6 +66,8 @@ class ViewCuller:
 class Gantry:
     """The X-Carve gantry of a :class:`Scene`, moved in mm and observed by its camera."""
 
+    workspace_mm = WORKSPACE_MM
+
     def __init__(self, scene: Scene, config: GantryConfig | None = None) -> None:
         self.scene = scene
         self.config = config or GantryConfig()
@@ -87,6 +89,11 @@ class Gantry:
         """Back to the ``home`` keyframe (0, 0) at time 0."""
         mujoco.mj_resetDataKeyframe(self.model, self.data, 0)
         mujoco.mj_forward(self.model, self.data)
+
+    @property
+    def gray_shape(self) -> tuple[int, int]:
+        """(height, width) of the gray, depth and segmentation images."""
+        return self.config.gray_size
 
     def position(self) -> np.ndarray:
         """Current (x, y) in mm, read from the joints (as Grbl reports WPos)."""
