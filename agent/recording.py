@@ -39,6 +39,7 @@ from scipy.spatial import ConvexHull, QhullError
 from agent.learner.motor import MotorSpace
 from agent.learner.simulator import Samples, Simulator
 from agent.networks.cae import CAE
+from agent.runs import run_files
 from agent.runs.checkpoint import load_npz
 from lettuce_mj.viewing.rerun_entities import (
     CHANNEL_ENTITIES,
@@ -75,7 +76,7 @@ SERIES = {
     "inverse_r2": "series/r2/inverse",
     "memory": "series/memory_fill",
 }
-RUN_FILES = ("config.toml", "setup.npz", "metrics.npz")
+RUN_FILES = (run_files.CONFIG, run_files.SETUP, run_files.METRICS)  # what a recording needs
 
 
 @dataclass(frozen=True)
@@ -317,14 +318,14 @@ def run_identity(run_dir: Path) -> dict:
     from agent.runs.provenance import git_commit, package_versions
 
     run_dir = Path(run_dir).resolve()
-    config_text = (run_dir / "config.toml").read_text()
+    config_text = (run_dir / run_files.CONFIG).read_text()
     try:
         config = tomllib.loads(config_text)
     except tomllib.TOMLDecodeError as error:
-        raise ValueError(f"{run_dir / 'config.toml'} is not valid TOML ({error})") from error
+        raise ValueError(f"{run_dir / run_files.CONFIG} is not valid TOML ({error})") from error
     layout = config.get("simulator", {}).get("layout") or "the default bed"
     # A finished run's own provenance; a run being recorded live runs with this code.
-    summary = run_dir / "summary.json"
+    summary = run_dir / run_files.SUMMARY
     origin = json.loads(summary.read_text()).get("provenance", {}) if summary.is_file() else {}
     packages = origin.get("versions") or package_versions()
     commit = origin.get("git_commit") if origin else git_commit()
@@ -346,7 +347,7 @@ def run_identity(run_dir: Path) -> dict:
 @contextmanager
 def run_recorder(options: RerunOptions, out_dir: Path, sim: Simulator, cae: CAE) -> Iterator[RunRecorder]:
     """A live recorder for the run in ``out_dir``, connected to ``options.sink``."""
-    setup = load_npz(Path(out_dir) / "setup.npz", RUN_FILE_REMEDY)
+    setup = load_npz(Path(out_dir) / run_files.SETUP, RUN_FILE_REMEDY)
     with open_recording(options.sink, APPLICATION_ID, run_blueprint(), **run_identity(out_dir)) as recording:
         recorder = RunRecorder(recording, sim, cae, setup, options.image_every)
         yield recorder
@@ -377,9 +378,9 @@ def record_run_dir(
 
     run_dir = Path(run_dir)
     check_run_dir(run_dir)
-    config = load_config(run_dir / "config.toml")
-    setup = load_npz(run_dir / "setup.npz", RUN_FILE_REMEDY)
-    arrays = load_npz(run_dir / "metrics.npz", RUN_FILE_REMEDY)
+    config = load_config(run_dir / run_files.CONFIG)
+    setup = load_npz(run_dir / run_files.SETUP, RUN_FILE_REMEDY)
+    arrays = load_npz(run_dir / run_files.METRICS, RUN_FILE_REMEDY)
     sim = make_simulator(config.simulator)
     try:
         cae = trained_cae(config, image_set(config, sim, progress), progress)

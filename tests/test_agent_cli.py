@@ -46,7 +46,7 @@ def inputs(tmp_path):
         (["--p-em", "1.5"], r"memory.p_em = 1.5 is out of range; it must be in \[0, 1\]"),
         (["--set", "interest.gain=-1"], "interest.gain = -1.0 is out of range"),
         (["--config", "nonesuch"], "config nonesuch is neither a file nor a shipped preset"),
-        (["--images", "{d}/no_positions.npz"], "no_positions.npz has no 'positions_mm' array"),
+        (["--images", "{d}/no_positions.npz"], "no_positions.npz has no array 'positions_mm'"),
         (
             ["--images", "{d}/images.npz", "--cae", "{d}/fast.pt", "--set", "cae.preset=paper"],
             "holds the 'fast' preset, not 'paper'",

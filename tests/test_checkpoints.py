@@ -67,5 +67,5 @@ def test_a_checkpoint_that_carries_code_is_refused_without_running_it(tmp_path):
 def test_a_dataset_without_positions_is_rejected(tmp_path):
     path = tmp_path / "images.npz"
     np.savez(path, gray=np.zeros((4, 64, 64), np.uint8))
-    with pytest.raises(ValueError, match=r"images.npz has no 'positions_mm'"):
+    with pytest.raises(ValueError, match=r"images.npz has no array 'positions_mm'"):
         load_images(path)

@@ -11,6 +11,7 @@ import typer
 
 from agent.cli.sweep import report_command, sweep_command
 from agent.networks.cae_train import CAETrainConfig
+from agent.runs import run_files
 from agent.runs.config import DataConfig, shipped_presets
 from lettuce_mj.cli.app import run_app
 
@@ -265,15 +266,15 @@ def demo_command(
 
     out.mkdir(parents=True, exist_ok=True)
     options = _rerun_options(rerun or f"save:{out / 'recording.rrd'}", rerun_image_every)
-    if not (out / "config.toml").exists():
+    if not (out / run_files.CONFIG).exists():
         start_run(load_config(config), out, progress=not quiet, rerun=options)
     else:
-        if (out / "summary.json").exists():
+        if (out / run_files.SUMMARY).exists():
             typer.echo(f"{out} holds a finished demo; redrawing its figures and recording")
         else:
             resume_run(out, progress=not quiet)
         _record_from_logs(out, options, quiet)  # a live recording would miss the earlier part
-    summary = json.loads((out / "summary.json").read_text())
+    summary = json.loads((out / run_files.SUMMARY).read_text())
     for path in run_figures(out):
         typer.echo(path)
     for model in ("forward", "inverse"):

@@ -14,6 +14,7 @@ from scipy.spatial import ConvexHull, QhullError  # noqa: E402
 
 from agent.learner.metrics import mean_predictor_mse, r_squared  # noqa: E402
 from agent.learner.motor import MotorSpace  # noqa: E402
+from agent.runs import run_files
 from agent.runs.checkpoint import atomic_write, load_npz  # noqa: E402
 
 PAPER_SNAPSHOTS = (50, 1000, 2000, 3000, 4000, 5000)
@@ -146,7 +147,10 @@ def run_figures(run_dir: Path) -> list[Path]:
     """Draw every figure of a run into ``run_dir/figures``; returns their paths."""
     run_dir = Path(run_dir)
     remedy = f"is {run_dir} a run directory? Resume or rerun the run to rewrite it"
-    metrics, setup = load_npz(run_dir / "metrics.npz", remedy), load_npz(run_dir / "setup.npz", remedy)
+    metrics, setup = (
+        load_npz(run_dir / run_files.METRICS, remedy),
+        load_npz(run_dir / run_files.SETUP, remedy),
+    )
     out = run_dir / "figures"
     paths = [
         out / name for name in ("explored.png", "goal_predictions.png", "learning_progress.png", "mse.png")

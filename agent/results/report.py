@@ -25,8 +25,10 @@ from agent.learner.metrics import mean_predictor_mse, r_squared
 from agent.learner.motor import MotorSpace
 from agent.results import figures
 from agent.results.stats import benjamini_hochberg, bootstrap_ci, welch_p
+from agent.runs import run_files
 from agent.runs.checkpoint import atomic_write, load_npz
-from agent.runs.sweep import PlannedRun, config_name, grid_points, load_sweep_record, plan, run_status
+from agent.runs.run_files import run_status
+from agent.runs.sweep import PlannedRun, config_name, grid_points, load_sweep_record, plan
 
 MODELS = ("forward", "inverse")
 UNITS = {"forward": "latent units²", "inverse": "normalised motor units²"}
@@ -111,7 +113,7 @@ def collect(out_dir: Path) -> list[ConfigResult]:
 
 def _loop_seconds(run_dir: Path) -> float:
     """A finished run's loop time (its summary.json's time by part, summed over sessions)."""
-    summary = json.loads((run_dir / "summary.json").read_text())
+    summary = json.loads((run_dir / run_files.SUMMARY).read_text())
     return float(sum(summary["seconds_by_part_all_sessions"].values()))
 
 
@@ -119,8 +121,11 @@ def _load_run(run: PlannedRun) -> dict[str, np.ndarray]:
     """The evaluation series of a run and its mean-predictor baselines (from its test set)."""
     values = {}
     for name, keys in (
-        ("metrics.npz", ("eval_iteration", "eval_forward_mse", "eval_inverse_mse", "eval_goal_prediction")),
-        ("setup.npz", ("test_code", "test_position_mm", "goal_position_mm")),
+        (
+            run_files.METRICS,
+            ("eval_iteration", "eval_forward_mse", "eval_inverse_mse", "eval_goal_prediction"),
+        ),
+        (run_files.SETUP, ("test_code", "test_position_mm", "goal_position_mm")),
     ):
         values |= load_npz(run.run_dir / name, "resume or rerun that run", keys, ("workspace_mm",))
     motor = MotorSpace.of_setup(values)

@@ -6,7 +6,6 @@ An image set comes from a scan store (the replay's), an ``.npz`` with ``position
 
 from __future__ import annotations
 
-import zipfile
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -15,7 +14,7 @@ from tqdm import tqdm
 
 from agent.learner.simulator import Simulator
 from agent.networks.cae import IMAGE_SIZE
-from agent.runs.checkpoint import save_npz
+from agent.runs.checkpoint import load_npz, save_npz
 
 
 @dataclass
@@ -50,20 +49,12 @@ def save_images(path: Path, images: ImageSet) -> None:
 def load_images(path: Path) -> ImageSet:
     """An image set from an ``.npz`` with ``gray`` (N, 64, 64) uint8 (the CAE's input size) and
     ``positions_mm`` (N, 2)."""
-    path = Path(path)
-    if not path.is_file():
-        raise FileNotFoundError(f"image set {path} does not exist; give an .npz made by lettuce-agent")
-    try:
-        with np.load(path) as data:
-            arrays = {key: data[key] for key in data.files}
-    except (OSError, ValueError, zipfile.BadZipFile) as error:
-        raise ValueError(f"image set {path} is not a readable .npz ({error})") from error
-    for key in ("gray", "positions_mm"):
-        if key not in arrays:
-            raise ValueError(
-                f"image set {path} has no {key!r} array (found {sorted(arrays)}); the agent needs "
-                "64x64 grayscale images with the camera position of each, in mm"
-            )
+    arrays = load_npz(
+        path,
+        "the agent needs 64x64 grayscale images ('gray') with the camera position of each in mm "
+        "('positions_mm'), as `numpy.savez` arrays; or give a `lettuce-mj scan` store instead",
+        ("gray", "positions_mm"),
+    )
     gray, positions = arrays["gray"], arrays["positions_mm"]
     size = IMAGE_SIZE
     if gray.ndim != 3 or gray.shape[1:] != (size, size) or gray.dtype != np.uint8:

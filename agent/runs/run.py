@@ -26,6 +26,7 @@ from agent.learner.motor import MotorSpace
 from agent.learner.simulator import Simulator
 from agent.networks.cae import CAE, IMAGE_SIZE
 from agent.networks.cae_train import held_out_of
+from agent.runs import run_files
 from agent.runs.checkpoint import (
     atomic_write,
     exclusive_lock,
@@ -43,12 +44,11 @@ if TYPE_CHECKING:
     from agent.recording import RerunOptions
 
 CHECKPOINT_FORMAT = "lettuce-agent-run"
-RUN_FILES = ("config.toml", "setup.npz", "metrics.npz", "checkpoint.pt", "summary.json", "figures")
 
 
 def _is_run_file(name: str) -> bool:
     """A run's own file, its recording, or a temporary file of an atomic write."""
-    return name in RUN_FILES or name.endswith((".rrd", ".tmp"))
+    return name in run_files.ALL or name.endswith((".rrd", ".tmp"))
 
 
 def make_targets(
@@ -117,7 +117,7 @@ def _start_run(config: RunConfig, out_dir: Path, progress: bool, rerun: RerunOpt
             f"{out_dir} holds files that are not a run's ({', '.join(foreign[:5])}); "
             "give an empty or new folder as -o"
         )
-    if (out_dir / "config.toml").exists():
+    if (out_dir / run_files.CONFIG).exists():
         raise FileExistsError(
             f"{out_dir} already holds a run; continue it with `lettuce-agent resume {out_dir}` "
             "or choose another -o"
@@ -126,8 +126,8 @@ def _start_run(config: RunConfig, out_dir: Path, progress: bool, rerun: RerunOpt
     sim = make_simulator(config.simulator)
     try:
         cae, state, targets, saved, origin = _prepare(config, sim, progress)
-        save_npz(out_dir / "setup.npz", saved)
-        atomic_write(out_dir / "config.toml", lambda file: file.write(to_toml(config).encode()))
+        save_npz(out_dir / run_files.SETUP, saved)
+        atomic_write(out_dir / run_files.CONFIG, lambda file: file.write(to_toml(config).encode()))
         return _continue(config, out_dir, sim, cae, targets, state, origin, progress, rerun)
     finally:
         sim.close()
@@ -149,18 +149,18 @@ def load_run_checkpoint(path: Path) -> dict:
 
 
 def _resume_run(out_dir: Path, progress: bool, rerun: RerunOptions | None) -> dict:
-    if not (out_dir / "config.toml").exists():
+    if not (out_dir / run_files.CONFIG).exists():
         raise FileNotFoundError(
             f"{out_dir} holds no run (no config.toml); start one with `lettuce-agent run`"
         )
-    if (out_dir / "summary.json").exists():
+    if (out_dir / run_files.SUMMARY).exists():
         raise ValueError(
             f"the run in {out_dir} has finished already (summary.json exists); nothing to resume"
         )
     for temporary in out_dir.glob(".*.tmp"):  # half-written by a killed run; nobody else writes here
         temporary.unlink()
-    config = load_config(out_dir / "config.toml")
-    checkpoint = out_dir / "checkpoint.pt"
+    config = load_config(out_dir / run_files.CONFIG)
+    checkpoint = out_dir / run_files.CHECKPOINT
     saved = None
     if checkpoint.exists():
         saved = load_run_checkpoint(checkpoint)
@@ -234,9 +234,9 @@ def _prepare(config: RunConfig, sim: Simulator, progress: bool) -> tuple[CAE, Lo
 
 
 def save_checkpoint(out_dir: Path, config: RunConfig, state: LoopState, sim: Simulator) -> None:
-    save_npz(out_dir / "metrics.npz", state.log.arrays())
+    save_npz(out_dir / run_files.METRICS, state.log.arrays())
     save_torch(
-        out_dir / "checkpoint.pt",
+        out_dir / run_files.CHECKPOINT,
         {
             "format": CHECKPOINT_FORMAT,
             "config": to_dict(config),
@@ -310,5 +310,5 @@ def _continue(
         "seconds_by_part_all_sessions": log.seconds,
         "provenance": origin,
     }
-    save_json(out_dir / "summary.json", summary)
+    save_json(out_dir / run_files.SUMMARY, summary)
     return summary

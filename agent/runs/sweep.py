@@ -33,6 +33,7 @@ from tqdm import tqdm
 from agent.runs.checkpoint import save_json
 from agent.runs.config import RunConfig, load_config, resolve_config_path, with_overrides
 from agent.runs.run import configure_torch, resume_run, start_run
+from agent.runs.run_files import run_status
 from lettuce_mj.workers import process_map, ray_map  # stdlib only (Ray imported when used)
 
 SWEEP_FORMAT = "lettuce-agent-sweep/1"
@@ -157,15 +158,6 @@ def plan(spec: SweepSpec, out_dir: Path) -> list[PlannedRun]:
             config = with_overrides(base, {**point, "seed": seed})
             runs.append(PlannedRun(point, seed, config, out_dir / config_name(point) / f"seed-{seed}"))
     return runs
-
-
-def run_status(run_dir: Path) -> str:
-    """``done``, ``interrupted`` (started, not finished) or ``new``."""
-    if (run_dir / "summary.json").exists():
-        return "done"
-    if (run_dir / "config.toml").exists():
-        return "interrupted"
-    return "new"
 
 
 def execute(run: PlannedRun) -> str:
