@@ -10,20 +10,26 @@ Sections live in ``scripts/bench_<section>.py``; each exposes ``run(quick) -> ro
 from __future__ import annotations
 
 import argparse
-import importlib
 import platform
-import sys
-from pathlib import Path
 
-SECTIONS = ("gantry", "plants", "datasets", "fit", "agent", "rerun", "sweep")
+import bench_agent
+import bench_datasets
+import bench_fit
+import bench_gantry
+import bench_plants
+import bench_rerun
+import bench_sweep
+from bench_common import print_rows
 
-
-def print_rows(rows: list[dict]) -> None:
-    width = max(len(row["benchmark"]) for row in rows)
-    print(f"| {'benchmark'.ljust(width)} | {'value':>12} | unit |")
-    print(f"|{'-' * (width + 2)}|{'-' * 14}|------|")
-    for row in rows:
-        print(f"| {row['benchmark'].ljust(width)} | {row['value']:>12.4g} | {row['unit']} |")
+SECTIONS = {
+    "gantry": bench_gantry,
+    "plants": bench_plants,
+    "datasets": bench_datasets,
+    "fit": bench_fit,
+    "agent": bench_agent,
+    "rerun": bench_rerun,
+    "sweep": bench_sweep,
+}
 
 
 def main() -> None:
@@ -35,15 +41,13 @@ def main() -> None:
     )
     parser.add_argument("--quick", action="store_true", help="smaller sizes for a quick check")
     args = parser.parse_args()
-    sys.path.insert(0, str(Path(__file__).parent))
     unknown = set(args.sections) - set(SECTIONS)
     if unknown:
         parser.error(f"unknown section(s) {sorted(unknown)}; choose from {', '.join(SECTIONS)}")
     print(f"# {platform.processor() or platform.machine()}, Python {platform.python_version()}")
     for section in args.sections or SECTIONS:
-        module = importlib.import_module(f"bench_{section}")
         print(f"\n## {section}")
-        print_rows(module.run(quick=args.quick))
+        print_rows(SECTIONS[section].run(quick=args.quick))
 
 
 if __name__ == "__main__":

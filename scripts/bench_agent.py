@@ -20,7 +20,7 @@ from pathlib import Path
 
 import numpy as np
 import torch
-from bench_inputs import grid_and_cae
+from bench_common import grid_and_cae
 
 from agent.networks.cae import CAE, autocast, to_tensor
 from agent.runs.config import RunConfig, SimulatorConfig, with_overrides

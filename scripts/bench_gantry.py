@@ -8,6 +8,7 @@ from __future__ import annotations
 import time
 
 import numpy as np
+from bench_common import print_rows
 
 from lettuce_mj.beds.bed import load_scene
 from lettuce_mj.sim._gl import import_mujoco
@@ -109,6 +110,4 @@ def run(quick: bool = False) -> list[dict]:
 
 
 if __name__ == "__main__":
-    from bench import print_rows
-
     print_rows(run())

@@ -12,6 +12,7 @@ import tempfile
 import time
 
 import numpy as np
+from bench_common import print_rows
 
 from lettuce_mj.beds.bed import load_scene
 from lettuce_mj.beds.plants import DEFAULT_LOD, SPECIES, PlantParams, generate_plant
@@ -86,7 +87,4 @@ def run(quick: bool = False) -> list[dict]:
 
 
 if __name__ == "__main__":
-    sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-    from bench import print_rows
-
     print_rows(run(quick="--quick" in sys.argv))

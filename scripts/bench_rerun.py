@@ -19,7 +19,7 @@ import time
 from pathlib import Path
 
 import numpy as np
-from bench_inputs import grid_and_cae
+from bench_common import grid_and_cae
 
 from agent.recording import APPLICATION_ID, DEFAULT_IMAGE_EVERY, RerunOptions, record_run_dir, run_blueprint
 from agent.runs.config import RunConfig, with_overrides

@@ -26,7 +26,7 @@ import time
 from pathlib import Path
 
 import numpy as np
-from bench_inputs import grid_and_cae
+from bench_common import grid_and_cae, print_rows
 
 from agent.runs.sweep import DEFAULT_SWEEP, SweepSpec, load_sweep, run_sweep
 
@@ -148,7 +148,4 @@ def _identical(outs: list[Path]) -> float:
 
 
 if __name__ == "__main__":
-    sys.path.insert(0, str(Path(__file__).parent))
-    from bench import print_rows
-
     print_rows(run(quick="--quick" in sys.argv))

@@ -1,4 +1,5 @@
-"""What several benchmarks share: a live-rendered image grid of the default bed and a CAE.
+"""What the benchmarks share: the table printer, and a live-rendered image grid of the default
+bed with a CAE.
 
 Not a section of its own (scripts/bench.py does not list it).
 """
@@ -34,3 +35,12 @@ def grid_and_cae(folder: Path, cae_epochs: int = 0) -> dict[str, str]:
         torch.manual_seed(0)
         save_torch(cae, {"format": "lettuce-agent-cae", "preset": "fast", "model": CAE("fast").state_dict()})
     return {"data.images": str(folder / "images.npz"), "cae.checkpoint": str(cae)}
+
+
+def print_rows(rows: list[dict]) -> None:
+    """One markdown table: benchmark, value, unit."""
+    width = max(len(row["benchmark"]) for row in rows)
+    print(f"| {'benchmark'.ljust(width)} | {'value':>12} | unit |")
+    print(f"|{'-' * (width + 2)}|{'-' * 14}|------|")
+    for row in rows:
+        print(f"| {row['benchmark'].ljust(width)} | {row['value']:>12.4g} | {row['unit']} |")
