@@ -15,7 +15,8 @@ import numpy as np
 from bench_common import print_rows
 
 from lettuce_mj.beds.bed import load_scene
-from lettuce_mj.beds.plants import DEFAULT_LOD, SPECIES, PlantParams, generate_plant
+from lettuce_mj.beds.plants import DEFAULT_LOD, PlantParams, generate_plant
+from lettuce_mj.beds.species import SPECIES
 from lettuce_mj.sim.gantry import Gantry
 
 

@@ -12,7 +12,8 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from lettuce_mj.beds.layout import Bed, Layout, LayoutError, Lighting, Plant, Soil, validate
-from lettuce_mj.beds.plants import AGE_DAYS_RANGE, SIZE_RANGE, SPECIES
+from lettuce_mj.beds.plants import AGE_DAYS_RANGE, SIZE_RANGE
+from lettuce_mj.beds.species import SPECIES
 from lettuce_mj.sim.workspace import WORKSPACE_MM
 
 

@@ -13,7 +13,8 @@ import typer
 
 from lettuce_mj.beds.layout import load_layout, save_layout
 from lettuce_mj.beds.layout_generators import PlantMix, grid_layout, random_layout, rows_layout
-from lettuce_mj.beds.plants import AGE_DAYS_RANGE, LEAF_COUNT_RANGE, RUFFLE_RANGE, SIZE_RANGE, SPECIES
+from lettuce_mj.beds.plants import AGE_DAYS_RANGE, LEAF_COUNT_RANGE, RUFFLE_RANGE, SIZE_RANGE
+from lettuce_mj.beds.species import SPECIES
 from lettuce_mj.files import atomic_write
 
 app = typer.Typer(
