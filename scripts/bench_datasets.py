@@ -17,7 +17,7 @@ from pathlib import Path
 
 import numpy as np
 
-from lettuce_mj.datasets.dataset import Grid
+from lettuce_mj.datasets.grid import Grid
 from lettuce_mj.datasets.replay import ReplaySimulator
 from lettuce_mj.datasets.scan import ScanConfig, SceneSource, scan
 from lettuce_mj.sim.gantry import Gantry, GantryConfig

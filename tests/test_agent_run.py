@@ -386,7 +386,8 @@ def test_the_cached_scan_is_remade_when_half_created_and_awaited_when_busy(tmp_p
     from agent.runs.run_inputs import replay_dataset
     from lettuce_mj.beds.layout import save_layout
     from lettuce_mj.beds.layout_generators import grid_layout
-    from lettuce_mj.datasets.dataset import Grid, create_dataset, open_dataset
+    from lettuce_mj.datasets.dataset import create_dataset, open_dataset
+    from lettuce_mj.datasets.grid import Grid
     from lettuce_mj.datasets.scan import ScanConfig
 
     monkeypatch.setenv("LETTUCE_MJ_CACHE", str(tmp_path / "cache"))
@@ -441,7 +442,7 @@ def test_a_checkpoint_naming_the_log_by_its_path_before_the_regroup_still_loads(
 def test_a_simulator_whose_images_the_cae_cannot_take_is_refused_before_anything_is_written(
     assets, tmp_path, monkeypatch
 ):
-    from lettuce_mj.datasets.dataset import GridImages
+    from lettuce_mj.datasets.grid import GridImages
     from lettuce_mj.datasets.replay import ReplaySimulator
 
     grid = np.array([(x, y) for y in (0.0, 750.0) for x in (0.0, 750.0)])

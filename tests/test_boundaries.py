@@ -48,7 +48,7 @@ def test_a_kinematic_replay_runs_without_mujoco(tmp_path):
     """The replay needs the path and the recording, not MuJoCo (only physics mode builds a model)."""
     code = (
         "import sys, numpy as np\n"
-        "from lettuce_mj.datasets.dataset import GridImages\n"
+        "from lettuce_mj.datasets.grid import GridImages\n"
         "from lettuce_mj.datasets.replay import ReplaySimulator\n"
         "grid = np.array([(x, y) for y in range(0, 751, 50) for x in range(0, 751, 50)], float)\n"
         "images = GridImages(grid, {'gray': np.zeros((len(grid), 64, 64), np.uint8)})\n"

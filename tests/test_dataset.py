@@ -9,8 +9,9 @@ import numpy as np
 import pytest
 
 from lettuce_mj.beds.layout_generators import grid_layout
-from lettuce_mj.datasets.dataset import DatasetError, Grid, open_dataset, verify_dataset
+from lettuce_mj.datasets.dataset import DatasetError, open_dataset, verify_dataset
 from lettuce_mj.datasets.export import ExportError, export_folder, load_image_folder
+from lettuce_mj.datasets.grid import Grid
 from lettuce_mj.datasets.scan import ScanConfig, SceneSource, scan
 
 

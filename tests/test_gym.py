@@ -9,7 +9,7 @@ from gymnasium.utils.env_checker import check_env
 
 from lettuce_mj.beds.layout import save_layout
 from lettuce_mj.beds.layout_generators import grid_layout
-from lettuce_mj.datasets.dataset import Grid
+from lettuce_mj.datasets.grid import Grid
 from lettuce_mj.datasets.scan import ScanConfig, SceneSource, scan
 from lettuce_mj.envs.gym import GantryGymEnv
 

@@ -173,7 +173,7 @@ def test_a_failed_recording_leaves_no_file(tmp_path):
 
 
 def test_scan_view_makes_positions_and_images_scrubbable(tmp_path):
-    from lettuce_mj.datasets.dataset import Grid
+    from lettuce_mj.datasets.grid import Grid
     from lettuce_mj.datasets.scan import ScanConfig, SceneSource, scan
 
     config = ScanConfig(grid=Grid(250.0, 0.0, 750.0), channels=("gray", "segmentation"), chunk_len=6)

@@ -6,8 +6,9 @@ import numpy as np
 import pytest
 
 from lettuce_mj.beds.layout_generators import grid_layout
-from lettuce_mj.datasets.dataset import Grid, open_dataset
+from lettuce_mj.datasets.dataset import open_dataset
 from lettuce_mj.datasets.export import export_folder, load_image_folder
+from lettuce_mj.datasets.grid import Grid
 from lettuce_mj.datasets.replay import ReplaySimulator
 from lettuce_mj.datasets.scan import ScanConfig, SceneSource, scan
 from lettuce_mj.sim.gantry import Gantry, GantryConfig

@@ -14,7 +14,8 @@ import pytest
 
 from lettuce_mj.beds.layout import LayoutError, save_layout
 from lettuce_mj.beds.layout_generators import grid_layout
-from lettuce_mj.datasets.dataset import DatasetError, Grid, create_dataset, open_dataset, verify_dataset
+from lettuce_mj.datasets.dataset import DatasetError, create_dataset, open_dataset, verify_dataset
+from lettuce_mj.datasets.grid import Grid
 from lettuce_mj.datasets.scan import ScanConfig, ScanError, SceneSource, scan
 from lettuce_mj.files import exclusive_lock
 from lettuce_mj.sim.gantry import Gantry, GantryConfig

@@ -27,7 +27,7 @@ def cache_dir() -> Path:
 
 
 def _replay(config: SimulatorConfig, progress: bool) -> Simulator:
-    from lettuce_mj.datasets.dataset import GridImages
+    from lettuce_mj.datasets.grid import GridImages
     from lettuce_mj.datasets.replay import ReplaySimulator
 
     path = replay_dataset(config, progress)
@@ -65,7 +65,8 @@ def replay_dataset(config: SimulatorConfig, progress: bool = True) -> Path:
     """
     if config.dataset:
         return Path(config.dataset)
-    from lettuce_mj.datasets.dataset import Grid, open_dataset
+    from lettuce_mj.datasets.dataset import open_dataset
+    from lettuce_mj.datasets.grid import Grid
     from lettuce_mj.datasets.scan import ScanConfig, SceneSource, scan
     from lettuce_mj.files import LockedError
 

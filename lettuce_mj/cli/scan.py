@@ -73,7 +73,7 @@ def run(
     Default: gray 64x64 every 5 mm over 0..785 mm (158 x 158 = 24,964 images). Stop it
     at any time (Ctrl-C, or a killed process) and rerun it with --resume.
     """
-    from lettuce_mj.datasets.dataset import Grid
+    from lettuce_mj.datasets.grid import Grid
     from lettuce_mj.datasets.scan import ScanConfig, SceneSource, scan
 
     config = ScanConfig(

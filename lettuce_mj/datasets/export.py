@@ -19,7 +19,8 @@ import cv2
 import numpy as np
 from tqdm import tqdm
 
-from lettuce_mj.datasets.dataset import Dataset, GridImages, open_dataset
+from lettuce_mj.datasets.dataset import Dataset, open_dataset
+from lettuce_mj.datasets.grid import GridImages
 from lettuce_mj.files import exclusive_lock
 
 FILENAME = re.compile(r"^x(\d{3,})_y(\d{3,})\.jpe?g$")

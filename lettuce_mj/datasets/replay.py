@@ -25,7 +25,8 @@ from typing import TYPE_CHECKING
 import numpy as np
 from scipy.spatial import cKDTree
 
-from lettuce_mj.datasets.dataset import Dataset, GridImages, open_dataset
+from lettuce_mj.datasets.dataset import Dataset, open_dataset
+from lettuce_mj.datasets.grid import GridImages
 from lettuce_mj.sim.sampling import Channel, GantryConfig, MoveSamples, SampleMode
 from lettuce_mj.sim.workspace import WORKSPACE_MM, check_target, kinematic_path, parse_target
 
