@@ -21,7 +21,8 @@ from pathlib import Path
 import numpy as np
 from bench_common import grid_and_cae
 
-from agent.recording import APPLICATION_ID, DEFAULT_IMAGE_EVERY, RerunOptions, record_run_dir, run_blueprint
+from agent.recording import APPLICATION_ID, DEFAULT_IMAGE_EVERY, RerunOptions, record_run_dir
+from agent.run_logger import run_blueprint
 from agent.runs.config import RunConfig, with_overrides
 from agent.runs.run import start_run
 from lettuce_mj.viewing.rerun_sink import open_recording, parse_sink

@@ -9,6 +9,7 @@ LEARNER = (
     "agent.learner.loop",
     "agent.runs.run",
     "agent.recording",
+    "agent.run_logger",
     "agent.cli.main",
     "agent.runs.sweep",
     "agent.results.report",

@@ -219,7 +219,8 @@ def view_command(
 
 
 def _record_from_logs(run_dir: Path, options: RerunOptions, quiet: bool) -> None:
-    from agent.recording import APPLICATION_ID, check_run_dir, record_run_dir, run_blueprint, run_identity
+    from agent.recording import APPLICATION_ID, check_run_dir, record_run_dir, run_identity
+    from agent.run_logger import run_blueprint
     from lettuce_mj.viewing.rerun_sink import open_recording
 
     check_run_dir(run_dir)
