@@ -20,6 +20,8 @@ from lettuce_mj.datasets.scan import ScanConfig, ScanError, SceneSource, scan
 from lettuce_mj.files import exclusive_lock
 from lettuce_mj.sim.gantry import Gantry, GantryConfig
 
+LETTUCE_MJ = [sys.executable, "-c", "from lettuce_mj.cli.main import main; main()"]  # the CLI
+
 SMALL = ScanConfig(grid=Grid(20.0, 260.0, 360.0), chunk_len=8)  # 6 x 6 positions, 5 chunks
 
 
@@ -103,9 +105,7 @@ def test_a_scan_killed_with_sigkill_resumes_without_gaps_or_duplicates(tmp_path,
     output = tmp_path / "killed.zarr"
     config = ScanConfig(grid=Grid(10.0, 100.0, 400.0), chunk_len=32)  # 961 positions, 31 chunks
     command = [
-        sys.executable,
-        "-c",
-        "from lettuce_mj.cli.main import main; main()",
+        *LETTUCE_MJ,
         "scan",
         "run",
         str(output),
@@ -194,9 +194,7 @@ def test_a_wrong_layout_file_is_a_clear_error_before_anything_is_written(tmp_pat
     output = tmp_path / "out.zarr"
     result = subprocess.run(
         [
-            sys.executable,
-            "-c",
-            "from lettuce_mj.cli.main import main; main()",
+            *LETTUCE_MJ,
             "scan",
             "run",
             str(output),
@@ -242,7 +240,7 @@ def test_a_store_killed_while_being_created_can_be_overwritten(tmp_path, source)
 def test_a_second_writer_of_a_store_is_refused(source, serial_store, layout_file):
     before = tree_bytes(serial_store)
     with exclusive_lock(serial_store, "scan store"):
-        command = [sys.executable, "-c", "from lettuce_mj.cli.main import main; main()", "scan", "run"]
+        command = [*LETTUCE_MJ, "scan", "run"]
         result = subprocess.run(
             [*command, str(serial_store), "-l", str(layout_file), "--chunk-len", "8", "--resume"],
             capture_output=True,
@@ -256,9 +254,7 @@ def test_a_second_writer_of_a_store_is_refused(source, serial_store, layout_file
 def test_a_chunk_too_big_to_hold_in_memory_is_refused_in_one_line(tmp_path):
     output = tmp_path / "huge.zarr"
     command = [
-        sys.executable,
-        "-c",
-        "from lettuce_mj.cli.main import main; main()",
+        *LETTUCE_MJ,
         "scan",
         "run",
         str(output),

@@ -8,6 +8,7 @@ from typing import Annotated
 import typer
 
 from agent.runs.sweep import DEFAULT_SWEEP
+from lettuce_mj.cli.app import RayAddressOption, UseRayOption
 
 
 def sweep_command(
@@ -24,13 +25,8 @@ def sweep_command(
     workers: Annotated[
         int | None, typer.Option("--workers", "-j", help="Local worker processes (default: cores).")
     ] = None,
-    ray: Annotated[
-        bool, typer.Option("--ray", help="Run each run as a Ray task (local Ray unless --ray-address).")
-    ] = False,
-    ray_address: Annotated[
-        str | None,
-        typer.Option("--ray-address", help="A running Ray cluster (implies --ray): host:port or auto."),
-    ] = None,
+    ray: UseRayOption = False,
+    ray_address: RayAddressOption = None,
     quiet: Annotated[bool, typer.Option("--quiet", "-q", help="No progress bar.")] = False,
 ) -> None:
     """Run a grid of configurations x seeds; finished runs are skipped, interrupted ones resumed.

@@ -15,6 +15,14 @@ import typer
 
 from lettuce_mj import __version__
 
+UseRayOption = Annotated[
+    bool, typer.Option("--ray", help="Run the work as Ray tasks (local Ray unless --ray-address).")
+]
+RayAddressOption = Annotated[
+    str | None,
+    typer.Option("--ray-address", help="A running Ray cluster (implies --ray): host:port or auto."),
+]
+
 USER_ERRORS = (ValueError, FileNotFoundError, FileExistsError, NotImplementedError)
 
 

@@ -9,6 +9,8 @@ from typing import Annotated
 
 import typer
 
+from lettuce_mj.cli.app import RayAddressOption, UseRayOption
+
 app = typer.Typer(
     help="Grid scans of a layout: render the camera at every grid point into a Zarr store, "
     "check a store, export it as the original dataset's image folder.",
@@ -53,13 +55,8 @@ def run(
     workers: Annotated[
         int, typer.Option("--workers", "-j", help="Render processes (1: this process). Default: all cores.")
     ] = os.cpu_count() or 1,
-    ray: Annotated[
-        bool, typer.Option("--ray", help="Render in Ray tasks (local Ray unless --ray-address).")
-    ] = False,
-    ray_address: Annotated[
-        str | None,
-        typer.Option("--ray-address", help="Running Ray cluster (implies --ray): auto or host:port."),
-    ] = None,
+    ray: UseRayOption = False,
+    ray_address: RayAddressOption = None,
     resume: Annotated[bool, typer.Option("--resume", help="Continue an interrupted scan in OUTPUT.")] = False,
     overwrite: Annotated[bool, typer.Option("--overwrite", help="Replace the scan store at OUTPUT.")] = False,
     chunk_len: Annotated[
