@@ -22,7 +22,6 @@ from agent.run_logger import (
     OBSERVATION,
     PREDICTION,
     RunLogger,
-    decode,
     run_blueprint,
 )
 from agent.runs import run_files
@@ -95,7 +94,7 @@ class RunRecorder:
             else:
                 self.recording.set_time("iteration", sequence=iteration)
                 self.recording.log(CHANNEL_ENTITIES["gray"], image_archetype("gray", samples.gray[-1]))
-            observation, prediction = decode(self.cae, np.stack([codes[-1], predicted_code]))
+            observation, prediction = self.cae.decode(np.stack([codes[-1], predicted_code]))
             self.recording.log(OBSERVATION, rr.Image(observation, color_model="L"))
             self.recording.log(PREDICTION, rr.Image(prediction, color_model="L"))
         if state.iteration - self._sent >= self.image_every:
@@ -106,7 +105,7 @@ class RunRecorder:
         state = self._state
         if state is None or self._sent is None or state.iteration <= self._sent:
             return
-        self.logger.send(state.log.arrays(), self._sent, state.iteration, poses=False)
+        self.logger.send(state.arrays(), self._sent, state.iteration, poses=False)
         if self._samples:
             positions, iterations, times = (
                 np.concatenate(column) for column in zip(*self._samples, strict=True)
@@ -197,7 +196,7 @@ def record_run_dir(
             samples = sim.render_at(*arrays["sample_position_mm"][last_sample[start]])
             recording.set_time("iteration", sequence=start)
             recording.log(CHANNEL_ENTITIES["gray"], image_archetype("gray", samples.gray[-1]))
-            (observation,) = decode(cae, cae.encode(samples.gray[-1:]))
+            (observation,) = cae.decode(cae.encode(samples.gray[-1:]))
             recording.log(OBSERVATION, rr.Image(observation, color_model="L"))
     finally:
         sim.close()

@@ -24,12 +24,10 @@ from __future__ import annotations
 import numpy as np
 import rerun as rr
 import rerun.blueprint as rrb
-import torch
 from scipy.spatial import ConvexHull, QhullError
 
 from agent.learner.motor import MotorSpace
 from agent.learner.simulator import Simulator
-from agent.networks.cae import CAE
 from lettuce_mj.viewing.rerun_entities import (
     WORLD,
     camera_view,
@@ -72,14 +70,6 @@ def _mosaic(images: np.ndarray, columns: int = 3) -> np.ndarray:
             image
         )
     return mosaic
-
-
-@torch.inference_mode()
-def decode(cae: CAE, codes: np.ndarray) -> np.ndarray:
-    """CAE decodings of codes (N, 32) as (N, 64, 64) uint8 images."""
-    device = next(cae.parameters()).device
-    images = cae.decoder(torch.as_tensor(np.asarray(codes), dtype=torch.float32, device=device))
-    return (images[:, 0].clamp(0, 1) * 255).round().to(torch.uint8).cpu().numpy()
 
 
 class RunLogger:

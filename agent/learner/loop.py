@@ -19,6 +19,7 @@ from agent.learner.memory import EpisodicMemory, FitBatcher
 from agent.learner.metrics import mean_predictor_mse, r_squared
 from agent.learner.motor import MotorSpace
 from agent.learner.simulator import Samples, Simulator
+from agent.learner.som import OnlineGoals
 from agent.networks.cae import CAE
 from agent.networks.fused import FusedMLP
 from agent.networks.models import OnlineModel, forward_model, inverse_model
@@ -118,6 +119,16 @@ class LoopState:
     shuffle: torch.Generator
     log: Log = field(default_factory=Log)
     iteration: int = 0
+    moving_goals: OnlineGoals | None = None  # goals.strategy = "som-online"
+
+    def goal_codes(self, targets: Targets) -> np.ndarray:
+        """The goals aimed at now: the fixed goal images' codes, or the online map's nodes."""
+        return targets.goal_codes if self.moving_goals is None else self.moving_goals.codes
+
+    def arrays(self) -> dict[str, np.ndarray]:
+        """What metrics.npz holds: the log's columns, and the moving goals' when there are any."""
+        moving = self.moving_goals.arrays() if self.moving_goals is not None else {}
+        return self.log.arrays() | moving
 
     def state_dict(self) -> dict:
         return {
@@ -130,7 +141,7 @@ class LoopState:
             "shuffle": self.shuffle.get_state(),
             "log": self.log,
             "iteration": self.iteration,
-        }
+        } | ({"moving_goals": self.moving_goals.state_dict()} if self.moving_goals is not None else {})
 
     def load_state_dict(self, state: dict) -> None:
         self.forward.load_state_dict(state["forward"])
@@ -142,6 +153,8 @@ class LoopState:
             self.rngs[name].bit_generator.state = rng_state
         self.shuffle.set_state(state["shuffle"])
         self.log, self.iteration = state["log"], state["iteration"]
+        if self.moving_goals is not None:
+            self.moving_goals.load_state_dict(state["moving_goals"])
 
 
 def online_model(network: torch.nn.Sequential, m: ModelsConfig) -> OnlineModel | FusedMLP:
@@ -175,6 +188,9 @@ def evaluate(state: LoopState, targets: Targets) -> None:
     forward_error = float((state.forward.predict(test_motor) - test_codes).pow(2).sum(1).mean())
     inverse_error = float((state.inverse.predict(test_codes) - test_motor).pow(2).sum(1).mean())
     goal_prediction = state.inverse.predict(torch.from_numpy(targets.goal_codes).float()).numpy()
+    if state.moving_goals is not None:
+        moving = torch.from_numpy(state.moving_goals.codes).float()
+        state.moving_goals.record(state.inverse.predict(moving).double().numpy())
     goal_error_mm = np.linalg.norm(goal_prediction - targets.goal_motor, axis=1) * targets.motor.span_mm
     log = state.log
     log.eval_iteration.append(state.iteration)
@@ -209,7 +225,7 @@ def run_iterations(
     """Run the loop from ``state.iteration`` to ``config.iterations``, telling each observer,
     in order, after every iteration."""
     interest, memory, batcher, log = state.interest, state.memory, state.batcher, state.log
-    goal_codes = torch.from_numpy(targets.goal_codes).float()
+    fixed_goal_codes = torch.from_numpy(targets.goal_codes).float()
     codes_of = SampleCodes(sim, cae)
     fit_while_filling = config.memory.train_while_filling
     if state.iteration == 0 and not log.eval_iteration:
@@ -220,6 +236,11 @@ def run_iterations(
         goal, goal_random = interest.choose_goal(state.rngs["interest"])
         # 3. The inverse model maps the goal's code to a command; noise or a random command
         # (always random while memory fills, if the models wait for a full memory).
+        goal_codes = (
+            fixed_goal_codes
+            if state.moving_goals is None
+            else torch.from_numpy(state.goal_codes(targets)).float()
+        )
         predicted_motor = state.inverse.predict(goal_codes[goal : goal + 1])[0].double().numpy()
         if not np.isfinite(predicted_motor).all():
             raise ValueError(
@@ -240,7 +261,7 @@ def run_iterations(
         log.seconds["render"] += encoded - started
         log.seconds["encode"] += time.perf_counter() - encoded
         # 7. PE against the image seen at the target (or, as the authors did, the goal's code).
-        reference = targets.goal_codes[goal] if config.loop.pe == "goal" else codes[-1]
+        reference = state.goal_codes(targets)[goal] if config.loop.pe == "goal" else codes[-1]
         pe = float(np.linalg.norm(predicted_code - reference))
         # 8. The goal's learning progress is updated with PE (the authors skipped random commands).
         if config.interest.lp_on_random_command or not command_random:
@@ -259,6 +280,8 @@ def run_iterations(
                 fits += 1
             memory.add(new_motor, new_codes, state.rngs["memory"])
         log.seconds["fit"] += time.perf_counter() - fitted
+        if state.moving_goals is not None:  # the goals follow what the camera saw
+            state.moving_goals.observe(codes, state.iteration)
         # 12. Record, and repeat until the last iteration.
         log.goal.append(goal)
         log.goal_random.append(goal_random)

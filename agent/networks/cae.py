@@ -96,6 +96,13 @@ class CAE(nn.Module):
         return torch.cat(codes).numpy()
 
     @torch.inference_mode()
+    def decode(self, codes: np.ndarray) -> np.ndarray:
+        """Images (N, 64, 64) uint8 decoded from codes (N, 32)."""
+        device = next(self.parameters()).device
+        images = self.decoder(torch.as_tensor(np.asarray(codes), dtype=torch.float32, device=device))
+        return (images[:, 0].clamp(0, 1) * 255).round().to(torch.uint8).cpu().numpy()
+
+    @torch.inference_mode()
     def reconstruct(self, gray: np.ndarray) -> np.ndarray:
         """Decoded images (N, 64, 64) float32 in [0, 1]."""
         device = next(self.parameters()).device

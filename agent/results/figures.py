@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import io
+import json
 from pathlib import Path
 
 import matplotlib
@@ -14,6 +15,7 @@ from scipy.spatial import ConvexHull, QhullError  # noqa: E402
 
 from agent.learner.metrics import mean_predictor_mse, r_squared  # noqa: E402
 from agent.learner.motor import MotorSpace  # noqa: E402
+from agent.networks.cae import CAE, load_cae  # noqa: E402
 from agent.runs import run_files
 from agent.runs.checkpoint import atomic_write, load_npz  # noqa: E402
 
@@ -143,6 +145,48 @@ def mse_curves(metrics: dict, setup: dict, path: Path) -> None:
     save_figure(figure, path)
 
 
+def moving_goals(metrics: dict, setup: dict, decoded: np.ndarray | None, path: Path) -> None:
+    """``som-online`` goals: where the inverse model puts each node at every evaluation (a
+    path from its first to its last place), and the nodes' images decoded at the end."""
+    motor = MotorSpace.of_setup(setup)
+    places = motor.to_mm(metrics["eval_som_prediction"])  # (E, G, 2)
+    count = places.shape[1]
+    figure = plt.figure(figsize=(11.0, 4.6))
+    plane = figure.add_subplot(1, 2, 1)
+    colours = plt.cm.tab10(np.arange(count) % 10)
+    for node in range(count):
+        plane.plot(places[:, node, 0], places[:, node, 1], "-", lw=0.7, color=colours[node], alpha=0.6)
+        plane.plot(*places[-1, node], "o", color=colours[node], ms=6)
+        plane.annotate(str(node), places[-1, node], fontsize=7, xytext=(3, 3), textcoords="offset points")
+    plane.set(
+        xlim=(motor.low_mm, motor.high_mm),
+        ylim=(motor.low_mm, motor.high_mm),
+        aspect="equal",
+        xlabel="x (mm)",
+        ylabel="y (mm)",
+        title="goal nodes via the inverse model (dot: last evaluation)",
+    )
+    images = figure.add_subplot(1, 2, 2)
+    images.axis("off")
+    if decoded is None:
+        images.text(0.5, 0.5, "the run's CAE checkpoint is not on this machine", ha="center", va="center")
+    else:
+        side = round(np.sqrt(count))
+        rows = [np.concatenate(list(decoded[r * side : (r + 1) * side]), axis=1) for r in range(side)]
+        images.imshow(np.concatenate(rows), cmap="gray", vmin=0, vmax=255)
+        images.set_title(f"the {count} nodes decoded at the end (map grid order)")
+    save_figure(figure, path)
+
+
+def _run_cae(run_dir: Path) -> CAE | None:
+    """The CAE a run used, from its provenance (summary.json), when that file is still here."""
+    summary = run_dir / run_files.SUMMARY
+    if not summary.is_file():
+        return None
+    path = Path(json.loads(summary.read_text())["provenance"]["cae_checkpoint"]["path"])
+    return load_cae(path) if path.is_file() else None
+
+
 def run_figures(run_dir: Path) -> list[Path]:
     """Draw every figure of a run into ``run_dir/figures``; returns their paths."""
     run_dir = Path(run_dir)
@@ -159,4 +203,9 @@ def run_figures(run_dir: Path) -> list[Path]:
     goal_predictions(metrics, setup, paths[1])
     learning_progress(metrics, paths[2])
     mse_curves(metrics, setup, paths[3])
+    if "eval_som_code" in metrics:
+        cae = _run_cae(run_dir)
+        decoded = cae.decode(metrics["eval_som_code"][-1]) if cae is not None else None
+        paths.append(out / "moving_goals.png")
+        moving_goals(metrics, setup, decoded, paths[-1])
     return paths

@@ -108,13 +108,27 @@ class GoalsConfig:
     """The goal images."""
 
     strategy: str = "dataset"
-    """``dataset`` (random images, the paper), ``kmeans`` or ``som`` over the latent codes."""
+    """``dataset`` (random images, the paper), ``kmeans`` or ``som`` over the latent codes, or
+    ``som-online``: a self-organising map trained during the run on the codes of every camera
+    sample, its nodes the goals (starting from ``dataset`` goals)."""
     count: int = 9
-    """Number of goals (a square for ``som``)."""
+    """Number of goals (a square for ``som`` and ``som-online``)."""
+    som_rate: float = 0.02
+    """``som-online``: the map's learning rate at the start; it falls linearly to a tenth."""
+    som_radius: float = 1.0
+    """``som-online``: the neighbourhood's width in grid cells at the start; it falls to 0.5."""
 
     def __post_init__(self) -> None:
         _check_choice("goals", "strategy", self.strategy, GOAL_STRATEGIES)
         _check_range("goals", "count", self.count, 1)
+        _check_range("goals", "som_rate", self.som_rate, 1e-9, 1.0)
+        _check_range("goals", "som_radius", self.som_radius, 0.1)
+        side = round(self.count**0.5)
+        if self.strategy in ("som", "som-online") and side * side != self.count:
+            raise ValueError(
+                f"goals.count = {self.count}: goals.strategy = {self.strategy!r} arranges the goals "
+                "on a square grid; use a square number (4, 9, 16)"
+            )
 
 
 @dataclass(frozen=True)

@@ -24,6 +24,7 @@ from agent.learner.goals import choose_goals
 from agent.learner.loop import Log, LoopState, Targets, new_state, run_iterations
 from agent.learner.motor import MotorSpace
 from agent.learner.simulator import Simulator
+from agent.learner.som import OnlineGoals
 from agent.networks.cae import CAE, IMAGE_SIZE
 from agent.networks.cae_train import held_out_of
 from agent.runs import run_files
@@ -204,6 +205,9 @@ def _check_same_config(saved: dict | None, config: RunConfig, out_dir: Path) -> 
             f"start the run again with `lettuce-agent run`"
         )
     before, now = _flat(saved), _flat(to_dict(config))
+    # A field added since the checkpoint was written is the same config if it has its default.
+    defaults = _flat(to_dict(RunConfig()))
+    before |= {key: defaults[key] for key in now.keys() - before.keys() if key in defaults}
     differing = [
         f"{key} (checkpoint {before.get(key, 'absent')!r}, config.toml {now.get(key, 'absent')!r})"
         for key in sorted(set(before) | set(now))
@@ -230,11 +234,16 @@ def _prepare(config: RunConfig, sim: Simulator, progress: bool) -> tuple[CAE, Lo
     cae = trained_cae(config, images, progress)
     state = new_state(config)
     targets, saved = make_targets(config, images, cae, state.rngs["setup"], MotorSpace(*sim.workspace_mm))
+    if config.goals.strategy == "som-online":
+        goals = config.goals
+        state.moving_goals = OnlineGoals(
+            targets.goal_codes, goals.som_rate, goals.som_radius, config.iterations
+        )
     return cae, state, targets, saved, provenance(cae.checkpoint_path, images.gray, images.positions_mm)
 
 
 def save_checkpoint(out_dir: Path, config: RunConfig, state: LoopState, sim: Simulator) -> None:
-    save_npz(out_dir / run_files.METRICS, state.log.arrays())
+    save_npz(out_dir / run_files.METRICS, state.arrays())
     save_torch(
         out_dir / run_files.CHECKPOINT,
         {

@@ -1,0 +1,69 @@
+"""Goals that organise themselves during a run (goals.strategy = "som-online"), end to end."""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import numpy as np
+
+from agent.results.figures import run_figures
+from agent.runs.run import resume_run
+
+
+def som_run_options(assets) -> list[str]:
+    settings = {
+        "data.images": assets / "images.npz",
+        "cae.checkpoint": assets / "cae" / "cae.pt",
+        "simulator.kind": "replay",
+        "simulator.dataset": assets / "images.npz",
+        "simulator.spacing_mm": 10.0,
+        "goals.strategy": "som-online",
+        "goals.som_rate": 0.05,
+        "loop.checkpoint_every": 20,
+        "iterations": 80,
+    }
+    return [option for key, value in settings.items() for option in ("--set", f"{key}={value}")]
+
+
+def lettuce_agent(*args: str) -> subprocess.Popen:
+    command = [sys.executable, "-c", "from agent.cli.main import main; main()", *args]
+    return subprocess.Popen(command, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+
+
+def arrays(path) -> dict:
+    with np.load(path) as data:
+        return {key: data[key] for key in data.files}
+
+
+def test_som_online_goals_move_from_the_cli_and_a_killed_run_resumes_identically(assets, tmp_path):
+    whole = tmp_path / "whole"
+    process = lettuce_agent("run", "-o", str(whole), "--quiet", *som_run_options(assets))
+    assert process.wait() == 0, process.stderr.read().decode()
+    reference, setup = arrays(whole / "metrics.npz"), arrays(whole / "setup.npz")
+    codes = reference["eval_som_code"]
+    assert codes.shape == (len(reference["eval_iteration"]), 9, 32)
+    np.testing.assert_allclose(codes[0], setup["goal_code"])  # the map starts at the dataset goals
+    assert np.abs(codes[-1] - codes[0]).max() > 0.1  # and moves
+    assert reference["eval_som_prediction"].shape == (len(codes), 9, 2)
+    drawn = {path.name: path for path in run_figures(whole)}
+    assert drawn["moving_goals.png"].stat().st_size > 10_000
+
+    killed = tmp_path / "killed"
+    process = lettuce_agent("run", "-o", str(killed), "--quiet", *som_run_options(assets))
+    deadline = time.monotonic() + 120
+    while not (killed / "checkpoint.pt").exists():
+        assert process.poll() is None, process.stderr.read().decode()
+        assert time.monotonic() < deadline, "no checkpoint within 2 minutes"
+        time.sleep(0.05)
+    os.kill(process.pid, signal.SIGKILL)
+    process.wait()
+    assert not (killed / "summary.json").exists(), "killed mid-way"
+    resume_run(killed, progress=False)
+    resumed = arrays(killed / "metrics.npz")
+    assert resumed.keys() == reference.keys()
+    for key in reference:
+        np.testing.assert_array_equal(resumed[key], reference[key], err_msg=key)
