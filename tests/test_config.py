@@ -65,3 +65,16 @@ def test_the_recommended_preset_is_the_adam_sweeps_configuration():
         if run.config_name == "mode-lp_mem_size-20" and run.seed == 0
     )
     assert load_config("one-slot-adam", {"memory.mem_size": 20, "iterations": 5000}) == lp_with_memory
+
+
+def test_a_checkpoint_written_before_a_config_field_existed_matches_its_default(tmp_path):
+    from agent.runs.config import to_dict
+    from agent.runs.run import _check_same_config
+
+    config = RunConfig()
+    older = to_dict(config)
+    del older["goals"]["som_rate"]  # as written before the field was added
+    _check_same_config(older, config, tmp_path)
+    changed = with_overrides(config, {"goals.som_rate": 0.5})
+    with pytest.raises(ValueError, match=r"goals.som_rate \(checkpoint 0.02, config.toml 0.5\)"):
+        _check_same_config(older, changed, tmp_path)
