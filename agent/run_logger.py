@@ -9,7 +9,8 @@ records, on the ``iteration`` timeline:
   of the image seen after the move, and of the forward model's prediction for the command;
 - ``motor/...``: the motor plane in mm, drawn as seen from above (x right, y up): explored
   positions, the goals, the convex hull of the explored positions, the inverse model's
-  prediction of each goal's position at every evaluation;
+  prediction of each goal's position at every evaluation (and, for ``som-online`` goals, of
+  each map node: ``motor/moving_goals``);
 - ``series/...``: the selected goal, PE, LP per goal, forward and inverse test MSE, memory fill.
 
 Images and the hull are logged every ``image_every`` iterations; the series and positions are
@@ -41,6 +42,7 @@ EXPLORED = "motor/explored"
 GOAL_POINTS = "motor/goals"
 HULL = "motor/hull"
 INVERSE_PREDICTIONS = "motor/inverse_predictions"
+MOVING_GOALS = "motor/moving_goals"  # som-online: where the inverse model puts each node
 WORKSPACE_OUTLINE = "motor/workspace"
 WORLD_EXPLORED = "world/explored"
 SERIES = {
@@ -183,15 +185,23 @@ class RunLogger:
             rec.send_columns(
                 SERIES[key], indexes=index, columns=rr.Scalars.columns(scalars=arrays[column][chosen])
             )
-        predictions = self.motor.to_mm(arrays["eval_goal_prediction"][chosen])  # (E, G, 2) mm
-        count = predictions.shape[1]
-        rec.send_columns(
-            INVERSE_PREDICTIONS,
+        for entity, column in (
+            (INVERSE_PREDICTIONS, "eval_goal_prediction"),
+            (MOVING_GOALS, "eval_som_prediction"),  # som-online runs only
+        ):
+            if column in arrays:
+                self._send_points_per_goal(entity, self.motor.to_mm(arrays[column][chosen]), index)
+
+    def _send_points_per_goal(self, entity: str, positions_mm: np.ndarray, index: list) -> None:
+        """(E, G, 2) positions, one point per goal at each evaluation, in the goals' colours."""
+        count = positions_mm.shape[1]
+        self.recording.send_columns(
+            entity,
             indexes=index,
             columns=rr.Points2D.columns(
-                positions=self._plane(predictions.reshape(-1, 2)),
-                colors=np.tile(_goal_colors(count), (len(predictions), 1)),
-            ).partition([count] * len(predictions)),
+                positions=self._plane(positions_mm.reshape(-1, 2)),
+                colors=np.tile(_goal_colors(count), (len(positions_mm), 1)),
+            ).partition([count] * len(positions_mm)),
         )
 
     def _send_hull(self, new_positions: np.ndarray, iteration: int) -> None:

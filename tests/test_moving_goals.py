@@ -9,6 +9,7 @@ import sys
 import time
 
 import numpy as np
+from rrd_reading import read_recording
 
 from agent.results.figures import run_figures
 from agent.runs.run import resume_run
@@ -51,6 +52,11 @@ def test_som_online_goals_move_from_the_cli_and_a_killed_run_resumes_identically
     assert reference["eval_som_prediction"].shape == (len(codes), 9, 2)
     drawn = {path.name: path for path in run_figures(whole)}
     assert drawn["moving_goals.png"].stat().st_size > 10_000
+    recording = tmp_path / "view.rrd"
+    process = lettuce_agent("view", str(whole), "-q", "--rerun", f"save:{recording}")
+    assert process.wait() == 0, process.stderr.read().decode()
+    moving = read_recording(recording)["motor/moving_goals"]
+    assert moving.rows["Points2D"] == len(codes)  # one set of node positions per evaluation
 
     killed = tmp_path / "killed"
     process = lettuce_agent("run", "-o", str(killed), "--quiet", *som_run_options(assets))
