@@ -49,12 +49,15 @@ def load_npz(
         raise FileNotFoundError(f"{path} does not exist; {remedy}")
     try:
         with np.load(path, allow_pickle=False) as data:
-            wanted = data.files if keys is None else [*keys, *(k for k in optional if k in data.files)]
-            return {key: data[key] for key in wanted}
-    except KeyError as error:
-        raise ValueError(f"{path} has no array {error}; {remedy}") from error
+            held = data.files
+            missing = [key for key in keys or () if key not in held]
+            wanted = held if keys is None else [*keys, *(k for k in optional if k in held)]
+            arrays = {} if missing else {key: data[key] for key in wanted}
     except (OSError, ValueError, EOFError, zipfile.BadZipFile) as error:
         raise ValueError(f"{path} is damaged or not an .npz ({error}); {remedy}") from error
+    if missing:
+        raise ValueError(f"{path} has no array {missing[0]!r} (it holds {', '.join(held)}); {remedy}")
+    return arrays
 
 
 def _check_crc(path: Path) -> None:
