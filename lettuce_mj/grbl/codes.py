@@ -1,0 +1,49 @@
+"""Grbl v1.1's numbered responses: ``error:N`` for a rejected line, ``ALARM:N`` for an alarm.
+
+Numbers and meanings are those of Grbl v1.1's documentation (its error and alarm code tables).
+"""
+
+from __future__ import annotations
+
+ERRORS = {
+    1: "Expected command letter",
+    2: "Bad number format",
+    3: "Invalid statement",
+    4: "Value < 0",
+    5: "Setting disabled",
+    8: "Not idle",
+    9: "G-code lock (alarm or jog state)",
+    10: "Homing not enabled",
+    11: "Line overflow",
+    15: "Travel exceeded",
+    16: "Invalid jog command",
+    20: "Unsupported command",
+    21: "Modal group violation",
+    22: "Undefined feed rate",
+    23: "Command requires an integer value",
+    24: "More than one command needs axis words",
+    25: "Repeated word",
+    26: "No axis words",
+    27: "Invalid line number",
+    28: "Value word missing",
+    31: "Unused axis words",
+    33: "Invalid motion target",
+    36: "Unused value words",
+}
+
+SOFT_LIMIT_ALARM = 2
+ABORT_DURING_CYCLE_ALARM = 3
+ALARMS = {
+    1: "Hard limit triggered",
+    SOFT_LIMIT_ALARM: "Soft limit: motion target exceeds machine travel",
+    ABORT_DURING_CYCLE_ALARM: "Reset while in motion; re-homing recommended",
+    6: "Homing fail: reset during homing",
+}
+
+
+class GrblError(Exception):
+    """A line Grbl rejects: the machine answers ``error:<code>`` and nothing moves."""
+
+    def __init__(self, code: int) -> None:
+        super().__init__(f"error:{code} ({ERRORS[code]})")
+        self.code = code

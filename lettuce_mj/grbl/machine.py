@@ -1,0 +1,250 @@
+"""Grbl v1.1's machine: its states, what each line does in them, and its reports.
+
+States as ``?`` reports them: ``Idle``, ``Run``, ``Hold:1`` (slowing down) / ``Hold:0``
+(stopped), ``Home`` and ``Alarm``. With homing enabled ($22=1) the machine starts in
+``Alarm`` until ``$H`` or ``$X``. A motion target outside the travel with soft limits on
+($20=1) stops any motion under control, reports ``ALARM:2`` and ``[MSG:Reset to continue]``,
+and then ignores every line until a soft reset (Ctrl-X); after it the machine stays in
+``Alarm`` until ``$X`` or ``$H``, as Grbl does. A reset during motion reports ``ALARM:3``.
+
+Machine coordinates are the gantry's joints in mm: x and y home at 0 (their low end) and run
+to $130/$131; z homes at 0 and runs over its joint's range. There are no work offsets (WCO
+is 0), so MPos and WPos are equal.
+"""
+
+from __future__ import annotations
+
+import re
+from enum import Enum
+
+import numpy as np
+
+from lettuce_mj.grbl.codes import ABORT_DURING_CYCLE_ALARM, SOFT_LIMIT_ALARM, GrblError
+from lettuce_mj.grbl.gcode import Dwell, Motion, ParserState, parse_words
+from lettuce_mj.grbl.motion import Axes, MotionQueue, Segment
+from lettuce_mj.grbl.settings import Settings
+
+VERSION = "1.1h"
+BANNER = f"Grbl {VERSION} ['$' for help]"
+WCO_EVERY = 10  # status reports between two that carry WCO, as Grbl refreshes it
+_SETTING = re.compile(r"\$(\d+)=([+-]?(\d+\.?\d*|\.\d+))")
+
+
+class State(Enum):
+    IDLE = "Idle"
+    RUN = "Run"
+    HOLD = "Hold"
+    HOME = "Home"
+    ALARM = "Alarm"
+
+
+class Machine:
+    """The firmware's side of the serial line, over the gantry's MuJoCo model and data.
+
+    :meth:`execute` runs one received line; :meth:`feed_hold`, :meth:`resume`,
+    :meth:`soft_reset` and :meth:`status` are the real-time commands; :meth:`step` advances
+    one physics step. Everything the machine says is appended to :attr:`out`.
+    """
+
+    def __init__(self, axes: Axes) -> None:
+        self.axes = axes
+        self.settings = Settings(axes.range_mm[:, 1] - axes.range_mm[:, 0])
+        self.motion = MotionQueue(axes)
+        self.out: list[str] = []
+        self.parser = ParserState(position_mm=axes.position_mm())
+        self.state = State.ALARM if self.settings.homing else State.IDLE
+        self.critical = False  # after a soft-limit alarm: only real-time commands until a reset
+        self._pending_alarm: int | None = None
+        self._waiting_ok = False  # G4 and $H answer once done
+        self._reports = 0
+        self._boot()
+
+    # -- real-time commands ------------------------------------------------------------
+    def status(self, rx_free: int) -> str:
+        """The ``?`` report, e.g. ``<Run|MPos:12.000,0.000,0.000|FS:3000,0>``."""
+        state = self.state.value
+        if self.state is State.HOLD:
+            state += ":0" if self.motion.stopped() else ":1"
+        x, y, z = self.axes.position_mm()
+        fields = [state, f"MPos:{x:.3f},{y:.3f},{z:.3f}"]
+        if self.settings.report_buffer:
+            fields.append(f"Bf:{self.motion.free()},{rx_free}")
+        fields.append(f"FS:{self.motion.moving_speed_mm_s * 60:.0f},{self.parser.spindle_speed:.0f}")
+        if self._reports % WCO_EVERY == 0:
+            fields.append("WCO:0.000,0.000,0.000")
+        self._reports += 1
+        return "<" + "|".join(fields) + ">"
+
+    def feed_hold(self) -> None:
+        if self.state in (State.IDLE, State.RUN):
+            self.state = State.HOLD
+            self.motion.hold = True
+
+    def resume(self) -> None:
+        if self.state is State.HOLD and self.motion.stopped() and self._pending_alarm is None:
+            self.motion.hold = False
+            self.state = State.RUN if self.motion.moving else State.IDLE
+
+    def soft_reset(self) -> None:
+        """Ctrl-X: stop at once, drop queued motion and reset the parser; alarms stay."""
+        if self.state is State.HOME:
+            self._alarm(6)
+        elif self.motion.moving and not self.critical:
+            self._alarm(ABORT_DURING_CYCLE_ALARM)
+        self.motion.clear()
+        self.critical, self._pending_alarm, self._waiting_ok = False, None, False
+        if self.state is not State.ALARM:
+            self.state = State.IDLE
+        self.parser = ParserState(
+            position_mm=self.axes.position_mm(), g28_mm=self.parser.g28_mm, g30_mm=self.parser.g30_mm
+        )
+        self._boot()
+
+    # -- lines -------------------------------------------------------------------------
+    def ready(self) -> bool:
+        """Whether the next line can run now (Grbl leaves it in the receive buffer otherwise)."""
+        blocked = self.critical or self._waiting_ok or self._pending_alarm is not None
+        return not blocked and self.motion.free() >= 2
+
+    def execute(self, line: str) -> None:
+        """Run one cleaned line (see :func:`lettuce_mj.grbl.gcode.clean_line`); answer ok or error:N."""
+        try:
+            done = self._system(line) if line.startswith("$") else self._gcode(line)
+        except GrblError as error:
+            self.out.append(f"error:{error.code}")
+            return
+        if done:
+            self.out.append("ok")
+
+    def _gcode(self, line: str) -> bool:
+        if not line:
+            return True
+        if self.state is State.ALARM:
+            raise GrblError(9)
+        parser, actions = self.parser.execute(parse_words(line))
+        for action in actions:
+            if isinstance(action, Motion) and not self._inside(action.target_mm):
+                self._soft_limit()
+                return False
+        start = self.parser.position_mm
+        for action in actions:
+            if isinstance(action, Dwell):
+                self.motion.add(action)
+                self._waiting_ok = True
+                continue
+            feed = np.inf if action.rapid else action.feed_mm_min / 60.0
+            self.motion.add(self._segment(start, action.target_mm, feed))
+            start = action.target_mm
+            if self.state is State.IDLE:
+                self.state = State.RUN
+        self.parser = parser
+        return not self._waiting_ok
+
+    def _system(self, line: str) -> bool:
+        command = line[1:]
+        if command == "":
+            self.out.append("[HLP:$$ $# $G $I $N $x=val $C $X $H ~ ! ? ctrl-x]")
+        elif command == "G":
+            self.out.append(self.parser.report())
+        elif command == "X":
+            if self.state is State.ALARM:
+                self.state = State.IDLE
+                self.out.append("[MSG:Caution: Unlocked]")
+        elif command == "$":
+            if self.state in (State.RUN, State.HOLD):
+                raise GrblError(8)
+            self.out.extend(self.settings.lines())
+        elif self.state not in (State.IDLE, State.ALARM):
+            raise GrblError(8)
+        elif command == "#":
+            self.out.extend(self._parameters())
+        elif command == "I":
+            self.out.extend([f"[VER:{VERSION}.lettuce-mj:]", f"[OPT:V,{MotionQueue.CAPACITY},128]"])
+        elif command == "H":
+            return self._home()
+        elif (setting := _SETTING.fullmatch(line)) is not None:
+            self.settings.write(int(setting.group(1)), float(setting.group(2)))
+        else:
+            raise GrblError(3)
+        return True
+
+    def _parameters(self) -> list[str]:
+        def mm(point: np.ndarray) -> str:
+            return ",".join(f"{value:.3f}" for value in point)
+
+        zero = np.zeros(3)
+        systems = [f"[G{54 + i}:{mm(zero)}]" for i in range(6)]
+        stored = [f"[G28:{mm(self.parser.g28_mm)}]", f"[G30:{mm(self.parser.g30_mm)}]"]
+        return [*systems, *stored, f"[G92:{mm(zero)}]", "[TLO:0.000]", f"[PRB:{mm(zero)}:0]"]
+
+    def _home(self) -> bool:
+        if not self.settings.homing:
+            raise GrblError(5)
+        seek = self.settings.values[25] / 60.0
+        here = self.axes.position_mm()
+        raised = np.array([here[0], here[1], 0.0])  # z first, clear of the bed, then x and y
+        self.motion.add(self._segment(here, raised, seek))
+        self.motion.add(self._segment(raised, np.zeros(3), seek))
+        self.state, self._waiting_ok = State.HOME, True
+        return False
+
+    # -- time --------------------------------------------------------------------------
+    def step(self) -> None:
+        """One physics step, and the state changes it brings."""
+        self.motion.step()
+        if self._pending_alarm is not None and self.motion.stopped():
+            self._raise_critical(self._pending_alarm)
+        if self.state is State.RUN and not self.motion.moving:
+            self.state = State.IDLE
+        if self._waiting_ok and not self.motion.busy:
+            self._waiting_ok = False
+            if self.state is State.HOME:
+                self.state = State.IDLE
+                self.parser = ParserState(g28_mm=self.parser.g28_mm, g30_mm=self.parser.g30_mm)
+            self.out.append("ok")
+
+    @property
+    def needs_time(self) -> bool:
+        """Whether simulated time has to run (something moves, dwells or settles)."""
+        return self.motion.busy
+
+    # -- limits and alarms -------------------------------------------------------------
+    def limits_mm(self) -> np.ndarray:
+        """(3, 2) soft limits: each axis runs over its travel from home at 0, in the direction
+        of its joint's range."""
+        travel = self.settings.travel_mm
+        upward = self.axes.range_mm[:, 1] > 0
+        return np.stack([np.where(upward, 0.0, -travel), np.where(upward, travel, 0.0)], axis=1)
+
+    def _inside(self, target_mm: np.ndarray) -> bool:
+        if not self.settings.soft_limits:
+            return True
+        limits = self.limits_mm()
+        return bool(np.all((target_mm >= limits[:, 0] - 1e-9) & (target_mm <= limits[:, 1] + 1e-9)))
+
+    def _soft_limit(self) -> None:
+        if self.motion.moving:  # queued moves are inside: stop under control first
+            self.motion.hold = True
+            self._pending_alarm = SOFT_LIMIT_ALARM
+        else:
+            self._raise_critical(SOFT_LIMIT_ALARM)
+
+    def _raise_critical(self, code: int) -> None:
+        self.motion.clear()
+        self._pending_alarm = None
+        self._alarm(code)
+        self.out.append("[MSG:Reset to continue]")
+        self.critical = True
+
+    def _alarm(self, code: int) -> None:
+        self.state = State.ALARM
+        self.out.append(f"ALARM:{code}")
+
+    def _boot(self) -> None:
+        self.out.extend(["", BANNER])
+        if self.state is State.ALARM:
+            self.out.append("[MSG:'$H'|'$X' to unlock]")
+
+    def _segment(self, start: np.ndarray, end: np.ndarray, feed_mm_s: float) -> Segment:
+        settings = self.settings
+        return Segment.plan(start, end, feed_mm_s, settings.max_rate_mm_s, settings.acceleration_mm_s2)

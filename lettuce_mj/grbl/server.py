@@ -1,0 +1,141 @@
+"""The emulator's loop: serial bytes in, MuJoCo steps in simulated time, answers out.
+
+One thread does everything that touches MuJoCo (stepping, rendering), so the OpenGL context
+stays on it. Simulated time follows the wall clock times ``realtime_factor``: 1 moves like the
+real machine; higher values run moves faster for tests and batch scripts. When the loop cannot
+keep up (stepping costs about 30 us of CPU per 2 ms step), it runs as fast as it can.
+"""
+
+from __future__ import annotations
+
+import select
+import threading
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from lettuce_mj.grbl.camera import CameraChannel
+from lettuce_mj.grbl.machine import Machine
+from lettuce_mj.grbl.motion import Axes
+from lettuce_mj.grbl.protocol import Protocol
+from lettuce_mj.grbl.transport import Link, PtyLink, TcpListener
+from lettuce_mj.sim._gl import import_mujoco
+from lettuce_mj.sim.gantry import Gantry, GantryConfig
+from lettuce_mj.sim.scene import Scene
+
+mujoco = import_mujoco()
+
+MAX_STEPS_PER_TURN = 200  # physics steps between two looks at the serial line (a few ms)
+IDLE_POLL_S = 0.02
+
+
+@dataclass(frozen=True)
+class ServerConfig:
+    """Where the emulator listens and how fast simulated time runs."""
+
+    realtime_factor: float = 1.0
+    port_link: Path | None = None
+    tcp: tuple[str, int] | None = None
+    camera: tuple[str, int] | None = None
+    image_size: tuple[int, int] = (480, 640)
+
+    def __post_init__(self) -> None:
+        if not (np.isfinite(self.realtime_factor) and self.realtime_factor > 0):
+            raise ValueError(
+                f"realtime_factor={self.realtime_factor}; give a number > 0 (1 = wall-clock speed)"
+            )
+
+
+class GrblServer:
+    """A :class:`Machine` over a scene's gantry, on a pseudo-terminal (and TCP, and HTTP)."""
+
+    def __init__(self, scene: Scene, config: ServerConfig | None = None) -> None:
+        self.config = config or ServerConfig()
+        self.gantry = Gantry(scene, GantryConfig(channels=("rgb",), rgb_size=self.config.image_size))
+        self.machine = Machine(Axes(self.gantry.model, self.gantry.data))
+        self.protocol = Protocol(self.machine)
+        self.pty = PtyLink(self.config.port_link)
+        self.links: list[Link] = [self.pty]
+        self.tcp = TcpListener(*self.config.tcp) if self.config.tcp else None
+        self.camera = (
+            CameraChannel(*self.config.camera, render=self._image, state=self._state)
+            if self.config.camera
+            else None
+        )
+        self._stop = threading.Event()
+
+    def serve(self) -> None:
+        """Run until :meth:`stop` (from any thread)."""
+        model, data = self.gantry.model, self.gantry.data
+        step_wall_s = model.opt.timestep / self.config.realtime_factor
+        clock_wall, clock_sim = time.monotonic(), data.time
+        while not self._stop.is_set():
+            moving = self.machine.needs_time
+            self._read(timeout=0.0 if moving else IDLE_POLL_S)
+            self.protocol.run_lines()
+            if self.machine.needs_time:
+                if not moving:  # starting to move: simulated time starts from the wall clock now
+                    clock_wall, clock_sim = time.monotonic(), data.time
+                due = clock_sim + (time.monotonic() - clock_wall) * self.config.realtime_factor
+                steps = int((due - data.time) / model.opt.timestep)
+                if steps > MAX_STEPS_PER_TURN:  # behind: run flat out, do not try to catch up later
+                    steps = MAX_STEPS_PER_TURN
+                    clock_wall, clock_sim = time.monotonic(), data.time + steps * model.opt.timestep
+                for _ in range(steps):
+                    self.machine.step()
+                if steps == 0:
+                    time.sleep(min(step_wall_s, 0.002))
+                self.protocol.run_lines()
+            if self.camera:
+                self.camera.serve_pending()
+            self._write()
+
+    def stop(self) -> None:
+        self._stop.set()
+
+    def close(self) -> None:
+        for link in self.links:
+            link.close()
+        if self.tcp:
+            self.tcp.close()
+        if self.camera:
+            self.camera.close()
+        self.gantry.close()
+
+    def _read(self, timeout: float) -> None:
+        readable = [link for link in self.links if not link.closed]
+        sources = [*readable, self.tcp] if self.tcp else readable
+        ready, _, _ = select.select(sources, [], [], timeout)
+        for source in ready:
+            if source is self.tcp:
+                client = self.tcp.accept()
+                if client is not None:
+                    self.links.append(client)
+            else:
+                self.protocol.receive(source.read())
+        for link in [link for link in self.links if link.closed and link is not self.pty]:
+            link.close()
+            self.links.remove(link)
+
+    def _write(self) -> None:
+        if self.machine.out:
+            data = "".join(f"{line}\r\n" for line in self.machine.out).encode("ascii")
+            self.machine.out.clear()
+            for link in self.links:
+                link.write(data)
+        else:
+            for link in self.links:
+                link.flush()
+
+    def _image(self) -> np.ndarray:
+        mujoco.mj_forward(self.gantry.model, self.gantry.data)
+        return self.gantry.observe()["rgb"]
+
+    def _state(self) -> dict:
+        return {
+            "state": self.machine.state.value,
+            "mpos_mm": self.machine.axes.position_mm().round(3).tolist(),
+            "time_s": self.gantry.time_s,
+        }
