@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import typer
 
+from lettuce_mj.cli import grbl as cli_grbl
 from lettuce_mj.cli import layout as cli_layout
 from lettuce_mj.cli import scan as cli_scan
 from lettuce_mj.cli import view as cli_view
@@ -17,6 +18,7 @@ app = typer.Typer(
 app.add_typer(cli_layout.app, name="layout")
 app.add_typer(cli_scan.app, name="scan")
 app.command("view")(cli_view.view)
+app.command("grbl")(cli_grbl.grbl)
 
 
 def main() -> None:
