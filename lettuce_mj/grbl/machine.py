@@ -51,7 +51,7 @@ class Machine:
         self.settings = Settings(axes.range_mm[:, 1] - axes.range_mm[:, 0])
         self.motion = MotionQueue(axes)
         self.out: list[str] = []
-        self.parser = ParserState(position_mm=axes.position_mm())
+        self.parser = ParserState(position_mm=self._reported_position())
         self.state = State.ALARM if self.settings.homing else State.IDLE
         self.critical = False  # after a soft-limit alarm: only real-time commands until a reset
         self._pending_alarm: int | None = None
@@ -64,8 +64,8 @@ class Machine:
         """The ``?`` report, e.g. ``<Run|MPos:12.000,0.000,0.000|FS:3000,0>``."""
         state = self.state.value
         if self.state is State.HOLD:
-            state += ":0" if self.motion.stopped() else ":1"
-        x, y, z = self.axes.position_mm()
+            state += ":0" if self._hold_complete() else ":1"
+        x, y, z = self._reported_position()
         fields = [state, f"MPos:{x:.3f},{y:.3f},{z:.3f}"]
         if self.settings.report_buffer:
             fields.append(f"Bf:{self.motion.free()},{rx_free}")
@@ -81,7 +81,7 @@ class Machine:
             self.motion.hold = True
 
     def resume(self) -> None:
-        if self.state is State.HOLD and self.motion.stopped() and self._pending_alarm is None:
+        if self.state is State.HOLD and self._hold_complete() and self._pending_alarm is None:
             self.motion.hold = False
             self.state = State.RUN if self.motion.moving else State.IDLE
 
@@ -96,7 +96,7 @@ class Machine:
         if self.state is not State.ALARM:
             self.state = State.IDLE
         self.parser = ParserState(
-            position_mm=self.axes.position_mm(), g28_mm=self.parser.g28_mm, g30_mm=self.parser.g30_mm
+            position_mm=self._reported_position(), g28_mm=self.parser.g28_mm, g30_mm=self.parser.g30_mm
         )
         self._boot()
 
@@ -192,7 +192,7 @@ class Machine:
     def step(self) -> None:
         """One physics step, and the state changes it brings."""
         self.motion.step()
-        if self._pending_alarm is not None and self.motion.stopped():
+        if self._pending_alarm is not None and self._hold_complete():
             self._raise_critical(self._pending_alarm)
         if self.state is State.RUN and not self.motion.moving:
             self.state = State.IDLE
@@ -244,6 +244,13 @@ class Machine:
         self.out.extend(["", BANNER])
         if self.state is State.ALARM:
             self.out.append("[MSG:'$H'|'$X' to unlock]")
+
+    def _hold_complete(self) -> bool:
+        return self.motion.stopped() and self.motion.at_rest()
+
+    def _reported_position(self) -> np.ndarray:
+        """The joints at Grbl's resolution (3 decimals, no -0.000): what reports and the parser see."""
+        return self.axes.position_mm().round(3) + 0.0
 
     def _segment(self, start: np.ndarray, end: np.ndarray, feed_mm_s: float) -> Segment:
         settings = self.settings

@@ -21,7 +21,7 @@ from lettuce_mj.sim._gl import import_mujoco
 
 mujoco = import_mujoco()
 
-SETTLE_MM = 0.001  # Grbl reports 3 decimals: a move has ended when the joints are this close
+SETTLE_MM = 0.0004  # a move has ended when the joints read as the target at Grbl's 3 decimals
 SETTLE_SPEED_MM_S = 0.1
 MAX_SETTLE_S = 1.0
 
@@ -158,12 +158,16 @@ class MotionQueue:
         return self.moving_speed_mm_s == 0.0
 
     def clear(self) -> None:
-        """Drop everything (a reset): the carriages are told to stay where they are."""
+        """Drop everything (a reset or an alarm): the carriages are told to stay where they are."""
         self.queue.clear()
         self.current, self.hold = None, False
         self.reference_mm = self.axes.position_mm()
         zero = np.zeros(3)
         self.axes.command(self.reference_mm, zero, zero)
+
+    def at_rest(self) -> bool:
+        """The carriages stand at the plan's current point."""
+        return self._settled()
 
     def step(self) -> None:
         """Advance the plan by one physics time step and step MuJoCo."""
@@ -187,8 +191,11 @@ class MotionQueue:
                 self.dwell_left_s -= dt
                 if self.dwell_left_s <= 0:
                     self.current = None
-        self.settle_s = 0.0 if self.current is not None or self.queue else self.settle_s + dt
         mujoco.mj_step(model, data)
+        if self.current is not None or self.queue:
+            self.settle_s = 0.0
+        elif self.settle_s < MAX_SETTLE_S:  # once settled, the move is over (no re-checking)
+            self.settle_s = MAX_SETTLE_S if self._settled() else self.settle_s + dt
 
     def _settled(self) -> bool:
         error = np.abs(self.axes.position_mm() - self.reference_mm).max()
