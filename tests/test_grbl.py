@@ -7,8 +7,8 @@ import urllib.request
 import cv2
 import numpy as np
 import pytest
-
 from grbl_client import Client, ServerThread
+
 from lettuce_mj.grbl.server import ServerConfig
 
 RTF = 20.0  # simulated seconds per wall-clock second
