@@ -1,6 +1,9 @@
 """The Grbl v1.1 emulator driven over a real pseudo-terminal with pyserial, as a sender does."""
 
+import signal
 import socket
+import subprocess
+import sys
 import time
 import urllib.request
 
@@ -206,3 +209,35 @@ def test_tcp_clients_and_the_camera_side_channel(emulator, grbl):
     centre = images[0][20:28, 28:36].astype(int)
     assert centre[..., 1].mean() > centre[..., 2].mean() + 40  # the green marker under the camera
     assert not np.array_equal(images[0], images[1])
+
+
+CLI = [sys.executable, "-c", "from lettuce_mj.cli.main import main; main()", "grbl"]
+
+
+def test_the_cli_serves_the_port_at_the_given_path_until_sigterm(tmp_path):
+    link = tmp_path / "ttyGRBL"
+    process = subprocess.Popen([*CLI, "--port", str(link), "-r", "5"], stdout=subprocess.PIPE, text=True)
+    try:
+        lines = [process.stdout.readline() for _ in range(2)]
+        assert lines[0].startswith("serial: /dev/pts/") and lines[1].startswith("ready")
+        client = Client(str(link))
+        assert "Grbl 1.1h ['$' for help]" in client.reset()
+        assert client.state_and_position() == ("Alarm", (0.0, 0.0, 0.0))  # homing enabled: locked
+        client.close()
+    finally:
+        process.send_signal(signal.SIGTERM)
+        assert process.wait(10) == 0
+    assert not link.exists()
+
+
+@pytest.mark.parametrize(
+    "arguments, message",
+    [
+        (["--tcp", "localhost:http"], "--tcp 'localhost:http': give PORT or HOST:PORT"),
+        (["--realtime-factor", "0"], "--realtime-factor 0: give a number > 0"),
+        (["--layout", "missing.json"], "--layout missing.json does not exist"),
+    ],
+)
+def test_the_cli_names_bad_options(arguments, message):
+    result = subprocess.run([*CLI, *arguments], capture_output=True, text=True, timeout=60)
+    assert result.returncode == 2 and message in result.stderr

@@ -43,6 +43,8 @@ def grbl(
     serial library) and send G-code as to the real X-Carve. Stops on Ctrl-C or SIGTERM."""
     from lettuce_mj.grbl.server import GrblServer, ServerConfig
 
+    if not 0 < realtime_factor < float("inf"):
+        raise ValueError(f"--realtime-factor {realtime_factor:g}: give a number > 0 (1 = wall-clock speed)")
     config = ServerConfig(
         realtime_factor=realtime_factor,
         port_link=port,
