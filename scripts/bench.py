@@ -15,7 +15,7 @@ import platform
 import sys
 from pathlib import Path
 
-SECTIONS = ("gantry", "plants", "datasets", "fit", "agent", "rerun", "sweep")
+SECTIONS = ("gantry", "plants", "datasets", "fit", "agent", "rerun", "sweep", "grbl")
 
 
 def print_rows(rows: list[dict]) -> None:

@@ -71,10 +71,12 @@ class GrblServer:
         model, data = self.gantry.model, self.gantry.data
         step_wall_s = model.opt.timestep / self.config.realtime_factor
         clock_wall, clock_sim = time.monotonic(), data.time
+        wait_s = IDLE_POLL_S
         while not self._stop.is_set():
             moving = self.machine.needs_time
-            self._read(timeout=0.0 if moving else IDLE_POLL_S)
+            self._read(timeout=wait_s if not moving else min(wait_s, step_wall_s))
             self.protocol.run_lines()
+            wait_s = IDLE_POLL_S
             if self.machine.needs_time:
                 if not moving:  # starting to move: simulated time starts from the wall clock now
                     clock_wall, clock_sim = time.monotonic(), data.time
@@ -85,8 +87,8 @@ class GrblServer:
                     clock_wall, clock_sim = time.monotonic(), data.time + steps * model.opt.timestep
                 for _ in range(steps):
                     self.machine.step()
-                if steps == 0:
-                    time.sleep(min(step_wall_s, 0.002))
+                # until the next step is due, wait for bytes from the line instead of sleeping
+                wait_s = max(0.0, (data.time + model.opt.timestep - due) / self.config.realtime_factor)
                 self.protocol.run_lines()
             if self.camera:
                 self.camera.serve_pending()
