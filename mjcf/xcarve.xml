@@ -4,7 +4,8 @@
   World frame: z up, metres. The workspace origin (gantry home, Grbl WPos 0,0) is
   world (0, 0); the bed surface is the plane z = 0. The y gantry beam slides along
   world y on two side rails, the x carriage slides along the beam in world x, and
-  the z tool plate is fixed below the carriage. The camera at the tool tip looks
+  the z tool plate slides vertically below the carriage (joint z: 0 = home, the
+  top of its travel; negative = down). The camera at the tool tip looks
   straight down: image columns grow with world +x, image rows grow with world -y.
 -->
 <mujoco model="xcarve">
@@ -51,13 +52,18 @@
 
       <body name="x_carriage">
         <joint name="x" axis="1 0 0"/>
-        <inertial pos="0 0 0.6" mass="0.8" diaginertia="0.002 0.002 0.002"/>
+        <!-- 0.55 kg here and 0.25 kg on the z plate: the x axis still moves 0.8 kg. -->
+        <inertial pos="0 0 0.6" mass="0.55" diaginertia="0.002 0.002 0.002"/>
         <geom class="visual" name="carriage" size="0.05 0.05 0.05" pos="0 -0.05 0.67" material="carriage"/>
         <geom class="collision" size="0.05 0.05 0.05" pos="0 -0.05 0.67"/>
 
-        <!-- The z axis is not actuated: the tool plate sits at a fixed height set by the
-             scene builder (see lettuce_mj.scene); this value is the default. -->
-        <body name="z_plate" pos="0 0 0.4">
+        <!-- The z home height (joint z = 0) is set by the scene builder
+             (lettuce_mj.sim.scene.gantry_spec); this value is the default. The plate
+             travels 65 mm down from home. Gravity is compensated (gravcomp), as the
+             X-Carve's lead screw holds the z carriage. -->
+        <body name="z_plate" pos="0 0 0.4" gravcomp="1">
+          <joint name="z" axis="0 0 1" range="-0.065 0"/>
+          <inertial pos="0 0 0.02" mass="0.25" diaginertia="0.0002 0.0002 0.0002"/>
           <geom class="visual" name="z_plate" size="0.03 0.03 0.01" pos="0 0 0.02" material="carriage"/>
           <geom class="visual" name="lens" type="cylinder" size="0.012 0.008" pos="0 0 0.005" material="lens"/>
           <camera name="top" pos="0 0 0" xyaxes="1 0 0 0 1 0" fovy="45"/>
@@ -70,9 +76,10 @@
   <actuator>
     <position class="xcarve" name="x" joint="x"/>
     <position class="xcarve" name="y" joint="y"/>
+    <position class="xcarve" name="z" joint="z" ctrlrange="-0.065 0"/>
   </actuator>
 
   <keyframe>
-    <key name="home" qpos="0 0" ctrl="0 0"/>
+    <key name="home" qpos="0 0 0" ctrl="0 0 0"/>
   </keyframe>
 </mujoco>

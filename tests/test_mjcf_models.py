@@ -41,10 +41,10 @@ def test_300mm_physics_move_settles_within_half_mm_in_under_a_second():
     model = mujoco.MjModel.from_xml_path(str(mjcf_path("scene.xml")))
     data = mujoco.MjData(model)
     mujoco.mj_resetDataKeyframe(model, data, 0)
-    data.ctrl[:] = 0.3
+    data.ctrl[:2] = 0.3  # x and y (z stays home)
     settled_at = None
     while data.time < 1.0:
         mujoco.mj_step(model, data)
-        within = np.abs(data.qpos - 0.3).max() <= 0.0005
+        within = np.abs(data.qpos[:2] - 0.3).max() <= 0.0005
         settled_at = (settled_at or data.time) if within else None
     assert settled_at is not None and settled_at < 0.7
