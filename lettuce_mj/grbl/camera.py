@@ -2,8 +2,9 @@
 image is served over HTTP, rendered at the gantry's position at the moment of the request.
 
 ``GET /image.png`` is the camera's RGB image (PNG); ``GET /state.json`` is the machine state,
-its position in mm and the simulated time. The HTTP server runs in its own thread; renders
-happen on the simulation's thread (which owns the OpenGL context) via :meth:`serve_pending`.
+its position in mm, the simulated time and the bytes lost to a full receive buffer. The HTTP
+server runs in its own thread; renders happen on the simulation's thread (which owns the
+OpenGL context) via :meth:`serve_pending`.
 """
 
 from __future__ import annotations

@@ -31,14 +31,10 @@ ERRORS = {
     36: "Unused value words",
 }
 
-SOFT_LIMIT_ALARM = 2
-ABORT_DURING_CYCLE_ALARM = 3
-ALARMS = {
-    1: "Hard limit triggered",
-    SOFT_LIMIT_ALARM: "Soft limit: motion target exceeds machine travel",
-    ABORT_DURING_CYCLE_ALARM: "Reset while in motion; re-homing recommended",
-    6: "Homing fail: reset during homing",
-}
+# ALARM:N numbers used here (Grbl v1.1's alarm table)
+SOFT_LIMIT_ALARM = 2  # motion target exceeds machine travel; position kept
+ABORT_DURING_CYCLE_ALARM = 3  # reset while in motion; re-homing recommended
+HOMING_RESET_ALARM = 6  # reset during the homing cycle
 
 
 class GrblError(Exception):

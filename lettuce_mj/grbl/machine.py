@@ -19,7 +19,7 @@ from enum import Enum
 
 import numpy as np
 
-from lettuce_mj.grbl.codes import ABORT_DURING_CYCLE_ALARM, SOFT_LIMIT_ALARM, GrblError
+from lettuce_mj.grbl.codes import ABORT_DURING_CYCLE_ALARM, HOMING_RESET_ALARM, SOFT_LIMIT_ALARM, GrblError
 from lettuce_mj.grbl.gcode import Dwell, Motion, ParserState, parse_words
 from lettuce_mj.grbl.motion import Axes, MotionQueue, Segment
 from lettuce_mj.grbl.settings import Settings
@@ -88,7 +88,7 @@ class Machine:
     def soft_reset(self) -> None:
         """Ctrl-X: stop at once, drop queued motion and reset the parser; alarms stay."""
         if self.state is State.HOME:
-            self._alarm(6)
+            self._alarm(HOMING_RESET_ALARM)
         elif self.motion.moving and not self.critical:
             self._alarm(ABORT_DURING_CYCLE_ALARM)
         self.motion.clear()

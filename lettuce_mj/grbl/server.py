@@ -140,4 +140,5 @@ class GrblServer:
             "state": self.machine.state.value,
             "mpos_mm": self.machine.axes.position_mm().round(3).tolist(),
             "time_s": self.gantry.time_s,
+            "lost_bytes": self.protocol.lost_bytes,  # received while the 128-byte buffer was full
         }
