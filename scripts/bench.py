@@ -16,6 +16,7 @@ import bench_agent
 import bench_datasets
 import bench_fit
 import bench_gantry
+import bench_grbl
 import bench_plants
 import bench_rerun
 import bench_sweep
@@ -29,6 +30,7 @@ SECTIONS = {
     "agent": bench_agent,
     "rerun": bench_rerun,
     "sweep": bench_sweep,
+    "grbl": bench_grbl,
 }
 
 
