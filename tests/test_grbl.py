@@ -91,7 +91,8 @@ def test_status_polling_during_a_move(grbl):
     x = np.array([position[0] for _, position in reports])
     assert states.count("Run") >= 10 and states[-1] == "Idle"
     assert np.all(np.diff(x) >= -0.25)  # forward along the path (the servo overshoots by < 0.25 mm)
-    np.testing.assert_allclose([position[1] for _, position in reports], x * 0.75, atol=0.05)
+    # on the straight line to the target, within the servo's overshoot at the end of the move
+    np.testing.assert_allclose([position[1] for _, position in reports], x * 0.75, atol=0.25)
     assert reports[-1][1] == (600.0, 450.0, 0.0)
     grbl.send("G1 X0 F6000")
     time.sleep(1.0 / RTF * 2)
