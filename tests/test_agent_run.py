@@ -3,16 +3,14 @@
 from __future__ import annotations
 
 import json
-import os
 import shutil
-import signal
-import subprocess
 import sys
 import time
 
 import numpy as np
 import pytest
 import torch
+from killed_runs import kill_after_first_checkpoint
 
 from agent.learner.loop import new_state, run_iterations
 from agent.learner.motor import MotorSpace
@@ -136,26 +134,7 @@ def test_sigkill_then_resume_gives_the_uninterrupted_metrics(assets, reference_r
     config_path = tmp_path / "config.toml"
     config_path.write_text(to_toml(small_config(assets)))
     run_dir = tmp_path / "killed"
-    command = [
-        sys.executable,
-        "-c",
-        "from agent.cli.main import main; main()",
-        "run",
-        "--config",
-        str(config_path),
-        "-o",
-        str(run_dir),
-        "--quiet",
-    ]
-    process = subprocess.Popen(command, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
-    deadline = time.monotonic() + 120
-    while not (run_dir / "checkpoint.pt").exists():
-        assert process.poll() is None, process.stderr.read().decode()
-        assert time.monotonic() < deadline, "no checkpoint within 2 minutes"
-        time.sleep(0.05)
-    os.kill(process.pid, signal.SIGKILL)
-    process.wait()
-    assert not (run_dir / "summary.json").exists(), "killed mid-way"
+    kill_after_first_checkpoint(run_dir, "run", "--config", str(config_path), "-o", str(run_dir), "--quiet")
     resume_run(run_dir, progress=False)
     expected, resumed = metrics(reference_run), metrics(run_dir)
     for key in expected:

@@ -2,13 +2,8 @@
 
 from __future__ import annotations
 
-import os
-import signal
-import subprocess
-import sys
-import time
-
 import numpy as np
+from killed_runs import kill_after_first_checkpoint, lettuce_agent
 from rrd_reading import read_recording
 
 from agent.results.figures import run_figures
@@ -28,11 +23,6 @@ def som_run_options(assets) -> list[str]:
         "iterations": 80,
     }
     return [option for key, value in settings.items() for option in ("--set", f"{key}={value}")]
-
-
-def lettuce_agent(*args: str) -> subprocess.Popen:
-    command = [sys.executable, "-c", "from agent.cli.main import main; main()", *args]
-    return subprocess.Popen(command, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
 
 
 def arrays(path) -> dict:
@@ -59,15 +49,7 @@ def test_som_online_goals_move_from_the_cli_and_a_killed_run_resumes_identically
     assert moving.rows["Points2D"] == len(codes)  # one set of node positions per evaluation
 
     killed = tmp_path / "killed"
-    process = lettuce_agent("run", "-o", str(killed), "--quiet", *som_run_options(assets))
-    deadline = time.monotonic() + 120
-    while not (killed / "checkpoint.pt").exists():
-        assert process.poll() is None, process.stderr.read().decode()
-        assert time.monotonic() < deadline, "no checkpoint within 2 minutes"
-        time.sleep(0.05)
-    os.kill(process.pid, signal.SIGKILL)
-    process.wait()
-    assert not (killed / "summary.json").exists(), "killed mid-way"
+    kill_after_first_checkpoint(killed, "run", "-o", str(killed), "--quiet", *som_run_options(assets))
     resume_run(killed, progress=False)
     resumed = arrays(killed / "metrics.npz")
     assert resumed.keys() == reference.keys()
