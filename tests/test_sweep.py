@@ -115,6 +115,12 @@ def test_report_writes_figures_and_a_table_equal_to_the_metrics(pool_sweep, tmp_
             for s in (0, 1)
         ]
         assert (row["loop_seconds_min"], row["loop_seconds_max"]) == (min(loop), max(loop))
+        spreads = []  # the entropy of the samples' 50 mm cells over its most, counted by hand
+        for m in runs:
+            cells = [(int(x // 50), int(y // 50)) for x, y in np.minimum(m["sample_position_mm"], 749.9)]
+            shares = np.array([cells.count(c) for c in set(cells)]) / len(cells)
+            spreads.append(-(shares * np.log(shares)).sum() / np.log(225))
+        assert row["spread"]["mean"] == pytest.approx(np.mean(spreads)) and 0 < min(spreads) < 1
     # mem_size 2 against mem_size 0: 2 models x 3 statistics, each with p and BH q >= p.
     assert len(tests) == 6
     assert {(t["config"], t["versus"]) for t in tests} == {("mem_size-2", "mem_size-0")}

@@ -21,19 +21,25 @@ from pathlib import Path
 import numpy as np
 from matplotlib.axes import Axes
 
-from agent.learner.metrics import mean_predictor_mse, r_squared
+from agent.learner.metrics import mean_predictor_mse, r_squared, sample_spread
 from agent.learner.motor import MotorSpace
 from agent.results import figures
 from agent.results.stats import benjamini_hochberg, bootstrap_ci, welch_p
 from agent.runs import run_files
 from agent.runs.checkpoint import atomic_write, load_npz
+from agent.runs.config import RunConfig
 from agent.runs.run_files import run_status
 from agent.runs.sweep import PlannedRun, config_name, grid_points, load_sweep_record, plan
 
 MODELS = ("forward", "inverse")
 UNITS = {"forward": "latent units²", "inverse": "normalised motor units²"}
 # Comparisons the table makes: a grid key, and the value every other value is tested against.
-REFERENCES = (("memory.mem_size", 0), ("interest.mode", "lp"), ("memory.p_em", 0.1))
+REFERENCES = (
+    ("memory.mem_size", 0),
+    ("interest.mode", "lp"),
+    ("memory.p_em", 0.1),
+    ("goals.strategy", "dataset"),
+)
 TESTED = ("final_r2", "mean_r2", "roughness")
 
 
@@ -50,6 +56,8 @@ class ConfigResult:
     goal_error_mm: np.ndarray  # (seeds, E) mean distance of the goal predictions to the goals
     run_dirs: list[Path]
     loop_seconds: np.ndarray  # (seeds,) each run's own loop time over all its sessions
+    config: RunConfig  # of the first seed (the others differ only in their seed)
+    spread: np.ndarray  # (seeds,) how evenly the run's samples cover the workspace (0..1)
 
     def r2(self, model: str) -> np.ndarray:
         """(seeds, E) R² = 1 - MSE / mean-predictor MSE, each seed against its own test set."""
@@ -104,6 +112,8 @@ def collect(out_dir: Path) -> list[ConfigResult]:
                 np.stack([v["goal_error_mm"] for v in loaded]),
                 [r.run_dir for r in mine],
                 np.array([_loop_seconds(r.run_dir) for r in mine]),
+                mine[0].config,
+                np.array([v["spread"] for v in loaded]),
             )
         )
     if not results:
@@ -123,7 +133,13 @@ def _load_run(run: PlannedRun) -> dict[str, np.ndarray]:
     for name, keys in (
         (
             run_files.METRICS,
-            ("eval_iteration", "eval_forward_mse", "eval_inverse_mse", "eval_goal_prediction"),
+            (
+                "eval_iteration",
+                "eval_forward_mse",
+                "eval_inverse_mse",
+                "eval_goal_prediction",
+                "sample_position_mm",
+            ),
         ),
         (run_files.SETUP, ("test_code", "test_position_mm", "goal_position_mm")),
     ):
@@ -133,6 +149,7 @@ def _load_run(run: PlannedRun) -> dict[str, np.ndarray]:
     values["inverse_baseline"] = mean_predictor_mse(motor.to_motor(values["test_position_mm"]))
     offset = motor.to_mm(values["eval_goal_prediction"]) - values["goal_position_mm"]
     values["goal_error_mm"] = np.linalg.norm(offset, axis=2).mean(axis=1)
+    values["spread"] = sample_spread(values.pop("sample_position_mm"), motor.low_mm, motor.high_mm)
     return values
 
 
@@ -143,7 +160,8 @@ def _mean_sd_ci(values: np.ndarray) -> dict:
 
 def summary_rows(results: list[ConfigResult]) -> list[dict]:
     """Per configuration and model: final MSE and its mean-predictor baseline, final and
-    mean-over-run R², roughness, and (inverse) the final mean goal error in mm; each as
+    mean-over-run R², roughness, (inverse) the final mean goal error in mm, and how evenly the
+    samples cover the workspace (:func:`agent.learner.metrics.sample_spread`); each as
     mean, sd (ddof 1) and a bootstrap 95 % interval over the seeds."""
     rows = []
     for result in results:
@@ -157,6 +175,7 @@ def summary_rows(results: list[ConfigResult]) -> list[dict]:
             }
             row |= {statistic: _mean_sd_ci(result.per_seed(model, statistic)) for statistic in TESTED}
             row["goal_error_mm"] = _mean_sd_ci(result.goal_error_mm[:, -1]) if model == "inverse" else None
+            row["spread"] = _mean_sd_ci(result.spread)
             row["loop_seconds_min"] = float(result.loop_seconds.min())
             row["loop_seconds_max"] = float(result.loop_seconds.max())
             rows.append(row)
@@ -181,7 +200,7 @@ def _reference(
 
 def comparison_rows(results: list[ConfigResult]) -> list[dict]:
     """Each configuration against its reference on every grid key of :data:`REFERENCES`
-    (no memory, the LP interest model, p_em 0.1): per model and statistic, the difference
+    (no memory, the LP interest model, p_em 0.1, the dataset goals): per model and statistic, the difference
     of means with its bootstrap 95 % interval, Welch's p and the Benjamini-Hochberg q over
     every test of the table."""
     rows = []
@@ -226,15 +245,15 @@ def _cell(stat: dict | None, digits: int = 3) -> str:
 def _markdown(rows: list[dict], tests: list[dict]) -> str:
     lines = [
         "| config | model | seeds | final MSE | mean predictor MSE | final R² | mean R² over run "
-        "| roughness of R² | final goal error (mm) | loop time per run (s) |",
-        "|---|---|---|---|---|---|---|---|---|---|",
+        "| roughness of R² | final goal error (mm) | spread of samples | loop time per run (s) |",
+        "|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for row in rows:
         lines.append(
             f"| {row['config']} | {row['model']} | {row['seeds']} | {_cell(row['final_mse'], 4)} "
             f"| {_cell(row['mean_predictor_mse'], 4)} | {_cell(row['final_r2'], 2)} "
             f"| {_cell(row['mean_r2'], 2)} | {_cell(row['roughness'], 2)} | {_cell(row['goal_error_mm'])} "
-            f"| {row['loop_seconds_min']:.0f}–{row['loop_seconds_max']:.0f} |"
+            f"| {_cell(row['spread'], 2)} | {row['loop_seconds_min']:.0f}–{row['loop_seconds_max']:.0f} |"
         )
     if tests:
         lines += [
@@ -343,9 +362,14 @@ def write_report(out_dir: Path, report_dir: Path) -> dict:
         atomic_write(report_dir / "comparisons.csv", lambda f: f.write(_csv(tests).encode()))
     atomic_write(report_dir / "summary.json", lambda f: f.write(json.dumps(table, indent=2).encode()))
     written = pivot_figures(results, report_dir)
-    with_memory = [r for r in results if r.point.get("memory.mem_size", 0) > 0]
-    without = [r for r in results if r.point.get("memory.mem_size", 0) == 0]
-    for tag, chosen in (("with_memory", with_memory), ("without_memory", without)):
+    with_memory = [r for r in results if r.config.memory.mem_size > 0]
+    without = [r for r in results if r.config.memory.mem_size == 0]
+    moving_goals = [r for r in results if r.config.goals.strategy == "som-online"]
+    for tag, chosen in (
+        ("with_memory", with_memory),
+        ("without_memory", without),
+        ("som_online", moving_goals),
+    ):
         if chosen:
             for drawn in figures.run_figures(chosen[0].run_dirs[0]):
                 written.append(report_dir / f"{tag}_{drawn.name}")
