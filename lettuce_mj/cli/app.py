@@ -78,3 +78,15 @@ def run_app(app: typer.Typer) -> None:
     except RuntimeError as error:  # RenderBackendError and friends
         typer.echo(f"error: {error}", err=True)
         sys.exit(3)
+
+
+def image_size(text: str) -> tuple[int, int]:
+    """``64`` or ``48x64`` (height x width) -> (height, width)."""
+    parts = text.lower().split("x")
+    try:
+        size = tuple(int(p) for p in parts) * (2 if len(parts) == 1 else 1)
+    except ValueError:
+        size = ()
+    if len(size) != 2 or min(size) < 1:
+        raise typer.BadParameter(f"{text!r}: give a size as N or HEIGHTxWIDTH, e.g. 64 or 48x64")
+    return size

@@ -8,7 +8,7 @@ from typing import Annotated
 
 import typer
 
-from lettuce_mj.cli.scan import _size
+from lettuce_mj.cli.app import image_size as parse_image_size
 
 
 def _address(option: str, text: str | None) -> tuple[str, int] | None:
@@ -50,7 +50,7 @@ def grbl(
         port_link=port,
         tcp=_address("--tcp", tcp),
         camera=_address("--camera", camera),
-        image_size=_size(image_size),
+        image_size=parse_image_size(image_size),
     )
     if layout is not None and not layout.is_file():
         raise FileNotFoundError(f"--layout {layout} does not exist; give a layout JSON file")

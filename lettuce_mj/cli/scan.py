@@ -9,7 +9,7 @@ from typing import Annotated
 
 import typer
 
-from lettuce_mj.cli.app import RayAddressOption, UseRayOption
+from lettuce_mj.cli.app import RayAddressOption, UseRayOption, image_size
 
 app = typer.Typer(
     help="Grid scans of a layout: render the camera at every grid point into a Zarr store, "
@@ -20,18 +20,6 @@ app = typer.Typer(
 
 class ExportFormat(StrEnum):
     folder = "folder"
-
-
-def _size(text: str) -> tuple[int, int]:
-    """``64`` or ``48x64`` (height x width) -> (height, width)."""
-    parts = text.lower().split("x")
-    try:
-        size = tuple(int(p) for p in parts) * (2 if len(parts) == 1 else 1)
-    except ValueError:
-        size = ()
-    if len(size) != 2 or min(size) < 1:
-        raise typer.BadParameter(f"{text!r}: give a size as N or HEIGHTxWIDTH, e.g. 64 or 48x64")
-    return size
 
 
 @app.command("run")
@@ -76,8 +64,8 @@ def run(
     config = ScanConfig(
         grid=Grid(spacing_mm, low_mm, high_mm),
         channels=tuple(c.strip() for c in channels.split(",") if c.strip()),
-        gray_size=_size(gray_size),
-        rgb_size=_size(rgb_size),
+        gray_size=image_size(gray_size),
+        rgb_size=image_size(rgb_size),
         camera_height_m=camera_height_m,
         chunk_len=chunk_len,
     )
