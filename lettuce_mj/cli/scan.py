@@ -40,6 +40,10 @@ def run(
     gray_size: Annotated[str, typer.Option(help="Gray, depth and segmentation image size: N or HxW.")] = "64",
     rgb_size: Annotated[str, typer.Option(help="RGB image size: N or HxW.")] = "256",
     camera_height_m: Annotated[float, typer.Option("--camera-height", help="Camera above the bed, m.")] = 0.4,
+    z_mm: Annotated[
+        float,
+        typer.Option("--z", help="Z carriage height from home, mm (negative: lowered, a narrower view)."),
+    ] = 0.0,
     workers: Annotated[
         int, typer.Option("--workers", "-j", help="Render processes (1: this process). Default: all cores.")
     ] = os.cpu_count() or 1,
@@ -67,6 +71,7 @@ def run(
         gray_size=image_size(gray_size),
         rgb_size=image_size(rgb_size),
         camera_height_m=camera_height_m,
+        z_mm=z_mm,
         chunk_len=chunk_len,
     )
     dataset = scan(

@@ -15,6 +15,7 @@ dynamics is involved.
 
 from __future__ import annotations
 
+import math
 import os
 import platform
 import shutil
@@ -72,7 +73,9 @@ class ScanConfig:
     rgb_size: tuple[int, int] = (256, 256)
     """(height, width) of RGB images."""
     camera_height_m: float = DEFAULT_CAMERA_HEIGHT_M
-    """Camera height above the bed, in metres."""
+    """Camera height above the bed with the z carriage at home, in metres."""
+    z_mm: float = 0.0
+    """The z carriage's height from home during the scan (negative: lowered), in mm."""
     chunk_len: int | None = None
     """Positions per chunk (the unit of work and of resume); None sizes chunks to about 8 MiB."""
 
@@ -87,6 +90,8 @@ class ScanConfig:
                 check_image_size(name, getattr(self, name))
             except ValueError as error:
                 raise ScanError(str(error)) from None
+        if not (math.isfinite(self.z_mm) and self.z_mm <= 0):
+            raise ScanError(f"z {self.z_mm} mm: z runs down from home, give 0 or a negative height in mm")
         if self.chunk_len is not None and self.chunk_len < 1:
             raise ScanError(f"chunk_len={self.chunk_len} must be >= 1")
         largest = max(image_nbytes(name, size) for name, size in self.channel_sizes().items())
@@ -141,7 +146,7 @@ class _ChunkRenderer:
         self.chunk_len = config.resolved_chunk_len
         self.channels = config.channels
         gantry_config = GantryConfig(
-            channels=config.channels, gray_size=config.gray_size, rgb_size=config.rgb_size
+            channels=config.channels, gray_size=config.gray_size, rgb_size=config.rgb_size, z_mm=config.z_mm
         )
         self.gantry = Gantry(job.source.build(config.camera_height_m), gantry_config)
 
@@ -216,7 +221,12 @@ def scan_metadata(job: _Job, scene: Scene) -> dict:
             "plants": scene.metadata.get("plants", []),
             "triangles": scene.metadata.get("triangles"),
         },
-        "camera": {"name": CAMERA_NAME, "height_m": job.config.camera_height_m, "intrinsics": intrinsics},
+        "camera": {
+            "name": CAMERA_NAME,
+            "height_m": job.config.camera_height_m + job.config.z_mm / 1000.0,
+            "intrinsics": intrinsics,
+        }
+        | ({"z_mm": job.config.z_mm} if job.config.z_mm else {}),  # z at home: as scans before z
         "render": {
             "backend": os.environ.get("MUJOCO_GL", ""),
             "gray": "ITU-R BT.601 luma of the RGB render, uint8",

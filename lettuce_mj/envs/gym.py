@@ -13,7 +13,8 @@ the end of the move: a ``Dict`` of the chosen keys among gray, rgb, depth, segme
 and position (mm). The reward is always 0: the environment is for agents with their own
 (intrinsic) objectives. Episodes never terminate; the registered ids truncate after
 ``max_episode_steps``. ``reset(seed=...)`` draws the start position (and, given several
-``layouts``, the bed) from the environment's generator.
+``layouts``, the bed) from the environment's generator. ``z_mm`` (live beds) holds the z
+carriage below home for the whole episode: a closer, narrower view.
 
 Registered ids (the ``lettuce_mj.envs.gym:`` prefix imports this module first):
 ``LettuceGantry-v0`` renders live; ``LettuceGantryReplay-v0`` answers from a scan store
@@ -55,6 +56,7 @@ class GantryGymEnv(gymnasium.Env):
         rgb_size: tuple[int, int] = (128, 128),
         random_start: bool = True,
         render_mode: str | None = None,
+        z_mm: float = 0.0,
     ) -> None:
         unknown = [key for key in observations if key not in OBSERVATION_KEYS]
         if unknown or not observations:
@@ -77,7 +79,10 @@ class GantryGymEnv(gymnasium.Env):
             channels=channels or ("gray",),
             gray_size=gray_size,
             rgb_size=rgb_size,
+            z_mm=z_mm,
         )
+        if dataset is not None and z_mm:
+            raise ValueError("z_mm applies to live beds; a replay shows the heights its store was scanned at")
         self._layout: str | None = self.layouts[0]
         self._sim = self._make_simulator()
         self._last: dict[str, np.ndarray] = {}

@@ -80,14 +80,42 @@ class Gantry:
         self._qpos = [self.model.jnt_qposadr[mujoco.mj_name2id(self.model, joint, n)] for n in "xy"]
         self._qvel = [self.model.jnt_dofadr[mujoco.mj_name2id(self.model, joint, n)] for n in "xy"]
         self._ctrl = [mujoco.mj_name2id(self.model, actuator, n) for n in "xy"]
+        z_joint = mujoco.mj_name2id(self.model, joint, "z")
+        self._z = (
+            int(self.model.jnt_qposadr[z_joint]),
+            int(self.model.jnt_dofadr[z_joint]),
+            mujoco.mj_name2id(self.model, actuator, "z"),
+        )
+        self.z_travel_mm = tuple(float(v) * 1000.0 for v in self.model.jnt_range[z_joint])
         self.reset()
         if self.config.cull:
             sizes = [self.config.gray_size, self.config.rgb_size]
             self._culler = ViewCuller(scene, self.data, max(w / h for h, w in sizes))
 
     def reset(self) -> None:
-        """Back to the ``home`` keyframe (0, 0) at time 0."""
+        """Back to the ``home`` keyframe (0, 0) at time 0, the z carriage at ``config.z_mm``."""
         mujoco.mj_resetDataKeyframe(self.model, self.data, 0)
+        if self.config.z_mm:
+            self.set_z(self.config.z_mm)
+        mujoco.mj_forward(self.model, self.data)
+
+    @property
+    def z_mm(self) -> float:
+        """Height of the z carriage from home, mm (0 = home, negative = lowered)."""
+        return float(self.data.qpos[self._z[0]]) * 1000.0
+
+    def set_z(self, z_mm: float) -> None:
+        """Put the z carriage at rest at ``z_mm`` (within its travel) without dynamics; it stays
+        there through later moves, whose positions and checks are on x and y."""
+        low, high = self.z_travel_mm
+        if not (np.isfinite(z_mm) and low <= z_mm <= high):
+            raise ValueError(
+                f"z {z_mm} mm is outside the z travel [{low:g}, {high:g}] mm; give a height in it"
+            )
+        qpos, qvel, ctrl = self._z
+        self.data.qpos[qpos] = z_mm / 1000.0
+        self.data.qvel[qvel] = 0.0
+        self.data.ctrl[ctrl] = z_mm / 1000.0
         mujoco.mj_forward(self.model, self.data)
 
     @property

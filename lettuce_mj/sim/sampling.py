@@ -54,6 +54,9 @@ class GantryConfig:
     """What each sample renders. Depth and segmentation use ``gray_size``."""
     cull: bool = True
     """Skip drawing objects that cannot be in view (same pixels, fewer triangles)."""
+    z_mm: float = 0.0
+    """Height of the z carriage from home (0, the top of its travel; negative lowers the
+    camera and narrows its view), in mm; held through every move."""
 
     def __post_init__(self) -> None:
         if self.mode not in SAMPLE_MODES:
@@ -64,6 +67,8 @@ class GantryConfig:
         for name in ("spacing_mm", "sample_interval_s", "settle_tolerance_mm", "max_move_s"):
             if not getattr(self, name) > 0:
                 raise ValueError(f"{name}={getattr(self, name)} must be > 0")
+        if not (np.isfinite(self.z_mm) and self.z_mm <= 0):
+            raise ValueError(f"z_mm={self.z_mm}: z runs down from home, give 0 or a negative height in mm")
         check_image_size("gray_size", self.gray_size)
         check_image_size("rgb_size", self.rgb_size)
 
