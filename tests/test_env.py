@@ -63,3 +63,19 @@ class TestDmEnvContract(test_utils.EnvironmentTestMixin, absltest.TestCase):
         environment = GantryEnvironment(scene, control_timestep_s=0.5, time_limit_s=5.0)
         self.addCleanup(environment.close)
         return environment
+
+
+def test_with_z_the_action_and_position_carry_the_camera_height(one_marker_scene):
+    environment = GantryEnvironment(one_marker_scene, control_timestep_s=0.5, with_z=True)
+    try:
+        spec = environment.action_spec()
+        assert spec.shape == (3,)
+        np.testing.assert_allclose([spec.minimum, spec.maximum], [[0, 0, -65], [750, 750, 0]])
+        home = environment.reset()
+        np.testing.assert_allclose(home.observation["position_mm"], [0.0, 0.0, 0.0])
+        step = environment.step(np.array([300.0, 400.0, -40.0]))
+        np.testing.assert_allclose(step.observation["position_mm"], [300.0, 400.0, -40.0], atol=0.5)
+        with pytest.raises(ValueError, match=r"give \(x, y, z\) mm with z in \[-65, 0\]"):
+            environment.step(np.array([300.0, 400.0, -90.0]))
+    finally:
+        environment.close()

@@ -1,9 +1,9 @@
 """A dm_env environment of the gantry, built on dm_control's ``control.Environment``.
 
-Each step commands a target (x, y) in mm, runs the position actuators for
-``control_timestep_s`` of simulated time and observes the camera and the carriage
-position. There is no extrinsic reward: the environment is for exploration agents,
-which set their own goals.
+Each step commands a target (x, y) in mm, or (x, y, z) with ``with_z`` (z from 0, home, down
+its travel), runs the position actuators for ``control_timestep_s`` of simulated time and
+observes the camera and the carriage position. There is no extrinsic reward: the
+environment is for exploration agents, which set their own goals.
 """
 
 from __future__ import annotations
@@ -39,10 +39,15 @@ def _physics_of(scene: Scene) -> dm_mujoco.Physics:
 class GantryTask(control.Task):
     """Move the camera to commanded targets; observe grayscale image and position."""
 
-    def __init__(self, scene: Scene, gray_size: tuple[int, int] = (64, 64), clip: bool = False) -> None:
+    def __init__(
+        self, scene: Scene, gray_size: tuple[int, int] = (64, 64), clip: bool = False, with_z: bool = False
+    ) -> None:
         self._scene = scene
         self._gray_size = gray_size
         self._clip = clip
+        self._axes = ["x", "y", "z"] if with_z else ["x", "y"]
+        z_joint = import_mujoco().mj_name2id(scene.model, import_mujoco().mjtObj.mjOBJ_JOINT, "z")
+        self._z_travel_mm = tuple(float(v) * 1000.0 for v in scene.model.jnt_range[z_joint])
         self._camera: CameraRenderer | None = None
 
     def initialize_episode(self, physics: dm_mujoco.Physics) -> None:
@@ -51,14 +56,29 @@ class GantryTask(control.Task):
         physics.reset(keyframe_id=0)
 
     def before_step(self, action: np.ndarray, physics: dm_mujoco.Physics) -> None:
-        target_mm, _ = check_target(parse_target((action,)), self._clip)
-        physics.named.data.ctrl[["x", "y"]] = target_mm / 1000.0
+        action = np.asarray(action, np.float64)
+        target_mm, _ = check_target(parse_target((action[:2],)), self._clip)
+        if len(self._axes) == 3:
+            low, high = self._z_travel_mm
+            z_mm = float(action[2]) if action.shape == (3,) else np.nan
+            if not low <= z_mm <= high:
+                if not (self._clip and np.isfinite(z_mm)):
+                    raise ValueError(
+                        f"action {action.tolist()}: give (x, y, z) mm with z in [{low:g}, {high:g}]"
+                    )
+                z_mm = min(max(z_mm, low), high)
+            target_mm = np.append(target_mm, z_mm)
+        physics.named.data.ctrl[self._axes] = target_mm / 1000.0
 
     def get_observation(self, physics: dm_mujoco.Physics) -> OrderedDict:
         assert self._camera is not None, "initialize_episode runs before the first observation"
         # The joint limits are soft constraints: at the ends of travel a carriage can sit a few
         # nanometres past them. Report the position within the travel, as Grbl's WPos would.
         position_mm = np.clip(physics.named.data.qpos[["x", "y"]] * 1000.0, *WORKSPACE_MM)
+        if len(self._axes) == 3:
+            position_mm = np.append(
+                position_mm, np.clip(physics.named.data.qpos["z"] * 1000.0, *self._z_travel_mm)
+            )
         return OrderedDict(
             position_mm=position_mm,
             gray=self._camera.gray(physics.data.ptr, *self._gray_size),
@@ -67,14 +87,22 @@ class GantryTask(control.Task):
     def get_reward(self, physics: dm_mujoco.Physics) -> float:
         return 0.0
 
-    def action_spec(self, physics: dm_mujoco.Physics) -> specs.BoundedArray:
+    def _bounds(self) -> tuple[float | np.ndarray, float | np.ndarray]:
+        """The action and position bounds: the x/y workspace, and z's travel with ``with_z``."""
         low, high = WORKSPACE_MM
-        return specs.BoundedArray((2,), np.float64, low, high, name="target_mm")
+        if len(self._axes) == 2:
+            return low, high
+        return np.array([low, low, self._z_travel_mm[0]]), np.array([high, high, self._z_travel_mm[1]])
+
+    def action_spec(self, physics: dm_mujoco.Physics) -> specs.BoundedArray:
+        low, high = self._bounds()
+        return specs.BoundedArray((len(self._axes),), np.float64, low, high, name="target_mm")
 
     def observation_spec(self, physics: dm_mujoco.Physics) -> OrderedDict:
         height, width = self._gray_size
+        low, high = self._bounds()
         return OrderedDict(
-            position_mm=specs.BoundedArray((2,), np.float64, *WORKSPACE_MM, name="position_mm"),
+            position_mm=specs.BoundedArray((len(self._axes),), np.float64, low, high, name="position_mm"),
             gray=specs.Array((height, width), np.uint8, name="gray"),
         )
 
@@ -93,10 +121,11 @@ class GantryEnvironment(control.Environment):
         time_limit_s: float = float("inf"),
         gray_size: tuple[int, int] = (64, 64),
         clip: bool = False,
+        with_z: bool = False,
     ) -> None:
         super().__init__(
             _physics_of(scene),
-            GantryTask(scene, gray_size, clip),
+            GantryTask(scene, gray_size, clip, with_z),
             time_limit=time_limit_s,
             control_timestep=control_timestep_s,
         )
