@@ -17,7 +17,7 @@ import numpy as np
 
 from lettuce_mj.sim._gl import import_mujoco
 from lettuce_mj.sim.camera import CameraRenderer
-from lettuce_mj.sim.scene import Scene
+from lettuce_mj.sim.scene import Scene, z_travel_mm
 from lettuce_mj.sim.workspace import WORKSPACE_MM, check_target, parse_target
 
 import_mujoco()
@@ -46,8 +46,7 @@ class GantryTask(control.Task):
         self._gray_size = gray_size
         self._clip = clip
         self._axes = ["x", "y", "z"] if with_z else ["x", "y"]
-        z_joint = import_mujoco().mj_name2id(scene.model, import_mujoco().mjtObj.mjOBJ_JOINT, "z")
-        self._z_travel_mm = tuple(float(v) * 1000.0 for v in scene.model.jnt_range[z_joint])
+        self._z_travel_mm = z_travel_mm(scene.model)
         self._camera: CameraRenderer | None = None
 
     def initialize_episode(self, physics: dm_mujoco.Physics) -> None:

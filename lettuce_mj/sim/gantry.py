@@ -25,7 +25,7 @@ import numpy as np
 from lettuce_mj.sim._gl import import_mujoco
 from lettuce_mj.sim.camera import CameraRenderer
 from lettuce_mj.sim.sampling import GantryConfig, MoveSamples
-from lettuce_mj.sim.scene import Scene
+from lettuce_mj.sim.scene import Scene, z_travel_mm
 from lettuce_mj.sim.workspace import WORKSPACE_MM, check_target, kinematic_path, parse_target
 
 mujoco = import_mujoco()
@@ -86,7 +86,7 @@ class Gantry:
             int(self.model.jnt_dofadr[z_joint]),
             mujoco.mj_name2id(self.model, actuator, "z"),
         )
-        self.z_travel_mm = tuple(float(v) * 1000.0 for v in self.model.jnt_range[z_joint])
+        self.z_travel_mm = z_travel_mm(self.model)
         self.reset()
         if self.config.cull:
             sizes = [self.config.gray_size, self.config.rgb_size]

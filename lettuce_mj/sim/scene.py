@@ -69,6 +69,12 @@ class Scene:
         return labels
 
 
+def z_travel_mm(model: mujoco.MjModel) -> tuple[float, float]:
+    """The z carriage's travel (low, high) in mm from home (0), from its joint's range."""
+    z_joint = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, "z")
+    return tuple(float(v) * 1000.0 for v in model.jnt_range[z_joint])
+
+
 def gantry_spec(camera_height_m: float = DEFAULT_CAMERA_HEIGHT_M) -> mujoco.MjSpec:
     """The shipped ``scene.xml`` as an editable spec, camera at ``camera_height_m`` over the bed."""
     if not np.isfinite(camera_height_m) or not 0.05 <= camera_height_m <= 0.6:
