@@ -6,6 +6,7 @@ Units: positions on the simulator side are mm; the networks see normalised motor
 
 from __future__ import annotations
 
+import dataclasses
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass, field
@@ -18,9 +19,10 @@ from agent.learner.interest import InterestModel
 from agent.learner.memory import EpisodicMemory, FitBatcher
 from agent.learner.metrics import mean_predictor_mse, r_squared
 from agent.learner.motor import MotorSpace
+from agent.learner.online_cae import OnlineCAE
 from agent.learner.simulator import Samples, Simulator
 from agent.learner.som import OnlineGoals
-from agent.networks.cae import CAE
+from agent.networks.cae import CAE, IMAGE_SIZE
 from agent.networks.fused import FusedMLP
 from agent.networks.models import OnlineModel, forward_model, inverse_model
 from agent.runs.codes import SampleCodes
@@ -71,6 +73,8 @@ class Log:
     eval_goal_error_mm: list[float] = field(default_factory=list)
     eval_goal_prediction: list[np.ndarray] = field(default_factory=list)
     eval_memory_fill: list[int] = field(default_factory=list)
+    eval_cae_test_loss: list[float] = field(default_factory=list)  # cae.online only
+    eval_cae_recent_loss: list[float] = field(default_factory=list)  # cae.online only
     seconds: dict[str, float] = field(default_factory=lambda: dict.fromkeys(("render", "encode", "fit"), 0.0))
 
     def arrays(self) -> dict[str, np.ndarray]:
@@ -103,7 +107,14 @@ class Log:
             "eval_goal_error_mm": stack(self.eval_goal_error_mm, (), np.float64),
             "eval_goal_prediction": stack(self.eval_goal_prediction, goals, np.float64),
             "eval_memory_fill": stack(self.eval_memory_fill, (), np.int64),
-        }
+        } | (
+            {
+                "eval_cae_test_loss": stack(self.eval_cae_test_loss, (), np.float64),
+                "eval_cae_recent_loss": stack(self.eval_cae_recent_loss, (), np.float64),
+            }
+            if self.eval_cae_test_loss
+            else {}
+        )
 
 
 @dataclass
@@ -120,10 +131,14 @@ class LoopState:
     log: Log = field(default_factory=Log)
     iteration: int = 0
     moving_goals: OnlineGoals | None = None  # goals.strategy = "som-online"
+    online_cae: OnlineCAE | None = None  # cae.online
 
     def goal_codes(self, targets: Targets) -> np.ndarray:
-        """The goals aimed at now: the fixed goal images' codes, or the online map's nodes."""
-        return targets.goal_codes if self.moving_goals is None else self.moving_goals.codes
+        """The goals aimed at now: the goal images' codes (as last re-encoded by an online CAE),
+        or the online map's nodes."""
+        if self.moving_goals is not None:
+            return self.moving_goals.codes
+        return targets.goal_codes if self.online_cae is None else self.online_cae.goal_codes
 
     def arrays(self) -> dict[str, np.ndarray]:
         """What metrics.npz holds: the log's columns, and the moving goals' when there are any."""
@@ -141,7 +156,11 @@ class LoopState:
             "shuffle": self.shuffle.get_state(),
             "log": self.log,
             "iteration": self.iteration,
-        } | ({"moving_goals": self.moving_goals.state_dict()} if self.moving_goals is not None else {})
+        } | {
+            name: part.state_dict()
+            for name, part in (("moving_goals", self.moving_goals), ("online_cae", self.online_cae))
+            if part is not None
+        }
 
     def load_state_dict(self, state: dict) -> None:
         self.forward.load_state_dict(state["forward"])
@@ -155,6 +174,8 @@ class LoopState:
         self.log, self.iteration = state["log"], state["iteration"]
         if self.moving_goals is not None:
             self.moving_goals.load_state_dict(state["moving_goals"])
+        if self.online_cae is not None:
+            self.online_cae.load_state_dict(state["online_cae"])
 
 
 def online_model(network: torch.nn.Sequential, m: ModelsConfig) -> OnlineModel | FusedMLP:
@@ -169,12 +190,13 @@ def new_state(config: RunConfig) -> LoopState:
     rngs = {name: np.random.default_rng(seed) for name, seed in zip(RNG_STREAMS, seeds, strict=False)}
     torch.manual_seed(int(seeds[-2].generate_state(1)[0]))
     mem = config.memory
+    images = (IMAGE_SIZE, IMAGE_SIZE) if config.cae.online else None  # kept to re-encode them
     return LoopState(
         forward=online_model(forward_model(), config.models),
         inverse=online_model(inverse_model(), config.models),
         interest=InterestModel(config.goals.count, config.interest),
-        memory=EpisodicMemory(mem.mem_size * mem.batch, mem.p_em, mem.replacement),
-        batcher=FitBatcher(config.memory.batch, config.memory.update),
+        memory=EpisodicMemory(mem.mem_size * mem.batch, mem.p_em, mem.replacement, images),
+        batcher=FitBatcher(config.memory.batch, config.memory.update, images),
         rngs=rngs,
         shuffle=torch.Generator().manual_seed(int(seeds[-1].generate_state(1)[0])),
     )
@@ -182,7 +204,15 @@ def new_state(config: RunConfig) -> LoopState:
 
 def evaluate(state: LoopState, targets: Targets) -> None:
     """Log test-set MSEs (mean squared Euclidean error per sample), R² against the
-    mean predictor, and the goal predictions with their mean error in mm."""
+    mean predictor, and the goal predictions with their mean error in mm. With an online CAE,
+    goal and test codes are those of the current encoder, and its reconstruction losses too."""
+    log = state.log
+    if state.online_cae is not None:
+        goal_codes, test_codes = state.online_cae.current_codes()
+        targets = dataclasses.replace(targets, goal_codes=goal_codes, test_codes=test_codes)
+        test_loss, recent_loss = state.online_cae.losses()
+        log.eval_cae_test_loss.append(test_loss)
+        log.eval_cae_recent_loss.append(recent_loss)
     test_motor = torch.from_numpy(targets.test_motor).float()
     test_codes = torch.from_numpy(targets.test_codes).float()
     forward_error = float((state.forward.predict(test_motor) - test_codes).pow(2).sum(1).mean())
@@ -192,7 +222,6 @@ def evaluate(state: LoopState, targets: Targets) -> None:
         moving = torch.from_numpy(state.moving_goals.codes).float()
         state.moving_goals.record(state.inverse.predict(moving).double().numpy())
     goal_error_mm = np.linalg.norm(goal_prediction - targets.goal_motor, axis=1) * targets.motor.span_mm
-    log = state.log
     log.eval_iteration.append(state.iteration)
     log.eval_forward_mse.append(forward_error)
     log.eval_inverse_mse.append(inverse_error)
@@ -225,8 +254,8 @@ def run_iterations(
     """Run the loop from ``state.iteration`` to ``config.iterations``, telling each observer,
     in order, after every iteration."""
     interest, memory, batcher, log = state.interest, state.memory, state.batcher, state.log
-    fixed_goal_codes = torch.from_numpy(targets.goal_codes).float()
-    codes_of = SampleCodes(sim, cae)
+    online = state.online_cae
+    codes_of = SampleCodes(sim, cae, frozen=online is None)
     fit_while_filling = config.memory.train_while_filling
     if state.iteration == 0 and not log.eval_iteration:
         evaluate(state, targets)
@@ -236,11 +265,7 @@ def run_iterations(
         goal, goal_random = interest.choose_goal(state.rngs["interest"])
         # 3. The inverse model maps the goal's code to a command; noise or a random command
         # (always random while memory fills, if the models wait for a full memory).
-        goal_codes = (
-            fixed_goal_codes
-            if state.moving_goals is None
-            else torch.from_numpy(state.goal_codes(targets)).float()
-        )
+        goal_codes = torch.from_numpy(state.goal_codes(targets)).float()
         predicted_motor = state.inverse.predict(goal_codes[goal : goal + 1])[0].double().numpy()
         if not np.isfinite(predicted_motor).all():
             raise ValueError(
@@ -270,15 +295,22 @@ def run_iterations(
         # 11. then the batch goes to the episodic memory.
         fitted = time.perf_counter()
         fits = 0
-        for new_motor, new_codes in batcher.push(targets.motor.to_motor(samples.positions_mm), codes):
+        gray = samples.gray if online is not None else None
+        if online is not None:
+            online.observe(gray)
+        for new_motor, new_codes, new_gray in batcher.push(
+            targets.motor.to_motor(samples.positions_mm), codes, gray
+        ):
             if fit_while_filling or memory.full:
                 memory_motor, memory_codes = memory.contents()
                 motor = torch.from_numpy(np.concatenate([new_motor, memory_motor]))
                 code = torch.from_numpy(np.concatenate([new_codes, memory_codes]))
                 state.inverse.fit(code, motor, state.shuffle)
                 state.forward.fit(motor, code, state.shuffle)
+                if online is not None:
+                    online.fit()
                 fits += 1
-            memory.add(new_motor, new_codes, state.rngs["memory"])
+            memory.add(new_motor, new_codes, state.rngs["memory"], new_gray)
         log.seconds["fit"] += time.perf_counter() - fitted
         if state.moving_goals is not None:  # the goals follow what the camera saw
             state.moving_goals.observe(codes, state.iteration)
@@ -293,6 +325,8 @@ def run_iterations(
         log.sample_iteration.append(np.full(len(samples.positions_mm), state.iteration))
         log.sample_position_mm.append(np.asarray(samples.positions_mm, np.float64))
         state.iteration += 1
+        if online is not None and state.iteration % config.cae.online_reencode_every == 0:
+            online.reencode(memory, batcher)
         if state.iteration % config.loop.metrics_every == 0 or state.iteration == config.iterations:
             evaluate(state, targets)
         for observer in observers:

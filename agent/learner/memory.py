@@ -4,9 +4,14 @@ The memory fills with new samples until it holds ``capacity``. After that, the p
 rule: each new sample visits every element and replaces it with probability ``p_em`` (so
 one sample can fill several slots: duplicates are intended). The authors' code
 (``one-slot``): with probability ``p_em`` a new sample replaces one random element.
+
+With an ``image_shape``, the memory and the batcher also keep each sample's image, so that
+an encoder trained during the run (``cae.online``) can re-encode what they hold.
 """
 
 from __future__ import annotations
+
+from collections.abc import Callable
 
 import numpy as np
 
@@ -14,23 +19,37 @@ from agent.networks.cae import LATENT_SIZE
 from agent.networks.models import MOTOR_SIZE
 
 
+def _no_images(image_shape: tuple[int, ...] | None) -> np.ndarray | None:
+    return None if image_shape is None else np.zeros((0, *image_shape), np.uint8)
+
+
 class EpisodicMemory:
     """Fixed-capacity store of samples; ``capacity`` 0 disables it."""
 
-    def __init__(self, capacity: int, p_em: float, replacement: str = "paper") -> None:
+    def __init__(
+        self,
+        capacity: int,
+        p_em: float,
+        replacement: str = "paper",
+        image_shape: tuple[int, ...] | None = None,
+    ) -> None:
         self.capacity = capacity
         self.p_em = p_em
         self.replacement = replacement
         self.motor = np.zeros((capacity, MOTOR_SIZE), np.float32)
         self.code = np.zeros((capacity, LATENT_SIZE), np.float32)
+        self.gray = None if image_shape is None else np.zeros((capacity, *image_shape), np.uint8)
         self.size = 0
 
-    def add(self, motor: np.ndarray, code: np.ndarray, rng: np.random.Generator) -> int:
-        """Offer samples (in order) to the memory; returns the number of slots written."""
+    def add(
+        self, motor: np.ndarray, code: np.ndarray, rng: np.random.Generator, gray: np.ndarray | None = None
+    ) -> int:
+        """Offer samples (in order) to the memory, with their images if it keeps them;
+        returns the number of slots written."""
         if self.capacity == 0:
             return 0
         written = 0
-        for m, c in zip(motor, code, strict=True):
+        for i, (m, c) in enumerate(zip(motor, code, strict=True)):
             if self.size < self.capacity:
                 slots = np.array([self.size])
                 self.size += 1
@@ -40,8 +59,15 @@ class EpisodicMemory:
             else:
                 slots = np.flatnonzero(rng.random(self.capacity) < self.p_em)
             self.motor[slots], self.code[slots] = m, c
+            if self.gray is not None:
+                self.gray[slots] = gray[i]
             written += len(slots)
         return written
+
+    def recode(self, encode: Callable[[np.ndarray], np.ndarray]) -> None:
+        """Replace the codes with ``encode`` of the kept images."""
+        if self.size:
+            self.code[: self.size] = encode(self.gray[: self.size])
 
     @property
     def full(self) -> bool:
@@ -51,10 +77,13 @@ class EpisodicMemory:
         return self.motor[: self.size], self.code[: self.size]
 
     def state_dict(self) -> dict:
-        return {"motor": self.motor.copy(), "code": self.code.copy(), "size": self.size}
+        images = {} if self.gray is None else {"gray": self.gray.copy()}
+        return {"motor": self.motor.copy(), "code": self.code.copy(), "size": self.size} | images
 
     def load_state_dict(self, state: dict) -> None:
         self.motor, self.code = np.array(state["motor"]), np.array(state["code"])
+        if self.gray is not None:
+            self.gray = np.array(state["gray"])
         self.size = int(state["size"])
 
 
@@ -66,29 +95,52 @@ class FitBatcher:
     observation on the last ``batch`` samples, all of which are offered to memory again.
     """
 
-    def __init__(self, batch: int, mode: str) -> None:
+    def __init__(self, batch: int, mode: str, image_shape: tuple[int, ...] | None = None) -> None:
         self.batch = batch
         self.mode = mode
         self.motor = np.zeros((0, MOTOR_SIZE), np.float32)
         self.code = np.zeros((0, LATENT_SIZE), np.float32)
+        self.gray = _no_images(image_shape)
 
-    def push(self, motor: np.ndarray, code: np.ndarray) -> list[tuple[np.ndarray, np.ndarray]]:
-        """Add one observation's samples; return the batches to fit on now, in order."""
+    def push(
+        self, motor: np.ndarray, code: np.ndarray, gray: np.ndarray | None = None
+    ) -> list[tuple[np.ndarray, np.ndarray, np.ndarray | None]]:
+        """Add one observation's samples (with their images if the batcher keeps them);
+        return the batches (motor, code, images or None) to fit on now, in order."""
         self.motor = np.concatenate([self.motor, motor.astype(np.float32)])
         self.code = np.concatenate([self.code, code.astype(np.float32)])
+        if self.gray is not None:
+            self.gray = np.concatenate([self.gray, gray])
         if self.mode == "sliding":
             if len(self.motor) < self.batch:
                 return []
-            self.motor, self.code = self.motor[-self.batch :], self.code[-self.batch :]
-            return [(self.motor.copy(), self.code.copy())]
+            self._keep(slice(-self.batch, None))
+            return [self._take(slice(None))]
         batches = []
         while len(self.motor) >= self.batch:
-            batches.append((self.motor[: self.batch], self.code[: self.batch]))
-            self.motor, self.code = self.motor[self.batch :], self.code[self.batch :]
+            batches.append(self._take(slice(self.batch)))
+            self._keep(slice(self.batch, None))
         return batches
 
+    def _take(self, part: slice) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
+        gray = None if self.gray is None else self.gray[part].copy()
+        return self.motor[part].copy(), self.code[part].copy(), gray
+
+    def _keep(self, part: slice) -> None:
+        self.motor, self.code = self.motor[part], self.code[part]
+        if self.gray is not None:
+            self.gray = self.gray[part]
+
+    def recode(self, encode: Callable[[np.ndarray], np.ndarray]) -> None:
+        """Replace the waiting samples' codes with ``encode`` of their images."""
+        if len(self.code):
+            self.code = encode(self.gray).astype(np.float32)
+
     def state_dict(self) -> dict:
-        return {"motor": self.motor.copy(), "code": self.code.copy()}
+        images = {} if self.gray is None else {"gray": self.gray.copy()}
+        return {"motor": self.motor.copy(), "code": self.code.copy()} | images
 
     def load_state_dict(self, state: dict) -> None:
         self.motor, self.code = np.array(state["motor"]), np.array(state["code"])
+        if self.gray is not None:
+            self.gray = np.array(state["gray"])

@@ -67,6 +67,19 @@ def held_out_mse(model: CAE, gray: np.ndarray) -> float:
     return float(np.mean((decoded - gray.astype(np.float32) / 255.0) ** 2))
 
 
+def reconstruction_step(model: CAE, optimizer: torch.optim.Optimizer, gray: np.ndarray) -> float:
+    """One optimiser step on the mean squared reconstruction error of uint8 images (N, 64, 64)
+    (bf16 autocast, as the encoder runs); returns the batch's loss before the step."""
+    device = next(model.parameters()).device
+    batch = to_tensor(gray, device)
+    with autocast(device):
+        loss = torch.nn.functional.mse_loss(model(batch).float(), batch)
+    optimizer.zero_grad(set_to_none=True)
+    loss.backward()
+    optimizer.step()
+    return loss.item()
+
+
 def train_cae(
     gray: np.ndarray, config: CAETrainConfig, out_dir: Path, resume: bool = True, progress: bool = True
 ) -> dict:
@@ -124,13 +137,8 @@ def train_cae(
         order = train_idx[torch.randperm(len(train_idx), generator=shuffle).numpy()]
         total = 0.0
         for start in range(0, len(order), config.batch_size):
-            batch = to_tensor(gray[order[start : start + config.batch_size]], device)
-            with autocast(device):
-                loss = torch.nn.functional.mse_loss(model(batch).float(), batch)
-            optimizer.zero_grad(set_to_none=True)
-            loss.backward()
-            optimizer.step()
-            total += loss.item() * len(batch)
+            batch = gray[order[start : start + config.batch_size]]
+            total += reconstruction_step(model, optimizer, batch) * len(batch)
             bar.update(len(batch))
         model.eval()
         history.append(

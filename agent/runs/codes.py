@@ -1,8 +1,8 @@
 """Latent codes of a move's samples: encoded as they arrive, or looked up on a replay.
 
-The CAE is frozen during a run, so on a recorded grid every image is encoded once at the
-start and each sample's code is read by its ``grid_index``; live samples are encoded
-as they are rendered.
+With a frozen CAE (the paper) on a recorded grid, every image is encoded once at the start
+and each sample's code is read by its ``grid_index``; live samples, and every sample of a
+run whose CAE trains online, are encoded as they arrive.
 """
 
 from __future__ import annotations
@@ -27,9 +27,9 @@ class RecordedGrid(Protocol):
 class SampleCodes:
     """``codes(samples)`` -> (N, 32) float32 codes of a move's samples."""
 
-    def __init__(self, sim: Simulator, cae: CAE) -> None:
+    def __init__(self, sim: Simulator, cae: CAE, frozen: bool = True) -> None:
         self.cae = cae
-        self.table = cae.encode(sim.recorded_gray()) if isinstance(sim, RecordedGrid) else None
+        self.table = cae.encode(sim.recorded_gray()) if frozen and isinstance(sim, RecordedGrid) else None
 
     def __call__(self, samples: Samples) -> np.ndarray:
         if self.table is not None and samples.grid_index is not None:

@@ -56,13 +56,16 @@ def git_commit() -> str | None:
     return commit + ("+dirty" if status.strip() else "")
 
 
-def provenance(cae_checkpoint: Path, gray: np.ndarray, positions_mm: np.ndarray) -> dict:
-    """Package versions, the code's git commit, the CAE checkpoint (path and content hash)
-    and the content hash of the image set the goals and test set come from."""
+def provenance(cae_checkpoint: Path | None, gray: np.ndarray, positions_mm: np.ndarray) -> dict:
+    """Package versions, the code's git commit, the CAE checkpoint (path and content hash;
+    None for a CAE started from random weights) and the content hash of the image set the
+    goals and test set come from."""
     return {
         "python": platform.python_version(),
         "versions": package_versions(),
         "git_commit": git_commit(),
-        "cae_checkpoint": {"path": str(cae_checkpoint), "sha256": file_sha256(cae_checkpoint)},
+        "cae_checkpoint": None
+        if cae_checkpoint is None
+        else {"path": str(cae_checkpoint), "sha256": file_sha256(cae_checkpoint)},
         "image_set_sha256": arrays_sha256(gray, positions_mm),
     }

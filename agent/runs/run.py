@@ -23,6 +23,7 @@ from tqdm import tqdm
 from agent.learner.goals import choose_goals
 from agent.learner.loop import Log, LoopState, Targets, new_state, run_iterations
 from agent.learner.motor import MotorSpace
+from agent.learner.online_cae import OnlineCAE, random_cae
 from agent.learner.simulator import Simulator
 from agent.learner.som import OnlineGoals
 from agent.networks.cae import CAE, IMAGE_SIZE
@@ -39,7 +40,7 @@ from agent.runs.checkpoint import (
 from agent.runs.config import RunConfig, load_config, to_dict, to_toml
 from agent.runs.data import ImageSet
 from agent.runs.provenance import provenance
-from agent.runs.run_inputs import image_set, make_simulator, trained_cae
+from agent.runs.run_inputs import cae_preset, image_set, make_simulator, trained_cae
 
 if TYPE_CHECKING:
     from agent.recording import RerunOptions
@@ -231,9 +232,15 @@ def _prepare(config: RunConfig, sim: Simulator, progress: bool) -> tuple[CAE, Lo
         )
     images = image_set(config, sim, progress)
     sim.render_at(0.0, 0.0)  # home: rendering the image set on first use moved the camera
-    cae = trained_cae(config, images, progress)
+    if config.cae.online_start == "random":
+        cae = random_cae(cae_preset(config), config.seed)
+    else:
+        cae = trained_cae(config, images, progress)
     state = new_state(config)
     targets, saved = make_targets(config, images, cae, state.rngs["setup"], MotorSpace(*sim.workspace_mm))
+    if config.cae.online:
+        test_gray = images.gray[saved["test_index"]]
+        state.online_cae = OnlineCAE(cae, config.cae, saved["goal_gray"], test_gray, config.seed)
     if config.goals.strategy == "som-online":
         goals = config.goals
         state.moving_goals = OnlineGoals(
