@@ -75,6 +75,7 @@ class Log:
     eval_memory_fill: list[int] = field(default_factory=list)
     eval_cae_test_loss: list[float] = field(default_factory=list)  # cae.online only
     eval_cae_recent_loss: list[float] = field(default_factory=list)  # cae.online only
+    eval_forward_mean_predictor_mse: list[float] = field(default_factory=list)  # cae.online only
     seconds: dict[str, float] = field(default_factory=lambda: dict.fromkeys(("render", "encode", "fit"), 0.0))
 
     def arrays(self) -> dict[str, np.ndarray]:
@@ -111,6 +112,9 @@ class Log:
             {
                 "eval_cae_test_loss": stack(self.eval_cae_test_loss, (), np.float64),
                 "eval_cae_recent_loss": stack(self.eval_cae_recent_loss, (), np.float64),
+                "eval_forward_mean_predictor_mse": stack(
+                    self.eval_forward_mean_predictor_mse, (), np.float64
+                ),
             }
             if self.eval_cae_test_loss
             else {}
@@ -213,6 +217,7 @@ def evaluate(state: LoopState, targets: Targets) -> None:
         test_loss, recent_loss = state.online_cae.losses()
         log.eval_cae_test_loss.append(test_loss)
         log.eval_cae_recent_loss.append(recent_loss)
+        log.eval_forward_mean_predictor_mse.append(targets.forward_baseline)
     test_motor = torch.from_numpy(targets.test_motor).float()
     test_codes = torch.from_numpy(targets.test_codes).float()
     forward_error = float((state.forward.predict(test_motor) - test_codes).pow(2).sum(1).mean())

@@ -15,9 +15,11 @@ from scipy.spatial import ConvexHull, QhullError  # noqa: E402
 
 from agent.learner.metrics import mean_predictor_mse, r_squared  # noqa: E402
 from agent.learner.motor import MotorSpace  # noqa: E402
+from agent.learner.online_cae import cae_from_state  # noqa: E402
 from agent.networks.cae import CAE, load_cae  # noqa: E402
 from agent.runs import run_files
 from agent.runs.checkpoint import atomic_write, load_npz  # noqa: E402
+from agent.runs.config import load_config  # noqa: E402
 
 PAPER_SNAPSHOTS = (50, 1000, 2000, 3000, 4000, 5000)
 
@@ -120,12 +122,19 @@ def learning_progress(metrics: dict, path: Path) -> None:
 
 def mse_curves(metrics: dict, setup: dict, path: Path) -> None:
     """Forward (latent) and inverse (normalised motor) test-set MSE over iterations, each
-    with the MSE of predicting the test-set mean; then R² of both (0 = that mean predictor)."""
-    baselines = {
-        "forward": mean_predictor_mse(setup["test_code"]),
-        "inverse": mean_predictor_mse(MotorSpace.of_setup(setup).to_motor(setup["test_position_mm"])),
-    }
+    with the MSE of predicting the test-set mean; then R² of both (0 = that mean predictor).
+    With an online CAE the test codes, and so the forward baseline, change during the run."""
     iterations = metrics["eval_iteration"]
+    baselines = {
+        "forward": metrics.get(
+            "eval_forward_mean_predictor_mse",
+            np.full(len(iterations), mean_predictor_mse(setup["test_code"])),
+        ),
+        "inverse": np.full(
+            len(iterations),
+            mean_predictor_mse(MotorSpace.of_setup(setup).to_motor(setup["test_position_mm"])),
+        ),
+    }
     figure, axes = new_figure(1, 3, (13.5, 3.2))
     for axis, model, title in (
         (axes[0], "forward", "forward model (latent)"),
@@ -133,7 +142,7 @@ def mse_curves(metrics: dict, setup: dict, path: Path) -> None:
     ):
         mse = metrics[f"eval_{model}_mse"]
         axis.plot(iterations, mse, label="model")
-        axis.axhline(baselines[model], color="k", ls="--", lw=1, label="predict the test mean")
+        axis.plot(iterations, baselines[model], color="k", ls="--", lw=1, label="predict the test mean")
         axis.set(title=title, xlabel="iteration", ylabel="test MSE", yscale="log")
         axis.legend(fontsize=7)
         axes[2].plot(iterations, r_squared(mse, baselines[model]), label=model)
@@ -142,6 +151,18 @@ def mse_curves(metrics: dict, setup: dict, path: Path) -> None:
     axes[2].set(title="R² on the test set", xlabel="iteration", ylabel="R² = 1 - MSE / baseline")
     axes[2].set_ylim(max(low, -1.0), 1.0)
     axes[2].legend(fontsize=7)
+    save_figure(figure, path)
+
+
+def online_cae_losses(metrics: dict, path: Path) -> None:
+    """``cae.online``: the CAE's reconstruction loss over the run, on the test images and on
+    the buffer of recent camera images it trains on."""
+    figure, axis = new_figure(1, 1, (5.0, 3.2))
+    iterations = metrics["eval_iteration"]
+    axis.plot(iterations, metrics["eval_cae_test_loss"], label="test images")
+    axis.plot(iterations, metrics["eval_cae_recent_loss"], label="recent camera images (its buffer)")
+    axis.set(title="online CAE", xlabel="iteration", ylabel="reconstruction MSE per pixel", yscale="log")
+    axis.legend(fontsize=7)
     save_figure(figure, path)
 
 
@@ -179,10 +200,15 @@ def moving_goals(metrics: dict, setup: dict, decoded: np.ndarray | None, path: P
 
 
 def _run_cae(run_dir: Path) -> CAE | None:
-    """The CAE a run used, from its provenance (summary.json), when that file is still here."""
+    """The CAE a run ended with: an online CAE from its checkpoint, a frozen one from its
+    provenance (summary.json), when those files are still here."""
     summary = run_dir / run_files.SUMMARY
     if not summary.is_file():
         return None
+    if load_config(run_dir / run_files.CONFIG).cae.online:
+        from agent.runs.run import load_run_checkpoint  # the run module only for online runs
+
+        return cae_from_state(load_run_checkpoint(run_dir / run_files.CHECKPOINT)["state"]["online_cae"])
     path = Path(json.loads(summary.read_text())["provenance"]["cae_checkpoint"]["path"])
     return load_cae(path) if path.is_file() else None
 
@@ -203,6 +229,9 @@ def run_figures(run_dir: Path) -> list[Path]:
     goal_predictions(metrics, setup, paths[1])
     learning_progress(metrics, paths[2])
     mse_curves(metrics, setup, paths[3])
+    if "eval_cae_test_loss" in metrics:
+        paths.append(out / "online_cae.png")
+        online_cae_losses(metrics, paths[-1])
     if "eval_som_code" in metrics:
         cae = _run_cae(run_dir)
         decoded = cae.decode(metrics["eval_som_code"][-1]) if cae is not None else None
