@@ -59,7 +59,7 @@ def test_a_fit_batch_every_16_new_samples():
     sizes = [5, 7, 3, 20, 1, 30]
     batches = [batcher.push(*samples(n, sum(sizes[:i]))) for i, n in enumerate(sizes)]
     assert [len(b) for b in batches] == [0, 0, 0, 2, 0, 2]
-    flat = np.concatenate([m[:, 0] for batch in batches for m, _ in batch])
+    flat = np.concatenate([m[:, 0] for batch in batches for m, _, _ in batch])
     np.testing.assert_array_equal(flat, np.arange(64))  # every sample in exactly one batch, in order
     assert len(batcher.motor) == sum(sizes) - 64
 

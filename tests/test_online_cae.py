@@ -60,18 +60,18 @@ def test_reencoding_gives_memory_batcher_and_goals_the_current_encoders_codes(as
     np.testing.assert_allclose(online.goal_codes, online.cae.encode(gray[:9]))
 
 
-def test_a_random_start_needs_the_online_cae():
-    with pytest.raises(ValueError, match="cae.online_start = 'random' needs cae.online = true"):
-        with_overrides(RunConfig(), {"cae.online_start": "random"})
+def test_bad_online_cae_settings_are_refused_by_name():
+    with pytest.raises(ValueError, match="cae.checkpoint = 'x.pt' is unused with cae.start = 'random'"):
+        with_overrides(RunConfig(), {"cae.start": "random", "cae.checkpoint": "x.pt"})
     with pytest.raises(ValueError, match="cae.online_buffer"):
         with_overrides(RunConfig(), {"cae.online": True, "cae.online_buffer": 0})
 
 
 def run_options(assets, **online: object) -> list[str]:
     """A 60-iteration replay run on the test assets; ``online`` adds ``cae.<key>`` settings."""
-    settings = {
+    pretrained = {} if online.get("start") == "random" else {"cae.checkpoint": assets / "cae" / "cae.pt"}
+    settings = pretrained | {
         "data.images": assets / "images.npz",
-        "cae.checkpoint": assets / "cae" / "cae.pt",
         "simulator.kind": "replay",
         "simulator.dataset": assets / "images.npz",
         "simulator.spacing_mm": 10.0,
@@ -93,7 +93,7 @@ def arrays(path) -> dict:
 def test_an_online_cae_run_learns_its_images_and_a_killed_run_resumes_identically(assets, tmp_path):
     whole = tmp_path / "whole"
     process = lettuce_agent(
-        "run", "-o", str(whole), "--quiet", *run_options(assets, **ONLINE, online_start="random")
+        "run", "-o", str(whole), "--quiet", *run_options(assets, **ONLINE, start="random")
     )
     assert process.wait() == 0, process.stderr.read().decode()
     reference = arrays(whole / "metrics.npz")
@@ -108,7 +108,7 @@ def test_an_online_cae_run_learns_its_images_and_a_killed_run_resumes_identicall
     assert drawn["mse.png"].stat().st_size > 10_000
 
     killed = tmp_path / "killed"
-    options = run_options(assets, **ONLINE, online_start="random")
+    options = run_options(assets, **ONLINE, start="random")
     kill_after_first_checkpoint(killed, "run", "-o", str(killed), "--quiet", *options)
     resume_run(killed, progress=False)
     resumed = arrays(killed / "metrics.npz")

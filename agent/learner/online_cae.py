@@ -32,7 +32,7 @@ def online_seed(run_seed: int) -> np.random.SeedSequence:
 
 
 def random_cae(preset: str, run_seed: int) -> CAE:
-    """A CAE of ``preset`` with seeded random weights (``cae.online_start = "random"``)."""
+    """A CAE of ``preset`` with seeded random weights (``cae.start = "random"``)."""
     with torch.random.fork_rng():
         torch.manual_seed(int(online_seed(run_seed).generate_state(1)[0]))
         model = CAE(preset)

@@ -99,8 +99,10 @@ class CAEConfig:
     online: bool = False
     """Keep training the CAE during the run on what the camera sees (agent.learner.online_cae);
     the paper's CAE is frozen."""
-    online_start: str = "pretrained"
-    """``cae.online``: start from the CAE above (``pretrained``) or from random weights (``random``)."""
+    start: str = "pretrained"
+    """The CAE's weights at the start: ``pretrained`` (the checkpoint or cached CAE above) or
+    ``random`` (seeded random weights: frozen, a random-features baseline; online, a CAE
+    that learns only from what the camera sees)."""
     online_steps: int = 1
     """``cae.online``: Adam steps on the CAE per fit of the forward and inverse models."""
     online_batch: int = 32
@@ -117,15 +119,16 @@ class CAEConfig:
         _check_choice("cae", "preset", self.preset, ("auto", *PRESETS))
         _check_range("cae", "epochs", self.epochs, 1)
         _check_range("cae", "batch_size", self.batch_size, 1)
-        _check_choice("cae", "online_start", self.online_start, ("pretrained", "random"))
+        _check_choice("cae", "start", self.start, ("pretrained", "random"))
         _check_range("cae", "online_steps", self.online_steps, 1)
         _check_range("cae", "online_batch", self.online_batch, 1)
         _check_range("cae", "online_lr", self.online_lr, 1e-12)
         _check_range("cae", "online_buffer", self.online_buffer, 1)
         _check_range("cae", "online_reencode_every", self.online_reencode_every, 1)
-        if self.online_start == "random" and not self.online:
+        if self.start == "random" and self.checkpoint:
             raise ValueError(
-                "cae.online_start = 'random' needs cae.online = true (a frozen random CAE learns nothing)"
+                f"cae.checkpoint = {self.checkpoint!r} is unused with cae.start = 'random'; "
+                "leave cae.checkpoint empty or set cae.start = 'pretrained'"
             )
 
 

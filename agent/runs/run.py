@@ -232,7 +232,7 @@ def _prepare(config: RunConfig, sim: Simulator, progress: bool) -> tuple[CAE, Lo
         )
     images = image_set(config, sim, progress)
     sim.render_at(0.0, 0.0)  # home: rendering the image set on first use moved the camera
-    if config.cae.online_start == "random":
+    if config.cae.start == "random":
         cae = random_cae(cae_preset(config), config.seed)
     else:
         cae = trained_cae(config, images, progress)
