@@ -3,6 +3,8 @@ and whole runs from the CLI with a SIGKILL and a resume."""
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 from killed_runs import kill_after_first_checkpoint, lettuce_agent
@@ -11,9 +13,11 @@ from agent.learner.memory import EpisodicMemory, FitBatcher
 from agent.learner.online_cae import ImageBuffer, OnlineCAE, random_cae
 from agent.networks.cae_train import held_out_mse
 from agent.results.figures import run_figures
+from agent.results.report import write_report
 from agent.runs.config import CAEConfig, RunConfig, with_overrides
 from agent.runs.data import load_images
 from agent.runs.run import resume_run
+from agent.runs.sweep import load_sweep, run_sweep
 
 
 def test_the_buffer_keeps_the_most_recent_images_and_round_trips():
@@ -70,15 +74,19 @@ def test_bad_online_cae_settings_are_refused_by_name():
 def run_options(assets, **online: object) -> list[str]:
     """A 60-iteration replay run on the test assets; ``online`` adds ``cae.<key>`` settings."""
     pretrained = {} if online.get("start") == "random" else {"cae.checkpoint": assets / "cae" / "cae.pt"}
-    settings = pretrained | {
-        "data.images": assets / "images.npz",
-        "simulator.kind": "replay",
-        "simulator.dataset": assets / "images.npz",
-        "simulator.spacing_mm": 10.0,
-        "loop.metrics_every": 10,
-        "loop.checkpoint_every": 20,
-        "iterations": 60,
-    } | {f"cae.{key}": value for key, value in online.items()}
+    settings = (
+        pretrained
+        | {
+            "data.images": assets / "images.npz",
+            "simulator.kind": "replay",
+            "simulator.dataset": assets / "images.npz",
+            "simulator.spacing_mm": 10.0,
+            "loop.metrics_every": 10,
+            "loop.checkpoint_every": 20,
+            "iterations": 60,
+        }
+        | {f"cae.{key}": value for key, value in online.items()}
+    )
     return [option for key, value in settings.items() for option in ("--set", f"{key}={value}")]
 
 
@@ -126,3 +134,37 @@ def test_an_online_cae_from_the_pretrained_start_changes_the_codes(assets, tmp_p
     assert "eval_cae_test_loss" not in a
     np.testing.assert_array_equal(a["eval_forward_r2"][0], b["eval_forward_r2"][0])  # same start
     assert not np.array_equal(a["eval_forward_r2"], b["eval_forward_r2"])
+
+
+def test_a_report_compares_online_with_frozen_against_the_current_encoders_baseline(assets, tmp_path):
+    sweep = tmp_path / "online.toml"
+    sweep.write_text(
+        f"""
+base = "one-slot-adam"
+seeds = [0, 1]
+[grid]
+"cae.online" = [false, true]
+[set]
+iterations = 40
+"simulator.kind" = "replay"
+"simulator.dataset" = "{assets / "images.npz"}"
+"data.images" = "{assets / "images.npz"}"
+"cae.checkpoint" = "{assets / "cae" / "cae.pt"}"
+"memory.mem_size" = 2
+"loop.metrics_every" = 10
+"""
+    )
+    run_sweep(load_sweep(sweep), tmp_path / "runs", workers=2, progress=False)
+    written = write_report(tmp_path / "runs", tmp_path / "report")
+    rows = {(row["config"], row["model"]): row for row in written["rows"]}
+    for config in ("online-False", "online-True"):
+        runs = [arrays(tmp_path / "runs" / config / f"seed-{s}" / "metrics.npz") for s in (0, 1)]
+        logged = np.mean([m["eval_forward_r2"][-1] for m in runs])  # as each run logged it
+        assert rows[(config, "forward")]["final_r2"]["mean"] == pytest.approx(logged)
+    online_loss = [arrays(tmp_path / "runs" / "online-True" / f"seed-{s}" / "metrics.npz") for s in (0, 1)]
+    assert rows[("online-True", "forward")]["cae_test_loss"]["mean"] == pytest.approx(
+        np.mean([m["eval_cae_test_loss"][-1] for m in online_loss])
+    )
+    assert rows[("online-False", "forward")]["cae_test_loss"] is None
+    assert {(t["config"], t["versus"]) for t in written["comparisons"]} == {("online-True", "online-False")}
+    assert any(Path(name).name == "online_cae_online_cae.png" for name in written["figures"])

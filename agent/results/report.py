@@ -39,6 +39,8 @@ REFERENCES = (
     ("interest.mode", "lp"),
     ("memory.p_em", 0.1),
     ("goals.strategy", "dataset"),
+    ("cae.online", False),
+    ("cae.start", "pretrained"),
 )
 TESTED = ("final_r2", "mean_r2", "roughness")
 
@@ -52,16 +54,17 @@ class ConfigResult:
     seeds: list[int]
     iterations: np.ndarray  # (E,) evaluation iterations, shared by the seeds
     mse: dict[str, np.ndarray]  # model -> (seeds, E) test MSE
-    baseline: dict[str, np.ndarray]  # model -> (seeds,) MSE of predicting the test-set mean
+    baseline: dict[str, np.ndarray]  # model -> (seeds, E) MSE of predicting the test-set mean
     goal_error_mm: np.ndarray  # (seeds, E) mean distance of the goal predictions to the goals
     run_dirs: list[Path]
     loop_seconds: np.ndarray  # (seeds,) each run's own loop time over all its sessions
     config: RunConfig  # of the first seed (the others differ only in their seed)
     spread: np.ndarray  # (seeds,) how evenly the run's samples cover the workspace (0..1)
+    cae_test_loss: np.ndarray | None  # (seeds,) final reconstruction MSE of an online CAE
 
     def r2(self, model: str) -> np.ndarray:
         """(seeds, E) R² = 1 - MSE / mean-predictor MSE, each seed against its own test set."""
-        return r_squared(self.mse[model], self.baseline[model][:, None])
+        return r_squared(self.mse[model], self.baseline[model])
 
     def per_seed(self, model: str, statistic: str) -> np.ndarray:
         """(seeds,) one number per run: ``final_r2``, ``mean_r2`` (over the run) or ``roughness``."""
@@ -108,12 +111,15 @@ def collect(out_dir: Path) -> list[ConfigResult]:
                 [r.seed for r in mine],
                 iterations,
                 {m: np.stack([v[f"eval_{m}_mse"] for v in loaded]) for m in MODELS},
-                {m: np.array([v[f"{m}_baseline"] for v in loaded]) for m in MODELS},
+                {m: np.stack([v[f"{m}_baseline"] for v in loaded]) for m in MODELS},
                 np.stack([v["goal_error_mm"] for v in loaded]),
                 [r.run_dir for r in mine],
                 np.array([_loop_seconds(r.run_dir) for r in mine]),
                 mine[0].config,
                 np.array([v["spread"] for v in loaded]),
+                np.array([v["eval_cae_test_loss"][-1] for v in loaded])
+                if mine[0].config.cae.online
+                else None,
             )
         )
     if not results:
@@ -130,7 +136,7 @@ def _loop_seconds(run_dir: Path) -> float:
 def _load_run(run: PlannedRun) -> dict[str, np.ndarray]:
     """The evaluation series of a run and its mean-predictor baselines (from its test set)."""
     values = {}
-    for name, keys in (
+    for name, *keys in (
         (
             run_files.METRICS,
             (
@@ -140,13 +146,20 @@ def _load_run(run: PlannedRun) -> dict[str, np.ndarray]:
                 "eval_goal_prediction",
                 "sample_position_mm",
             ),
+            ("eval_forward_mean_predictor_mse", "eval_cae_test_loss"),
         ),
-        (run_files.SETUP, ("test_code", "test_position_mm", "goal_position_mm")),
+        (run_files.SETUP, ("test_code", "test_position_mm", "goal_position_mm"), ("workspace_mm",)),
     ):
-        values |= load_npz(run.run_dir / name, "resume or rerun that run", keys, ("workspace_mm",))
+        values |= load_npz(run.run_dir / name, "resume or rerun that run", *keys)
     motor = MotorSpace.of_setup(values)
-    values["forward_baseline"] = mean_predictor_mse(values["test_code"])
-    values["inverse_baseline"] = mean_predictor_mse(motor.to_motor(values["test_position_mm"]))
+    evaluations = len(values["eval_iteration"])
+    # an online CAE's test codes change during the run, and with them the forward baseline
+    values["forward_baseline"] = values.pop(
+        "eval_forward_mean_predictor_mse", np.full(evaluations, mean_predictor_mse(values["test_code"]))
+    )
+    values["inverse_baseline"] = np.full(
+        evaluations, mean_predictor_mse(motor.to_motor(values["test_position_mm"]))
+    )
     offset = motor.to_mm(values["eval_goal_prediction"]) - values["goal_position_mm"]
     values["goal_error_mm"] = np.linalg.norm(offset, axis=2).mean(axis=1)
     values["spread"] = sample_spread(values.pop("sample_position_mm"), motor.low_mm, motor.high_mm)
@@ -171,11 +184,13 @@ def summary_rows(results: list[ConfigResult]) -> list[dict]:
                 "model": model,
                 "seeds": len(result.seeds),
                 "final_mse": _mean_sd_ci(result.mse[model][:, -1]),
-                "mean_predictor_mse": _mean_sd_ci(result.baseline[model]),
+                "mean_predictor_mse": _mean_sd_ci(result.baseline[model][:, -1]),
             }
             row |= {statistic: _mean_sd_ci(result.per_seed(model, statistic)) for statistic in TESTED}
             row["goal_error_mm"] = _mean_sd_ci(result.goal_error_mm[:, -1]) if model == "inverse" else None
             row["spread"] = _mean_sd_ci(result.spread)
+            online = result.cae_test_loss is not None and model == "forward"
+            row["cae_test_loss"] = _mean_sd_ci(result.cae_test_loss) if online else None
             row["loop_seconds_min"] = float(result.loop_seconds.min())
             row["loop_seconds_max"] = float(result.loop_seconds.max())
             rows.append(row)
@@ -245,15 +260,17 @@ def _cell(stat: dict | None, digits: int = 3) -> str:
 def _markdown(rows: list[dict], tests: list[dict]) -> str:
     lines = [
         "| config | model | seeds | final MSE | mean predictor MSE | final R² | mean R² over run "
-        "| roughness of R² | final goal error (mm) | spread of samples | loop time per run (s) |",
-        "|---|---|---|---|---|---|---|---|---|---|---|",
+        "| roughness of R² | final goal error (mm) | spread of samples | online CAE test reconstruction MSE "
+        "| loop time per run (s) |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for row in rows:
         lines.append(
             f"| {row['config']} | {row['model']} | {row['seeds']} | {_cell(row['final_mse'], 4)} "
             f"| {_cell(row['mean_predictor_mse'], 4)} | {_cell(row['final_r2'], 2)} "
             f"| {_cell(row['mean_r2'], 2)} | {_cell(row['roughness'], 2)} | {_cell(row['goal_error_mm'])} "
-            f"| {_cell(row['spread'], 2)} | {row['loop_seconds_min']:.0f}–{row['loop_seconds_max']:.0f} |"
+            f"| {_cell(row['spread'], 2)} | {_cell(row['cae_test_loss'], 2)} "
+            f"| {row['loop_seconds_min']:.0f}–{row['loop_seconds_max']:.0f} |"
         )
     if tests:
         lines += [
@@ -281,7 +298,7 @@ def _flat(row: dict) -> dict:
         elif key.endswith("ci95"):
             ci = value or (None, None)
             flat |= {f"{key}_low": ci[0], f"{key}_high": ci[1]}
-        elif value is None and key == "goal_error_mm":
+        elif value is None and key in ("goal_error_mm", "cae_test_loss"):
             flat |= {f"{key}_{part}": None for part in ("mean", "sd", "ci95_low", "ci95_high")}
         else:
             flat[key] = value
@@ -333,7 +350,7 @@ def _mse_figure(group: list[ConfigResult], varied: str, label: str, path: Path) 
             colour = _band(
                 mse_axis, result.iterations, result.mse[model], f"{short} = {result.point[varied]}"
             )
-            mse_axis.axhline(result.baseline[model].mean(), color=colour, ls=":", lw=1)
+            mse_axis.plot(result.iterations, result.baseline[model].mean(0), color=colour, ls=":", lw=1)
             _band(r2_axis, result.iterations, result.r2(model), f"{short} = {result.point[varied]}")
         mse_axis.set(
             xlabel="iteration",
@@ -365,10 +382,12 @@ def write_report(out_dir: Path, report_dir: Path) -> dict:
     with_memory = [r for r in results if r.config.memory.mem_size > 0]
     without = [r for r in results if r.config.memory.mem_size == 0]
     moving_goals = [r for r in results if r.config.goals.strategy == "som-online"]
+    online_cae = [r for r in results if r.config.cae.online]
     for tag, chosen in (
         ("with_memory", with_memory),
         ("without_memory", without),
         ("som_online", moving_goals),
+        ("online_cae", online_cae),
     ):
         if chosen:
             for drawn in figures.run_figures(chosen[0].run_dirs[0]):
