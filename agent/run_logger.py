@@ -54,6 +54,8 @@ SERIES = {
     "forward_r2": "series/r2/forward",
     "inverse_r2": "series/r2/inverse",
     "memory": "series/memory_fill",
+    "cae_test_loss": "series/cae_loss/test",  # cae.online runs only
+    "cae_recent_loss": "series/cae_loss/recent",
 }
 
 
@@ -127,6 +129,8 @@ class RunLogger:
             ("forward_r2", "forward R² (0: predicting the test mean)"),
             ("inverse_r2", "inverse R² (0: predicting the test mean)"),
             ("memory", "memory fill (samples)"),
+            ("cae_test_loss", "online CAE reconstruction MSE, test images"),
+            ("cae_recent_loss", "online CAE reconstruction MSE, recent camera images"),
         ):
             rec.log(SERIES[key], rr.SeriesLines(names=[name]), static=True)
 
@@ -181,10 +185,13 @@ class RunLogger:
             ("forward_r2", "eval_forward_r2"),
             ("inverse_r2", "eval_inverse_r2"),
             ("memory", "eval_memory_fill"),
+            ("cae_test_loss", "eval_cae_test_loss"),
+            ("cae_recent_loss", "eval_cae_recent_loss"),
         ):
-            rec.send_columns(
-                SERIES[key], indexes=index, columns=rr.Scalars.columns(scalars=arrays[column][chosen])
-            )
+            if column in arrays:
+                rec.send_columns(
+                    SERIES[key], indexes=index, columns=rr.Scalars.columns(scalars=arrays[column][chosen])
+                )
         for entity, column in (
             (INVERSE_PREDICTIONS, "eval_goal_prediction"),
             (MOVING_GOALS, "eval_som_prediction"),  # som-online runs only
@@ -237,6 +244,7 @@ def run_blueprint() -> rrb.Blueprint:
         rrb.TimeSeriesView(origin=SERIES["inverse"], name="inverse test MSE (normalised motor)"),
         rrb.TimeSeriesView(origin="series/r2", name="test R² (forward, inverse)"),
         rrb.TimeSeriesView(origin=SERIES["memory"], name="memory fill"),
+        rrb.TimeSeriesView(origin="series/cae_loss", name="online CAE reconstruction MSE"),
     )
     world = rrb.Spatial3DView(origin=WORLD, name="3D", overrides={WORLD_EXPLORED: accumulate})
     return rrb.Blueprint(

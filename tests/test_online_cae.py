@@ -8,6 +8,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 from killed_runs import kill_after_first_checkpoint, lettuce_agent
+from rrd_reading import read_recording
 
 from agent.learner.memory import EpisodicMemory, FitBatcher
 from agent.learner.online_cae import ImageBuffer, OnlineCAE, random_cae
@@ -114,6 +115,12 @@ def test_an_online_cae_run_learns_its_images_and_a_killed_run_resumes_identicall
     drawn = {path.name: path for path in run_figures(whole)}
     assert drawn["online_cae.png"].stat().st_size > 10_000
     assert drawn["mse.png"].stat().st_size > 10_000
+    recording = tmp_path / "view.rrd"
+    process = lettuce_agent("view", str(whole), "-q", "--rerun", f"save:{recording}")
+    assert process.wait() == 0, process.stderr.read().decode()
+    entities = read_recording(recording)
+    for entity in ("series/cae_loss/test", "series/cae_loss/recent"):
+        assert entities[entity].rows["Scalars"] == len(test_loss)  # one value per evaluation
 
     killed = tmp_path / "killed"
     options = run_options(assets, **ONLINE, start="random")
