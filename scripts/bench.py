@@ -17,6 +17,7 @@ import bench_datasets
 import bench_fit
 import bench_gantry
 import bench_grbl
+import bench_options
 import bench_plants
 import bench_rerun
 import bench_sweep
@@ -31,6 +32,7 @@ SECTIONS = {
     "rerun": bench_rerun,
     "sweep": bench_sweep,
     "grbl": bench_grbl,
+    "options": bench_options,
 }
 
 

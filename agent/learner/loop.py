@@ -299,7 +299,7 @@ def run_iterations(
         # 9-10. A fit of both models per batch of new samples, on the batch plus all of memory;
         # 11. then the batch goes to the episodic memory.
         fitted = time.perf_counter()
-        fits = 0
+        fits, cae_seconds = 0, 0.0
         gray = samples.gray if online is not None else None
         if online is not None:
             online.observe(gray)
@@ -313,10 +313,14 @@ def run_iterations(
                 state.inverse.fit(code, motor, state.shuffle)
                 state.forward.fit(motor, code, state.shuffle)
                 if online is not None:
+                    trained = time.perf_counter()
                     online.fit()
+                    cae_seconds += time.perf_counter() - trained
                 fits += 1
             memory.add(new_motor, new_codes, state.rngs["memory"], new_gray)
-        log.seconds["fit"] += time.perf_counter() - fitted
+        log.seconds["fit"] += time.perf_counter() - fitted - cae_seconds
+        if online is not None:
+            log.seconds["cae_fit"] = log.seconds.get("cae_fit", 0.0) + cae_seconds
         if state.moving_goals is not None:  # the goals follow what the camera saw
             state.moving_goals.observe(codes, state.iteration)
         # 12. Record, and repeat until the last iteration.
