@@ -17,10 +17,11 @@ import torch
 from agent.learner.interest import InterestModel
 from agent.learner.memory import EpisodicMemory, FitBatcher
 from agent.learner.metrics import mean_predictor_mse, r_squared
+from agent.learner.modalities import Modalities, choose_goal_and_modality, code_columns
 from agent.learner.motor import MotorSpace
 from agent.learner.simulator import Samples, Simulator
 from agent.learner.som import OnlineGoals
-from agent.networks.cae import CAE
+from agent.networks.cae import CAE, LATENT_SIZE
 from agent.networks.fused import FusedMLP
 from agent.networks.models import OnlineModel, forward_model, inverse_model
 from agent.runs.codes import SampleCodes
@@ -31,18 +32,24 @@ RNG_STREAMS = ("setup", "interest", "command", "memory")
 
 @dataclass
 class Targets:
-    """What the agent aims at and is tested on: goal codes and a test set with known positions."""
+    """What the agent aims at and is tested on: goal codes and a test set with known positions.
 
-    goal_codes: np.ndarray  # (G, 32)
+    Codes are those of every modality in use, side by side (agent.learner.modalities)."""
+
+    goal_codes: np.ndarray  # (G, 32 * M)
     goal_motor: np.ndarray  # (G, 2) normalised ground-truth positions of the goals
-    test_codes: np.ndarray  # (T, 32)
+    test_codes: np.ndarray  # (T, 32 * M)
     test_motor: np.ndarray  # (T, 2) normalised
     motor: MotorSpace  # how positions map to motor values
 
+    def code_baseline(self, modality: int = 0) -> float:
+        """Test MSE of predicting the test set's mean code in ``modality`` (their variance)."""
+        return mean_predictor_mse(self.test_codes[:, code_columns(modality)])
+
     @property
     def forward_baseline(self) -> float:
-        """Test MSE of predicting the test set's mean code (the variance of the test codes)."""
-        return mean_predictor_mse(self.test_codes)
+        """:meth:`code_baseline` of the first modality."""
+        return self.code_baseline(0)
 
     @property
     def inverse_baseline(self) -> float:
@@ -120,15 +127,23 @@ class LoopState:
     log: Log = field(default_factory=Log)
     iteration: int = 0
     moving_goals: OnlineGoals | None = None  # goals.strategy = "som-online"
+    modalities: Modalities | None = None  # modality.use other than "gray"
+
+    def models(self) -> list[tuple[OnlineModel | FusedMLP, OnlineModel | FusedMLP]]:
+        """(forward, inverse) of each modality in use, in order."""
+        more = self.modalities.more_models if self.modalities is not None else []
+        return [(self.forward, self.inverse), *more]
 
     def goal_codes(self, targets: Targets) -> np.ndarray:
         """The goals aimed at now: the fixed goal images' codes, or the online map's nodes."""
         return targets.goal_codes if self.moving_goals is None else self.moving_goals.codes
 
     def arrays(self) -> dict[str, np.ndarray]:
-        """What metrics.npz holds: the log's columns, and the moving goals' when there are any."""
+        """What metrics.npz holds: the log's columns, and the moving goals' and the modalities'
+        when there are any."""
         moving = self.moving_goals.arrays() if self.moving_goals is not None else {}
-        return self.log.arrays() | moving
+        modal = self.modalities.arrays() if self.modalities is not None else {}
+        return self.log.arrays() | moving | modal
 
     def state_dict(self) -> dict:
         return {
@@ -141,7 +156,11 @@ class LoopState:
             "shuffle": self.shuffle.get_state(),
             "log": self.log,
             "iteration": self.iteration,
-        } | ({"moving_goals": self.moving_goals.state_dict()} if self.moving_goals is not None else {})
+        } | {
+            name: part.state_dict()
+            for name, part in (("moving_goals", self.moving_goals), ("modalities", self.modalities))
+            if part is not None
+        }
 
     def load_state_dict(self, state: dict) -> None:
         self.forward.load_state_dict(state["forward"])
@@ -155,6 +174,8 @@ class LoopState:
         self.log, self.iteration = state["log"], state["iteration"]
         if self.moving_goals is not None:
             self.moving_goals.load_state_dict(state["moving_goals"])
+        if self.modalities is not None:
+            self.modalities.load_state_dict(state["modalities"])
 
 
 def online_model(network: torch.nn.Sequential, m: ModelsConfig) -> OnlineModel | FusedMLP:
@@ -169,36 +190,70 @@ def new_state(config: RunConfig) -> LoopState:
     rngs = {name: np.random.default_rng(seed) for name, seed in zip(RNG_STREAMS, seeds, strict=False)}
     torch.manual_seed(int(seeds[-2].generate_state(1)[0]))
     mem = config.memory
+    names = config.modality.names
+    models = [
+        (online_model(forward_model(), config.models), online_model(inverse_model(), config.models))
+        for _ in names
+    ]
+    code_size = LATENT_SIZE * len(names)
     return LoopState(
-        forward=online_model(forward_model(), config.models),
-        inverse=online_model(inverse_model(), config.models),
-        interest=InterestModel(config.goals.count, config.interest),
-        memory=EpisodicMemory(mem.mem_size * mem.batch, mem.p_em, mem.replacement),
-        batcher=FitBatcher(config.memory.batch, config.memory.update),
+        forward=models[0][0],
+        inverse=models[0][1],
+        interest=InterestModel(config.goals.count * len(names), config.interest),
+        memory=EpisodicMemory(mem.mem_size * mem.batch, mem.p_em, mem.replacement, code_size),
+        batcher=FitBatcher(config.memory.batch, config.memory.update, code_size),
         rngs=rngs,
         shuffle=torch.Generator().manual_seed(int(seeds[-1].generate_state(1)[0])),
+        modalities=None if names == ("gray",) else Modalities(names, models[1:]),
+    )
+
+
+def model_errors(
+    forward: OnlineModel | FusedMLP, inverse: OnlineModel | FusedMLP, targets: Targets, modality: int = 0
+) -> tuple[float, float, np.ndarray]:
+    """Test MSEs (mean squared Euclidean error per sample) of a modality's forward and inverse
+    models, and the inverse model's (G, 2) predictions of the goals' positions."""
+    columns = code_columns(modality)
+    test_motor = torch.from_numpy(targets.test_motor).float()
+    test_codes = torch.from_numpy(np.ascontiguousarray(targets.test_codes[:, columns])).float()
+    forward_error = float((forward.predict(test_motor) - test_codes).pow(2).sum(1).mean())
+    inverse_error = float((inverse.predict(test_codes) - test_motor).pow(2).sum(1).mean())
+    goal_codes = torch.from_numpy(np.ascontiguousarray(targets.goal_codes[:, columns])).float()
+    return forward_error, inverse_error, inverse.predict(goal_codes).numpy()
+
+
+def _goal_error_mm(goal_prediction: np.ndarray, targets: Targets) -> float:
+    """Mean distance in mm of predicted goal positions to the goals'."""
+    return float(
+        (np.linalg.norm(goal_prediction - targets.goal_motor, axis=1) * targets.motor.span_mm).mean()
     )
 
 
 def evaluate(state: LoopState, targets: Targets) -> None:
     """Log test-set MSEs (mean squared Euclidean error per sample), R² against the
-    mean predictor, and the goal predictions with their mean error in mm."""
-    test_motor = torch.from_numpy(targets.test_motor).float()
-    test_codes = torch.from_numpy(targets.test_codes).float()
-    forward_error = float((state.forward.predict(test_motor) - test_codes).pow(2).sum(1).mean())
-    inverse_error = float((state.inverse.predict(test_codes) - test_motor).pow(2).sum(1).mean())
-    goal_prediction = state.inverse.predict(torch.from_numpy(targets.goal_codes).float()).numpy()
+    mean predictor, and the goal predictions with their mean error in mm, all of the first
+    modality; with several modalities, also every modality's scores."""
+    forward_error, inverse_error, goal_prediction = model_errors(state.forward, state.inverse, targets)
     if state.moving_goals is not None:
         moving = torch.from_numpy(state.moving_goals.codes).float()
         state.moving_goals.record(state.inverse.predict(moving).double().numpy())
-    goal_error_mm = np.linalg.norm(goal_prediction - targets.goal_motor, axis=1) * targets.motor.span_mm
+    if state.modalities is not None:
+        scores = []
+        for modality, (forward, inverse) in enumerate(state.models()):
+            forward_mse, inverse_mse, prediction = model_errors(forward, inverse, targets, modality)
+            forward_r2 = r_squared(forward_mse, targets.code_baseline(modality))
+            inverse_r2 = r_squared(inverse_mse, targets.inverse_baseline)
+            scores.append(
+                [forward_mse, inverse_mse, forward_r2, inverse_r2, _goal_error_mm(prediction, targets)]
+            )
+        state.modalities.record(np.array(scores))
     log = state.log
     log.eval_iteration.append(state.iteration)
     log.eval_forward_mse.append(forward_error)
     log.eval_inverse_mse.append(inverse_error)
     log.eval_forward_r2.append(float(r_squared(forward_error, targets.forward_baseline)))
     log.eval_inverse_r2.append(float(r_squared(inverse_error, targets.inverse_baseline)))
-    log.eval_goal_error_mm.append(float(goal_error_mm.mean()))
+    log.eval_goal_error_mm.append(_goal_error_mm(goal_prediction, targets))
     log.eval_goal_prediction.append(goal_prediction)
     log.eval_memory_fill.append(state.memory.size)
 
@@ -226,14 +281,17 @@ def run_iterations(
     in order, after every iteration."""
     interest, memory, batcher, log = state.interest, state.memory, state.batcher, state.log
     fixed_goal_codes = torch.from_numpy(targets.goal_codes).float()
-    codes_of = SampleCodes(sim, cae)
+    models = state.models()
+    codes_of = SampleCodes(sim, cae) if state.modalities is None else state.modalities.codes_of(sim)
     fit_while_filling = config.memory.train_while_filling
     if state.iteration == 0 and not log.eval_iteration:
         evaluate(state, targets)
     while state.iteration < config.iterations:
         # 1. (set-up) the goals are encoded images; PE and LP start at 0 in the interest model.
-        # 2. The interest model picks a goal: max LP, or a random one.
-        goal, goal_random = interest.choose_goal(state.rngs["interest"])
+        # 2. The interest model picks a goal (and modality): max LP, or a random one.
+        goal, modality, goal_random = choose_goal_and_modality(interest, state.rngs["interest"], len(models))
+        forward, inverse = models[modality]
+        columns = code_columns(modality)
         # 3. The inverse model maps the goal's code to a command; noise or a random command
         # (always random while memory fills, if the models wait for a full memory).
         goal_codes = (
@@ -241,7 +299,7 @@ def run_iterations(
             if state.moving_goals is None
             else torch.from_numpy(state.goal_codes(targets)).float()
         )
-        predicted_motor = state.inverse.predict(goal_codes[goal : goal + 1])[0].double().numpy()
+        predicted_motor = inverse.predict(goal_codes[goal : goal + 1, columns])[0].double().numpy()
         if not np.isfinite(predicted_motor).all():
             raise ValueError(
                 f"the models diverged by iteration {state.iteration} (the inverse model's command "
@@ -251,7 +309,7 @@ def run_iterations(
         filling = not (fit_while_filling or memory.full)
         command, command_random = interest.command(predicted_motor, state.rngs["command"], filling)
         # 4. The forward model predicts the code at the command actually sent.
-        predicted_code = state.forward.predict(torch.from_numpy(command[None]).float())[0].numpy()
+        predicted_code = forward.predict(torch.from_numpy(command[None]).float())[0].numpy()
         # 5. The camera moves; every sample along the path is an observation.
         started = time.perf_counter()
         samples = sim.move_to(*targets.motor.to_mm(command), clip=True)
@@ -261,12 +319,13 @@ def run_iterations(
         log.seconds["render"] += encoded - started
         log.seconds["encode"] += time.perf_counter() - encoded
         # 7. PE against the image seen at the target (or, as the authors did, the goal's code).
-        reference = state.goal_codes(targets)[goal] if config.loop.pe == "goal" else codes[-1]
+        reference = (state.goal_codes(targets)[goal] if config.loop.pe == "goal" else codes[-1])[columns]
         pe = float(np.linalg.norm(predicted_code - reference))
         # 8. The goal's learning progress is updated with PE (the authors skipped random commands).
         if config.interest.lp_on_random_command or not command_random:
-            interest.update(goal, pe)
-        # 9-10. A fit of both models per batch of new samples, on the batch plus all of memory;
+            interest.update(goal * len(models) + modality, pe)
+        # 9-10. A fit of both models (of every modality) per batch of new samples, on the batch
+        # plus all of memory;
         # 11. then the batch goes to the episodic memory.
         fitted = time.perf_counter()
         fits = 0
@@ -275,8 +334,10 @@ def run_iterations(
                 memory_motor, memory_codes = memory.contents()
                 motor = torch.from_numpy(np.concatenate([new_motor, memory_motor]))
                 code = torch.from_numpy(np.concatenate([new_codes, memory_codes]))
-                state.inverse.fit(code, motor, state.shuffle)
-                state.forward.fit(motor, code, state.shuffle)
+                for m, (fit_forward, fit_inverse) in enumerate(models):
+                    part = code[:, code_columns(m)]
+                    fit_inverse.fit(part, motor, state.shuffle)
+                    fit_forward.fit(motor, part, state.shuffle)
                 fits += 1
             memory.add(new_motor, new_codes, state.rngs["memory"])
         log.seconds["fit"] += time.perf_counter() - fitted
@@ -290,6 +351,8 @@ def run_iterations(
         log.pe.append(pe)
         log.lp.append(interest.lp.copy())
         log.fits.append(fits)
+        if state.modalities is not None:
+            state.modalities.chosen.append(modality)
         log.sample_iteration.append(np.full(len(samples.positions_mm), state.iteration))
         log.sample_position_mm.append(np.asarray(samples.positions_mm, np.float64))
         state.iteration += 1

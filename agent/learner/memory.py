@@ -15,14 +15,17 @@ from agent.networks.models import MOTOR_SIZE
 
 
 class EpisodicMemory:
-    """Fixed-capacity store of samples; ``capacity`` 0 disables it."""
+    """Fixed-capacity store of samples; ``capacity`` 0 disables it. ``code_size``: the width of
+    a sample's codes (those of every modality in use, side by side)."""
 
-    def __init__(self, capacity: int, p_em: float, replacement: str = "paper") -> None:
+    def __init__(
+        self, capacity: int, p_em: float, replacement: str = "paper", code_size: int = LATENT_SIZE
+    ) -> None:
         self.capacity = capacity
         self.p_em = p_em
         self.replacement = replacement
         self.motor = np.zeros((capacity, MOTOR_SIZE), np.float32)
-        self.code = np.zeros((capacity, LATENT_SIZE), np.float32)
+        self.code = np.zeros((capacity, code_size), np.float32)
         self.size = 0
 
     def add(self, motor: np.ndarray, code: np.ndarray, rng: np.random.Generator) -> int:
@@ -66,11 +69,11 @@ class FitBatcher:
     observation on the last ``batch`` samples, all of which are offered to memory again.
     """
 
-    def __init__(self, batch: int, mode: str) -> None:
+    def __init__(self, batch: int, mode: str, code_size: int = LATENT_SIZE) -> None:
         self.batch = batch
         self.mode = mode
         self.motor = np.zeros((0, MOTOR_SIZE), np.float32)
-        self.code = np.zeros((0, LATENT_SIZE), np.float32)
+        self.code = np.zeros((0, code_size), np.float32)
 
     def push(self, motor: np.ndarray, code: np.ndarray) -> list[tuple[np.ndarray, np.ndarray]]:
         """Add one observation's samples; return the batches to fit on now, in order."""

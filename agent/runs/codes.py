@@ -1,4 +1,4 @@
-"""Latent codes of a move's samples: encoded as they arrive, or looked up on a replay.
+"""Latent codes of a move's samples in one modality: encoded as they arrive, or looked up on a replay.
 
 The CAE is frozen during a run, so on a recorded grid every image is encoded once at the
 start and each sample's code is read by its ``grid_index``; live samples are encoded
@@ -7,31 +7,37 @@ as they are rendered.
 
 from __future__ import annotations
 
-from typing import Protocol, runtime_checkable
+from typing import TYPE_CHECKING, Protocol, runtime_checkable
 
 import numpy as np
 
+from agent.learner.camera_images import modality_images
 from agent.learner.simulator import Samples, Simulator
 from agent.networks.cae import CAE
+
+if TYPE_CHECKING:
+    from lettuce_mj.datasets.grid import GridImages
 
 
 @runtime_checkable
 class RecordedGrid(Protocol):
     """A simulator that answers from recorded images; its samples carry ``grid_index``."""
 
-    def recorded_gray(self) -> np.ndarray:
-        """(N, H, W) uint8: every recorded image, in ``grid_index`` order."""
+    @property
+    def recorded(self) -> GridImages:
+        """Every recorded image by channel, in ``grid_index`` order."""
         ...
 
 
 class SampleCodes:
-    """``codes(samples)`` -> (N, 32) float32 codes of a move's samples."""
+    """``codes(samples)`` -> (N, 32) float32 codes of a move's samples in ``modality``."""
 
-    def __init__(self, sim: Simulator, cae: CAE) -> None:
-        self.cae = cae
-        self.table = cae.encode(sim.recorded_gray()) if isinstance(sim, RecordedGrid) else None
+    def __init__(self, sim: Simulator, cae: CAE, modality: str = "gray") -> None:
+        self.cae, self.modality = cae, modality
+        recorded = sim.recorded.images if isinstance(sim, RecordedGrid) else None
+        self.table = cae.encode(modality_images(recorded, modality)) if recorded is not None else None
 
     def __call__(self, samples: Samples) -> np.ndarray:
         if self.table is not None and samples.grid_index is not None:
             return self.table[samples.grid_index]
-        return self.cae.encode(samples.gray)
+        return self.cae.encode(modality_images(samples.images, self.modality))

@@ -17,19 +17,11 @@ from typing import Any
 from agent.learner.goals import GOAL_STRATEGIES
 from agent.networks.cae import PRESETS
 from agent.networks.cae_train import CAETrainConfig
+from agent.runs.config_checks import check_choice as _check_choice
+from agent.runs.config_checks import check_range as _check_range
+from agent.runs.modality_config import ModalityConfig
 
 CONFIG_DIR = Path(__file__).resolve().parents[1] / "configs"
-
-
-def _check_range(section: str, name: str, value: float, low: float, high: float = float("inf")) -> None:
-    if not low <= value <= high:
-        bound = f">= {low:g}" if high == float("inf") else f"in [{low:g}, {high:g}]"
-        raise ValueError(f"{section}.{name} = {value!r} is out of range; it must be {bound}")
-
-
-def _check_choice(section: str, name: str, value: str, choices: tuple[str, ...]) -> None:
-    if value not in choices:
-        raise ValueError(f"{section}.{name} = {value!r}; choose one of {', '.join(choices)}")
 
 
 @dataclass(frozen=True)
@@ -261,10 +253,16 @@ class RunConfig:
     models: ModelsConfig = field(default_factory=ModelsConfig)
     memory: MemoryConfig = field(default_factory=MemoryConfig)
     loop: LoopConfig = field(default_factory=LoopConfig)
+    modality: ModalityConfig = field(default_factory=ModalityConfig)
 
     def __post_init__(self) -> None:
         _check_range("run", "seed", self.seed, 0)
         _check_range("run", "iterations", self.iterations, 1)
+        if self.goals.strategy == "som-online" and len(self.modality.names) > 1:
+            raise ValueError(
+                f"goals.strategy = 'som-online' maps the codes of one modality; modality.use = "
+                f"{self.modality.use!r} has {len(self.modality.names)}: choose gray or depth"
+            )
 
 
 _TYPE_NAMES = {

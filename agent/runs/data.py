@@ -1,7 +1,8 @@
 """Image sets with known positions: the CAE's training images, the goals and the test set.
 
 An image set comes from a scan store (the replay's), an ``.npz`` with ``positions_mm`` and
-``gray``, or is rendered with ``render_at`` over a grid (:func:`render_grid`) and cached.
+``gray`` (and optionally ``depth``), or is rendered with ``render_at`` over a grid
+(:func:`render_grid`) and cached.
 """
 
 from __future__ import annotations
@@ -19,41 +20,51 @@ from agent.runs.checkpoint import load_npz, save_npz
 
 @dataclass
 class ImageSet:
-    """Grayscale images (N, H, W) uint8 and the (N, 2) camera positions in mm they were taken at."""
+    """Grayscale images (N, H, W) uint8 and the (N, 2) camera positions in mm they were taken at;
+    optionally depth images (N, H, W) float32 in metres."""
 
     positions_mm: np.ndarray
     gray: np.ndarray
+    depth: np.ndarray | None = None
 
     def __len__(self) -> int:
         return len(self.gray)
 
+    def channels(self) -> dict[str, np.ndarray]:
+        """The images by channel: gray, and depth when the set has it."""
+        return {"gray": self.gray} | ({"depth": self.depth} if self.depth is not None else {})
+
 
 def render_grid(sim: Simulator, spacing_mm: float, progress: bool = True) -> ImageSet:
-    """One image at every point of a square grid over the workspace, ``spacing_mm`` apart."""
+    """One image at every point of a square grid over the workspace, ``spacing_mm`` apart (with
+    depth too when ``sim`` renders it)."""
     low, high = sim.workspace_mm
     if not 0 < spacing_mm <= high - low:
         raise ValueError(f"grid spacing {spacing_mm} mm must be in (0, {high - low:g}]")
     axis = np.arange(low, high + 1e-9, spacing_mm)
     points = np.array([(x, y) for y in axis for x in axis])
-    gray = [
-        sim.render_at(x, y).gray[0]
+    rendered = [
+        sim.render_at(x, y).images
         for x, y in tqdm(points, desc="render grid", unit="img", disable=not progress)
     ]
-    return ImageSet(points, np.stack(gray))
+    gray = np.stack([images["gray"][0] for images in rendered])
+    depth = np.stack([images["depth"][0] for images in rendered]) if "depth" in rendered[0] else None
+    return ImageSet(points, gray, depth)
 
 
 def save_images(path: Path, images: ImageSet) -> None:
-    save_npz(path, {"positions_mm": images.positions_mm, "gray": images.gray})
+    save_npz(path, {"positions_mm": images.positions_mm} | images.channels())
 
 
 def load_images(path: Path) -> ImageSet:
-    """An image set from an ``.npz`` with ``gray`` (N, 64, 64) uint8 (the CAE's input size) and
-    ``positions_mm`` (N, 2)."""
+    """An image set from an ``.npz`` with ``gray`` (N, 64, 64) uint8 (the CAE's input size),
+    ``positions_mm`` (N, 2) and optionally ``depth`` (N, 64, 64) in metres."""
     arrays = load_npz(
         path,
         "the agent needs 64x64 grayscale images ('gray') with the camera position of each in mm "
         "('positions_mm'), as `numpy.savez` arrays; or give a `lettuce-mj scan` store instead",
         ("gray", "positions_mm"),
+        optional=("depth",),
     )
     gray, positions = arrays["gray"], arrays["positions_mm"]
     size = IMAGE_SIZE
@@ -65,4 +76,7 @@ def load_images(path: Path) -> ImageSet:
         raise ValueError(
             f"image set {path}: 'positions_mm' is {positions.shape}, expected finite ({len(gray)}, 2)"
         )
-    return ImageSet(positions.astype(np.float64), gray)
+    depth = arrays.get("depth")
+    if depth is not None and depth.shape != gray.shape:
+        raise ValueError(f"image set {path}: 'depth' is {depth.shape}, expected {gray.shape} as 'gray'")
+    return ImageSet(positions.astype(np.float64), gray, None if depth is None else depth.astype(np.float32))

@@ -12,6 +12,7 @@ A run directory holds::
 from __future__ import annotations
 
 import time
+from collections.abc import Sequence
 from contextlib import nullcontext
 from pathlib import Path
 from typing import TYPE_CHECKING
@@ -38,8 +39,9 @@ from agent.runs.checkpoint import (
 )
 from agent.runs.config import RunConfig, load_config, to_dict, to_toml
 from agent.runs.data import ImageSet
+from agent.runs.modality_inputs import modality_codes, modality_setup
 from agent.runs.provenance import provenance
-from agent.runs.run_inputs import image_set, make_simulator, trained_cae
+from agent.runs.run_inputs import image_set, make_simulator, modality_caes
 
 if TYPE_CHECKING:
     from agent.recording import RerunOptions
@@ -53,16 +55,23 @@ def _is_run_file(name: str) -> bool:
 
 
 def make_targets(
-    config: RunConfig, images: ImageSet, cae: CAE, rng: np.random.Generator, motor: MotorSpace
+    config: RunConfig,
+    images: ImageSet,
+    cae: CAE,
+    rng: np.random.Generator,
+    motor: MotorSpace,
+    more_caes: Sequence[CAE] = (),
 ) -> tuple[Targets, dict]:
     """Test set (seeded, disjoint from the goals) and goals from the image set, as motor values
-    in ``motor``; also the arrays to save."""
+    in ``motor``; also the arrays to save. ``more_caes``: those of the modalities after the
+    first (the codes are those of every modality, side by side)."""
     if len(images) < config.data.test_size + config.goals.count:
         raise ValueError(
             f"the image set has {len(images)} images; data.test_size + goals.count = "
             f"{config.data.test_size + config.goals.count} are needed (use a finer data.grid_spacing_mm)"
         )
-    codes = cae.encode(images.gray)
+    per_modality = modality_codes(config.modality.names, [cae, *more_caes], images)
+    codes = np.concatenate(per_modality, axis=1)
     pool = np.arange(len(images)) if config.data.test_from == "all" else held_out_of(cae, len(images))
     if len(pool) < config.data.test_size:
         raise ValueError(
@@ -82,13 +91,13 @@ def make_targets(
         "goal_index": goals,
         "goal_position_mm": images.positions_mm[goals],
         "goal_gray": images.gray[goals],
-        "goal_code": codes[goals],
+        "goal_code": per_modality[0][goals],
         "test_index": test,
         "test_position_mm": images.positions_mm[test],
-        "test_code": codes[test],
+        "test_code": per_modality[0][test],
         "workspace_mm": np.array([motor.low_mm, motor.high_mm]),
     }
-    return targets, saved
+    return targets, saved | modality_setup(config.modality, images, per_modality, goals, test)
 
 
 def configure_torch(config: RunConfig) -> None:
@@ -124,7 +133,7 @@ def _start_run(config: RunConfig, out_dir: Path, progress: bool, rerun: RerunOpt
             "or choose another -o"
         )
     configure_torch(config)
-    sim = make_simulator(config.simulator)
+    sim = make_simulator(config.simulator, channels=config.modality.channels)
     try:
         cae, state, targets, saved, origin = _prepare(config, sim, progress)
         save_npz(out_dir / run_files.SETUP, saved)
@@ -167,7 +176,7 @@ def _resume_run(out_dir: Path, progress: bool, rerun: RerunOptions | None) -> di
         saved = load_run_checkpoint(checkpoint)
         _check_same_config(saved.get("config"), config, out_dir)
     configure_torch(config)
-    sim = make_simulator(config.simulator)
+    sim = make_simulator(config.simulator, channels=config.modality.channels)
     try:
         cae, state, targets, _, origin = _prepare(config, sim, progress)
         if saved is not None:
@@ -231,9 +240,12 @@ def _prepare(config: RunConfig, sim: Simulator, progress: bool) -> tuple[CAE, Lo
         )
     images = image_set(config, sim, progress)
     sim.render_at(0.0, 0.0)  # home: rendering the image set on first use moved the camera
-    cae = trained_cae(config, images, progress)
+    cae, *more_caes = modality_caes(config, images, progress)
     state = new_state(config)
-    targets, saved = make_targets(config, images, cae, state.rngs["setup"], MotorSpace(*sim.workspace_mm))
+    motor = MotorSpace(*sim.workspace_mm)
+    targets, saved = make_targets(config, images, cae, state.rngs["setup"], motor, more_caes)
+    if state.modalities is not None:
+        state.modalities.caes = [cae, *more_caes]
     if config.goals.strategy == "som-online":
         goals = config.goals
         state.moving_goals = OnlineGoals(

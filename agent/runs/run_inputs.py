@@ -12,6 +12,7 @@ import time
 from collections.abc import Callable
 from pathlib import Path
 
+from agent.learner.camera_images import modality_images
 from agent.learner.simulator import Simulator
 from agent.networks.cae import CAE, default_preset, load_cae
 from agent.networks.cae_train import CAETrainConfig, train_cae
@@ -26,42 +27,51 @@ def cache_dir() -> Path:
     return Path(root) / "agent"
 
 
-def _replay(config: SimulatorConfig, progress: bool) -> Simulator:
+def _replay(config: SimulatorConfig, progress: bool, channels: tuple[str, ...]) -> Simulator:
     from lettuce_mj.datasets.grid import GridImages
     from lettuce_mj.datasets.replay import ReplaySimulator
 
-    path = replay_dataset(config, progress)
+    path = replay_dataset(config, progress, channels)
     if path.is_file():  # an image set of ours (.npz), held in memory
         images = load_images(path)
-        source = GridImages(images.positions_mm, {"gray": images.gray})
+        source = GridImages(images.positions_mm, images.channels())
     else:
         source = path
-    return ReplaySimulator(source, mode=config.mode, spacing_mm=config.spacing_mm)
+    return ReplaySimulator(source, mode=config.mode, spacing_mm=config.spacing_mm, channels=channels)
 
 
-def _live(config: SimulatorConfig, progress: bool) -> Simulator:
+def _live(config: SimulatorConfig, progress: bool, channels: tuple[str, ...]) -> Simulator:
     from lettuce_mj.sim.gantry import Gantry, GantryConfig
 
-    return Gantry(_scene(config.layout), GantryConfig(mode=config.mode, spacing_mm=config.spacing_mm))
+    gantry = GantryConfig(mode=config.mode, spacing_mm=config.spacing_mm, channels=channels)
+    return Gantry(_scene(config.layout), gantry)
 
 
-SIMULATORS: dict[str, Callable[[SimulatorConfig, bool], Simulator]] = {"replay": _replay, "live": _live}
+SIMULATORS: dict[str, Callable[[SimulatorConfig, bool, tuple[str, ...]], Simulator]] = {
+    "replay": _replay,
+    "live": _live,
+}
 """``simulator.kind`` -> the factory of that simulator (a real robot's driver would go here)."""
 
 
-def make_simulator(config: SimulatorConfig, progress: bool = True) -> Simulator:
+def make_simulator(
+    config: SimulatorConfig, progress: bool = True, channels: tuple[str, ...] = ("gray",)
+) -> Simulator:
     """The simulator ``simulator.kind`` names: the live MuJoCo gantry over the configured bed,
-    or the replay of a recorded grid (by default the bed's cached scan, made on first use)."""
-    return SIMULATORS[config.kind](config, progress)
+    or the replay of a recorded grid (by default the bed's cached scan, made on first use);
+    its samples carry ``channels`` (``modality.channels``: gray, and depth when it is used)."""
+    return SIMULATORS[config.kind](config, progress, channels)
 
 
-def replay_dataset(config: SimulatorConfig, progress: bool = True) -> Path:
+def replay_dataset(
+    config: SimulatorConfig, progress: bool = True, channels: tuple[str, ...] = ("gray",)
+) -> Path:
     """The replayed grid: ``simulator.dataset``, or the cached scan of the bed (made on first use).
 
     The cached scan covers 0..785 mm every ``scan_spacing_mm`` (the paper's recorded grid at
-    5 mm) and is keyed by the compiled scene's fingerprint; an interrupted scan resumes, one
-    killed while its store was created is made again, and while another process is making
-    it, this one waits for it.
+    5 mm) and is keyed by the compiled scene's fingerprint and, beyond gray, its ``channels``
+    (``...-scan5mm-gray-depth.zarr``); an interrupted scan resumes, one killed while its store
+    was created is made again, and while another process is making it, this one waits for it.
     """
     if config.dataset:
         return Path(config.dataset)
@@ -70,10 +80,10 @@ def replay_dataset(config: SimulatorConfig, progress: bool = True) -> Path:
     from lettuce_mj.datasets.scan import ScanConfig, SceneSource, scan
     from lettuce_mj.files import LockedError
 
-    path = cache_dir() / "scans" / f"{_scan_key(config)}.zarr"
+    path = cache_dir() / "scans" / f"{_scan_key(config)}{_channels_key(channels)}.zarr"
     path.parent.mkdir(parents=True, exist_ok=True)
     source = SceneSource.from_file(config.layout or None)
-    grid = ScanConfig(grid=Grid(spacing_mm=config.scan_spacing_mm))
+    grid = ScanConfig(grid=Grid(spacing_mm=config.scan_spacing_mm), channels=channels)
     while True:
         try:
             open_dataset(path)
@@ -107,6 +117,11 @@ def _opens(path: Path) -> bool:
     return True
 
 
+def _channels_key(channels: tuple[str, ...]) -> str:
+    """Nothing for gray alone (the caches made before depth), else ``-gray-depth``."""
+    return "" if tuple(channels) == ("gray",) else "-" + "-".join(channels)
+
+
 def _scan_key(config: SimulatorConfig) -> str:
     return f"scene-{_scene(config.layout).fingerprint()}-scan{config.scan_spacing_mm:g}mm"
 
@@ -137,13 +152,14 @@ def scene_key(config: SimulatorConfig) -> str:
 
 def image_set(config: RunConfig, sim: Simulator | None, progress: bool = True) -> ImageSet:
     """The configured image set, the replayed scan, or a grid rendered from ``sim`` once and cached."""
-    source = config.data.images
+    source, channels = config.data.images, config.modality.channels
     if not source and config.simulator.kind == "replay":
-        source = str(replay_dataset(config.simulator, progress))
+        source = str(replay_dataset(config.simulator, progress, channels))
     if source:
         path = Path(source)
-        return _load_scan(path) if path.is_dir() else load_images(path)
-    path = cache_dir() / "grids" / f"{scene_key(config.simulator)}-{config.data.grid_spacing_mm:g}mm.npz"
+        return _load_scan(path, channels) if path.is_dir() else load_images(path)
+    name = f"{scene_key(config.simulator)}-{config.data.grid_spacing_mm:g}mm{_channels_key(channels)}.npz"
+    path = cache_dir() / "grids" / name
     if path.exists():
         return load_images(path)
     if sim is None:
@@ -153,33 +169,41 @@ def image_set(config: RunConfig, sim: Simulator | None, progress: bool = True) -
     return images
 
 
-def _load_scan(path: Path) -> ImageSet:
-    """A Zarr scan written by ``lettuce-mj scan`` (its errors are ValueErrors naming the store)."""
+def _load_scan(path: Path, channels: tuple[str, ...]) -> ImageSet:
+    """``channels`` of a Zarr scan written by ``lettuce-mj scan`` (its errors are ValueErrors
+    naming the store)."""
     from lettuce_mj.datasets.dataset import open_dataset
 
-    loaded = open_dataset(path).load(("gray",))
-    return ImageSet(loaded.positions_mm, loaded.gray)
+    loaded = open_dataset(path).load(channels)
+    return ImageSet(loaded.positions_mm, loaded.gray, loaded.images.get("depth"))
 
 
 def cae_preset(config: RunConfig) -> str:
     return default_preset() if config.cae.preset == "auto" else config.cae.preset
 
 
-def trained_cae(config: RunConfig, images: ImageSet, progress: bool = True) -> CAE:
-    """The configured CAE checkpoint, or one trained on ``images`` and cached (resumable).
+def trained_cae(config: RunConfig, images: ImageSet, progress: bool = True, modality: str = "gray") -> CAE:
+    """The CAE of ``modality``: for gray the configured checkpoint, else (and for depth always)
+    one trained on the modality's images and cached (resumable).
 
     A checkpoint is checked against ``cae.preset`` unless that is ``auto``.
     """
-    if config.cae.checkpoint:
+    if config.cae.checkpoint and modality == "gray":
         expected = None if config.cae.preset == "auto" else config.cae.preset
         return load_cae(Path(config.cae.checkpoint), expected)
+    inputs = modality_images(images.channels(), modality)
     preset = cae_preset(config)
     train = CAETrainConfig(preset=preset, epochs=config.cae.epochs, batch_size=config.cae.batch_size)
     # keyed by the images' content: a store or file rewritten in place gets its own CAE
-    source = f"images-{arrays_sha256(images.gray, images.positions_mm)[:16]}"
+    source = f"images-{arrays_sha256(inputs, images.positions_mm)[:16]}"
     folder = cache_dir() / "cae" / f"{source}-{preset}-e{train.epochs}-b{train.batch_size}"
     path = folder / "cae.pt"
     with exclusive_lock(folder, "CAE cache", wait=True):  # another run may be training it
         if not (folder / "cae_summary.json").exists():
-            train_cae(images.gray, train, folder, resume=True, progress=progress)
+            train_cae(inputs, train, folder, resume=True, progress=progress)
     return load_cae(path, preset)
+
+
+def modality_caes(config: RunConfig, images: ImageSet, progress: bool = True) -> list[CAE]:
+    """The CAE of each modality in use (``modality.use``), in order."""
+    return [trained_cae(config, images, progress, name) for name in config.modality.names]

@@ -125,10 +125,6 @@ class ReplaySimulator:
         self._place(target_mm)
         return self.position()
 
-    def recorded_gray(self) -> np.ndarray:
-        """Every recorded gray image, indexed as the samples' ``grid_index``."""
-        return self.recorded.images["gray"]
-
     def nearest_index(self, positions_mm: np.ndarray) -> np.ndarray:
         """Index of the recorded image nearest to each (x, y) in mm."""
         _, index = self._tree.query(np.asarray(positions_mm, dtype=np.float64))
