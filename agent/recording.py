@@ -15,7 +15,10 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 import rerun as rr
+import rerun.blueprint as rrb
 
+from agent.learner.camera_images import modality_images
+from agent.learner.modalities import code_columns
 from agent.learner.simulator import Samples, Simulator
 from agent.networks.cae import CAE
 from agent.run_logger import (
@@ -23,6 +26,7 @@ from agent.run_logger import (
     PREDICTION,
     RunLogger,
     run_blueprint,
+    setup_modalities,
 )
 from agent.runs import run_files
 from agent.runs.checkpoint import load_npz
@@ -94,11 +98,19 @@ class RunRecorder:
             else:
                 self.recording.set_time("iteration", sequence=iteration)
                 self.recording.log(CHANNEL_ENTITIES["gray"], image_archetype("gray", samples.gray[-1]))
-            observation, prediction = self.cae.decode(np.stack([codes[-1], predicted_code]))
+            cae, columns = self._chosen(state)
+            observation, prediction = cae.decode(np.stack([codes[-1, columns], predicted_code]))
             self.recording.log(OBSERVATION, rr.Image(observation, color_model="L"))
             self.recording.log(PREDICTION, rr.Image(prediction, color_model="L"))
         if state.iteration - self._sent >= self.image_every:
             self.flush()
+
+    def _chosen(self, state: LoopState) -> tuple[CAE, slice]:
+        """The CAE and code columns of the modality chosen at the last iteration."""
+        if state.modalities is None:
+            return self.cae, code_columns(0)
+        modality = state.modalities.chosen[-1]
+        return state.modalities.caes[modality], code_columns(modality)
 
     def flush(self) -> None:
         """Send what the iterations since the last send logged."""
@@ -152,10 +164,16 @@ def run_identity(run_dir: Path) -> dict:
 def run_recorder(options: RerunOptions, out_dir: Path, sim: Simulator, cae: CAE) -> Iterator[RunRecorder]:
     """A live recorder for the run in ``out_dir``, connected to ``options.sink``."""
     setup = load_npz(Path(out_dir) / run_files.SETUP, RUN_FILE_REMEDY)
-    with open_recording(options.sink, APPLICATION_ID, run_blueprint(), **run_identity(out_dir)) as recording:
+    blueprint = run_blueprint(setup_modalities(setup))
+    with open_recording(options.sink, APPLICATION_ID, blueprint, **run_identity(out_dir)) as recording:
         recorder = RunRecorder(recording, sim, cae, setup, options.image_every)
         yield recorder
         recorder.flush()
+
+
+def run_dir_blueprint(run_dir: Path) -> rrb.Blueprint:
+    """The blueprint of the run in ``run_dir`` (its views follow the run's modalities)."""
+    return run_blueprint(setup_modalities(load_npz(Path(run_dir) / run_files.SETUP, RUN_FILE_REMEDY)))
 
 
 def check_run_dir(run_dir: Path) -> None:
@@ -178,16 +196,17 @@ def record_run_dir(
     from tqdm import tqdm
 
     from agent.runs.config import load_config
-    from agent.runs.run_inputs import image_set, make_simulator, trained_cae
+    from agent.runs.run_inputs import image_set, make_simulator, modality_caes
 
     run_dir = Path(run_dir)
     check_run_dir(run_dir)
     config = load_config(run_dir / run_files.CONFIG)
     setup = load_npz(run_dir / run_files.SETUP, RUN_FILE_REMEDY)
     arrays = load_npz(run_dir / run_files.METRICS, RUN_FILE_REMEDY)
-    sim = make_simulator(config.simulator)
+    sim = make_simulator(config.simulator, channels=config.modality.channels)
+    first = config.modality.names[0]  # its decoding is shown
     try:
-        cae = trained_cae(config, image_set(config, sim, progress), progress)
+        cae = modality_caes(config, image_set(config, sim, progress), progress)[0]
         logger = RunLogger(recording, sim, setup)
         total = len(arrays["it_pe"])
         last_sample = {int(i): n for n, i in enumerate(arrays["sample_iteration"])}
@@ -195,8 +214,9 @@ def record_run_dir(
             logger.send(arrays, start, min(start + image_every, total), poses=True)
             samples = sim.render_at(*arrays["sample_position_mm"][last_sample[start]])
             recording.set_time("iteration", sequence=start)
-            recording.log(CHANNEL_ENTITIES["gray"], image_archetype("gray", samples.gray[-1]))
-            (observation,) = cae.decode(cae.encode(samples.gray[-1:]))
+            for channel, images in samples.images.items():  # gray, and depth when it is a modality
+                recording.log(CHANNEL_ENTITIES[channel], image_archetype(channel, images[-1]))
+            (observation,) = cae.decode(cae.encode(modality_images(samples.images, first)[-1:]))
             recording.log(OBSERVATION, rr.Image(observation, color_model="L"))
     finally:
         sim.close()

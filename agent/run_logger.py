@@ -11,7 +11,10 @@ records, on the ``iteration`` timeline:
   positions, the goals, the convex hull of the explored positions, the inverse model's
   prediction of each goal's position at every evaluation (and, for ``som-online`` goals, of
   each map node: ``motor/moving_goals``);
-- ``series/...``: the selected goal, PE, LP per goal, forward and inverse test MSE, memory fill.
+- ``series/...``: the selected goal, PE, LP per goal, forward and inverse test MSE, memory fill;
+  with ``modality.use`` other than gray, the selected modality (its index in
+  ``modality_names``) and LP per (goal, modality), labelled ``g<goal>/<modality>``; the camera
+  views then show the depth image too.
 
 Images and the hull are logged every ``image_every`` iterations; the series and positions are
 sent in columns every ``image_every`` iterations too, so logging stays a small share of a run.
@@ -21,6 +24,8 @@ logged positions (the simulator is deterministic).
 """
 
 from __future__ import annotations
+
+from collections.abc import Sequence
 
 import numpy as np
 import rerun as rr
@@ -47,6 +52,7 @@ WORKSPACE_OUTLINE = "motor/workspace"
 WORLD_EXPLORED = "world/explored"
 SERIES = {
     "goal": "series/selected_goal",
+    "modality": "series/selected_modality",
     "pe": "series/pe",
     "lp": "series/lp",
     "forward": "series/mse/forward",
@@ -59,6 +65,11 @@ SERIES = {
 
 def _goal_colors(count: int) -> np.ndarray:
     return np.array([object_color(i) for i in range(count)], np.uint8)
+
+
+def setup_modalities(setup: dict[str, np.ndarray]) -> tuple[str, ...]:
+    """The modalities a run's setup.npz names (gray for a run made before modalities)."""
+    return tuple(str(name) for name in setup["modality_names"]) if "modality_names" in setup else ("gray",)
 
 
 def _mosaic(images: np.ndarray, columns: int = 3) -> np.ndarray:
@@ -82,6 +93,7 @@ class RunLogger:
         self.recording = recording
         self.scene = sim.world_view(recording)
         self.goal_count = len(setup["goal_position_mm"])
+        self.modalities = setup_modalities(setup)
         self.motor = MotorSpace.of_setup(setup)
         self._hull = np.zeros((0, 2))
         self._log_static(setup)
@@ -118,7 +130,19 @@ class RunLogger:
         rec.log(EXPLORED, rr.Points2D.from_fields(radii=2.0, colors=(250, 200, 40)), static=True)
         rec.log(HULL, rr.LineStrips2D.from_fields(colors=(90, 160, 255), radii=1.5), static=True)
         rec.log(INVERSE_PREDICTIONS, rr.Points2D.from_fields(radii=6.0), static=True)
-        rec.log(SERIES["lp"], rr.SeriesLines(names=labels, colors=colors), static=True)
+        if len(self.modalities) > 1:  # LP per (goal, modality): entry goal * M + modality
+            lp_labels = [f"{label}/{name}" for label in labels for name in self.modalities]
+            lp_colors = np.repeat(colors, len(self.modalities), axis=0)
+        else:
+            lp_labels, lp_colors = labels, colors
+        rec.log(SERIES["lp"], rr.SeriesLines(names=lp_labels, colors=lp_colors), static=True)
+        if self.modalities != ("gray",):
+            names = ", ".join(f"{k} {name}" for k, name in enumerate(self.modalities))
+            rec.log(
+                SERIES["modality"],
+                rr.SeriesPoints(names=[f"selected modality ({names})"], marker_sizes=[2.0]),
+                static=True,
+            )
         rec.log(SERIES["goal"], rr.SeriesPoints(names=["selected goal"], marker_sizes=[2.0]), static=True)
         for key, name in (
             ("pe", "PE"),
@@ -142,6 +166,9 @@ class RunLogger:
         rec.send_columns(
             SERIES["pe"], indexes=index, columns=rr.Scalars.columns(scalars=arrays["it_pe"][start:stop])
         )
+        if "it_modality" in arrays:
+            modality = arrays["it_modality"][start:stop]
+            rec.send_columns(SERIES["modality"], indexes=index, columns=rr.Scalars.columns(scalars=modality))
         lp = arrays["it_lp"][start:stop]
         rec.send_columns(
             SERIES["lp"],
@@ -216,8 +243,9 @@ class RunLogger:
         self.recording.log(HULL, rr.LineStrips2D([self._plane(np.concatenate([self._hull, self._hull[:1]]))]))
 
 
-def run_blueprint() -> rrb.Blueprint:
-    """3D world and camera views; goals, decoded images and motor plane; the time series."""
+def run_blueprint(modalities: Sequence[str] = ("gray",)) -> rrb.Blueprint:
+    """3D world and camera views (gray, and depth when it is a modality); goals, decoded images
+    and motor plane; the time series (and the selected modality, beyond gray alone)."""
     accumulate = rrb.VisibleTimeRanges(
         timeline="iteration",
         start=rrb.TimeRangeBoundary.infinite(),
@@ -233,15 +261,21 @@ def run_blueprint() -> rrb.Blueprint:
         rrb.TimeSeriesView(origin=SERIES["lp"], name="LP per goal"),
         rrb.TimeSeriesView(origin=SERIES["pe"], name="PE"),
         rrb.TimeSeriesView(origin=SERIES["goal"], name="selected goal"),
+        *(
+            [rrb.TimeSeriesView(origin=SERIES["modality"], name="selected modality")]
+            if tuple(modalities) != ("gray",)
+            else []
+        ),
         rrb.TimeSeriesView(origin=SERIES["forward"], name="forward test MSE (latent)"),
         rrb.TimeSeriesView(origin=SERIES["inverse"], name="inverse test MSE (normalised motor)"),
         rrb.TimeSeriesView(origin="series/r2", name="test R² (forward, inverse)"),
         rrb.TimeSeriesView(origin=SERIES["memory"], name="memory fill"),
     )
     world = rrb.Spatial3DView(origin=WORLD, name="3D", overrides={WORLD_EXPLORED: accumulate})
+    cameras = [camera_view("gray"), *([camera_view("depth")] if "depth" in modalities else [])]
     return rrb.Blueprint(
         rrb.Horizontal(
-            rrb.Vertical(world, rrb.Horizontal(camera_view("gray"), motor), row_shares=[3, 2]),
+            rrb.Vertical(world, rrb.Horizontal(*cameras, motor), row_shares=[3, 2]),
             rrb.Vertical(agent, series, row_shares=[1, 3]),
             column_shares=[3, 2],
         ),

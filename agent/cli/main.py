@@ -219,13 +219,12 @@ def view_command(
 
 
 def _record_from_logs(run_dir: Path, options: RerunOptions, quiet: bool) -> None:
-    from agent.recording import APPLICATION_ID, check_run_dir, record_run_dir, run_identity
-    from agent.run_logger import run_blueprint
+    from agent.recording import APPLICATION_ID, check_run_dir, record_run_dir, run_dir_blueprint, run_identity
     from lettuce_mj.viewing.rerun_sink import open_recording
 
     check_run_dir(run_dir)
     identity = run_identity(run_dir)
-    with open_recording(options.sink, APPLICATION_ID, run_blueprint(), **identity) as recording:
+    with open_recording(options.sink, APPLICATION_ID, run_dir_blueprint(run_dir), **identity) as recording:
         count = record_run_dir(recording, run_dir, options.image_every, progress=not quiet)
     typer.echo(f"rerun: {count} iterations of {run_dir} -> {options.sink}")
 

@@ -215,18 +215,18 @@ def load_sweep_record(out_dir: Path) -> SweepSpec:
 
 def prepare_shared_inputs(runs: list[PlannedRun]) -> None:
     """Render the image sets and train the CAEs once, here, so parallel runs only read caches."""
-    from agent.runs.run_inputs import image_set, make_simulator, trained_cae
+    from agent.runs.run_inputs import image_set, make_simulator, modality_caes
 
     seen = set()
     for run in runs:
-        key = (run.config.simulator, run.config.data, run.config.cae)
+        key = (run.config.simulator, run.config.data, run.config.cae, run.config.modality)
         if key in seen or run_status(run.run_dir) == "done":
             continue
         seen.add(key)
         configure_torch(run.config)  # the runs' thread count: more threads only contend on a busy CPU
-        sim = make_simulator(run.config.simulator)
+        sim = make_simulator(run.config.simulator, channels=run.config.modality.channels)
         try:
-            trained_cae(run.config, image_set(run.config, sim, progress=True), progress=True)
+            modality_caes(run.config, image_set(run.config, sim, progress=True), progress=True)
         finally:
             sim.close()
 
