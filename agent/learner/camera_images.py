@@ -30,7 +30,8 @@ def modality_images(images: Mapping[str, np.ndarray], name: str) -> np.ndarray:
     """The CAE input of modality ``name`` from images by channel: gray as it is, depth mapped."""
     if name not in images:
         raise ValueError(
-            f"modality {name!r} needs {name} images, but only {', '.join(images)} are rendered; "
-            f"replay a scan with {name} (`lettuce-mj scan run --channels gray,{name}`)"
+            f"modality {name!r} needs {name} images, but the images hold only {', '.join(images)}; "
+            f"give images with {name}: a `lettuce-mj scan run --channels gray,{name}` store, or an "
+            f".npz with a {name!r} array"
         )
     return depth_to_uint8(images[name]) if name == "depth" else images[name]
