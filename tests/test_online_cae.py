@@ -70,6 +70,8 @@ def test_bad_online_cae_settings_are_refused_by_name():
         with_overrides(RunConfig(), {"cae.start": "random", "cae.checkpoint": "x.pt"})
     with pytest.raises(ValueError, match="cae.online_buffer"):
         with_overrides(RunConfig(), {"cae.online": True, "cae.online_buffer": 0})
+    with pytest.raises(ValueError, match="cae.online and cae.start = 'random' apply to the gray CAE"):
+        with_overrides(RunConfig(), {"cae.online": True, "modality.use": "gray+depth"})
 
 
 def run_options(assets, **online: object) -> list[str]:

@@ -24,20 +24,22 @@ def _no_images(image_shape: tuple[int, ...] | None) -> np.ndarray | None:
 
 
 class EpisodicMemory:
-    """Fixed-capacity store of samples; ``capacity`` 0 disables it."""
+    """Fixed-capacity store of samples; ``capacity`` 0 disables it. ``code_size``: the width of
+    a sample's codes (those of every modality in use, side by side)."""
 
     def __init__(
         self,
         capacity: int,
         p_em: float,
         replacement: str = "paper",
+        code_size: int = LATENT_SIZE,
         image_shape: tuple[int, ...] | None = None,
     ) -> None:
         self.capacity = capacity
         self.p_em = p_em
         self.replacement = replacement
         self.motor = np.zeros((capacity, MOTOR_SIZE), np.float32)
-        self.code = np.zeros((capacity, LATENT_SIZE), np.float32)
+        self.code = np.zeros((capacity, code_size), np.float32)
         self.gray = None if image_shape is None else np.zeros((capacity, *image_shape), np.uint8)
         self.size = 0
 
@@ -95,11 +97,13 @@ class FitBatcher:
     observation on the last ``batch`` samples, all of which are offered to memory again.
     """
 
-    def __init__(self, batch: int, mode: str, image_shape: tuple[int, ...] | None = None) -> None:
+    def __init__(
+        self, batch: int, mode: str, code_size: int = LATENT_SIZE, image_shape: tuple[int, ...] | None = None
+    ) -> None:
         self.batch = batch
         self.mode = mode
         self.motor = np.zeros((0, MOTOR_SIZE), np.float32)
-        self.code = np.zeros((0, LATENT_SIZE), np.float32)
+        self.code = np.zeros((0, code_size), np.float32)
         self.gray = _no_images(image_shape)
 
     def push(
