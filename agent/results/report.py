@@ -24,7 +24,9 @@ from matplotlib.axes import Axes
 from agent.learner.metrics import mean_predictor_mse, r_squared, sample_spread
 from agent.learner.motor import MotorSpace
 from agent.results import figures
+from agent.results.modality_report import modality_markdown, modality_rows
 from agent.results.stats import benjamini_hochberg, bootstrap_ci, welch_p
+from agent.results.table_cells import cell, interval, mean_sd_ci, number
 from agent.runs import run_files
 from agent.runs.checkpoint import atomic_write, load_npz
 from agent.runs.config import RunConfig
@@ -41,6 +43,7 @@ REFERENCES = (
     ("goals.strategy", "dataset"),
     ("cae.online", False),
     ("cae.start", "pretrained"),
+    ("modality.use", "gray"),
 )
 TESTED = ("final_r2", "mean_r2", "roughness")
 
@@ -166,11 +169,6 @@ def _load_run(run: PlannedRun) -> dict[str, np.ndarray]:
     return values
 
 
-def _mean_sd_ci(values: np.ndarray) -> dict:
-    sd = float(np.std(values, ddof=1)) if len(values) > 1 else 0.0
-    return {"mean": float(np.mean(values)), "sd": sd, "ci95": bootstrap_ci(values)}
-
-
 def summary_rows(results: list[ConfigResult]) -> list[dict]:
     """Per configuration and model: final MSE and its mean-predictor baseline, final and
     mean-over-run R², roughness, (inverse) the final mean goal error in mm, and how evenly the
@@ -183,14 +181,14 @@ def summary_rows(results: list[ConfigResult]) -> list[dict]:
                 "config": result.name,
                 "model": model,
                 "seeds": len(result.seeds),
-                "final_mse": _mean_sd_ci(result.mse[model][:, -1]),
-                "mean_predictor_mse": _mean_sd_ci(result.baseline[model][:, -1]),
+                "final_mse": mean_sd_ci(result.mse[model][:, -1]),
+                "mean_predictor_mse": mean_sd_ci(result.baseline[model][:, -1]),
             }
-            row |= {statistic: _mean_sd_ci(result.per_seed(model, statistic)) for statistic in TESTED}
-            row["goal_error_mm"] = _mean_sd_ci(result.goal_error_mm[:, -1]) if model == "inverse" else None
-            row["spread"] = _mean_sd_ci(result.spread)
+            row |= {statistic: mean_sd_ci(result.per_seed(model, statistic)) for statistic in TESTED}
+            row["goal_error_mm"] = mean_sd_ci(result.goal_error_mm[:, -1]) if model == "inverse" else None
+            row["spread"] = mean_sd_ci(result.spread)
             online = result.cae_test_loss is not None and model == "forward"
-            row["cae_test_loss"] = _mean_sd_ci(result.cae_test_loss) if online else None
+            row["cae_test_loss"] = mean_sd_ci(result.cae_test_loss) if online else None
             row["loop_seconds_min"] = float(result.loop_seconds.min())
             row["loop_seconds_max"] = float(result.loop_seconds.max())
             rows.append(row)
@@ -243,20 +241,6 @@ def comparison_rows(results: list[ConfigResult]) -> list[dict]:
     return rows
 
 
-def _number(value: float | None, digits: int = 3) -> str:
-    return "–" if value is None else f"{value:.{digits}g}"
-
-
-def _interval(ci: tuple[float, float] | None, digits: int = 3) -> str:
-    return "–" if ci is None else f"[{ci[0]:.{digits}g}, {ci[1]:.{digits}g}]"
-
-
-def _cell(stat: dict | None, digits: int = 3) -> str:
-    if stat is None:
-        return "–"
-    return f"{stat['mean']:.{digits}g} ± {stat['sd']:.2g} {_interval(stat['ci95'], digits)}"
-
-
 def _markdown(rows: list[dict], tests: list[dict]) -> str:
     lines = [
         "| config | model | seeds | final MSE | mean predictor MSE | final R² | mean R² over run "
@@ -266,10 +250,10 @@ def _markdown(rows: list[dict], tests: list[dict]) -> str:
     ]
     for row in rows:
         lines.append(
-            f"| {row['config']} | {row['model']} | {row['seeds']} | {_cell(row['final_mse'], 4)} "
-            f"| {_cell(row['mean_predictor_mse'], 4)} | {_cell(row['final_r2'], 2)} "
-            f"| {_cell(row['mean_r2'], 2)} | {_cell(row['roughness'], 2)} | {_cell(row['goal_error_mm'])} "
-            f"| {_cell(row['spread'], 2)} | {_cell(row['cae_test_loss'], 2)} "
+            f"| {row['config']} | {row['model']} | {row['seeds']} | {cell(row['final_mse'], 4)} "
+            f"| {cell(row['mean_predictor_mse'], 4)} | {cell(row['final_r2'], 2)} "
+            f"| {cell(row['mean_r2'], 2)} | {cell(row['roughness'], 2)} | {cell(row['goal_error_mm'])} "
+            f"| {cell(row['spread'], 2)} | {cell(row['cae_test_loss'], 2)} "
             f"| {row['loop_seconds_min']:.0f}–{row['loop_seconds_max']:.0f} |"
         )
     if tests:
@@ -281,8 +265,8 @@ def _markdown(rows: list[dict], tests: list[dict]) -> str:
         for t in tests:
             lines.append(
                 f"| {t['config']} | {t['versus']} | {t['model']} | {t['statistic']} "
-                f"| {t['difference']:.3g} {_interval(t['difference_ci95'])} | {_number(t['p'])} "
-                f"| {_number(t['q'])} |"
+                f"| {t['difference']:.3g} {interval(t['difference_ci95'])} | {number(t['p'])} "
+                f"| {number(t['q'])} |"
             )
     return "\n".join(lines) + "\n"
 
@@ -371,9 +355,10 @@ def write_report(out_dir: Path, report_dir: Path) -> dict:
     results = collect(Path(out_dir))
     report_dir = Path(report_dir)
     report_dir.mkdir(parents=True, exist_ok=True)
-    rows, tests = summary_rows(results), comparison_rows(results)
-    table = {"configurations": rows, "comparisons": tests}
-    atomic_write(report_dir / "summary.md", lambda f: f.write(_markdown(rows, tests).encode()))
+    rows, tests, per_modality = summary_rows(results), comparison_rows(results), modality_rows(results)
+    table = {"configurations": rows, "comparisons": tests, "modalities": per_modality}
+    markdown = _markdown(rows, tests) + modality_markdown(per_modality)
+    atomic_write(report_dir / "summary.md", lambda f: f.write(markdown.encode()))
     atomic_write(report_dir / "summary.csv", lambda f: f.write(_csv(rows).encode()))
     if tests:
         atomic_write(report_dir / "comparisons.csv", lambda f: f.write(_csv(tests).encode()))
@@ -393,4 +378,5 @@ def write_report(out_dir: Path, report_dir: Path) -> dict:
             for drawn in figures.run_figures(chosen[0].run_dirs[0]):
                 written.append(report_dir / f"{tag}_{drawn.name}")
                 shutil.copyfile(drawn, written[-1])
-    return {"rows": rows, "comparisons": tests, "figures": [str(p) for p in written]}
+    figures_written = [str(p) for p in written]
+    return {"rows": rows, "comparisons": tests, "modalities": per_modality, "figures": figures_written}

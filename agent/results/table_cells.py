@@ -1,0 +1,28 @@
+"""Numbers as the report's tables show them: mean ± sd with a bootstrap 95 % interval."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from agent.results.stats import bootstrap_ci
+
+
+def mean_sd_ci(values: np.ndarray) -> dict:
+    """Mean, sd (ddof 1; 0 for one value) and the bootstrap 95 % interval of the mean."""
+    sd = float(np.std(values, ddof=1)) if len(values) > 1 else 0.0
+    return {"mean": float(np.mean(values)), "sd": sd, "ci95": bootstrap_ci(values)}
+
+
+def number(value: float | None, digits: int = 3) -> str:
+    return "–" if value is None else f"{value:.{digits}g}"
+
+
+def interval(ci: tuple[float, float] | None, digits: int = 3) -> str:
+    return "–" if ci is None else f"[{ci[0]:.{digits}g}, {ci[1]:.{digits}g}]"
+
+
+def cell(stat: dict | None, digits: int = 3) -> str:
+    """``mean ± sd [low, high]``, or a dash for no value."""
+    if stat is None:
+        return "–"
+    return f"{stat['mean']:.{digits}g} ± {stat['sd']:.2g} {interval(stat['ci95'], digits)}"
