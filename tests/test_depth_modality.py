@@ -196,3 +196,47 @@ def test_a_live_gantry_renders_and_encodes_depth_samples(assets, depth_assets, d
     m = arrays(tmp_path / "run" / "metrics.npz")
     assert m["it_modality"].shape == (12,) and np.isfinite(m["eval_modality_forward_mse"]).all()
     assert m["it_fits"].sum() > 0
+
+
+def test_a_report_gives_each_modalitys_scores_and_how_often_it_was_chosen(
+    assets, depth_assets, depth_cache, tmp_path
+):
+    from agent.results.report import write_report
+    from agent.runs.sweep import load_sweep, run_sweep
+
+    sweep = tmp_path / "modalities.toml"
+    sweep.write_text(
+        f"""
+base = "one-slot-adam"
+seeds = [0, 1]
+[grid]
+"modality.use" = ["gray", "gray+depth"]
+[set]
+iterations = 40
+"data.images" = "{depth_assets / "images.npz"}"
+"simulator.dataset" = "{depth_assets / "images.npz"}"
+"simulator.spacing_mm" = 10.0
+"cae.checkpoint" = "{assets / "cae" / "cae.pt"}"
+"cae.preset" = "fast"
+"cae.epochs" = 4
+"memory.mem_size" = 2
+"loop.metrics_every" = 20
+"""
+    )
+    run_sweep(load_sweep(sweep), tmp_path / "runs", workers=2, progress=False)
+    written = write_report(tmp_path / "runs", tmp_path / "report")
+    rows = {(row["config"], row["modality"]): row for row in written["modalities"]}
+    assert set(rows) == {("use-gray+depth", "gray"), ("use-gray+depth", "depth")}  # gray alone: main table
+    runs = [arrays(tmp_path / "runs" / "use-gray+depth" / f"seed-{s}" / "metrics.npz") for s in (0, 1)]
+    for index, name in enumerate(("gray", "depth")):
+        row = rows[("use-gray+depth", name)]
+        logged = np.mean([m["eval_modality_forward_r2"][-1, index] for m in runs])
+        assert row["forward_r2"]["mean"] == pytest.approx(logged)
+        assert row["chosen_share"]["mean"] == pytest.approx(
+            np.mean([np.mean(m["it_modality"] == index) for m in runs])
+        )
+    assert sum(
+        rows[("use-gray+depth", n)]["chosen_share"]["mean"] for n in ("gray", "depth")
+    ) == pytest.approx(1)
+    assert {(t["config"], t["versus"]) for t in written["comparisons"]} == {("use-gray+depth", "use-gray")}
+    assert "| use-gray+depth | depth | 2 |" in (tmp_path / "report" / "summary.md").read_text()
