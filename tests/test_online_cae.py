@@ -15,7 +15,8 @@ from agent.learner.online_cae import ImageBuffer, OnlineCAE, random_cae
 from agent.networks.cae_train import held_out_mse
 from agent.results.figures import run_figures
 from agent.results.report import write_report
-from agent.runs.config import CAEConfig, RunConfig, with_overrides
+from agent.runs.cae_config import CAEConfig
+from agent.runs.config import RunConfig, with_overrides
 from agent.runs.data import load_images
 from agent.runs.run import resume_run
 from agent.runs.sweep import load_sweep, run_sweep

@@ -21,8 +21,9 @@ import numpy as np
 import torch
 from tqdm import tqdm
 
+from agent.learner.evaluation import Targets
 from agent.learner.goals import choose_goals
-from agent.learner.loop import Log, LoopState, Targets, new_state, run_iterations
+from agent.learner.loop import Log, LoopState, new_state, run_iterations
 from agent.learner.motor import MotorSpace
 from agent.learner.online_cae import OnlineCAE, random_cae
 from agent.learner.simulator import Simulator

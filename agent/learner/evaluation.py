@@ -1,0 +1,105 @@
+"""What a run is tested on (:class:`Targets`: goal codes and a test set with known positions)
+and the evaluation the loop logs every ``loop.metrics_every`` iterations."""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass
+from typing import TYPE_CHECKING
+
+import numpy as np
+import torch
+
+from agent.learner.metrics import mean_predictor_mse, r_squared
+from agent.learner.modalities import code_columns
+from agent.learner.motor import MotorSpace
+from agent.networks.fused import FusedMLP
+from agent.networks.models import OnlineModel
+
+if TYPE_CHECKING:
+    from agent.learner.loop import LoopState
+
+
+@dataclass
+class Targets:
+    """What the agent aims at and is tested on: goal codes and a test set with known positions.
+
+    Codes are those of every modality in use, side by side (agent.learner.modalities)."""
+
+    goal_codes: np.ndarray  # (G, 32 * M)
+    goal_motor: np.ndarray  # (G, 2) normalised ground-truth positions of the goals
+    test_codes: np.ndarray  # (T, 32 * M)
+    test_motor: np.ndarray  # (T, 2) normalised
+    motor: MotorSpace  # how positions map to motor values
+
+    def code_baseline(self, modality: int = 0) -> float:
+        """Test MSE of predicting the test set's mean code in ``modality`` (their variance)."""
+        return mean_predictor_mse(self.test_codes[:, code_columns(modality)])
+
+    @property
+    def forward_baseline(self) -> float:
+        """:meth:`code_baseline` of the first modality."""
+        return self.code_baseline(0)
+
+    @property
+    def inverse_baseline(self) -> float:
+        """Test MSE of predicting the test set's mean position (normalised motor units)."""
+        return mean_predictor_mse(self.test_motor)
+
+
+def model_errors(
+    forward: OnlineModel | FusedMLP, inverse: OnlineModel | FusedMLP, targets: Targets, modality: int = 0
+) -> tuple[float, float, np.ndarray]:
+    """Test MSEs (mean squared Euclidean error per sample) of a modality's forward and inverse
+    models, and the inverse model's (G, 2) predictions of the goals' positions."""
+    columns = code_columns(modality)
+    test_motor = torch.from_numpy(targets.test_motor).float()
+    test_codes = torch.from_numpy(np.ascontiguousarray(targets.test_codes[:, columns])).float()
+    forward_error = float((forward.predict(test_motor) - test_codes).pow(2).sum(1).mean())
+    inverse_error = float((inverse.predict(test_codes) - test_motor).pow(2).sum(1).mean())
+    goal_codes = torch.from_numpy(np.ascontiguousarray(targets.goal_codes[:, columns])).float()
+    return forward_error, inverse_error, inverse.predict(goal_codes).numpy()
+
+
+def _goal_error_mm(goal_prediction: np.ndarray, targets: Targets) -> float:
+    """Mean distance in mm of predicted goal positions to the goals'."""
+    return float(
+        (np.linalg.norm(goal_prediction - targets.goal_motor, axis=1) * targets.motor.span_mm).mean()
+    )
+
+
+def evaluate(state: LoopState, targets: Targets) -> None:
+    """Log test-set MSEs (mean squared Euclidean error per sample), R² against the
+    mean predictor, and the goal predictions with their mean error in mm, all of the first
+    modality; with several modalities, also every modality's scores. With an online CAE, goal
+    and test codes are those of the current encoder, and its reconstruction losses are logged."""
+    log = state.log
+    if state.online_cae is not None:
+        goal_codes, test_codes = state.online_cae.current_codes()
+        targets = dataclasses.replace(targets, goal_codes=goal_codes, test_codes=test_codes)
+        test_loss, recent_loss = state.online_cae.losses()
+        log.eval_cae_test_loss.append(test_loss)
+        log.eval_cae_recent_loss.append(recent_loss)
+        log.eval_forward_mean_predictor_mse.append(targets.forward_baseline)
+    forward_error, inverse_error, goal_prediction = model_errors(state.forward, state.inverse, targets)
+    if state.moving_goals is not None:
+        moving = torch.from_numpy(state.moving_goals.codes).float()
+        state.moving_goals.record(state.inverse.predict(moving).double().numpy())
+    if state.modalities is not None:
+        scores = []
+        for modality, (forward, inverse) in enumerate(state.models()):
+            forward_mse, inverse_mse, prediction = model_errors(forward, inverse, targets, modality)
+            forward_r2 = r_squared(forward_mse, targets.code_baseline(modality))
+            inverse_r2 = r_squared(inverse_mse, targets.inverse_baseline)
+            scores.append(
+                [forward_mse, inverse_mse, forward_r2, inverse_r2, _goal_error_mm(prediction, targets)]
+            )
+        state.modalities.record(np.array(scores))
+    log.eval_iteration.append(state.iteration)
+    log.eval_forward_mse.append(forward_error)
+    log.eval_inverse_mse.append(inverse_error)
+    log.eval_forward_r2.append(float(r_squared(forward_error, targets.forward_baseline)))
+    log.eval_inverse_r2.append(float(r_squared(inverse_error, targets.inverse_baseline)))
+    log.eval_goal_error_mm.append(_goal_error_mm(goal_prediction, targets))
+    log.eval_goal_prediction.append(goal_prediction)
+    log.eval_memory_fill.append(state.memory.size)
