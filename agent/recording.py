@@ -196,6 +196,7 @@ def record_run_dir(
     from tqdm import tqdm
 
     from agent.runs.config import load_config
+    from agent.runs.run import online_cae_of
     from agent.runs.run_inputs import image_set, make_simulator, modality_caes
 
     run_dir = Path(run_dir)
@@ -206,7 +207,10 @@ def record_run_dir(
     sim = make_simulator(config.simulator, channels=config.modality.channels)
     first = config.modality.names[0]  # its decoding is shown
     try:
-        cae = modality_caes(config, image_set(config, sim, progress), progress)[0]
+        if config.cae.online:  # decoded as the run's CAE ended
+            cae = online_cae_of(run_dir)
+        else:
+            cae = modality_caes(config, image_set(config, sim, progress), progress)[0]
         logger = RunLogger(recording, sim, setup)
         total = len(arrays["it_pe"])
         last_sample = {int(i): n for n, i in enumerate(arrays["sample_iteration"])}

@@ -15,7 +15,6 @@ from scipy.spatial import ConvexHull, QhullError  # noqa: E402
 
 from agent.learner.metrics import mean_predictor_mse, r_squared  # noqa: E402
 from agent.learner.motor import MotorSpace  # noqa: E402
-from agent.learner.online_cae import cae_from_state  # noqa: E402
 from agent.networks.cae import CAE, load_cae  # noqa: E402
 from agent.runs import run_files
 from agent.runs.checkpoint import atomic_write, load_npz  # noqa: E402
@@ -206,9 +205,9 @@ def _run_cae(run_dir: Path) -> CAE | None:
     if not summary.is_file():
         return None
     if load_config(run_dir / run_files.CONFIG).cae.online:
-        from agent.runs.run import load_run_checkpoint  # the run module only for online runs
+        from agent.runs.run import online_cae_of  # the run module only for online runs
 
-        return cae_from_state(load_run_checkpoint(run_dir / run_files.CHECKPOINT)["state"]["online_cae"])
+        return online_cae_of(run_dir)
     path = Path(json.loads(summary.read_text())["provenance"]["cae_checkpoint"]["path"])
     return load_cae(path) if path.is_file() else None
 

@@ -25,7 +25,7 @@ from agent.learner.evaluation import Targets
 from agent.learner.goals import choose_goals
 from agent.learner.loop import Log, LoopState, new_state, run_iterations
 from agent.learner.motor import MotorSpace
-from agent.learner.online_cae import OnlineCAE, random_cae
+from agent.learner.online_cae import OnlineCAE, cae_from_state, random_cae
 from agent.learner.simulator import Simulator
 from agent.learner.som import OnlineGoals
 from agent.networks.cae import CAE, IMAGE_SIZE
@@ -158,6 +158,12 @@ def load_run_checkpoint(path: Path) -> dict:
     return load_checkpoint(
         path, CHECKPOINT_FORMAT, "`lettuce-agent run` (start the run again)", (Log, (Log, "agent.loop.Log"))
     )
+
+
+def online_cae_of(run_dir: Path) -> CAE:
+    """The CAE of a ``cae.online`` run as its last checkpoint holds it."""
+    state = load_run_checkpoint(Path(run_dir) / run_files.CHECKPOINT)["state"]
+    return cae_from_state(state["online_cae"])
 
 
 def _resume_run(out_dir: Path, progress: bool, rerun: RerunOptions | None) -> dict:
