@@ -2,7 +2,9 @@
 
 The recommended configuration (``one-slot-adam``, mem 20) on the default bed's cached 5 mm
 scan, the same seed and iterations for each option: the frozen CAE (the reference), the
-online CAE (from the pretrained CAE and from random weights) and the moving goals.
+online CAE (from the pretrained CAE and from random weights), the moving goals, and the
+depth modality alone and beside gray (the first depth run scans the bed with depth and
+trains its CAE: minutes, once, cached and not counted here).
 
     python scripts/bench_options.py [--quick]
 """
@@ -23,6 +25,8 @@ OPTIONS = {
     "online CAE, pretrained start": {"cae.online": True},
     "online CAE, random start": {"cae.online": True, "cae.start": "random"},
     "self-organising goals": {"goals.strategy": "som-online"},
+    "depth camera alone": {"modality.use": "depth"},
+    "gray and depth": {"modality.use": "gray+depth"},
 }
 
 
