@@ -28,3 +28,32 @@ def kill_after_first_checkpoint(run_dir: Path, *args: str) -> None:
     os.kill(process.pid, signal.SIGKILL)
     process.wait()
     assert not (run_dir / "summary.json").exists(), "killed mid-way"
+
+
+def run_arrays(path: Path) -> dict:
+    """Every array of an ``.npz`` (a run's metrics or setup), read whole."""
+    import numpy as np
+
+    with np.load(path) as data:
+        return {key: data[key] for key in data.files}
+
+
+def assert_a_killed_run_resumes_identically(run_dir: Path, reference: dict, *run_options: str) -> None:
+    """``lettuce-agent run -o run_dir RUN_OPTIONS``, SIGKILLed after its first checkpoint and
+    resumed, ends with metrics equal (every array) to ``reference``."""
+    import numpy as np
+
+    from agent.runs.run import resume_run
+
+    kill_after_first_checkpoint(run_dir, "run", "-o", str(run_dir), "--quiet", *run_options)
+    resume_run(run_dir, progress=False)
+    resumed = run_arrays(run_dir / "metrics.npz")
+    assert resumed.keys() == reference.keys()
+    for key in reference:
+        np.testing.assert_array_equal(resumed[key], reference[key], err_msg=key)
+
+
+def view_recording(run_dir: Path, recording: Path) -> None:
+    """``lettuce-agent view RUN_DIR`` saved to ``recording``."""
+    process = lettuce_agent("view", str(run_dir), "-q", "--rerun", f"save:{recording}")
+    assert process.wait() == 0, process.stderr.read().decode()

@@ -5,14 +5,14 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from killed_runs import kill_after_first_checkpoint, lettuce_agent
+from killed_runs import assert_a_killed_run_resumes_identically, lettuce_agent, run_arrays, view_recording
 from rrd_reading import read_recording
 
 from agent.learner.camera_images import DEPTH_FAR_M, DEPTH_NEAR_M, depth_to_uint8
 from agent.learner.interest import InterestModel
 from agent.learner.modalities import choose_goal_and_modality
 from agent.runs.config import RunConfig, with_overrides
-from agent.runs.run import load_run_checkpoint, resume_run, start_run
+from agent.runs.run import load_run_checkpoint, start_run
 
 
 @pytest.fixture(scope="module")
@@ -53,11 +53,6 @@ def options(assets, depth_assets, use: str, **more) -> list[str]:
         "iterations": 80,
     } | more
     return [option for key, value in settings.items() for option in ("--set", f"{key}={value}")]
-
-
-def arrays(path) -> dict:
-    with np.load(path) as data:
-        return {key: data[key] for key in data.files}
 
 
 def test_depth_maps_to_uint8_near_bright_and_far_planes_dark():
@@ -120,7 +115,7 @@ def test_gray_and_depth_from_the_cli_fit_both_models_and_a_killed_run_resumes_id
     run_options = options(assets, depth_assets, "gray+depth")
     process = lettuce_agent("run", "-o", str(whole), "--quiet", *run_options)
     assert process.wait() == 0, process.stderr.read().decode()
-    reference, setup = arrays(whole / "metrics.npz"), arrays(whole / "setup.npz")
+    reference, setup = run_arrays(whole / "metrics.npz"), run_arrays(whole / "setup.npz")
     assert setup["modality_names"].tolist() == ["gray", "depth"]
     np.testing.assert_array_equal(setup["goal_code"], setup["goal_code_gray"])
     assert setup["goal_code_depth"].shape == (9, 32) and setup["goal_depth"].dtype == np.uint8
@@ -139,19 +134,12 @@ def test_gray_and_depth_from_the_cli_fit_both_models_and_a_killed_run_resumes_id
     assert len(saved["modalities"]["models"]) == 1  # depth's (forward, inverse); gray's are the state's own
 
     recording = tmp_path / "view.rrd"
-    process = lettuce_agent("view", str(whole), "-q", "--rerun", f"save:{recording}")
-    assert process.wait() == 0, process.stderr.read().decode()
+    view_recording(whole, recording)
     entities = read_recording(recording)
     assert entities["series/selected_modality"].rows["Scalars"] == 80
     assert any(path.endswith("/depth") and "DepthImage" in e.archetypes for path, e in entities.items())
 
-    killed = tmp_path / "killed"
-    kill_after_first_checkpoint(killed, "run", "-o", str(killed), "--quiet", *run_options)
-    resume_run(killed, progress=False)
-    resumed = arrays(killed / "metrics.npz")
-    assert resumed.keys() == reference.keys()
-    for key in reference:
-        np.testing.assert_array_equal(resumed[key], reference[key], err_msg=key)
+    assert_a_killed_run_resumes_identically(tmp_path / "killed", reference, *run_options)
 
 
 def test_depth_alone_replays_a_cached_scan_with_depth(depth_cache, tmp_path):
@@ -170,7 +158,7 @@ def test_depth_alone_replays_a_cached_scan_with_depth(depth_cache, tmp_path):
     assert set(open_dataset(scan).channels) == {"gray", "depth"}
     gray = replay_dataset(config.simulator)  # a gray run keeps the gray scan's key
     assert gray.name == scan.name.replace("-gray-depth", "") and open_dataset(gray).channels == ("gray",)
-    m, setup = arrays(tmp_path / "run" / "metrics.npz"), arrays(tmp_path / "run" / "setup.npz")
+    m, setup = run_arrays(tmp_path / "run" / "metrics.npz"), run_arrays(tmp_path / "run" / "setup.npz")
     assert setup["modality_names"].tolist() == ["depth"]
     np.testing.assert_array_equal(setup["goal_code"], setup["goal_code_depth"])
     np.testing.assert_array_equal(m["it_modality"], 0)
@@ -193,7 +181,7 @@ def test_a_live_gantry_renders_and_encodes_depth_samples(assets, depth_assets, d
         },
     )
     start_run(config, tmp_path / "run", progress=False)
-    m = arrays(tmp_path / "run" / "metrics.npz")
+    m = run_arrays(tmp_path / "run" / "metrics.npz")
     assert m["it_modality"].shape == (12,) and np.isfinite(m["eval_modality_forward_mse"]).all()
     assert m["it_fits"].sum() > 0
 
@@ -227,7 +215,7 @@ iterations = 40
     written = write_report(tmp_path / "runs", tmp_path / "report")
     rows = {(row["config"], row["modality"]): row for row in written["modalities"]}
     assert set(rows) == {("use-gray+depth", "gray"), ("use-gray+depth", "depth")}  # gray alone: main table
-    runs = [arrays(tmp_path / "runs" / "use-gray+depth" / f"seed-{s}" / "metrics.npz") for s in (0, 1)]
+    runs = [run_arrays(tmp_path / "runs" / "use-gray+depth" / f"seed-{s}" / "metrics.npz") for s in (0, 1)]
     for index, name in enumerate(("gray", "depth")):
         row = rows[("use-gray+depth", name)]
         logged = np.mean([m["eval_modality_forward_r2"][-1, index] for m in runs])

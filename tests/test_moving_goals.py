@@ -3,11 +3,10 @@
 from __future__ import annotations
 
 import numpy as np
-from killed_runs import kill_after_first_checkpoint, lettuce_agent
+from killed_runs import assert_a_killed_run_resumes_identically, lettuce_agent, run_arrays, view_recording
 from rrd_reading import read_recording
 
 from agent.results.figures import run_figures
-from agent.runs.run import resume_run
 
 
 def som_run_options(assets) -> list[str]:
@@ -25,16 +24,11 @@ def som_run_options(assets) -> list[str]:
     return [option for key, value in settings.items() for option in ("--set", f"{key}={value}")]
 
 
-def arrays(path) -> dict:
-    with np.load(path) as data:
-        return {key: data[key] for key in data.files}
-
-
 def test_som_online_goals_move_from_the_cli_and_a_killed_run_resumes_identically(assets, tmp_path):
     whole = tmp_path / "whole"
     process = lettuce_agent("run", "-o", str(whole), "--quiet", *som_run_options(assets))
     assert process.wait() == 0, process.stderr.read().decode()
-    reference, setup = arrays(whole / "metrics.npz"), arrays(whole / "setup.npz")
+    reference, setup = run_arrays(whole / "metrics.npz"), run_arrays(whole / "setup.npz")
     codes = reference["eval_som_code"]
     assert codes.shape == (len(reference["eval_iteration"]), 9, 32)
     np.testing.assert_allclose(codes[0], setup["goal_code"])  # the map starts at the dataset goals
@@ -43,15 +37,8 @@ def test_som_online_goals_move_from_the_cli_and_a_killed_run_resumes_identically
     drawn = {path.name: path for path in run_figures(whole)}
     assert drawn["moving_goals.png"].stat().st_size > 10_000
     recording = tmp_path / "view.rrd"
-    process = lettuce_agent("view", str(whole), "-q", "--rerun", f"save:{recording}")
-    assert process.wait() == 0, process.stderr.read().decode()
+    view_recording(whole, recording)
     moving = read_recording(recording)["motor/moving_goals"]
     assert moving.rows["Points2D"] == len(codes)  # one set of node positions per evaluation
 
-    killed = tmp_path / "killed"
-    kill_after_first_checkpoint(killed, "run", "-o", str(killed), "--quiet", *som_run_options(assets))
-    resume_run(killed, progress=False)
-    resumed = arrays(killed / "metrics.npz")
-    assert resumed.keys() == reference.keys()
-    for key in reference:
-        np.testing.assert_array_equal(resumed[key], reference[key], err_msg=key)
+    assert_a_killed_run_resumes_identically(tmp_path / "killed", reference, *som_run_options(assets))

@@ -7,7 +7,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from killed_runs import kill_after_first_checkpoint, lettuce_agent
+from killed_runs import assert_a_killed_run_resumes_identically, lettuce_agent, run_arrays, view_recording
 from rrd_reading import read_recording
 
 from agent.learner.memory import EpisodicMemory, FitBatcher
@@ -18,7 +18,6 @@ from agent.results.report import write_report
 from agent.runs.cae_config import CAEConfig
 from agent.runs.config import RunConfig, with_overrides
 from agent.runs.data import load_images
-from agent.runs.run import resume_run
 from agent.runs.sweep import load_sweep, run_sweep
 
 
@@ -97,18 +96,13 @@ def run_options(assets, **online: object) -> list[str]:
 ONLINE = {"online": "true", "online_steps": 2, "online_reencode_every": 10}
 
 
-def arrays(path) -> dict:
-    with np.load(path) as data:
-        return {key: data[key] for key in data.files}
-
-
 def test_an_online_cae_run_learns_its_images_and_a_killed_run_resumes_identically(assets, tmp_path):
     whole = tmp_path / "whole"
     process = lettuce_agent(
         "run", "-o", str(whole), "--quiet", *run_options(assets, **ONLINE, start="random")
     )
     assert process.wait() == 0, process.stderr.read().decode()
-    reference = arrays(whole / "metrics.npz")
+    reference = run_arrays(whole / "metrics.npz")
     test_loss, recent_loss = reference["eval_cae_test_loss"], reference["eval_cae_recent_loss"]
     assert len(test_loss) == len(recent_loss) == len(reference["eval_iteration"]) == 7
     assert np.isnan(recent_loss[0])  # nothing seen yet
@@ -119,20 +113,13 @@ def test_an_online_cae_run_learns_its_images_and_a_killed_run_resumes_identicall
     assert drawn["online_cae.png"].stat().st_size > 10_000
     assert drawn["mse.png"].stat().st_size > 10_000
     recording = tmp_path / "view.rrd"
-    process = lettuce_agent("view", str(whole), "-q", "--rerun", f"save:{recording}")
-    assert process.wait() == 0, process.stderr.read().decode()
+    view_recording(whole, recording)
     entities = read_recording(recording)
     for entity in ("series/cae_loss/test", "series/cae_loss/recent"):
         assert entities[entity].rows["Scalars"] == len(test_loss)  # one value per evaluation
 
-    killed = tmp_path / "killed"
     options = run_options(assets, **ONLINE, start="random")
-    kill_after_first_checkpoint(killed, "run", "-o", str(killed), "--quiet", *options)
-    resume_run(killed, progress=False)
-    resumed = arrays(killed / "metrics.npz")
-    assert resumed.keys() == reference.keys()
-    for key in reference:
-        np.testing.assert_array_equal(resumed[key], reference[key], err_msg=key)
+    assert_a_killed_run_resumes_identically(tmp_path / "killed", reference, *options)
 
 
 def test_an_online_cae_from_the_pretrained_start_changes_the_codes(assets, tmp_path):
@@ -140,7 +127,7 @@ def test_an_online_cae_from_the_pretrained_start_changes_the_codes(assets, tmp_p
     for out, options in ((frozen, run_options(assets)), (online, run_options(assets, **ONLINE))):
         process = lettuce_agent("run", "-o", str(out), "--quiet", *options)
         assert process.wait() == 0, process.stderr.read().decode()
-    a, b = arrays(frozen / "metrics.npz"), arrays(online / "metrics.npz")
+    a, b = run_arrays(frozen / "metrics.npz"), run_arrays(online / "metrics.npz")
     assert "eval_cae_test_loss" not in a
     np.testing.assert_array_equal(a["eval_forward_r2"][0], b["eval_forward_r2"][0])  # same start
     assert not np.array_equal(a["eval_forward_r2"], b["eval_forward_r2"])
@@ -168,10 +155,12 @@ iterations = 40
     written = write_report(tmp_path / "runs", tmp_path / "report")
     rows = {(row["config"], row["model"]): row for row in written["rows"]}
     for config in ("online-False", "online-True"):
-        runs = [arrays(tmp_path / "runs" / config / f"seed-{s}" / "metrics.npz") for s in (0, 1)]
+        runs = [run_arrays(tmp_path / "runs" / config / f"seed-{s}" / "metrics.npz") for s in (0, 1)]
         logged = np.mean([m["eval_forward_r2"][-1] for m in runs])  # as each run logged it
         assert rows[(config, "forward")]["final_r2"]["mean"] == pytest.approx(logged)
-    online_loss = [arrays(tmp_path / "runs" / "online-True" / f"seed-{s}" / "metrics.npz") for s in (0, 1)]
+    online_loss = [
+        run_arrays(tmp_path / "runs" / "online-True" / f"seed-{s}" / "metrics.npz") for s in (0, 1)
+    ]
     assert rows[("online-True", "forward")]["cae_test_loss"]["mean"] == pytest.approx(
         np.mean([m["eval_cae_test_loss"][-1] for m in online_loss])
     )
