@@ -69,3 +69,15 @@ def test_a_dataset_without_positions_is_rejected(tmp_path):
     np.savez(path, gray=np.zeros((4, 64, 64), np.uint8))
     with pytest.raises(ValueError, match=r"images.npz has no array 'positions_mm'"):
         load_images(path)
+
+
+def test_a_checkpoint_holding_empty_arrays_loads(tmp_path):
+    """A run checkpointed when its fit batcher had no waiting samples holds empty arrays,
+    which pickle through ``bytes``: they must load, or that run could never be resumed."""
+    from agent.runs.checkpoint import load_checkpoint
+
+    path = tmp_path / "checkpoint.pt"
+    empty = {"motor": np.zeros((0, 2), np.float32), "code": np.zeros((0, 32), np.float32)}
+    save_torch(path, {"format": "lettuce-agent-run", "batcher": empty})
+    loaded = load_checkpoint(path, "lettuce-agent-run", "`lettuce-agent run`")
+    assert loaded["batcher"]["code"].shape == (0, 32)

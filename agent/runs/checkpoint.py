@@ -68,11 +68,13 @@ def _check_crc(path: Path) -> None:
         raise zipfile.BadZipFile(f"CRC mismatch in {damaged}")
 
 
-# What the project's checkpoints hold besides tensors and plain containers: numpy arrays.
+# What the project's checkpoints hold besides tensors and plain containers: numpy arrays
+# (an empty one pickles its data as a call of ``bytes``).
 _NUMPY_TYPES = [
     np.dtype,
     np.ndarray,
     np._core.multiarray._reconstruct,
+    bytes,
     *(getattr(np.dtypes, name) for name in dir(np.dtypes) if name.endswith("DType")),
 ]
 
