@@ -164,6 +164,9 @@ iterations = 40
     assert rows[("online-True", "forward")]["cae_test_loss"]["mean"] == pytest.approx(
         np.mean([m["eval_cae_test_loss"][-1] for m in online_loss])
     )
+    assert rows[("online-True", "forward")]["cae_test_loss_first"]["mean"] == pytest.approx(
+        np.mean([m["eval_cae_test_loss"][0] for m in online_loss])
+    )
     assert rows[("online-False", "forward")]["cae_test_loss"] is None
     assert {(t["config"], t["versus"]) for t in written["comparisons"]} == {("online-True", "online-False")}
     assert any(Path(name).name == "online_cae_online_cae.png" for name in written["figures"])

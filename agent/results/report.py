@@ -63,7 +63,7 @@ class ConfigResult:
     loop_seconds: np.ndarray  # (seeds,) each run's own loop time over all its sessions
     config: RunConfig  # of the first seed (the others differ only in their seed)
     spread: np.ndarray  # (seeds,) how evenly the run's samples cover the workspace (0..1)
-    cae_test_loss: np.ndarray | None  # (seeds,) final reconstruction MSE of an online CAE
+    cae_test_loss: np.ndarray | None  # (seeds, 2) an online CAE's test reconstruction MSE, first and last
 
     def r2(self, model: str) -> np.ndarray:
         """(seeds, E) R² = 1 - MSE / mean-predictor MSE, each seed against its own test set."""
@@ -120,7 +120,7 @@ def collect(out_dir: Path) -> list[ConfigResult]:
                 np.array([_loop_seconds(r.run_dir) for r in mine]),
                 mine[0].config,
                 np.array([v["spread"] for v in loaded]),
-                np.array([v["eval_cae_test_loss"][-1] for v in loaded])
+                np.array([v["eval_cae_test_loss"][[0, -1]] for v in loaded])
                 if mine[0].config.cae.online
                 else None,
             )
@@ -188,7 +188,8 @@ def summary_rows(results: list[ConfigResult]) -> list[dict]:
             row["goal_error_mm"] = mean_sd_ci(result.goal_error_mm[:, -1]) if model == "inverse" else None
             row["spread"] = mean_sd_ci(result.spread)
             online = result.cae_test_loss is not None and model == "forward"
-            row["cae_test_loss"] = mean_sd_ci(result.cae_test_loss) if online else None
+            row["cae_test_loss_first"] = mean_sd_ci(result.cae_test_loss[:, 0]) if online else None
+            row["cae_test_loss"] = mean_sd_ci(result.cae_test_loss[:, 1]) if online else None
             row["loop_seconds_min"] = float(result.loop_seconds.min())
             row["loop_seconds_max"] = float(result.loop_seconds.max())
             rows.append(row)
@@ -241,10 +242,15 @@ def comparison_rows(results: list[ConfigResult]) -> list[dict]:
     return rows
 
 
+def _first_to_last(first: dict | None, last: dict | None) -> str:
+    return "–" if first is None else f"{cell(first, 2)} → {cell(last, 2)}"
+
+
 def _markdown(rows: list[dict], tests: list[dict]) -> str:
     lines = [
         "| config | model | seeds | final MSE | mean predictor MSE | final R² | mean R² over run "
-        "| roughness of R² | final goal error (mm) | spread of samples | online CAE test reconstruction MSE "
+        "| roughness of R² | final goal error (mm) | spread of samples "
+        "| online CAE test reconstruction MSE, first → final "
         "| loop time per run (s) |",
         "|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
@@ -253,7 +259,8 @@ def _markdown(rows: list[dict], tests: list[dict]) -> str:
             f"| {row['config']} | {row['model']} | {row['seeds']} | {cell(row['final_mse'], 4)} "
             f"| {cell(row['mean_predictor_mse'], 4)} | {cell(row['final_r2'], 2)} "
             f"| {cell(row['mean_r2'], 2)} | {cell(row['roughness'], 2)} | {cell(row['goal_error_mm'])} "
-            f"| {cell(row['spread'], 2)} | {cell(row['cae_test_loss'], 2)} "
+            f"| {cell(row['spread'], 2)} "
+            f"| {_first_to_last(row['cae_test_loss_first'], row['cae_test_loss'])} "
             f"| {row['loop_seconds_min']:.0f}–{row['loop_seconds_max']:.0f} |"
         )
     if tests:
@@ -282,7 +289,7 @@ def _flat(row: dict) -> dict:
         elif key.endswith("ci95"):
             ci = value or (None, None)
             flat |= {f"{key}_low": ci[0], f"{key}_high": ci[1]}
-        elif value is None and key in ("goal_error_mm", "cae_test_loss"):
+        elif value is None and key in ("goal_error_mm", "cae_test_loss_first", "cae_test_loss"):
             flat |= {f"{key}_{part}": None for part in ("mean", "sd", "ci95_low", "ci95_high")}
         else:
             flat[key] = value
