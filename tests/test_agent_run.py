@@ -430,3 +430,39 @@ def test_a_simulator_whose_images_the_cae_cannot_take_is_refused_before_anything
     with pytest.raises(ValueError, match=r"gray images are 32x32; the CAE takes 64x64: .*--gray-size 64"):
         start_run(small_config(assets), tmp_path / "run", progress=False)
     assert not (tmp_path / "run" / "setup.npz").exists()
+
+
+# The fields of the run log as checkpoints of the previous releases pickled them.
+LOG_FIELDS_OF_EARLIER_RELEASES = [
+    "goal",
+    "goal_random",
+    "command",
+    "command_random",
+    "pe",
+    "lp",
+    "fits",
+    "sample_iteration",
+    "sample_position_mm",
+    "eval_iteration",
+    "eval_forward_mse",
+    "eval_inverse_mse",
+    "eval_forward_r2",
+    "eval_inverse_r2",
+    "eval_goal_error_mm",
+    "eval_goal_prediction",
+    "eval_memory_fill",
+    "seconds",
+]
+
+
+def test_a_log_pickled_by_an_earlier_release_gives_its_arrays(tmp_path):
+    """A checkpoint restores the log's fields as they were written: a field the log gained
+    since would be missing, and resuming such a run would fail when metrics are written."""
+    from agent.learner.loop import Log
+    from agent.runs.run import CHECKPOINT_FORMAT, load_run_checkpoint
+
+    earlier = Log(goal=[3, 1], pe=[0.5, 0.25])
+    earlier.__dict__ = {name: earlier.__dict__[name] for name in LOG_FIELDS_OF_EARLIER_RELEASES}
+    save_torch(tmp_path / "checkpoint.pt", {"format": CHECKPOINT_FORMAT, "log": earlier})
+    arrays = load_run_checkpoint(tmp_path / "checkpoint.pt")["log"].arrays()
+    assert arrays["it_goal"].tolist() == [3, 1] and arrays["it_pe"].tolist() == [0.5, 0.25]

@@ -77,10 +77,7 @@ def evaluate(state: LoopState, targets: Targets) -> None:
     if state.online_cae is not None:
         goal_codes, test_codes = state.online_cae.current_codes()
         targets = dataclasses.replace(targets, goal_codes=goal_codes, test_codes=test_codes)
-        test_loss, recent_loss = state.online_cae.losses()
-        log.eval_cae_test_loss.append(test_loss)
-        log.eval_cae_recent_loss.append(recent_loss)
-        log.eval_forward_mean_predictor_mse.append(targets.forward_baseline)
+        state.online_cae.record(targets.forward_baseline)
     forward_error, inverse_error, goal_prediction = model_errors(state.forward, state.inverse, targets)
     if state.moving_goals is not None:
         moving = torch.from_numpy(state.moving_goals.codes).float()

@@ -51,9 +51,6 @@ class Log:
     eval_goal_error_mm: list[float] = field(default_factory=list)
     eval_goal_prediction: list[np.ndarray] = field(default_factory=list)
     eval_memory_fill: list[int] = field(default_factory=list)
-    eval_cae_test_loss: list[float] = field(default_factory=list)  # cae.online only
-    eval_cae_recent_loss: list[float] = field(default_factory=list)  # cae.online only
-    eval_forward_mean_predictor_mse: list[float] = field(default_factory=list)  # cae.online only
     seconds: dict[str, float] = field(default_factory=lambda: dict.fromkeys(("render", "encode", "fit"), 0.0))
 
     def arrays(self) -> dict[str, np.ndarray]:
@@ -86,17 +83,7 @@ class Log:
             "eval_goal_error_mm": stack(self.eval_goal_error_mm, (), np.float64),
             "eval_goal_prediction": stack(self.eval_goal_prediction, goals, np.float64),
             "eval_memory_fill": stack(self.eval_memory_fill, (), np.int64),
-        } | (
-            {
-                "eval_cae_test_loss": stack(self.eval_cae_test_loss, (), np.float64),
-                "eval_cae_recent_loss": stack(self.eval_cae_recent_loss, (), np.float64),
-                "eval_forward_mean_predictor_mse": stack(
-                    self.eval_forward_mean_predictor_mse, (), np.float64
-                ),
-            }
-            if self.eval_cae_test_loss
-            else {}
-        )
+        }
 
 
 @dataclass
@@ -129,11 +116,12 @@ class LoopState:
         return targets.goal_codes if self.online_cae is None else self.online_cae.goal_codes
 
     def arrays(self) -> dict[str, np.ndarray]:
-        """What metrics.npz holds: the log's columns, and the moving goals' and the modalities'
-        when there are any."""
-        moving = self.moving_goals.arrays() if self.moving_goals is not None else {}
-        modal = self.modalities.arrays() if self.modalities is not None else {}
-        return self.log.arrays() | moving | modal
+        """What metrics.npz holds: the log's columns, and those of the moving goals, the online
+        CAE and the modalities when there are any."""
+        parts = (self.moving_goals, self.online_cae, self.modalities)
+        return self.log.arrays() | {
+            k: v for part in parts if part is not None for k, v in part.arrays().items()
+        }
 
     def state_dict(self) -> dict:
         return {
@@ -244,8 +232,8 @@ def run_iterations(
         columns = code_columns(modality)
         # 3. The inverse model maps the goal's code to a command; noise or a random command
         # (always random while memory fills, if the models wait for a full memory).
-        goal_codes = torch.from_numpy(state.goal_codes(targets)).float()
-        predicted_motor = inverse.predict(goal_codes[goal : goal + 1, columns])[0].double().numpy()
+        goal_code = torch.from_numpy(state.goal_codes(targets)[goal : goal + 1, columns]).float()
+        predicted_motor = inverse.predict(goal_code)[0].double().numpy()
         if not np.isfinite(predicted_motor).all():
             raise ValueError(
                 f"the models diverged by iteration {state.iteration} (the inverse model's command "

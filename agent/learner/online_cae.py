@@ -88,6 +88,7 @@ class OnlineCAE:
         self.goal_gray, self.test_gray = goal_gray, test_gray
         self.goal_codes = cae.encode(goal_gray)
         self.steps = 0
+        self.evaluations: list[tuple[float, float, float]] = []  # test loss, recent loss, baseline
 
     def observe(self, gray: np.ndarray) -> None:
         """Camera images to learn from."""
@@ -113,12 +114,18 @@ class OnlineCAE:
         """(goal codes, test codes) of the current encoder, for an evaluation."""
         return self.cae.encode(self.goal_gray), self.cae.encode(self.test_gray)
 
-    def losses(self) -> tuple[float, float]:
-        """Mean squared reconstruction error per pixel of the test images and of the buffer
-        (NaN while it is empty)."""
+    def record(self, forward_baseline: float) -> None:
+        """At an evaluation: the reconstruction MSE per pixel of the test images and of the
+        buffer (NaN while it is empty), and the forward model's baseline on the current codes."""
         recent = self.buffer.contents()
         recent_loss = held_out_mse(self.cae, recent) if len(recent) else np.nan
-        return held_out_mse(self.cae, self.test_gray), recent_loss
+        self.evaluations.append((held_out_mse(self.cae, self.test_gray), recent_loss, forward_baseline))
+
+    def arrays(self) -> dict[str, np.ndarray]:
+        """``eval_cae_test_loss``, ``eval_cae_recent_loss`` and ``eval_forward_mean_predictor_mse``."""
+        values = np.array(self.evaluations, np.float64).reshape(-1, 3)
+        names = ("eval_cae_test_loss", "eval_cae_recent_loss", "eval_forward_mean_predictor_mse")
+        return {name: values[:, k] for k, name in enumerate(names)}
 
     def state_dict(self) -> dict:
         return {
@@ -129,6 +136,7 @@ class OnlineCAE:
             "draws": self.draws.bit_generator.state,
             "goal_codes": self.goal_codes.copy(),
             "steps": self.steps,
+            "evaluations": list(self.evaluations),
         }
 
     def load_state_dict(self, state: dict) -> None:
@@ -138,3 +146,4 @@ class OnlineCAE:
         self.draws.bit_generator.state = state["draws"]
         self.goal_codes = np.array(state["goal_codes"])
         self.steps = int(state["steps"])
+        self.evaluations = [tuple(values) for values in state["evaluations"]]
