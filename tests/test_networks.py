@@ -6,7 +6,10 @@ import numpy as np
 import pytest
 import torch
 
+from agent.networks import batched
+from agent.networks.batched import BatchedPair
 from agent.networks.cae import CAE, LATENT_SIZE, load_cae
+from agent.networks.fit_paths import model_pair
 from agent.networks.fused import FusedMLP
 from agent.networks.models import OnlineModel, forward_model, inverse_model
 from agent.runs.config import (
@@ -76,6 +79,79 @@ def test_fused_fits_equal_the_autograd_reference(make, optimizer, lr, nesterov):
     assert generators[0].get_state().equal(generators[1].get_state()), "the same shuffles"
     probe = torch.rand(8, size_in)
     torch.testing.assert_close(fused.predict(probe), reference.predict(probe), rtol=1e-4, atol=1e-5)
+
+
+FITS = [("sgd", 0.0014, False), ("sgd", 0.01, True), ("adam", 1e-3, False)]
+
+
+def _separate_and_batched(config: ModelsConfig, kernels: str) -> tuple:
+    torch.manual_seed(0)
+    fused = FusedMLP(forward_model(), config), FusedMLP(inverse_model(), config)
+    torch.manual_seed(0)
+    return fused, BatchedPair(forward_model(), inverse_model(), config, kernels=kernels)
+
+
+@pytest.mark.parametrize("kernels", ["fused", "element-wise"])
+@pytest.mark.parametrize(("optimizer", "lr", "nesterov"), FITS)
+def test_batched_pair_takes_the_reference_steps_to_float_rounding(optimizer, lr, nesterov, kernels):
+    """346 minibatch steps of each model (full and partial minibatches): the batched path's
+    weights and optimiser state stay within 1e-4 relative (1e-5 absolute) of the fused path's."""
+    config = ModelsConfig(optimizer=optimizer, lr=lr, nesterov=nesterov)
+    (forward, inverse), pair = _separate_and_batched(config, kernels)
+    generators = torch.Generator().manual_seed(1), torch.Generator().manual_seed(1)
+    data = torch.Generator().manual_seed(2)
+    for rows in (336, 37, 176, 336, 16, 336, 336, 176, 336, 336, 336):  # 346 steps in all
+        motor, code = torch.rand(rows, 2, generator=data), torch.randn(rows, LATENT_SIZE, generator=data)
+        inverse.fit(code, motor, generators[0])
+        forward.fit(motor, code, generators[0])
+        pair.fit(motor, code, generators[1])
+    assert pair.step == forward.state["step"] == 346
+    assert generators[0].get_state().equal(generators[1].get_state()), "the same shuffles"
+    for reference, member in ((forward, pair.forward), (inverse, pair.inverse)):
+        for a, b in zip(reference.network.parameters(), member.network.parameters(), strict=True):
+            torch.testing.assert_close(b, a, rtol=1e-4, atol=1e-5)
+        ours, theirs = member.state_dict()["optimizer"], reference.state_dict()["optimizer"]
+        assert ours.keys() == theirs.keys()
+        for key in set(ours) - {"step"}:
+            torch.testing.assert_close(ours[key], theirs[key], rtol=1e-4, atol=1e-6)
+    padding = [pair.weights[0][batched.FORWARD, :, 2:], pair.weights[-1][batched.INVERSE, 2:]]
+    assert all(p.abs().max() == 0 for p in padding), "the zero padding stays zero"
+
+
+@pytest.mark.parametrize("optimizer", ["sgd", "adam"])
+def test_batched_state_is_the_fused_paths_format_and_round_trips(optimizer):
+    """A checkpoint of either path loads into the other (runs written before resume), and a
+    loaded pair continues bit for bit like the one it was saved from."""
+    config = ModelsConfig(optimizer=optimizer, lr=1e-3)
+    (forward, inverse), pair = _separate_and_batched(config, "fused")
+    motor, code = torch.rand(48, 2), torch.randn(48, LATENT_SIZE)
+    inverse.fit(code, motor, torch.Generator().manual_seed(0))
+    forward.fit(motor, code, torch.Generator().manual_seed(0))
+    loaded = model_pair(ModelsConfig(optimizer=optimizer, lr=1e-3))
+    loaded.forward.load_state_dict(forward.state_dict())
+    loaded.inverse.load_state_dict(inverse.state_dict())
+    for saved, member in ((forward, loaded.forward), (inverse, loaded.inverse)):
+        state = member.state_dict()
+        for key, value in saved.state_dict()["optimizer"].items():
+            assert torch.equal(torch.as_tensor(state["optimizer"][key]), torch.as_tensor(value))
+    pair.fit(motor, code, torch.Generator().manual_seed(3))
+    again = model_pair(ModelsConfig(optimizer=optimizer, lr=1e-3))
+    again.forward.load_state_dict(pair.forward.state_dict())
+    again.inverse.load_state_dict(pair.inverse.state_dict())
+    for p in (pair, again):
+        p.fit(motor, code, torch.Generator().manual_seed(4))
+    assert torch.equal(again.flat, pair.flat)
+
+
+def test_batched_path_falls_back_to_element_wise_kernels_and_says_so(monkeypatch):
+    monkeypatch.setattr(batched, "fused_kernels_available", lambda: False)
+    pair = model_pair(ModelsConfig(optimizer="adam", lr=1e-3))
+    assert pair.kernels == "element-wise" and pair.describe() == "batched, element-wise optimiser kernels"
+
+
+def test_the_default_fit_path_is_batched_on_fused_kernels():
+    """torch 2.13's CPU build has the fused optimiser kernels, so the default takes them."""
+    assert model_pair(ModelsConfig()).describe() == "batched, fused optimiser kernels"
 
 
 def test_fused_state_round_trips():

@@ -13,8 +13,7 @@ import torch
 from agent.learner.metrics import mean_predictor_mse, r_squared
 from agent.learner.modalities import code_columns
 from agent.learner.motor import MotorSpace
-from agent.networks.fused import FusedMLP
-from agent.networks.models import OnlineModel
+from agent.networks.fit_paths import Model
 
 if TYPE_CHECKING:
     from agent.learner.loop import LoopState
@@ -48,7 +47,7 @@ class Targets:
 
 
 def model_errors(
-    forward: OnlineModel | FusedMLP, inverse: OnlineModel | FusedMLP, targets: Targets, modality: int = 0
+    forward: Model, inverse: Model, targets: Targets, modality: int = 0
 ) -> tuple[float, float, np.ndarray]:
     """Test MSEs (mean squared Euclidean error per sample) of a modality's forward and inverse
     models, and the inverse model's (G, 2) predictions of the goals' positions."""
@@ -84,8 +83,8 @@ def evaluate(state: LoopState, targets: Targets) -> None:
         state.moving_goals.record(state.inverse.predict(moving).double().numpy())
     if state.modalities is not None:
         scores = []
-        for modality, (forward, inverse) in enumerate(state.models()):
-            forward_mse, inverse_mse, prediction = model_errors(forward, inverse, targets, modality)
+        for modality, pair in enumerate(state.pairs()):
+            forward_mse, inverse_mse, prediction = model_errors(pair.forward, pair.inverse, targets, modality)
             forward_r2 = r_squared(forward_mse, targets.code_baseline(modality))
             inverse_r2 = r_squared(inverse_mse, targets.inverse_baseline)
             scores.append(

@@ -22,10 +22,9 @@ from agent.learner.online_cae import OnlineCAE
 from agent.learner.simulator import Samples, Simulator
 from agent.learner.som import OnlineGoals
 from agent.networks.cae import CAE, IMAGE_SIZE, LATENT_SIZE
-from agent.networks.fused import FusedMLP
-from agent.networks.models import OnlineModel, forward_model, inverse_model
+from agent.networks.fit_paths import Model, ModelPair, model_pair
 from agent.runs.codes import SampleCodes
-from agent.runs.config import ModelsConfig, RunConfig
+from agent.runs.config import RunConfig
 
 RNG_STREAMS = ("setup", "interest", "command", "memory")
 
@@ -90,8 +89,7 @@ class Log:
 class LoopState:
     """Everything that changes during a run; checkpointing it makes a resume exact."""
 
-    forward: OnlineModel | FusedMLP
-    inverse: OnlineModel | FusedMLP
+    pair: ModelPair  # the first modality's forward and inverse model
     interest: InterestModel
     memory: EpisodicMemory
     batcher: FitBatcher
@@ -103,10 +101,18 @@ class LoopState:
     online_cae: OnlineCAE | None = None  # cae.online
     modalities: Modalities | None = None  # modality.use other than "gray"
 
-    def models(self) -> list[tuple[OnlineModel | FusedMLP, OnlineModel | FusedMLP]]:
-        """(forward, inverse) of each modality in use, in order."""
-        more = self.modalities.more_models if self.modalities is not None else []
-        return [(self.forward, self.inverse), *more]
+    @property
+    def forward(self) -> Model:
+        return self.pair.forward
+
+    @property
+    def inverse(self) -> Model:
+        return self.pair.inverse
+
+    def pairs(self) -> list[ModelPair]:
+        """The model pair of each modality in use, in order."""
+        more = self.modalities.more_pairs if self.modalities is not None else []
+        return [self.pair, *more]
 
     def goal_codes(self, targets: Targets) -> np.ndarray:
         """The goals aimed at now: the goal images' codes (as last re-encoded by an online CAE),
@@ -162,12 +168,6 @@ class LoopState:
             self.modalities.load_state_dict(state["modalities"])
 
 
-def online_model(network: torch.nn.Sequential, m: ModelsConfig) -> OnlineModel | FusedMLP:
-    """``network`` with its optimiser, on the configured fit path (fused or reference)."""
-    kind = FusedMLP if m.implementation == "fused" else OnlineModel
-    return kind(network, m)
-
-
 def new_state(config: RunConfig) -> LoopState:
     """Fresh models, interest, memory and generators, all derived from ``config.seed``."""
     seeds = np.random.SeedSequence(config.seed).spawn(len(RNG_STREAMS) + 2)
@@ -175,21 +175,17 @@ def new_state(config: RunConfig) -> LoopState:
     torch.manual_seed(int(seeds[-2].generate_state(1)[0]))
     mem = config.memory
     names = config.modality.names
-    models = [
-        (online_model(forward_model(), config.models), online_model(inverse_model(), config.models))
-        for _ in names
-    ]
+    pairs = [model_pair(config.models) for _ in names]
     code_size = LATENT_SIZE * len(names)
     images = (IMAGE_SIZE, IMAGE_SIZE) if config.cae.online else None  # kept to re-encode them
     return LoopState(
-        forward=models[0][0],
-        inverse=models[0][1],
+        pair=pairs[0],
         interest=InterestModel(config.goals.count * len(names), config.interest),
         memory=EpisodicMemory(mem.mem_size * mem.batch, mem.p_em, mem.replacement, code_size, images),
         batcher=FitBatcher(config.memory.batch, config.memory.update, code_size, images),
         rngs=rngs,
         shuffle=torch.Generator().manual_seed(int(seeds[-1].generate_state(1)[0])),
-        modalities=None if names == ("gray",) else Modalities(names, models[1:]),
+        modalities=None if names == ("gray",) else Modalities(names, pairs[1:]),
     )
 
 
@@ -216,7 +212,7 @@ def run_iterations(
     in order, after every iteration."""
     interest, memory, batcher, log = state.interest, state.memory, state.batcher, state.log
     online = state.online_cae
-    models = state.models()
+    pairs = state.pairs()
     if state.modalities is None:
         codes_of = SampleCodes(sim, cae, frozen=online is None)
     else:
@@ -227,8 +223,8 @@ def run_iterations(
     while state.iteration < config.iterations:
         # 1. (set-up) the goals are encoded images; PE and LP start at 0 in the interest model.
         # 2. The interest model picks a goal (and modality): max LP, or a random one.
-        goal, modality, goal_random = choose_goal_and_modality(interest, state.rngs["interest"], len(models))
-        forward, inverse = models[modality]
+        goal, modality, goal_random = choose_goal_and_modality(interest, state.rngs["interest"], len(pairs))
+        forward, inverse = pairs[modality].forward, pairs[modality].inverse
         columns = code_columns(modality)
         # 3. The inverse model maps the goal's code to a command; noise or a random command
         # (always random while memory fills, if the models wait for a full memory).
@@ -257,7 +253,7 @@ def run_iterations(
         pe = float(np.linalg.norm(predicted_code - reference))
         # 8. The goal's learning progress is updated with PE (the authors skipped random commands).
         if config.interest.lp_on_random_command or not command_random:
-            interest.update(goal * len(models) + modality, pe)
+            interest.update(goal * len(pairs) + modality, pe)
         # 9-10. A fit of both models (of every modality) per batch of new samples, on the batch
         # plus all of memory;
         # 11. then the batch goes to the episodic memory.
@@ -273,10 +269,8 @@ def run_iterations(
                 memory_motor, memory_codes = memory.contents()
                 motor = torch.from_numpy(np.concatenate([new_motor, memory_motor]))
                 code = torch.from_numpy(np.concatenate([new_codes, memory_codes]))
-                for m, (fit_forward, fit_inverse) in enumerate(models):
-                    part = code[:, code_columns(m)]
-                    fit_inverse.fit(part, motor, state.shuffle)
-                    fit_forward.fit(motor, part, state.shuffle)
+                for m, pair in enumerate(pairs):
+                    pair.fit(motor, code[:, code_columns(m)], state.shuffle)
                 if online is not None:
                     trained = time.perf_counter()
                     online.fit()

@@ -24,14 +24,11 @@ import numpy as np
 from agent.learner.interest import InterestModel
 from agent.learner.simulator import Samples, Simulator
 from agent.networks.cae import CAE, LATENT_SIZE
-from agent.networks.fused import FusedMLP
-from agent.networks.models import OnlineModel
+from agent.networks.fit_paths import ModelPair
 from agent.runs.codes import SampleCodes
 
 EVALUATIONS = ("forward_mse", "inverse_mse", "forward_r2", "inverse_r2", "goal_error_mm")
 """Test-set scores recorded per modality at every evaluation (see agent.learner.loop.evaluate)."""
-
-Model = OnlineModel | FusedMLP
 
 
 def code_columns(modality: int) -> slice:
@@ -54,11 +51,11 @@ class Modalities:
     test-set scores of every modality at each evaluation; and the frozen CAEs, one per
     modality, set when the run's inputs are built (not checkpointed)."""
 
-    def __init__(self, names: Sequence[str], more_models: list[tuple[Model, Model]]) -> None:
-        if len(more_models) != len(names) - 1:
+    def __init__(self, names: Sequence[str], more_pairs: list[ModelPair]) -> None:
+        if len(more_pairs) != len(names) - 1:
             raise ValueError(f"{len(names)} modalities need {len(names) - 1} more model pairs")
         self.names = tuple(names)
-        self.more_models = more_models
+        self.more_pairs = more_pairs
         self.caes: list[CAE] = []
         self.chosen: list[int] = []
         self.scores: list[np.ndarray] = []  # (M, len(EVALUATIONS)) per evaluation
@@ -82,16 +79,14 @@ class Modalities:
 
     def state_dict(self) -> dict:
         return {
-            "models": [(forward.state_dict(), inverse.state_dict()) for forward, inverse in self.more_models],
+            "models": [(pair.forward.state_dict(), pair.inverse.state_dict()) for pair in self.more_pairs],
             "chosen": list(self.chosen),
             "scores": [s.copy() for s in self.scores],
         }
 
     def load_state_dict(self, state: dict) -> None:
-        for (forward, inverse), (forward_state, inverse_state) in zip(
-            self.more_models, state["models"], strict=True
-        ):
-            forward.load_state_dict(forward_state)
-            inverse.load_state_dict(inverse_state)
+        for pair, (forward_state, inverse_state) in zip(self.more_pairs, state["models"], strict=True):
+            pair.forward.load_state_dict(forward_state)
+            pair.inverse.load_state_dict(inverse_state)
         self.chosen = list(state["chosen"])
         self.scores = [np.array(s) for s in state["scores"]]

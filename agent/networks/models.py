@@ -37,12 +37,16 @@ def inverse_model() -> nn.Sequential:
     return _mlp([LATENT_SIZE, 32, 320, 320, MOTOR_SIZE])
 
 
+def epoch_orders(count: int, epochs: int, generator: torch.Generator) -> list[torch.Tensor]:
+    """The sample order of each of ``epochs`` shuffled passes over ``count`` samples."""
+    return [torch.randperm(count, generator=generator) for _ in range(epochs)]
+
+
 def minibatches(
     count: int, epochs: int, minibatch: int, generator: torch.Generator
 ) -> Iterator[torch.Tensor]:
     """Index tensors of ``epochs`` shuffled passes over ``count`` samples, ``minibatch`` at a time."""
-    for _ in range(epochs):
-        order = torch.randperm(count, generator=generator)
+    for order in epoch_orders(count, epochs, generator):
         for start in range(0, count, minibatch):
             yield order[start : start + minibatch]
 

@@ -149,9 +149,10 @@ class ModelsConfig:
     """SGD momentum (unused by Adam)."""
     nesterov: bool = False
     """Nesterov momentum (the authors' code used it; SGD only)."""
-    implementation: str = "fused"
-    """``fused``: the hand-written fast path (agent.networks.fused); ``autograd``: the reference
-    torch.optim path. Both compute the same fits, to float rounding."""
+    implementation: str = "batched"
+    """``batched``: both models stepped together (agent.networks.batched); ``fused``: each model
+    on its own hand-written path (the default of earlier releases); ``autograd``: plain
+    torch.optim steps. All compute the same fits, to float rounding (agent.networks.fit_paths)."""
     epochs: int = 2
     """Passes over the training data per fit (authors' code: 2)."""
     minibatch: int = 16
@@ -159,7 +160,7 @@ class ModelsConfig:
 
     def __post_init__(self) -> None:
         _check_choice("models", "optimizer", self.optimizer, ("sgd", "adam"))
-        _check_choice("models", "implementation", self.implementation, ("fused", "autograd"))
+        _check_choice("models", "implementation", self.implementation, ("batched", "fused", "autograd"))
         _check_range("models", "lr", self.lr, 1e-12)
         _check_range("models", "momentum", self.momentum, 0.0, 1.0)
         _check_range("models", "epochs", self.epochs, 1)

@@ -340,6 +340,7 @@ def _continue(
         "random_goal_share": float(np.mean(log.goal_random)),
         "random_command_share": float(np.mean(log.command_random)),
         "sampling_this_session": sim.sampling_report(),
+        "fit_path_this_session": state.pair.describe(),
         "seconds_this_session": seconds,
         "iterations_per_s_this_session": (state.iteration - first) / seconds if seconds else None,
         "seconds_by_part_all_sessions": log.seconds,
