@@ -1,5 +1,7 @@
 """The Gymnasium environment: check_env on every registered id, a vector env, actions in mm."""
 
+import subprocess
+import sys
 import warnings
 
 import gymnasium
@@ -89,3 +91,32 @@ def test_the_replay_id_needs_a_store_and_bad_keys_are_named():
         made("LettuceGantryReplay-v0")
     with pytest.raises(ValueError, match=r"observations \['ir'\]: choose from gray, rgb"):
         GantryGymEnv(observations=("ir",))
+
+
+README_ASYNC = """
+import gymnasium as gym
+
+env = gym.make("lettuce_mj.envs.gym:LettuceGantry-v0", observations=("gray", "depth", "position"))
+obs, info = env.reset(seed=0)
+obs, reward, terminated, truncated, info = env.step(env.action_space.sample())
+envs = gym.make_vec("lettuce_mj.envs.gym:LettuceGantry-v0", num_envs=2, vectorization_mode="async")
+obs, info = envs.reset(seed=0)
+obs, reward, terminated, truncated, info = envs.step(envs.action_space.sample())
+assert obs["gray"].shape == (2, 64, 64) and obs["gray"].any()
+obs, reward, terminated, truncated, info = env.step(env.action_space.sample())
+assert obs["gray"].any(), "the parent still renders after forking its workers"
+envs.close()
+env.close()
+print("stepped")
+"""
+
+
+def test_the_readme_async_vector_env_after_a_stepped_env_does_not_hang(tmp_path):
+    script = tmp_path / "readme_async.py"
+    script.write_text(README_ASYNC)
+    try:
+        result = subprocess.run([sys.executable, str(script)], capture_output=True, text=True, timeout=60)
+    except subprocess.TimeoutExpired:
+        pytest.fail("the README's async vector env hung for 60 s (a fork after a GL context was made)")
+    assert result.returncode == 0, result.stderr
+    assert result.stdout.strip() == "stepped"

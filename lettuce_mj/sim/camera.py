@@ -10,6 +10,7 @@ import cv2
 import numpy as np
 
 from lettuce_mj.sim._gl import RenderBackendError, import_mujoco
+from lettuce_mj.sim._gl_fork import release_before_fork
 from lettuce_mj.sim.scene import Scene
 
 mujoco = import_mujoco()
@@ -50,12 +51,21 @@ class CameraIntrinsics:
 
 
 class CameraRenderer:
-    """Renders the scene's gantry camera. One GL context per (size, mode), closed by :meth:`close`."""
+    """Renders the scene's gantry camera. One GL context per (size, mode), closed by :meth:`close`.
+
+    The contexts are made when first rendered with and dropped before each fork of the
+    process (see ``_gl_fork``), so parent and child never share one.
+    """
 
     def __init__(self, scene: Scene) -> None:
         self._scene = scene
         self._renderers: dict[tuple[int, int, str], mujoco.Renderer] = {}
         self._finalizer = weakref.finalize(self, _close_all, self._renderers)
+        release_before_fork(self)
+
+    def release_contexts(self) -> None:
+        """Close the GL contexts; the next render makes new ones."""
+        _close_all(self._renderers)
 
     def intrinsics(self, height: int, width: int) -> CameraIntrinsics:
         fovy = float(self._scene.model.cam_fovy[self._scene.camera_id])
