@@ -79,3 +79,30 @@ def test_with_z_the_action_and_position_carry_the_camera_height(one_marker_scene
             environment.step(np.array([300.0, 400.0, -90.0]))
     finally:
         environment.close()
+
+
+@pytest.mark.parametrize(
+    ("action", "received"),
+    [
+        (np.zeros(3), r"shape \(3,\) float64"),
+        (np.zeros(5), r"shape \(5,\) float64"),
+        (np.zeros(1), r"shape \(1,\) float64"),
+        (np.float64(300.0), r"shape \(\) float64"),
+        (None, r"shape \(\) object"),
+        (np.array([300 + 1j, 400]), r"shape \(2,\) complex128"),
+    ],
+)
+def test_a_wrong_shape_or_dtype_action_is_refused_naming_both(env, action, received):
+    env.reset()
+    with pytest.raises(ValueError, match=rf"action of {received}: expected shape \(2,\) of real numbers"):
+        env.step(action)
+
+
+def test_with_z_an_xy_action_is_refused(one_marker_scene):
+    environment = GantryEnvironment(one_marker_scene, with_z=True)
+    try:
+        environment.reset()
+        with pytest.raises(ValueError, match=r"action of shape \(2,\) float64: expected shape \(3,\)"):
+            environment.step(np.array([300.0, 400.0]))
+    finally:
+        environment.close()

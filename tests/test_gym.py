@@ -120,3 +120,22 @@ def test_the_readme_async_vector_env_after_a_stepped_env_does_not_hang(tmp_path)
         pytest.fail("the README's async vector env hung for 60 s (a fork after a GL context was made)")
     assert result.returncode == 0, result.stderr
     assert result.stdout.strip() == "stepped"
+
+
+@pytest.mark.parametrize(
+    ("action", "received"),
+    [
+        (np.zeros(1, np.float32), r"shape \(1,\) float32"),
+        (np.zeros(3, np.float32), r"shape \(3,\) float32"),
+        (0.5, r"shape \(\) float64"),
+        (None, r"shape \(\) object"),
+        (np.array([0.5 + 0.5j, 0.0]), r"shape \(2,\) complex128"),
+        (["a", "b"], r"shape \(2,\) <U1"),
+    ],
+)
+def test_a_wrong_shape_or_dtype_action_is_refused_naming_both(layout, action, received):
+    env = GantryGymEnv(layouts=(layout,))
+    env.reset(seed=0)
+    with pytest.raises(ValueError, match=rf"action of {received}: expected shape \(2,\) of real numbers"):
+        env.step(action)
+    env.close()

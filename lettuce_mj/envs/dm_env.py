@@ -15,10 +15,11 @@ from collections import OrderedDict
 
 import numpy as np
 
+from lettuce_mj.envs.actions import checked_action
 from lettuce_mj.sim._gl import import_mujoco
 from lettuce_mj.sim.camera import CameraRenderer
 from lettuce_mj.sim.scene import Scene, z_travel_mm
-from lettuce_mj.sim.workspace import WORKSPACE_MM, check_target, parse_target
+from lettuce_mj.sim.workspace import WORKSPACE_MM, check_target
 
 import_mujoco()
 
@@ -55,11 +56,11 @@ class GantryTask(control.Task):
         physics.reset(keyframe_id=0)
 
     def before_step(self, action: np.ndarray, physics: dm_mujoco.Physics) -> None:
-        action = np.asarray(action, np.float64)
-        target_mm, _ = check_target(parse_target((action[:2],)), self._clip)
+        action = checked_action(action, (len(self._axes),), f"a target ({', '.join(self._axes)}) in mm")
+        target_mm, _ = check_target(action[:2], self._clip)
         if len(self._axes) == 3:
             low, high = self._z_travel_mm
-            z_mm = float(action[2]) if action.shape == (3,) else np.nan
+            z_mm = float(action[2])
             if not low <= z_mm <= high:
                 if not (self._clip and np.isfinite(z_mm)):
                     raise ValueError(

@@ -32,6 +32,7 @@ from gymnasium import spaces
 
 from lettuce_mj.beds.bed import load_scene
 from lettuce_mj.datasets.replay import ReplaySimulator
+from lettuce_mj.envs.actions import checked_action
 from lettuce_mj.sim.gantry import Gantry
 from lettuce_mj.sim.sampling import GantryConfig, SampleMode
 from lettuce_mj.sim.workspace import WORKSPACE_MM
@@ -138,6 +139,7 @@ class GantryGymEnv(gymnasium.Env):
         return self._observe(samples), {"layout": self._layout, "samples": 1}
 
     def step(self, action: np.ndarray) -> tuple[dict, float, bool, bool, dict]:
+        action = checked_action(action, self.action_space.shape, "a target (x, y) in [-1, 1]")
         samples = self._sim.move_to(*self.action_to_mm(action), clip=True)
         info = {"samples": len(samples.positions_mm), "path_mm": samples.positions_mm}
         return self._observe(samples), 0.0, False, False, info
