@@ -7,7 +7,9 @@ import warnings
 import gymnasium
 import numpy as np
 import pytest
+from gymnasium import spaces
 from gymnasium.utils.env_checker import check_env
+from gymnasium.wrappers import FrameStackObservation, ResizeObservation
 
 from lettuce_mj.beds.layout import save_layout
 from lettuce_mj.beds.layout_generators import grid_layout
@@ -138,4 +140,50 @@ def test_a_wrong_shape_or_dtype_action_is_refused_naming_both(layout, action, re
     env.reset(seed=0)
     with pytest.raises(ValueError, match=rf"action of {received}: expected shape \(2,\) of real numbers"):
         env.step(action)
+    env.close()
+
+
+def test_a_single_image_observation_is_a_uint8_box_that_gymnasiums_image_wrappers_take(layout):
+    env = made("LettuceGantry-v0", layouts=(layout,), observations="gray")
+    assert env.observation_space == spaces.Box(0, 255, (64, 64, 1), np.uint8)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        check_env(env.unwrapped, skip_render_check=True)
+    stacked = FrameStackObservation(ResizeObservation(env, (32, 32)), 4)
+    obs, _ = stacked.reset(seed=0)
+    obs = stacked.step(stacked.action_space.sample())[0]
+    assert obs.shape == (4, 32, 32, 1) and obs.dtype == np.uint8 and stacked.observation_space.contains(obs)
+    assert obs[-1].std() > 0, "the frame shows the bed"
+    stacked.close()
+
+
+@pytest.mark.parametrize(("key", "shape"), [("gray", (1, 64, 64)), ("rgb", (3, 128, 128))])
+def test_channels_first_puts_the_channel_axis_first_with_the_dict_images_pixels(layout, key, shape):
+    image_env = GantryGymEnv(layouts=(layout,), observations=key, channels_first=True)
+    dict_env = GantryGymEnv(layouts=(layout,), observations=(key,))
+    assert image_env.observation_space == spaces.Box(0, 255, shape, np.uint8)
+    image, _ = image_env.reset(options={"start_mm": (300.0, 200.0)})
+    pixels = dict_env.reset(options={"start_mm": (300.0, 200.0)})[0][key]
+    np.testing.assert_array_equal(image, np.moveaxis(pixels.reshape(*pixels.shape[:2], -1), -1, 0))
+    image_env.close()
+    dict_env.close()
+
+
+def test_a_single_observation_must_be_an_image_and_channels_first_needs_one():
+    with pytest.raises(
+        ValueError, match=r"observations='depth': a single observation is an image, 'gray' or"
+    ):
+        GantryGymEnv(observations="depth")
+    with pytest.raises(ValueError, match=r"channels_first applies to a single image observation"):
+        GantryGymEnv(observations=("gray", "position"), channels_first=True)
+
+
+def test_stable_baselines3_cnn_policy_trains_on_the_image_observation(layout):
+    from stable_baselines3 import PPO
+
+    env = made("LettuceGantry-v0", layouts=(layout,), observations="gray", max_episode_steps=8)
+    model = PPO("CnnPolicy", env, n_steps=16, batch_size=16, n_epochs=1, seed=0, device="cpu")
+    model.learn(total_timesteps=16)
+    action, _ = model.predict(env.reset(seed=0)[0], deterministic=True)
+    assert env.action_space.contains(action)
     env.close()

@@ -5,16 +5,19 @@
     obs, info = env.reset(seed=0)
     obs, reward, terminated, truncated, info = env.step(env.action_space.sample())
 
-An action is a target in [-1, 1]^2, mapped linearly onto the 0..750 mm workspace
-(-1 -> 0 mm, +1 -> 750 mm; :meth:`GantryGymEnv.action_to_mm`). The camera moves there
-(``mode``: ``endpoint`` jumps, ``kinematic`` samples the straight path every
-``spacing_mm``, ``physics`` runs the position actuators) and the observation is taken at
-the end of the move: a ``Dict`` of the chosen keys among gray, rgb, depth, segmentation
-and position (mm). The reward is always 0: the environment is for agents with their own
-(intrinsic) objectives. Episodes never terminate; the registered ids truncate after
-``max_episode_steps``. ``reset(seed=...)`` draws the start position (and, given several
-``layouts``, the bed) from the environment's generator. ``z_mm`` (live beds) holds the z
-carriage below home for the whole episode: a closer, narrower view.
+An action is a target in [-1, 1]^2, mapped linearly onto the 0..750 mm workspace (-1 -> 0
+mm, +1 -> 750 mm; :meth:`GantryGymEnv.action_to_mm`). The camera moves there (``mode``:
+``endpoint`` jumps, ``kinematic`` samples the straight path every ``spacing_mm``,
+``physics`` runs the position actuators) and the observation is taken at the end of the
+move: a ``Dict`` of the chosen keys among gray, rgb, depth, segmentation and position
+(mm), or, for ``observations="gray"`` or ``"rgb"`` (one key, not a tuple), that image
+alone as a uint8 ``Box`` with a channel axis, (H, W, C) or with ``channels_first`` (C, H,
+W), as Gymnasium's image wrappers and Stable-Baselines3's ``CnnPolicy`` expect. The reward
+is always 0: the environment is for agents with their own (intrinsic) objectives. Episodes
+never terminate; the registered ids truncate after ``max_episode_steps``.
+``reset(seed=...)`` draws the start position (and, given several ``layouts``, the bed)
+from the environment's generator. ``z_mm`` (live beds) holds the z carriage below home for
+the whole episode: a closer, narrower view.
 
 Registered ids (the ``lettuce_mj.envs.gym:`` prefix imports this module first):
 ``LettuceGantry-v0`` renders live; ``LettuceGantryReplay-v0`` answers from a scan store
@@ -38,6 +41,7 @@ from lettuce_mj.sim.sampling import GantryConfig, SampleMode
 from lettuce_mj.sim.workspace import WORKSPACE_MM
 
 OBSERVATION_KEYS = ("gray", "rgb", "depth", "segmentation", "position")
+IMAGE_KEYS = ("gray", "rgb")
 MAX_EPISODE_STEPS = 200
 
 
@@ -48,7 +52,7 @@ class GantryGymEnv(gymnasium.Env):
 
     def __init__(
         self,
-        observations: Sequence[str] = ("gray", "position"),
+        observations: str | Sequence[str] = ("gray", "position"),
         layouts: Sequence[str | None] = (None,),
         dataset: str | None = None,
         mode: SampleMode = "endpoint",
@@ -58,7 +62,21 @@ class GantryGymEnv(gymnasium.Env):
         random_start: bool = True,
         render_mode: str | None = None,
         z_mm: float = 0.0,
+        channels_first: bool = False,
     ) -> None:
+        if isinstance(observations, str) and observations not in IMAGE_KEYS:
+            raise ValueError(
+                f"observations={observations!r}: a single observation is an image, 'gray' or 'rgb'; "
+                f"give a tuple for a Dict, e.g. observations=({observations!r},)"
+            )
+        if channels_first and not isinstance(observations, str):
+            raise ValueError(
+                "channels_first applies to a single image observation; "
+                "give observations='gray' or observations='rgb'"
+            )
+        self._image_key = observations if isinstance(observations, str) else None
+        self._channels_first = channels_first
+        observations = (observations,) if isinstance(observations, str) else tuple(observations)
         unknown = [key for key in observations if key not in OBSERVATION_KEYS]
         if unknown or not observations:
             raise ValueError(f"observations {list(observations)}: choose from {', '.join(OBSERVATION_KEYS)}")
@@ -88,7 +106,11 @@ class GantryGymEnv(gymnasium.Env):
         self._sim = self._make_simulator()
         self._last: dict[str, np.ndarray] = {}
         self.action_space = spaces.Box(-1.0, 1.0, (2,), np.float32)
-        self.observation_space = spaces.Dict({key: self._space(key) for key in self.observation_keys})
+        self._dict_space = spaces.Dict({key: self._space(key) for key in self.observation_keys})
+        self.observation_space: spaces.Space = self._dict_space
+        if self._image_key is not None:
+            shape = self._as_image(np.empty(self._dict_space[self._image_key].shape, np.uint8)).shape
+            self.observation_space = spaces.Box(0, 255, shape, np.uint8)
 
     def _make_simulator(self) -> Gantry:
         config = self._config
@@ -124,7 +146,9 @@ class GantryGymEnv(gymnasium.Env):
         low, high = WORKSPACE_MM
         return low + (np.clip(np.asarray(action, np.float64), -1.0, 1.0) + 1.0) / 2.0 * (high - low)
 
-    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None) -> tuple[dict, dict]:
+    def reset(
+        self, *, seed: int | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[dict | np.ndarray, dict]:
         super().reset(seed=seed)
         if len(self.layouts) > 1:
             layout = self.layouts[int(self.np_random.integers(len(self.layouts)))]
@@ -138,20 +162,27 @@ class GantryGymEnv(gymnasium.Env):
         samples = self._sim.render_at(*np.asarray(start, np.float64))
         return self._observe(samples), {"layout": self._layout, "samples": 1}
 
-    def step(self, action: np.ndarray) -> tuple[dict, float, bool, bool, dict]:
+    def step(self, action: np.ndarray) -> tuple[dict | np.ndarray, float, bool, bool, dict]:
         action = checked_action(action, self.action_space.shape, "a target (x, y) in [-1, 1]")
         samples = self._sim.move_to(*self.action_to_mm(action), clip=True)
         info = {"samples": len(samples.positions_mm), "path_mm": samples.positions_mm}
         return self._observe(samples), 0.0, False, False, info
 
-    def _observe(self, samples: Any) -> dict[str, np.ndarray]:
+    def _as_image(self, image: np.ndarray) -> np.ndarray:
+        """An image with a channel axis, last or (``channels_first``) first."""
+        image = image.reshape(*image.shape[:2], -1)
+        return np.moveaxis(image, -1, 0) if self._channels_first else image
+
+    def _observe(self, samples: Any) -> dict[str, np.ndarray] | np.ndarray:
         self._last = {channel: images[-1] for channel, images in samples.images.items()}
         observation = {}
         for key in self.observation_keys:
             if key == "position":
                 observation[key] = samples.positions_mm[-1].astype(np.float32)
             else:
-                observation[key] = self._last[key].astype(self.observation_space[key].dtype, copy=False)
+                observation[key] = self._last[key].astype(self._dict_space[key].dtype, copy=False)
+        if self._image_key is not None:
+            return self._as_image(observation[self._image_key])
         return observation
 
     def render(self) -> np.ndarray | None:
