@@ -309,7 +309,7 @@ def test_a_bed_exports_to_glb_and_ply_with_every_plant(tmp_path, suffix, monkeyp
 def test_a_bed_export_refuses_another_format(tmp_path):
     from lettuce_mj.beds.bed_export import export_bed
 
-    with pytest.raises(ValueError, match=r"bed.obj: export to .glb or .ply"):
+    with pytest.raises(ValueError, match=r"bed.obj: export to .glb, .ply, .sdf"):
         export_bed(
             load_layout(save_layout(grid_layout(1, columns=1, rows=1), tmp_path / "b.json")),
             tmp_path / "bed.obj",

@@ -1,70 +1,37 @@
-"""A bed's plants and soil as a glTF binary (.glb) or PLY file, for other 3D tools.
+"""A bed's plants and soil as a glTF binary (.glb), PLY or SDFormat world (.sdf), for other tools.
 
 glTF keeps the structure: one node per plant named ``plant_<index>`` (its layout index,
 the segmentation label) with its species and layout fields in its mesh's extras, each
-with its own textured material, and the soil as a textured quad named ``soil``. PLY is one
-mesh with per-vertex colours (sampled from the textures) and a per-vertex ``plant``
-attribute (the layout index, -1 for soil). Units are metres, z up, the workspace origin at
-(0, 0, 0), as in the MuJoCo scene.
+with its own textured material (white base colour, the texture carrying the colour;
+leaves double-sided), and the soil as a textured quad named ``soil``, all under a root
+node ``bed`` that turns the scene's z up into glTF's +Y up (bed x -> x, bed y -> -z). PLY
+is one mesh with per-vertex colours (sampled from the textures) and a per-vertex ``plant``
+attribute (the layout index, -1 for soil), z up. The SDF world is for Gazebo (see
+:mod:`lettuce_mj.beds.bed_sdf`), z up. Units are metres, the workspace origin at (0, 0, 0),
+as in the MuJoCo scene.
 """
 
 from __future__ import annotations
 
-import math
-from dataclasses import asdict
 from pathlib import Path
 
 import numpy as np
 import trimesh
-from PIL import Image
 
-from lettuce_mj.beds.bed import SOIL_TEXELS_PER_M, cached_plant, soil_texture
-from lettuce_mj.beds.layout import Layout, Plant
-from lettuce_mj.beds.plants import DEFAULT_LOD, PlantMesh
+from lettuce_mj.beds.bed_mesh import BED_NODE, bed_scene_3d
+from lettuce_mj.beds.bed_sdf import write_sdf_world
+from lettuce_mj.beds.layout import Layout
+from lettuce_mj.beds.plants import DEFAULT_LOD
 from lettuce_mj.files import atomic_write
 
-FORMATS = {".glb": "glb", ".ply": "ply"}
+FORMATS = {".glb": "glb", ".ply": "ply", ".sdf": "sdf"}
+# z up -> +Y up: a quarter turn about x (x stays, z becomes y, y becomes -z)
+Z_UP_TO_Y_UP = np.array([[1.0, 0, 0, 0], [0, 0, 1, 0], [0, -1, 0, 0], [0, 0, 0, 1]])
 
 
-def _placed(plant: Plant, mesh: PlantMesh) -> np.ndarray:
-    """The plant's vertices rotated about z by its rotation and moved to its position (m)."""
-    angle = math.radians(plant.rotation_deg)
-    rotation = np.array(
-        [[math.cos(angle), -math.sin(angle), 0], [math.sin(angle), math.cos(angle), 0], [0, 0, 1]]
-    )
-    return mesh.vertices @ rotation.T + [plant.x_mm / 1000, plant.y_mm / 1000, 0.0]
-
-
-def _textured(vertices: np.ndarray, faces: np.ndarray, uv: np.ndarray, image: np.ndarray) -> trimesh.Trimesh:
-    material = trimesh.visual.material.SimpleMaterial(image=Image.fromarray(image))
-    visual = trimesh.visual.TextureVisuals(uv=uv, image=Image.fromarray(image), material=material)
-    return trimesh.Trimesh(vertices, faces, visual=visual, process=False)
-
-
-def _soil(layout: Layout) -> trimesh.Trimesh:
-    (cx, cy), (w, h) = np.asarray(layout.bed.center_mm) / 1000, np.asarray(layout.bed.size_mm) / 1000
-    corners = np.array(
-        [[cx - w / 2, cy - h / 2, 0], [cx + w / 2, cy - h / 2, 0], [cx + w / 2, cy + h / 2, 0]]
-    )
-    corners = np.vstack([corners, [cx - w / 2, cy + h / 2, 0]])
-    texels = np.clip(np.array([w, h]) * SOIL_TEXELS_PER_M, 64, 2048).astype(int)
-    image = soil_texture(layout.soil, int(texels[0]), int(texels[1]))
-    uv = np.array([[0.0, 0.0], [1.0, 0.0], [1.0, 1.0], [0.0, 1.0]])
-    return _textured(corners, np.array([[0, 1, 2], [0, 2, 3]]), uv, image)
-
-
-def bed_scene_3d(layout: Layout, lod: str = DEFAULT_LOD) -> trimesh.Scene:
-    """The bed as a trimesh scene: the soil quad and one textured mesh per plant."""
-    scene = trimesh.Scene()
-    scene.add_geometry(_soil(layout), node_name="soil", geom_name="soil")
-    for index, plant in enumerate(layout.plants):
-        mesh = cached_plant(plant.params, lod)
-        name = f"plant_{index}"
-        geometry = _textured(_placed(plant, mesh), mesh.faces, mesh.texcoords, mesh.texture)
-        fields = {key: value for key, value in asdict(plant).items() if value is not None}
-        geometry.metadata.update({"index": index, "species": plant.species, "layout": fields})
-        scene.add_geometry(geometry, node_name=name, geom_name=name)
-    return scene
+def _glb(scene: trimesh.Scene) -> bytes:
+    scene.graph.update(frame_from=scene.graph.base_frame, frame_to=BED_NODE, matrix=Z_UP_TO_Y_UP)
+    return scene.export(file_type="glb")
 
 
 def _ply(scene: trimesh.Scene) -> bytes:
@@ -80,11 +47,14 @@ def _ply(scene: trimesh.Scene) -> bytes:
 
 
 def export_bed(layout: Layout, path: str | Path, lod: str = DEFAULT_LOD) -> Path:
-    """Write ``layout``'s bed to ``path`` (.glb or .ply, chosen by the suffix)."""
+    """Write ``layout``'s bed to ``path`` (.glb, .ply or .sdf, chosen by the suffix) at level
+    of detail ``lod``."""
     path = Path(path)
     kind = FORMATS.get(path.suffix.lower())
     if kind is None:
-        raise ValueError(f"{path}: export to {' or '.join(FORMATS)} (the suffix chooses the format)")
+        raise ValueError(f"{path}: export to {', '.join(FORMATS)} (the suffix chooses the format)")
     scene = bed_scene_3d(layout, lod)
-    data = scene.export(file_type="glb") if kind == "glb" else _ply(scene)
+    if kind == "sdf":
+        return write_sdf_world(scene, path, layout.name or path.stem)
+    data = _glb(scene) if kind == "glb" else _ply(scene)
     return atomic_write(path, lambda stream: stream.write(data))

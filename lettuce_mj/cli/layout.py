@@ -13,7 +13,14 @@ import typer
 
 from lettuce_mj.beds.layout import load_layout, save_layout
 from lettuce_mj.beds.layout_generators import PlantMix, grid_layout, random_layout, rows_layout
-from lettuce_mj.beds.plants import AGE_DAYS_RANGE, LEAF_COUNT_RANGE, RUFFLE_RANGE, SIZE_RANGE
+from lettuce_mj.beds.plants import (
+    AGE_DAYS_RANGE,
+    DEFAULT_LOD,
+    LEAF_COUNT_RANGE,
+    LODS,
+    RUFFLE_RANGE,
+    SIZE_RANGE,
+)
 from lettuce_mj.beds.species import SPECIES
 from lettuce_mj.files import atomic_write
 
@@ -21,6 +28,10 @@ app = typer.Typer(
     help="Plant-bed layouts: generate one (grid, crop rows, random), picture, export, list species.",
     no_args_is_help=True,
 )
+
+
+Lod = StrEnum("Lod", {name: name for name in LODS})
+DEFAULT_LOD_CHOICE = Lod(DEFAULT_LOD)
 
 
 class Kind(StrEnum):
@@ -134,15 +145,24 @@ def check(layout: Annotated[Path, typer.Argument(help="Layout JSON file to valid
 @app.command("export")
 def export(
     layout: Annotated[Path, typer.Argument(help="Layout JSON file.")],
-    output: Annotated[Path, typer.Option("--output", "-o", help="bed.glb (glTF binary) or bed.ply.")],
+    output: Annotated[
+        Path,
+        typer.Option(
+            "--output", "-o", help="bed.glb (glTF binary, +Y up), bed.ply, or bed.sdf (Gazebo world)."
+        ),
+    ],
     force: Annotated[bool, typer.Option(help="Replace an existing output file.")] = False,
+    lod: Annotated[
+        Lod, typer.Option(help="Plant detail: gantry (coarse, top faces only) up to high (any view).")
+    ] = DEFAULT_LOD_CHOICE,
 ) -> None:
-    """Export the bed's plants and soil for Blender, Gazebo, Isaac and other 3D tools (GLB or PLY)."""
+    """Export the bed's plants and soil for Blender, Gazebo, Isaac and other 3D tools: GLB (+Y up),
+    PLY, or an SDF world for Gazebo over OBJ meshes (z up)."""
     from lettuce_mj.beds.bed_export import export_bed
 
     loaded = load_layout(layout)
     _refuse_overwrite(output, force)
-    export_bed(loaded, output)
+    export_bed(loaded, output, lod.value)
     typer.echo(f"wrote {len(loaded.plants)} plants and the soil to {output}")
 
 
