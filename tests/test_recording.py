@@ -112,7 +112,8 @@ def test_moves_record_poses_per_sample_and_images_per_move(tmp_path, bed_scene):
     ("text", "message"),
     [
         ("spawned", "not a rerun sink"),
-        ("serve:1234", "not a rerun sink"),
+        ("serve:web", r"serve:web: PORT must be a whole number in 1\.\.65535"),
+        ("serve:70000", r"serve:70000: PORT must be a whole number in 1\.\.65535"),
         ("save:", "needs a file name"),
         ("save:run.txt", "must end in .rrd"),
         ("save:/no/such/dir/run.rrd", "does not exist"),
@@ -193,3 +194,52 @@ def test_scan_view_makes_positions_and_images_scrubbable(tmp_path):
     np.testing.assert_allclose(np.asarray(points)[:, :2] * 1000, dataset.positions_mm, atol=1e-3)
     result = CliRunner().invoke(app, ["view", dataset.path.as_posix(), "-c", "rgb", "--rerun", "save:x.rrd"])
     assert "holds gray, segmentation" in str(result.exception)
+
+
+def test_serve_takes_a_port_and_a_bind_address_loopback_by_default():
+    assert parse_sink("serve") == RerunSink("serve", port=9090, bind="127.0.0.1")
+    assert parse_sink("serve:8123", bind="0.0.0.0") == RerunSink("serve", port=8123, bind="0.0.0.0")
+    with pytest.raises(ValueError, match=r"--rerun-bind 'my-host': not an IP address; give 127\.0\.0\.1"):
+        parse_sink("serve", bind="my-host")
+
+
+def _free_port() -> int:
+    import socket
+
+    with socket.socket() as probe:
+        probe.bind(("127.0.0.1", 0))
+        return probe.getsockname()[1]
+
+
+def test_view_serve_listens_on_the_loopback_only_and_stops_its_server_on_ctrl_c():
+    import queue
+    import signal
+    import subprocess
+    import sys
+    import threading
+
+    import psutil
+
+    port = _free_port()
+    command = [sys.executable, "-c", "from lettuce_mj.cli.main import main; main()", "view"]
+    command += ["assets/default_bed.json", "--rerun", f"serve:{port}"]
+    process = subprocess.Popen(
+        command, stdout=subprocess.PIPE, text=True, cwd=Path(__file__).parents[1], start_new_session=True
+    )
+    lines: queue.Queue[str] = queue.Queue()
+    threading.Thread(target=lambda: [lines.put(line) for line in process.stdout], daemon=True).start()
+    try:
+        output = ""
+        while "press Ctrl-C" not in output:
+            output += lines.get(timeout=60)
+        assert f"http://127.0.0.1:{port}/" in output
+        tree = [psutil.Process(process.pid), *psutil.Process(process.pid).children(recursive=True)]
+        listening = {
+            c.laddr for p in tree for c in p.net_connections("tcp") if c.status == psutil.CONN_LISTEN
+        }
+        assert ("127.0.0.1", port) in listening and len(listening) >= 2, listening  # web viewer and gRPC
+        assert {address.ip for address in listening} == {"127.0.0.1"}, listening
+    finally:
+        process.send_signal(signal.SIGINT)
+        process.wait(timeout=30)
+    assert not any(p.is_running() and p.status() != psutil.STATUS_ZOMBIE for p in tree[1:]), "server left"

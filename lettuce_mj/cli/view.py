@@ -7,12 +7,13 @@ from typing import Annotated
 
 import typer
 
-from lettuce_mj.viewing.rerun_sink import SINK_HELP, parse_sink
+from lettuce_mj.viewing.rerun_sink import BIND_HELP, LOOPBACK, SINK_HELP, parse_sink
 
 
 def view(
     target: Annotated[Path, typer.Argument(help="A layout JSON file, or a scan store folder (bed.zarr).")],
     rerun: Annotated[str, typer.Option("--rerun", help=SINK_HELP)] = "spawn",
+    rerun_bind: Annotated[str, typer.Option("--rerun-bind", help=BIND_HELP)] = LOOPBACK,
     channels: Annotated[
         str, typer.Option("--channels", "-c", help="Scans: comma-separated channels to show (gray, rgb...).")
     ] = "gray",
@@ -20,7 +21,7 @@ def view(
     """Show a layout (the bed in 3D with its plants, the camera's view from the bed centre) or a
     scan (the bed, every grid position, and the gantry and its images scrubbable on the 'sample'
     timeline) in rerun."""
-    sink = parse_sink(rerun)
+    sink = parse_sink(rerun, rerun_bind)
     if target.is_dir():
         from lettuce_mj.datasets.dataset import open_dataset
         from lettuce_mj.viewing.recording import check_scan_channels

@@ -1,4 +1,4 @@
-"""Where a rerun recording goes: the one parser of ``--rerun save:PATH.rrd | spawn | serve``.
+"""Where a rerun recording goes: the one parser of ``--rerun save:PATH.rrd | spawn | serve[:PORT]``.
 
 Parse and check the sink before any work starts (:func:`parse_sink` raises ValueError for an
 unknown mode or an unwritable path), then :func:`open_recording` it around the work:
@@ -6,53 +6,87 @@ unknown mode or an unwritable path), then :func:`open_recording` it around the w
 - ``save:PATH.rrd`` streams to ``PATH.rrd.tmp`` and renames it to ``PATH.rrd`` once the work
   finished, so a failed run never leaves a half-written recording under the expected name;
 - ``spawn`` starts a native rerun viewer on this machine and streams to it;
-- ``serve`` starts rerun's gRPC server and its web viewer (for a headless machine: open the
-  printed URL from a browser that can reach this one); once the work is done the process
-  keeps serving until interrupted with Ctrl-C.
+- ``serve[:PORT]`` starts rerun's gRPC server (on a free port) and its web viewer (on PORT,
+  default 9090), both listening on the bind address only (``--rerun-bind``, default
+  127.0.0.1: this machine; from another one, tunnel with ``ssh -L PORT:127.0.0.1:PORT`` or
+  bind 0.0.0.0), and prints the URL to open; once the work is done the process keeps
+  serving until interrupted with Ctrl-C.
 """
 
 from __future__ import annotations
 
+import ipaddress
 import os
 import sys
 import time
 from collections.abc import Iterator
-from contextlib import contextmanager
+from contextlib import ExitStack, contextmanager
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Literal
-from urllib.parse import quote
 
 import rerun as rr
 import rerun.blueprint as rrb
 
+from lettuce_mj.viewing.rerun_server import rerun_server
+
 SinkMode = Literal["save", "spawn", "serve"]
-SINK_HELP = "Rerun output: save:PATH.rrd (a file), spawn (a native viewer) or serve (gRPC + web viewer)."
+SINK_HELP = (
+    "Rerun output: save:PATH.rrd (a file), spawn (a native viewer) or serve[:PORT] (gRPC + web "
+    "viewer on PORT, default 9090)."
+)
+BIND_HELP = "Address serve listens on: 127.0.0.1 (this machine only) or 0.0.0.0 (every interface)."
 WEB_VIEWER_PORT = 9090
+LOOPBACK = "127.0.0.1"
 
 
 @dataclass(frozen=True)
 class RerunSink:
-    """A checked rerun destination; ``path`` is set for ``save`` only."""
+    """A checked rerun destination; ``path`` is set for ``save``, ``port`` and ``bind`` for ``serve``."""
 
     mode: SinkMode
     path: Path | None = None
+    port: int | None = None
+    bind: str | None = None
 
     def __str__(self) -> str:
+        if self.mode == "serve":
+            return f"serve:{self.port} on {self.bind}"
         return f"save:{self.path}" if self.path is not None else self.mode
 
 
-def parse_sink(text: str) -> RerunSink:
-    """Parse ``save:PATH.rrd``, ``spawn`` or ``serve``; raise ValueError naming what to fix."""
-    mode, _, argument = text.partition(":")
+def parse_sink(text: str, bind: str = LOOPBACK) -> RerunSink:
+    """Parse ``save:PATH.rrd``, ``spawn`` or ``serve[:PORT]`` (listening on ``bind``); raise
+    ValueError naming what to fix."""
+    mode, colon, argument = text.partition(":")
     if mode == "save":
         return RerunSink("save", _check_writable(argument))
-    if mode == "spawn" and not argument:
+    if mode == "spawn" and not colon:
         _check_display()
         return RerunSink(mode)
-    if mode == "serve" and not argument:
-        return RerunSink(mode)
-    raise ValueError(f"--rerun {text!r} is not a rerun sink; use save:PATH.rrd, spawn or serve")
+    if mode == "serve":
+        return RerunSink(
+            mode, port=_check_port(text, argument) if colon else WEB_VIEWER_PORT, bind=_check_bind(bind)
+        )
+    raise ValueError(f"--rerun {text!r} is not a rerun sink; use save:PATH.rrd, spawn or serve[:PORT]")
+
+
+def _check_port(text: str, argument: str) -> int:
+    if not (argument.isdigit() and 1 <= int(argument) <= 65535):
+        raise ValueError(
+            f"--rerun {text}: PORT must be a whole number in 1..65535, e.g. serve:{WEB_VIEWER_PORT}"
+        )
+    return int(argument)
+
+
+def _check_bind(bind: str) -> str:
+    try:
+        return str(ipaddress.ip_address(bind))
+    except ValueError:
+        raise ValueError(
+            f"--rerun-bind {bind!r}: not an IP address; give {LOOPBACK} (this machine only) or "
+            "0.0.0.0 (every interface)"
+        ) from None
 
 
 def _check_display() -> None:
@@ -96,36 +130,37 @@ def open_recording(
     ``recording_id`` (default: a new one) lets the viewer merge recordings of the same
     thing; ``name`` and ``properties`` (strings, under the property ``run``) are shown with
     the recording."""
-    recording = rr.RecordingStream(application_id, recording_id=recording_id)
-    temporary = None
-    if sink.mode == "save":
-        assert sink.path is not None
-        temporary = sink.path.with_name(sink.path.name + ".tmp")
-        recording.save(temporary, default_blueprint=blueprint)
-    elif sink.mode == "spawn":
-        recording.spawn(default_blueprint=blueprint)
-    else:
-        uri = recording.serve_grpc(default_blueprint=blueprint)
-        rr.serve_web_viewer(web_port=WEB_VIEWER_PORT, open_browser=False, connect_to=uri)
-        url = f"http://localhost:{WEB_VIEWER_PORT}/?url={quote(uri, safe='')}"
-        print(f"rerun: web viewer at {url}", flush=True)
-    if name:
-        recording.send_recording_name(name)
-    if properties:
-        recording.send_property("run", rr.AnyValues(**properties))
-    try:
-        yield recording
-        recording.flush()
-    except BaseException:
+    with ExitStack() as stack:
+        recording = rr.RecordingStream(application_id, recording_id=recording_id)
+        temporary = None
+        if sink.mode == "save":
+            assert sink.path is not None
+            temporary = sink.path.with_name(sink.path.name + ".tmp")
+            recording.save(temporary, default_blueprint=blueprint)
+        elif sink.mode == "spawn":
+            recording.spawn(default_blueprint=blueprint)
+        else:
+            assert sink.bind is not None and sink.port is not None
+            server = stack.enter_context(rerun_server(sink.bind, sink.port))
+            recording.connect_grpc(server.grpc_uri, default_blueprint=blueprint)
+            print(f"rerun: web viewer at {server.web_url}", flush=True)
+        if name:
+            recording.send_recording_name(name)
+        if properties:
+            recording.send_property("run", rr.AnyValues(**properties))
+        try:
+            yield recording
+            recording.flush()
+        except BaseException:
+            recording.disconnect()
+            if temporary is not None:
+                temporary.unlink(missing_ok=True)
+            raise
+        if sink.mode == "serve":
+            _serve_until_interrupted()
         recording.disconnect()
         if temporary is not None:
-            temporary.unlink(missing_ok=True)
-        raise
-    if sink.mode == "serve":
-        _serve_until_interrupted()
-    recording.disconnect()
-    if temporary is not None:
-        os.replace(temporary, sink.path)
+            os.replace(temporary, sink.path)
 
 
 def _serve_until_interrupted() -> None:
