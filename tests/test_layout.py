@@ -201,7 +201,7 @@ def test_cli_new_writes_a_valid_layout_and_rejects_bad_input(tmp_path, monkeypat
     assert len(load_layout(output).plants) == 12
 
     status, err = lettuce_mj(monkeypatch, capsys, *args)
-    assert status == 2 and "--force" in err
+    assert status == 2 and "--overwrite" in err
 
     bad = tmp_path / "bad.json"
     args = ("layout", "new", "--species", "butterhead,kale", "-o", str(bad))

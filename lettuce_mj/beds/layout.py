@@ -17,7 +17,6 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from scipy.spatial import cKDTree
 
 from lettuce_mj.beds.plants import (
     AGE_DAYS_RANGE,
@@ -224,6 +223,8 @@ def check_overlaps(plants: tuple[Plant, ...]) -> None:
     """
     if len(plants) < 2:
         return
+    from scipy.spatial import cKDTree  # here: scipy takes a second to import, most commands need none
+
     xy = np.array([(p.x_mm, p.y_mm) for p in plants])
     radius = np.array([p.radius_mm for p in plants])
     pairs = cKDTree(xy).query_pairs(2 * radius.max(), output_type="ndarray")

@@ -9,11 +9,13 @@ from __future__ import annotations
 
 import errno
 import sys
-from typing import Annotated
+from typing import Annotated, TypeVar
 
 import typer
 
 from lettuce_mj import __version__
+
+T = TypeVar("T")
 
 UseRayOption = Annotated[
     bool, typer.Option("--ray", help="Run the work as Ray tasks (local Ray unless --ray-address).")
@@ -90,3 +92,12 @@ def image_size(text: str) -> tuple[int, int]:
     if len(size) != 2 or min(size) < 1:
         raise typer.BadParameter(f"{text!r}: give a size as N or HEIGHTxWIDTH, e.g. 64 or 48x64")
     return size
+
+
+def deprecated_alias(value: T, alias_value: T, default: T, alias: str, name: str) -> T:
+    """The value of option ``name``; a hidden, deprecated ``alias`` given instead (its value is
+    not the default) wins, with a warning on stderr naming the option to use."""
+    if alias_value == default:
+        return value
+    typer.echo(f"warning: {alias} is deprecated; use {name}", err=True)
+    return alias_value

@@ -22,6 +22,7 @@ from lettuce_mj.beds.plants import (
     SIZE_RANGE,
 )
 from lettuce_mj.beds.species import SPECIES
+from lettuce_mj.cli.app import deprecated_alias
 from lettuce_mj.files import atomic_write
 
 app = typer.Typer(
@@ -40,9 +41,12 @@ class Kind(StrEnum):
     random = "random"
 
 
-def _refuse_overwrite(path: Path, force: bool) -> None:
-    if path.exists() and not force:
-        raise FileExistsError(f"{path} exists; pass --force to replace it")
+ForceAlias = Annotated[bool, typer.Option("--force", hidden=True, help="Deprecated: use --overwrite.")]
+
+
+def _refuse_overwrite(path: Path, overwrite: bool, force: bool) -> None:
+    if path.exists() and not deprecated_alias(overwrite, force, False, "--force", "--overwrite"):
+        raise FileExistsError(f"{path} exists; pass --overwrite to replace it")
 
 
 @app.command()
@@ -67,10 +71,11 @@ def new(
     count: Annotated[int, typer.Option(help="random: largest number of plants.")] = 25,
     min_spacing_mm: Annotated[float, typer.Option(help="random: closest two plants, mm.")] = 120.0,
     name: Annotated[str, typer.Option(help="Name stored in the layout (default: kind and seed).")] = "",
-    force: Annotated[bool, typer.Option(help="Replace OUTPUT if it exists.")] = False,
+    overwrite: Annotated[bool, typer.Option("--overwrite", help="Replace OUTPUT if it exists.")] = False,
+    force: ForceAlias = False,
 ) -> None:
     """Generate a seeded layout and write it as JSON. Plants too big for the spacing are shrunk."""
-    _refuse_overwrite(output, force)
+    _refuse_overwrite(output, overwrite, force)
     mix = PlantMix(
         species=tuple(s.strip() for s in species.split(",") if s.strip()),
         age_days=(age_min, age_max),
@@ -151,7 +156,8 @@ def export(
             "--output", "-o", help="bed.glb (glTF binary, +Y up), bed.ply, or bed.sdf (Gazebo world)."
         ),
     ],
-    force: Annotated[bool, typer.Option(help="Replace an existing output file.")] = False,
+    overwrite: Annotated[bool, typer.Option("--overwrite", help="Replace an existing output file.")] = False,
+    force: ForceAlias = False,
     lod: Annotated[
         Lod, typer.Option(help="Plant detail: gantry (coarse, top faces only) up to high (any view).")
     ] = DEFAULT_LOD_CHOICE,
@@ -161,7 +167,7 @@ def export(
     from lettuce_mj.beds.bed_export import export_bed
 
     loaded = load_layout(layout)
-    _refuse_overwrite(output, force)
+    _refuse_overwrite(output, overwrite, force)
     export_bed(loaded, output, lod.value)
     typer.echo(f"wrote {len(loaded.plants)} plants and the soil to {output}")
 

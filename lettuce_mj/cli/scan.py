@@ -9,7 +9,7 @@ from typing import Annotated
 
 import typer
 
-from lettuce_mj.cli.app import RayAddressOption, UseRayOption, image_size
+from lettuce_mj.cli.app import RayAddressOption, UseRayOption, deprecated_alias, image_size
 
 app = typer.Typer(
     help="Grid scans of a layout: render the camera at every grid point into a Zarr store, "
@@ -39,7 +39,12 @@ def run(
     ] = "gray",
     gray_size: Annotated[str, typer.Option(help="Gray, depth and segmentation image size: N or HxW.")] = "64",
     rgb_size: Annotated[str, typer.Option(help="RGB image size: N or HxW.")] = "256",
-    camera_height_m: Annotated[float, typer.Option("--camera-height", help="Camera above the bed, m.")] = 0.4,
+    camera_height_m: Annotated[
+        float, typer.Option("--camera-height-m", help="Camera above the bed, m.")
+    ] = 0.4,
+    camera_height_alias: Annotated[
+        float, typer.Option("--camera-height", hidden=True, help="Deprecated: use --camera-height-m.")
+    ] = 0.4,
     z_mm: Annotated[
         float,
         typer.Option("--z", help="Z carriage height from home, mm (negative: lowered, a narrower view)."),
@@ -62,6 +67,9 @@ def run(
     Default: gray 64x64 every 5 mm over 0..785 mm (158 x 158 = 24,964 images). Stop it
     at any time (Ctrl-C, or a killed process) and rerun it with --resume.
     """
+    camera_height_m = deprecated_alias(
+        camera_height_m, camera_height_alias, 0.4, "--camera-height", "--camera-height-m"
+    )
     from lettuce_mj.datasets.grid import Grid
     from lettuce_mj.datasets.scan import ScanConfig, SceneSource, scan
 

@@ -7,7 +7,7 @@ from typing import Annotated
 
 import typer
 
-from lettuce_mj.viewing.rerun_sink import BIND_HELP, LOOPBACK, SINK_HELP, parse_sink
+from lettuce_mj.viewing.sink_options import BIND_HELP, LOOPBACK, SINK_HELP
 
 
 def view(
@@ -21,6 +21,8 @@ def view(
     """Show a layout (the bed in 3D with its plants, the camera's view from the bed centre) or a
     scan (the bed, every grid position, and the gantry and its images scrubbable on the 'sample'
     timeline) in rerun."""
+    from lettuce_mj.viewing.rerun_sink import parse_sink  # rerun takes a second to import
+
     sink = parse_sink(rerun, rerun_bind)
     if target.is_dir():
         from lettuce_mj.datasets.dataset import open_dataset

@@ -29,15 +29,9 @@ import rerun as rr
 import rerun.blueprint as rrb
 
 from lettuce_mj.viewing.rerun_server import rerun_server
+from lettuce_mj.viewing.sink_options import LOOPBACK, WEB_VIEWER_PORT
 
 SinkMode = Literal["save", "spawn", "serve"]
-SINK_HELP = (
-    "Rerun output: save:PATH.rrd (a file), spawn (a native viewer) or serve[:PORT] (gRPC + web "
-    "viewer on PORT, default 9090)."
-)
-BIND_HELP = "Address serve listens on: 127.0.0.1 (this machine only) or 0.0.0.0 (every interface)."
-WEB_VIEWER_PORT = 9090
-LOOPBACK = "127.0.0.1"
 
 
 @dataclass(frozen=True)
