@@ -13,8 +13,16 @@ import typer
 
 from lettuce_mj.beds.layout import load_layout, save_layout
 from lettuce_mj.beds.layout_generators import PlantMix, grid_layout, random_layout, rows_layout
-from lettuce_mj.beds.plants import AGE_DAYS_RANGE, LEAF_COUNT_RANGE, RUFFLE_RANGE, SIZE_RANGE
+from lettuce_mj.beds.plants import (
+    AGE_DAYS_RANGE,
+    DEFAULT_LOD,
+    LEAF_COUNT_RANGE,
+    LODS,
+    RUFFLE_RANGE,
+    SIZE_RANGE,
+)
 from lettuce_mj.beds.species import SPECIES
+from lettuce_mj.cli.app import deprecated_alias
 from lettuce_mj.files import atomic_write
 
 app = typer.Typer(
@@ -23,15 +31,22 @@ app = typer.Typer(
 )
 
 
+Lod = StrEnum("Lod", {name: name for name in LODS})
+DEFAULT_LOD_CHOICE = Lod(DEFAULT_LOD)
+
+
 class Kind(StrEnum):
     grid = "grid"
     rows = "rows"
     random = "random"
 
 
-def _refuse_overwrite(path: Path, force: bool) -> None:
-    if path.exists() and not force:
-        raise FileExistsError(f"{path} exists; pass --force to replace it")
+ForceAlias = Annotated[bool, typer.Option("--force", hidden=True, help="Deprecated: use --overwrite.")]
+
+
+def _refuse_overwrite(path: Path, overwrite: bool, force: bool) -> None:
+    if path.exists() and not deprecated_alias(overwrite, force, False, "--force", "--overwrite"):
+        raise FileExistsError(f"{path} exists; pass --overwrite to replace it")
 
 
 @app.command()
@@ -56,10 +71,11 @@ def new(
     count: Annotated[int, typer.Option(help="random: largest number of plants.")] = 25,
     min_spacing_mm: Annotated[float, typer.Option(help="random: closest two plants, mm.")] = 120.0,
     name: Annotated[str, typer.Option(help="Name stored in the layout (default: kind and seed).")] = "",
-    force: Annotated[bool, typer.Option(help="Replace OUTPUT if it exists.")] = False,
+    overwrite: Annotated[bool, typer.Option("--overwrite", help="Replace OUTPUT if it exists.")] = False,
+    force: ForceAlias = False,
 ) -> None:
     """Generate a seeded layout and write it as JSON. Plants too big for the spacing are shrunk."""
-    _refuse_overwrite(output, force)
+    _refuse_overwrite(output, overwrite, force)
     mix = PlantMix(
         species=tuple(s.strip() for s in species.split(",") if s.strip()),
         age_days=(age_min, age_max),
@@ -134,15 +150,25 @@ def check(layout: Annotated[Path, typer.Argument(help="Layout JSON file to valid
 @app.command("export")
 def export(
     layout: Annotated[Path, typer.Argument(help="Layout JSON file.")],
-    output: Annotated[Path, typer.Option("--output", "-o", help="bed.glb (glTF binary) or bed.ply.")],
-    force: Annotated[bool, typer.Option(help="Replace an existing output file.")] = False,
+    output: Annotated[
+        Path,
+        typer.Option(
+            "--output", "-o", help="bed.glb (glTF binary, +Y up), bed.ply, or bed.sdf (Gazebo world)."
+        ),
+    ],
+    overwrite: Annotated[bool, typer.Option("--overwrite", help="Replace an existing output file.")] = False,
+    force: ForceAlias = False,
+    lod: Annotated[
+        Lod, typer.Option(help="Plant detail: gantry (coarse, top faces only) up to high (any view).")
+    ] = DEFAULT_LOD_CHOICE,
 ) -> None:
-    """Export the bed's plants and soil for Blender, Gazebo, Isaac and other 3D tools (GLB or PLY)."""
+    """Export the bed's plants and soil for Blender, Gazebo, Isaac and other 3D tools: GLB (+Y up),
+    PLY, or an SDF world for Gazebo over OBJ meshes (z up)."""
     from lettuce_mj.beds.bed_export import export_bed
 
     loaded = load_layout(layout)
-    _refuse_overwrite(output, force)
-    export_bed(loaded, output)
+    _refuse_overwrite(output, overwrite, force)
+    export_bed(loaded, output, lod.value)
     typer.echo(f"wrote {len(loaded.plants)} plants and the soil to {output}")
 
 
