@@ -17,6 +17,7 @@ import numpy as np
 import rerun as rr
 import rerun.blueprint as rrb
 
+from agent.checkpoint import load_npz
 from agent.learner.camera_images import modality_images
 from agent.learner.modalities import code_columns
 from agent.learner.simulator import Samples, Simulator
@@ -29,7 +30,6 @@ from agent.run_logger import (
     setup_modalities,
 )
 from agent.runs import run_files
-from agent.runs.checkpoint import load_npz
 from lettuce_mj.viewing.rerun_entities import (
     CHANNEL_ENTITIES,
     image_archetype,

@@ -33,7 +33,7 @@ import rerun.blueprint as rrb
 from scipy.spatial import ConvexHull, QhullError
 
 from agent.learner.motor import MotorSpace
-from agent.learner.simulator import Simulator
+from agent.learner.simulator import Simulator, WorldView
 from lettuce_mj.viewing.rerun_entities import (
     WORLD,
     camera_view,
@@ -87,13 +87,23 @@ def _mosaic(images: np.ndarray, columns: int = 3) -> np.ndarray:
     return mosaic
 
 
+def _world_view(recording: rr.RecordingStream, sim: Simulator) -> WorldView | None:
+    """How ``recording`` shows ``sim``'s world (None: a simulator without one)."""
+    scene = sim.world_scene()
+    if scene is None:
+        return None
+    from lettuce_mj.viewing.recording import SceneLogger  # the scene's meshes and MuJoCo, on demand
+
+    return SceneLogger(recording, scene)
+
+
 class RunLogger:
     """What live and after-the-fact recordings share: the statics, and the series and positions
     of an iteration range sent in columns (with the hull kept up to date)."""
 
     def __init__(self, recording: rr.RecordingStream, sim: Simulator, setup: dict[str, np.ndarray]) -> None:
         self.recording = recording
-        self.scene = sim.world_view(recording)
+        self.scene = _world_view(recording, sim)
         self.goal_count = len(setup["goal_position_mm"])
         self.modalities = setup_modalities(setup)
         self.motor = MotorSpace.of_setup(setup)

@@ -10,9 +10,9 @@ from pathlib import Path
 
 import torch
 
+from agent.checkpoint import save_torch
 from agent.networks.cae import CAE
 from agent.networks.cae_train import CAETrainConfig, train_cae
-from agent.runs.checkpoint import save_torch
 from agent.runs.config import SimulatorConfig
 from agent.runs.data import render_grid, save_images
 from agent.runs.run_inputs import make_simulator

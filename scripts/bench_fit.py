@@ -29,10 +29,10 @@ import torch
 from bench_common import print_rows
 
 from agent.networks.batched import ADAM_BETAS, ADAM_EPS, BatchedPair
+from agent.networks.config import ModelsConfig
 from agent.networks.fit_paths import SeparatePair
 from agent.networks.fused import FusedMLP
 from agent.networks.models import OnlineModel, forward_model, inverse_model
-from agent.runs.config import ModelsConfig
 
 FIT_ROWS = 336  # a mem-20 fit: 16 new samples + 320 in memory
 

@@ -8,9 +8,9 @@ import sys
 import numpy as np
 import pytest
 
+from agent.checkpoint import save_torch
 from agent.cli.main import main
 from agent.networks.cae import CAE
-from agent.runs.checkpoint import save_torch
 
 
 def lettuce_agent(monkeypatch, capsys, *args: str) -> tuple[int, str]:

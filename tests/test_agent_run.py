@@ -12,11 +12,11 @@ import pytest
 import torch
 from killed_runs import kill_after_first_checkpoint
 
+from agent.checkpoint import save_torch
 from agent.learner.loop import new_state, run_iterations
 from agent.learner.motor import MotorSpace
 from agent.networks.cae import load_cae
 from agent.results.figures import run_figures
-from agent.runs.checkpoint import save_torch
 from agent.runs.config import RunConfig, to_toml, with_overrides
 from agent.runs.data import load_images
 from agent.runs.run import configure_torch, make_targets, resume_run, start_run

@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 import torch
 
+from agent.checkpoint import save_torch
 from agent.networks.cae import CAE, load_cae
-from agent.runs.checkpoint import save_torch
 from agent.runs.data import load_images
 
 
@@ -74,7 +74,7 @@ def test_a_dataset_without_positions_is_rejected(tmp_path):
 def test_a_checkpoint_holding_empty_arrays_loads(tmp_path):
     """A run checkpointed when its fit batcher had no waiting samples holds empty arrays,
     which pickle through ``bytes``: they must load, or that run could never be resumed."""
-    from agent.runs.checkpoint import load_checkpoint
+    from agent.checkpoint import load_checkpoint
 
     path = tmp_path / "checkpoint.pt"
     empty = {"motor": np.zeros((0, 2), np.float32), "code": np.zeros((0, 32), np.float32)}

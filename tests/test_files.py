@@ -5,7 +5,7 @@ import stat
 
 import pytest
 
-from agent.runs.checkpoint import save_json, save_npz
+from agent.checkpoint import save_json, save_npz
 from lettuce_mj.files import atomic_write
 
 

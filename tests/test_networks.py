@@ -173,7 +173,6 @@ def test_cae_training_checkpoints_each_epoch_and_resumes(tmp_path):
     rng = np.random.default_rng(6)
     gray = (rng.random((40, 64, 64)) * np.linspace(0, 255, 64)).astype(np.uint8)  # learnable gradients
     first = train_cae(gray, CAETrainConfig(epochs=1, batch_size=8), tmp_path, progress=False)
-    assert (tmp_path / "reconstruction.png").stat().st_size > 1000
     assert [h["epoch"] for h in first["history"]] == [1]
     resumed = train_cae(gray, CAETrainConfig(epochs=2, batch_size=8), tmp_path, progress=False)
     assert [h["epoch"] for h in resumed["history"]] == [1, 2]

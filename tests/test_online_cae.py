@@ -13,9 +13,9 @@ from rrd_reading import read_recording
 from agent.learner.memory import EpisodicMemory, FitBatcher
 from agent.learner.online_cae import ImageBuffer, OnlineCAE, random_cae
 from agent.networks.cae_train import held_out_mse
+from agent.networks.config import CAEConfig
 from agent.results.figures import run_figures
 from agent.results.report import write_report
-from agent.runs.cae_config import CAEConfig
 from agent.runs.config import RunConfig, with_overrides
 from agent.runs.data import load_images
 from agent.runs.sweep import load_sweep, run_sweep

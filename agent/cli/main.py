@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import tomllib
+from functools import partial
 from pathlib import Path
 from typing import TYPE_CHECKING, Annotated, Any
 
@@ -17,6 +18,7 @@ from lettuce_mj.cli.app import run_app
 
 if TYPE_CHECKING:
     from agent.recording import RerunOptions
+    from agent.runs.run import Recorder
 
 app = typer.Typer(
     help="The curiosity-driven agent: CAE training, curiosity runs, resume, figures, demo.",
@@ -53,6 +55,15 @@ def _rerun_options(rerun: str | None, image_every: int) -> RerunOptions | None:
     from lettuce_mj.viewing.rerun_sink import parse_sink
 
     return RerunOptions(parse_sink(rerun), image_every)
+
+
+def _live_recorder(options: RerunOptions | None) -> Recorder | None:
+    """A run's live rerun recorder on ``options`` (rerun is imported only when asked for)."""
+    if options is None:
+        return None
+    from agent.recording import run_recorder
+
+    return partial(run_recorder, options)
 
 
 app.command("sweep")(sweep_command)
@@ -108,8 +119,9 @@ def train_cae_command(
     quiet: QuietOption = False,
 ) -> None:
     """Train a CAE offline (Adam, MSE), checkpointing every epoch; write the held-out MSE and a figure."""
-    from agent.networks.cae import default_preset
-    from agent.networks.cae_train import train_cae
+    from agent.networks.cae import default_preset, load_cae
+    from agent.networks.cae_train import split, train_cae
+    from agent.results.figures import cae_reconstruction_figure
     from agent.runs.config import RunConfig, SimulatorConfig
     from agent.runs.run_inputs import image_set, make_simulator
 
@@ -131,6 +143,8 @@ def train_cae_command(
         finally:
             sim.close()
     summary = train_cae(images.gray, config, out, resume=resume, progress=not quiet)
+    held_out = split(len(images.gray), config.held_out, config.seed)[1][:8]
+    cae_reconstruction_figure(load_cae(out / "cae.pt"), images.gray[held_out], out / "reconstruction.png")
     typer.echo(
         f"held-out MSE {summary['held_out_mse']:.5f} on {summary['held_out_images']} images; "
         f"checkpoint {summary['checkpoint']}"
@@ -174,7 +188,7 @@ def run_command(
     from agent.runs.config import load_config
     from agent.runs.run import start_run
 
-    recording = _rerun_options(rerun, rerun_image_every)
+    recorder = _live_recorder(_rerun_options(rerun, rerun_image_every))
     overrides = _parse_set(set_ or [])
     for key, value in (
         ("memory.mem_size", mem_size),
@@ -186,7 +200,7 @@ def run_command(
     ):
         if value is not None:
             overrides[key] = str(value) if isinstance(value, Path) else value
-    summary = start_run(load_config(config, overrides), out, progress=not quiet, rerun=recording)
+    summary = start_run(load_config(config, overrides), out, progress=not quiet, recorder=recorder)
     typer.echo(json.dumps(summary, indent=2))
 
 
@@ -200,8 +214,8 @@ def resume_command(
     """Continue a run that was stopped or killed, from its last checkpoint; same metrics as uninterrupted."""
     from agent.runs.run import resume_run
 
-    recording = _rerun_options(rerun, rerun_image_every)
-    typer.echo(json.dumps(resume_run(run_dir, progress=not quiet, rerun=recording), indent=2))
+    recorder = _live_recorder(_rerun_options(rerun, rerun_image_every))
+    typer.echo(json.dumps(resume_run(run_dir, progress=not quiet, recorder=recorder), indent=2))
 
 
 @app.command("view")
@@ -267,7 +281,7 @@ def demo_command(
     out.mkdir(parents=True, exist_ok=True)
     options = _rerun_options(rerun or f"save:{out / 'recording.rrd'}", rerun_image_every)
     if not (out / run_files.CONFIG).exists():
-        start_run(load_config(config), out, progress=not quiet, rerun=options)
+        start_run(load_config(config), out, progress=not quiet, recorder=_live_recorder(options))
     else:
         if (out / run_files.SUMMARY).exists():
             typer.echo(f"{out} holds a finished demo; redrawing its figures and recording")

@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from agent.runs.config import InterestConfig
+from agent.learner.config import InterestConfig
 
 
 class InterestModel:

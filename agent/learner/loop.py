@@ -14,6 +14,8 @@ from typing import Protocol
 import numpy as np
 import torch
 
+from agent.learner.codes import SampleCodes
+from agent.learner.config import LearnerConfig
 from agent.learner.evaluation import Targets, evaluate
 from agent.learner.interest import InterestModel
 from agent.learner.memory import EpisodicMemory, FitBatcher
@@ -23,8 +25,6 @@ from agent.learner.simulator import Samples, Simulator
 from agent.learner.som import OnlineGoals
 from agent.networks.cae import CAE, IMAGE_SIZE, LATENT_SIZE
 from agent.networks.fit_paths import Model, ModelPair, model_pair
-from agent.runs.codes import SampleCodes
-from agent.runs.config import RunConfig
 
 RNG_STREAMS = ("setup", "interest", "command", "memory")
 
@@ -168,7 +168,7 @@ class LoopState:
             self.modalities.load_state_dict(state["modalities"])
 
 
-def new_state(config: RunConfig) -> LoopState:
+def new_state(config: LearnerConfig) -> LoopState:
     """Fresh models, interest, memory and generators, all derived from ``config.seed``."""
     seeds = np.random.SeedSequence(config.seed).spawn(len(RNG_STREAMS) + 2)
     rngs = {name: np.random.default_rng(seed) for name, seed in zip(RNG_STREAMS, seeds, strict=False)}
@@ -202,7 +202,7 @@ class IterationObserver(Protocol):
 
 def run_iterations(
     state: LoopState,
-    config: RunConfig,
+    config: LearnerConfig,
     sim: Simulator,
     cae: CAE,
     targets: Targets,

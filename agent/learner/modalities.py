@@ -21,11 +21,11 @@ from collections.abc import Callable, Sequence
 
 import numpy as np
 
+from agent.learner.codes import SampleCodes
 from agent.learner.interest import InterestModel
 from agent.learner.simulator import Samples, Simulator
 from agent.networks.cae import CAE, LATENT_SIZE
 from agent.networks.fit_paths import ModelPair
-from agent.runs.codes import SampleCodes
 
 EVALUATIONS = ("forward_mse", "inverse_mse", "forward_r2", "inverse_r2", "goal_error_mm")
 """Test-set scores recorded per modality at every evaluation (see agent.learner.loop.evaluate)."""

@@ -19,7 +19,7 @@ import torch
 from agent.learner.memory import EpisodicMemory, FitBatcher
 from agent.networks.cae import CAE
 from agent.networks.cae_train import held_out_mse, reconstruction_step
-from agent.runs.cae_config import CAEConfig
+from agent.networks.config import CAEConfig
 
 SEED_STREAM = 101
 """The spawn key of the online CAE's random stream: apart from the loop's streams, so that a

@@ -60,8 +60,9 @@ class Simulator(Protocol):
         """Jump to (x, y) mm without dynamics and return one sample there."""
         ...
 
-    def world_view(self, recording: object) -> WorldView | None:
-        """The world as a recording shows it (None: a simulator without a 3D world)."""
+    def world_scene(self) -> object | None:
+        """The simulated world, for a recording to draw (agent.run_logger gives it to
+        lettuce_mj.viewing's scene logger); None: a simulator without a 3D world."""
         ...
 
     def sampling_report(self) -> dict[str, float | int]:

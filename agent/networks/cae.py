@@ -15,7 +15,7 @@ import numpy as np
 import torch
 from torch import nn
 
-from agent.runs.checkpoint import load_checkpoint
+from agent.checkpoint import load_checkpoint
 
 LATENT_SIZE = 32
 IMAGE_SIZE = 64

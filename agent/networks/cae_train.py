@@ -9,8 +9,8 @@ import numpy as np
 import torch
 from tqdm import tqdm
 
+from agent.checkpoint import load_checkpoint, save_json, save_torch
 from agent.networks.cae import CAE, CHECKPOINT_FORMAT, PRESETS, autocast, to_tensor
-from agent.runs.checkpoint import load_checkpoint, save_json, save_torch
 from lettuce_mj.files import arrays_sha256
 
 
@@ -83,7 +83,7 @@ def reconstruction_step(model: CAE, optimizer: torch.optim.Optimizer, gray: np.n
 def train_cae(
     gray: np.ndarray, config: CAETrainConfig, out_dir: Path, resume: bool = True, progress: bool = True
 ) -> dict:
-    """Train a CAE on uint8 images (N, 64, 64); write ``cae.pt`` each epoch, a figure and a summary.
+    """Train a CAE on uint8 images (N, 64, 64); write ``cae.pt`` each epoch and a summary.
 
     With ``resume``, a ``cae.pt`` in ``out_dir`` trained with the same settings (the number
     of epochs aside) on as many images continues from its last epoch. Returns the summary
@@ -175,21 +175,5 @@ def train_cae(
         "history": history,
         "checkpoint": str(path),
     }
-    reconstruction_figure(model, gray[held_idx[:8]], out_dir / "reconstruction.png")
     save_json(out_dir / "cae_summary.json", summary)
     return summary
-
-
-def reconstruction_figure(model: CAE, gray: np.ndarray, path: Path) -> None:
-    """Originals on the top row, their reconstructions on the bottom row."""
-    from agent.results.figures import new_figure, save_figure
-
-    decoded = model.reconstruct(gray)
-    figure, axes = new_figure(2, len(gray), (1.4 * len(gray), 3.0), squeeze=False)
-    for column in range(len(gray)):
-        for row, image in enumerate((gray[column] / 255.0, decoded[column])):
-            axes[row, column].imshow(image, cmap="gray", vmin=0, vmax=1)
-            axes[row, column].axis("off")
-    axes[0, 0].set_title("original", loc="left", fontsize=8)
-    axes[1, 0].set_title("decoded", loc="left", fontsize=8)
-    save_figure(figure, path)

@@ -20,9 +20,9 @@ from typing import Protocol
 import torch
 
 from agent.networks.batched import BatchedPair
+from agent.networks.config import ModelsConfig
 from agent.networks.fused import FusedMLP
 from agent.networks.models import OnlineModel, forward_model, inverse_model
-from agent.runs.config import ModelsConfig
 
 
 class Model(Protocol):

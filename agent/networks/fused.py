@@ -17,8 +17,8 @@ import math
 import torch
 from torch import nn
 
+from agent.networks.config import ModelsConfig
 from agent.networks.models import minibatches
-from agent.runs.config import ModelsConfig
 
 ADAM_BETAS = (0.9, 0.999)
 ADAM_EPS = 1e-8

@@ -12,7 +12,7 @@ import torch
 from torch import nn
 
 from agent.networks.cae import LATENT_SIZE
-from agent.runs.config import ModelsConfig
+from agent.networks.config import ModelsConfig
 
 MOTOR_SIZE = 2
 

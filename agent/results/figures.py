@@ -13,11 +13,11 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 from scipy.spatial import ConvexHull, QhullError  # noqa: E402
 
+from agent.checkpoint import atomic_write, load_npz  # noqa: E402
 from agent.learner.metrics import mean_predictor_mse, r_squared  # noqa: E402
 from agent.learner.motor import MotorSpace  # noqa: E402
 from agent.networks.cae import CAE, load_cae  # noqa: E402
 from agent.runs import run_files
-from agent.runs.checkpoint import atomic_write, load_npz  # noqa: E402
 from agent.runs.config import load_config  # noqa: E402
 
 PAPER_SNAPSHOTS = (50, 1000, 2000, 3000, 4000, 5000)
@@ -237,3 +237,16 @@ def run_figures(run_dir: Path) -> list[Path]:
         paths.append(out / "moving_goals.png")
         moving_goals(metrics, setup, decoded, paths[-1])
     return paths
+
+
+def cae_reconstruction_figure(model: CAE, gray: np.ndarray, path: Path) -> None:
+    """Originals (uint8, N x 64 x 64) on the top row, their reconstructions on the bottom row."""
+    decoded = model.reconstruct(gray)
+    figure, axes = new_figure(2, len(gray), (1.4 * len(gray), 3.0), squeeze=False)
+    for column in range(len(gray)):
+        for row, image in enumerate((gray[column] / 255.0, decoded[column])):
+            axes[row, column].imshow(image, cmap="gray", vmin=0, vmax=1)
+            axes[row, column].axis("off")
+    axes[0, 0].set_title("original", loc="left", fontsize=8)
+    axes[1, 0].set_title("decoded", loc="left", fontsize=8)
+    save_figure(figure, path)

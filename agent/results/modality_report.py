@@ -9,9 +9,9 @@ from __future__ import annotations
 
 import numpy as np
 
+from agent.checkpoint import load_npz
 from agent.results.table_cells import cell, mean_sd_ci
 from agent.runs import run_files
-from agent.runs.checkpoint import load_npz
 
 SCORES = ("forward_r2", "inverse_r2", "goal_error_mm")
 

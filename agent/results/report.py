@@ -21,6 +21,7 @@ from pathlib import Path
 import numpy as np
 from matplotlib.axes import Axes
 
+from agent.checkpoint import atomic_write, load_npz
 from agent.learner.metrics import mean_predictor_mse, r_squared, sample_spread
 from agent.learner.motor import MotorSpace
 from agent.results import figures
@@ -28,7 +29,6 @@ from agent.results.modality_report import modality_markdown, modality_rows
 from agent.results.stats import benjamini_hochberg, bootstrap_ci, welch_p
 from agent.results.table_cells import cell, interval, mean_sd_ci, number
 from agent.runs import run_files
-from agent.runs.checkpoint import atomic_write, load_npz
 from agent.runs.config import RunConfig
 from agent.runs.run_files import run_status
 from agent.runs.sweep import PlannedRun, config_name, grid_points, load_sweep_record, plan

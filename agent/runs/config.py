@@ -1,5 +1,8 @@
 """The run configuration: typed sections whose defaults reproduce the paper, read from TOML.
 
+Each section lives with the stage that reads it (agent.networks.config, agent.learner.config);
+this module holds the sections of the run's inputs and :class:`RunConfig`, which gathers them.
+
 A TOML file has one table per section (``[memory]``, ``[interest]``, ...) and ``seed`` and
 ``iterations`` at the top. Unknown keys, wrong types and out-of-range values are rejected
 with the dotted field name. Shipped presets live in ``agent/configs`` (see
@@ -14,11 +17,10 @@ from dataclasses import dataclass, field, fields, is_dataclass
 from pathlib import Path
 from typing import Any
 
-from agent.learner.goals import GOAL_STRATEGIES
-from agent.runs.cae_config import CAEConfig
-from agent.runs.config_checks import check_choice as _check_choice
-from agent.runs.config_checks import check_range as _check_range
-from agent.runs.modality_config import ModalityConfig
+from agent.config_checks import check_choice as _check_choice
+from agent.config_checks import check_range as _check_range
+from agent.learner.config import GoalsConfig, InterestConfig, LoopConfig, MemoryConfig, ModalityConfig
+from agent.networks.config import CAEConfig, ModelsConfig
 
 CONFIG_DIR = Path(__file__).resolve().parents[1] / "configs"
 
@@ -73,149 +75,6 @@ class DataConfig:
         _check_choice("data", "test_from", self.test_from, ("all", "cae-held-out"))
         _check_range("data", "grid_spacing_mm", self.grid_spacing_mm, 1.0)
         _check_range("data", "test_size", self.test_size, 1)
-
-
-@dataclass(frozen=True)
-class GoalsConfig:
-    """The goal images."""
-
-    strategy: str = "dataset"
-    """``dataset`` (random images, the paper), ``kmeans`` or ``som`` over the latent codes, or
-    ``som-online``: a self-organising map trained during the run on the codes of every camera
-    sample, its nodes the goals (starting from ``dataset`` goals)."""
-    count: int = 9
-    """Number of goals (a square for ``som`` and ``som-online``)."""
-    som_rate: float = 0.02
-    """``som-online``: the map's learning rate at the start; it falls linearly to a tenth."""
-    som_radius: float = 1.0
-    """``som-online``: the neighbourhood's width in grid cells at the start; it falls to 0.5."""
-
-    def __post_init__(self) -> None:
-        _check_choice("goals", "strategy", self.strategy, GOAL_STRATEGIES)
-        _check_range("goals", "count", self.count, 1)
-        _check_range("goals", "som_rate", self.som_rate, 1e-9, 1.0)
-        _check_range("goals", "som_radius", self.som_radius, 0.1)
-        side = round(self.count**0.5)
-        if self.strategy in ("som", "som-online") and side * side != self.count:
-            raise ValueError(
-                f"goals.count = {self.count}: goals.strategy = {self.strategy!r} arranges the goals "
-                "on a square grid; use a square number (4, 9, 16)"
-            )
-
-
-@dataclass(frozen=True)
-class InterestConfig:
-    """Learning progress and the choice of goal and command."""
-
-    gain: float = 1.0
-    """LP = tanh(gain * |PE_g(t) - PE_g(t-1)|); paper 1, authors' code 2."""
-    decay: float = 1.0
-    """All LPs are multiplied by this at every update; paper 1 (none), authors' code 0.9."""
-    floor: float = 0.0
-    """LPs below this are set to 0; paper 0, authors' code 0.01."""
-    p_random_goal: float = 0.15
-    """Probability of a uniformly random goal instead of the max-LP one."""
-    p_random_command: float = 0.30
-    """Probability of a uniformly random motor command instead of the inverse model's."""
-    noise_sigma: float = 0.02
-    """Std of the Gaussian noise added to the inverse model's command (normalised units)."""
-    mode: str = "lp"
-    """``lp``: goals chosen by learning progress (the paper); the baselines ``random-goal``
-    (a uniformly random goal every iteration, LP ignored) and ``babbling`` (every command
-    uniformly random: motor babbling)."""
-    lp_on_random_command: bool = True
-    """Update the goal's LP also when a random command replaced the inverse model's (paper);
-    the authors' code skipped those updates."""
-
-    def __post_init__(self) -> None:
-        _check_choice("interest", "mode", self.mode, ("lp", "random-goal", "babbling"))
-        _check_range("interest", "gain", self.gain, 0.0)
-        _check_range("interest", "decay", self.decay, 0.0, 1.0)
-        _check_range("interest", "floor", self.floor, 0.0, 1.0)
-        _check_range("interest", "p_random_goal", self.p_random_goal, 0.0, 1.0)
-        _check_range("interest", "p_random_command", self.p_random_command, 0.0, 1.0)
-        _check_range("interest", "noise_sigma", self.noise_sigma, 0.0)
-
-
-@dataclass(frozen=True)
-class ModelsConfig:
-    """Online fits of the forward and inverse models."""
-
-    optimizer: str = "sgd"
-    """``sgd`` (the paper: momentum SGD) or ``adam`` (torch's defaults: betas 0.9, 0.999)."""
-    lr: float = 0.0014
-    """Learning rate (paper SGD: 0.0014; Adam's usual 0.001)."""
-    momentum: float = 0.8
-    """SGD momentum (unused by Adam)."""
-    nesterov: bool = False
-    """Nesterov momentum (the authors' code used it; SGD only)."""
-    implementation: str = "batched"
-    """``batched``: both models stepped together (agent.networks.batched); ``fused``: each model
-    on its own hand-written path (the default of earlier releases); ``autograd``: plain
-    torch.optim steps. All compute the same fits, to float rounding (agent.networks.fit_paths)."""
-    epochs: int = 2
-    """Passes over the training data per fit (authors' code: 2)."""
-    minibatch: int = 16
-    """Minibatch size within a fit (authors' code: 16)."""
-
-    def __post_init__(self) -> None:
-        _check_choice("models", "optimizer", self.optimizer, ("sgd", "adam"))
-        _check_choice("models", "implementation", self.implementation, ("batched", "fused", "autograd"))
-        _check_range("models", "lr", self.lr, 1e-12)
-        _check_range("models", "momentum", self.momentum, 0.0, 1.0)
-        _check_range("models", "epochs", self.epochs, 1)
-        _check_range("models", "minibatch", self.minibatch, 1)
-        if self.nesterov and self.momentum == 0:
-            raise ValueError("models.nesterov = true needs models.momentum > 0")
-
-
-@dataclass(frozen=True)
-class MemoryConfig:
-    """The episodic memory and the batching of fits."""
-
-    mem_size: int = 20
-    """Memory capacity in batches of ``batch`` samples (paper: 0, 10, 20)."""
-    p_em: float = 0.1
-    """Probability that a new sample replaces each memory element once full (paper: 0.1, 0.01)."""
-    batch: int = 16
-    """New samples per fit."""
-    update: str = "paper"
-    """``paper``: a fit per ``batch`` new samples; ``sliding``: the authors' sliding window of
-    the last ``batch`` samples, a fit (and a memory offer of all of them) per observation."""
-    replacement: str = "paper"
-    """Once full, ``paper``: each new sample replaces every element with probability ``p_em``;
-    ``one-slot`` (the authors' code): with probability ``p_em`` it replaces one random element."""
-    train_while_filling: bool = True
-    """Fit and follow the inverse model while memory fills (paper); the authors' code made
-    no fits and only random commands until memory was full."""
-
-    def __post_init__(self) -> None:
-        _check_range("memory", "mem_size", self.mem_size, 0)
-        _check_range("memory", "p_em", self.p_em, 0.0, 1.0)
-        _check_range("memory", "batch", self.batch, 1)
-        _check_choice("memory", "update", self.update, ("paper", "sliding"))
-        _check_choice("memory", "replacement", self.replacement, ("paper", "one-slot"))
-
-
-@dataclass(frozen=True)
-class LoopConfig:
-    """The learning loop's options and bookkeeping."""
-
-    pe: str = "observation"
-    """``observation``: PE = |fwd(P) - code of the image seen| (paper); ``goal``: |fwd(P) - goal code|
-    (authors' code)."""
-    metrics_every: int = 50
-    """Iterations between test-set evaluations."""
-    checkpoint_every: int = 500
-    """Iterations between checkpoints (resume restarts from the last one)."""
-    threads: int = 1
-    """Torch CPU threads (fixed so that results are reproducible; 1 is fastest for these nets)."""
-
-    def __post_init__(self) -> None:
-        _check_choice("loop", "pe", self.pe, ("observation", "goal"))
-        _check_range("loop", "metrics_every", self.metrics_every, 1)
-        _check_range("loop", "checkpoint_every", self.checkpoint_every, 1)
-        _check_range("loop", "threads", self.threads, 1)
 
 
 @dataclass(frozen=True)

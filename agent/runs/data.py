@@ -13,9 +13,9 @@ from pathlib import Path
 import numpy as np
 from tqdm import tqdm
 
+from agent.checkpoint import load_npz, save_npz
 from agent.learner.simulator import Simulator
 from agent.networks.cae import IMAGE_SIZE
-from agent.runs.checkpoint import load_npz, save_npz
 
 
 @dataclass

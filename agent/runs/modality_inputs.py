@@ -7,9 +7,9 @@ from collections.abc import Sequence
 import numpy as np
 
 from agent.learner.camera_images import modality_images
+from agent.learner.config import ModalityConfig
 from agent.networks.cae import CAE
 from agent.runs.data import ImageSet
-from agent.runs.modality_config import ModalityConfig
 
 
 def modality_codes(names: Sequence[str], caes: Sequence[CAE], images: ImageSet) -> list[np.ndarray]:

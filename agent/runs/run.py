@@ -13,25 +13,15 @@ from __future__ import annotations
 
 import time
 from collections.abc import Sequence
-from contextlib import nullcontext
+from contextlib import AbstractContextManager, nullcontext
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import Protocol
 
 import numpy as np
 import torch
 from tqdm import tqdm
 
-from agent.learner.evaluation import Targets
-from agent.learner.goals import choose_goals
-from agent.learner.loop import Log, LoopState, new_state, run_iterations
-from agent.learner.motor import MotorSpace
-from agent.learner.online_cae import OnlineCAE, cae_from_state, random_cae
-from agent.learner.simulator import Simulator
-from agent.learner.som import OnlineGoals
-from agent.networks.cae import CAE, IMAGE_SIZE
-from agent.networks.cae_train import held_out_of
-from agent.runs import run_files
-from agent.runs.checkpoint import (
+from agent.checkpoint import (
     atomic_write,
     exclusive_lock,
     load_checkpoint,
@@ -39,14 +29,31 @@ from agent.runs.checkpoint import (
     save_npz,
     save_torch,
 )
+from agent.learner.evaluation import Targets
+from agent.learner.goals import choose_goals
+from agent.learner.loop import IterationObserver, Log, LoopState, new_state, run_iterations
+from agent.learner.motor import MotorSpace
+from agent.learner.online_cae import OnlineCAE, cae_from_state, random_cae
+from agent.learner.simulator import Simulator
+from agent.learner.som import OnlineGoals
+from agent.networks.cae import CAE, IMAGE_SIZE
+from agent.networks.cae_train import held_out_of
+from agent.runs import run_files
 from agent.runs.config import RunConfig, load_config, to_dict, to_toml
 from agent.runs.data import ImageSet
 from agent.runs.modality_inputs import modality_codes, modality_setup
 from agent.runs.provenance import provenance
 from agent.runs.run_inputs import cae_preset, image_set, make_simulator, modality_caes
 
-if TYPE_CHECKING:
-    from agent.recording import RerunOptions
+
+class Recorder(Protocol):
+    """Opens a live recording of the run in ``out_dir`` as it goes: an observer of the loop
+    (agent.recording.run_recorder, bound to its sink, is one)."""
+
+    def __call__(
+        self, out_dir: Path, sim: Simulator, cae: CAE
+    ) -> AbstractContextManager[IterationObserver]: ...
+
 
 CHECKPOINT_FORMAT = "lettuce-agent-run"
 
@@ -109,18 +116,18 @@ def configure_torch(config: RunConfig) -> None:
 
 
 def start_run(
-    config: RunConfig, out_dir: Path, progress: bool = True, rerun: RerunOptions | None = None
+    config: RunConfig, out_dir: Path, progress: bool = True, recorder: Recorder | None = None
 ) -> dict:
     """A new run in ``out_dir`` (which must not hold a run yet); returns the summary.
 
-    ``rerun`` (optional) records the run to rerun as it goes (see agent.recording).
+    ``recorder`` (optional) records the run as it goes (see agent.recording.run_recorder).
     """
     out_dir = Path(out_dir)
     with exclusive_lock(out_dir, "run directory"):
-        return _start_run(config, out_dir, progress, rerun)
+        return _start_run(config, out_dir, progress, recorder)
 
 
-def _start_run(config: RunConfig, out_dir: Path, progress: bool, rerun: RerunOptions | None) -> dict:
+def _start_run(config: RunConfig, out_dir: Path, progress: bool, recorder: Recorder | None) -> dict:
     foreign = (
         sorted(p.name for p in out_dir.iterdir() if not _is_run_file(p.name)) if out_dir.is_dir() else []
     )
@@ -140,16 +147,16 @@ def _start_run(config: RunConfig, out_dir: Path, progress: bool, rerun: RerunOpt
         cae, state, targets, saved, origin = _prepare(config, sim, progress)
         save_npz(out_dir / run_files.SETUP, saved)
         atomic_write(out_dir / run_files.CONFIG, lambda file: file.write(to_toml(config).encode()))
-        return _continue(config, out_dir, sim, cae, targets, state, origin, progress, rerun)
+        return _continue(config, out_dir, sim, cae, targets, state, origin, progress, recorder)
     finally:
         sim.close()
 
 
-def resume_run(out_dir: Path, progress: bool = True, rerun: RerunOptions | None = None) -> dict:
+def resume_run(out_dir: Path, progress: bool = True, recorder: Recorder | None = None) -> dict:
     """Continue the run in ``out_dir`` from its last checkpoint (or from the start)."""
     out_dir = Path(out_dir)
     with exclusive_lock(out_dir, "run directory"):
-        return _resume_run(out_dir, progress, rerun)
+        return _resume_run(out_dir, progress, recorder)
 
 
 def load_run_checkpoint(path: Path) -> dict:
@@ -166,7 +173,7 @@ def online_cae_of(run_dir: Path) -> CAE:
     return cae_from_state(state["online_cae"])
 
 
-def _resume_run(out_dir: Path, progress: bool, rerun: RerunOptions | None) -> dict:
+def _resume_run(out_dir: Path, progress: bool, recorder: Recorder | None) -> dict:
     if not (out_dir / run_files.CONFIG).exists():
         raise FileNotFoundError(
             f"{out_dir} holds no run (no config.toml); start one with `lettuce-agent run`"
@@ -190,7 +197,7 @@ def _resume_run(out_dir: Path, progress: bool, rerun: RerunOptions | None) -> di
         if saved is not None:
             _restore(state, saved, checkpoint)
             sim.render_at(*saved["position_mm"])  # put the camera back where the run left it
-        return _continue(config, out_dir, sim, cae, targets, state, origin, progress, rerun)
+        return _continue(config, out_dir, sim, cae, targets, state, origin, progress, recorder)
     finally:
         sim.close()
 
@@ -308,16 +315,14 @@ def _continue(
     state: LoopState,
     origin: dict,
     progress: bool,
-    rerun: RerunOptions | None = None,
+    recorder: Recorder | None = None,
 ) -> dict:
     started = time.perf_counter()
     first = state.iteration
     bar = tqdm(total=config.iterations, initial=first, unit="it", desc="curiosity", disable=not progress)
     checkpoints = _Checkpoints(out_dir, config, sim, bar)
-    if rerun is not None:
-        from agent.recording import run_recorder  # rerun is imported only when asked for
-    with nullcontext() if rerun is None else run_recorder(rerun, out_dir, sim, cae) as recorder:
-        observers = [checkpoints] if recorder is None else [recorder, checkpoints]
+    with nullcontext() if recorder is None else recorder(out_dir, sim, cae) as live:
+        observers = [checkpoints] if live is None else [live, checkpoints]
         run_iterations(state, config, sim, cae, targets, observers)
     bar.close()
     seconds = time.perf_counter() - started

@@ -30,7 +30,7 @@ from typing import Any
 
 from tqdm import tqdm
 
-from agent.runs.checkpoint import save_json
+from agent.checkpoint import save_json
 from agent.runs.config import RunConfig, load_config, resolve_config_path, with_overrides
 from agent.runs.run import configure_torch, resume_run, start_run
 from agent.runs.run_files import run_status

@@ -202,11 +202,9 @@ class ReplaySimulator:
             grid_index=index,
         )
 
-    def world_view(self, recording: object) -> object:
-        """A :class:`lettuce_mj.viewing.recording.SceneLogger` of the bare gantry (MuJoCo, on demand)."""
-        from lettuce_mj.viewing.recording import SceneLogger
-
-        return SceneLogger(recording, self._bare_scene())
+    def world_scene(self) -> object:
+        """The scene a recording draws: the bare gantry (MuJoCo, on demand)."""
+        return self._bare_scene()
 
     def close(self) -> None:
         if self._physics:

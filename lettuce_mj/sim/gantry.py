@@ -227,12 +227,9 @@ class Gantry:
             images=images,
         )
 
-    def world_view(self, recording: object) -> object:
-        """A :class:`lettuce_mj.viewing.recording.SceneLogger` of this gantry's scene on ``recording``:
-        what a learner's recording logs the world through, without importing MuJoCo itself."""
-        from lettuce_mj.viewing.recording import SceneLogger  # rerun and the scene's meshes, on demand
-
-        return SceneLogger(recording, self.scene)
+    def world_scene(self) -> Scene:
+        """The scene this gantry renders, for recordings (lettuce_mj.viewing.recording.SceneLogger)."""
+        return self.scene
 
     def sampling_report(self) -> dict[str, float | int]:
         """What a run's summary should know about the samples: nothing for live renders

@@ -1,13 +1,45 @@
-"""The ``[cae]`` section: the image encoder, frozen (the paper) or trained during the run."""
+"""The networks' config sections: the online fits of the forward and inverse models, and the CAE."""
 
 from __future__ import annotations
 
 from dataclasses import dataclass
 
+from agent.config_checks import check_choice as _check_choice
+from agent.config_checks import check_range as _check_range
 from agent.networks.cae import PRESETS
 from agent.networks.cae_train import CAETrainConfig
-from agent.runs.config_checks import check_choice as _check_choice
-from agent.runs.config_checks import check_range as _check_range
+
+
+@dataclass(frozen=True)
+class ModelsConfig:
+    """Online fits of the forward and inverse models."""
+
+    optimizer: str = "sgd"
+    """``sgd`` (the paper: momentum SGD) or ``adam`` (torch's defaults: betas 0.9, 0.999)."""
+    lr: float = 0.0014
+    """Learning rate (paper SGD: 0.0014; Adam's usual 0.001)."""
+    momentum: float = 0.8
+    """SGD momentum (unused by Adam)."""
+    nesterov: bool = False
+    """Nesterov momentum (the authors' code used it; SGD only)."""
+    implementation: str = "batched"
+    """``batched``: both models stepped together (agent.networks.batched); ``fused``: each model
+    on its own hand-written path (the default of earlier releases); ``autograd``: plain
+    torch.optim steps. All compute the same fits, to float rounding (agent.networks.fit_paths)."""
+    epochs: int = 2
+    """Passes over the training data per fit (authors' code: 2)."""
+    minibatch: int = 16
+    """Minibatch size within a fit (authors' code: 16)."""
+
+    def __post_init__(self) -> None:
+        _check_choice("models", "optimizer", self.optimizer, ("sgd", "adam"))
+        _check_choice("models", "implementation", self.implementation, ("batched", "fused", "autograd"))
+        _check_range("models", "lr", self.lr, 1e-12)
+        _check_range("models", "momentum", self.momentum, 0.0, 1.0)
+        _check_range("models", "epochs", self.epochs, 1)
+        _check_range("models", "minibatch", self.minibatch, 1)
+        if self.nesterov and self.momentum == 0:
+            raise ValueError("models.nesterov = true needs models.momentum > 0")
 
 
 @dataclass(frozen=True)

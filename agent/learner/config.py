@@ -1,0 +1,175 @@
+"""The learner's config sections: goals, interest model, memory, loop, modalities; and
+:class:`LearnerConfig`, what the loop reads of a run's configuration."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Protocol
+
+from agent.config_checks import check_choice as _check_choice
+from agent.config_checks import check_range as _check_range
+from agent.learner.goals import GOAL_STRATEGIES
+from agent.networks.config import CAEConfig, ModelsConfig
+
+
+@dataclass(frozen=True)
+class GoalsConfig:
+    """The goal images."""
+
+    strategy: str = "dataset"
+    """``dataset`` (random images, the paper), ``kmeans`` or ``som`` over the latent codes, or
+    ``som-online``: a self-organising map trained during the run on the codes of every camera
+    sample, its nodes the goals (starting from ``dataset`` goals)."""
+    count: int = 9
+    """Number of goals (a square for ``som`` and ``som-online``)."""
+    som_rate: float = 0.02
+    """``som-online``: the map's learning rate at the start; it falls linearly to a tenth."""
+    som_radius: float = 1.0
+    """``som-online``: the neighbourhood's width in grid cells at the start; it falls to 0.5."""
+
+    def __post_init__(self) -> None:
+        _check_choice("goals", "strategy", self.strategy, GOAL_STRATEGIES)
+        _check_range("goals", "count", self.count, 1)
+        _check_range("goals", "som_rate", self.som_rate, 1e-9, 1.0)
+        _check_range("goals", "som_radius", self.som_radius, 0.1)
+        side = round(self.count**0.5)
+        if self.strategy in ("som", "som-online") and side * side != self.count:
+            raise ValueError(
+                f"goals.count = {self.count}: goals.strategy = {self.strategy!r} arranges the goals "
+                "on a square grid; use a square number (4, 9, 16)"
+            )
+
+
+@dataclass(frozen=True)
+class InterestConfig:
+    """Learning progress and the choice of goal and command."""
+
+    gain: float = 1.0
+    """LP = tanh(gain * |PE_g(t) - PE_g(t-1)|); paper 1, authors' code 2."""
+    decay: float = 1.0
+    """All LPs are multiplied by this at every update; paper 1 (none), authors' code 0.9."""
+    floor: float = 0.0
+    """LPs below this are set to 0; paper 0, authors' code 0.01."""
+    p_random_goal: float = 0.15
+    """Probability of a uniformly random goal instead of the max-LP one."""
+    p_random_command: float = 0.30
+    """Probability of a uniformly random motor command instead of the inverse model's."""
+    noise_sigma: float = 0.02
+    """Std of the Gaussian noise added to the inverse model's command (normalised units)."""
+    mode: str = "lp"
+    """``lp``: goals chosen by learning progress (the paper); the baselines ``random-goal``
+    (a uniformly random goal every iteration, LP ignored) and ``babbling`` (every command
+    uniformly random: motor babbling)."""
+    lp_on_random_command: bool = True
+    """Update the goal's LP also when a random command replaced the inverse model's (paper);
+    the authors' code skipped those updates."""
+
+    def __post_init__(self) -> None:
+        _check_choice("interest", "mode", self.mode, ("lp", "random-goal", "babbling"))
+        _check_range("interest", "gain", self.gain, 0.0)
+        _check_range("interest", "decay", self.decay, 0.0, 1.0)
+        _check_range("interest", "floor", self.floor, 0.0, 1.0)
+        _check_range("interest", "p_random_goal", self.p_random_goal, 0.0, 1.0)
+        _check_range("interest", "p_random_command", self.p_random_command, 0.0, 1.0)
+        _check_range("interest", "noise_sigma", self.noise_sigma, 0.0)
+
+
+@dataclass(frozen=True)
+class MemoryConfig:
+    """The episodic memory and the batching of fits."""
+
+    mem_size: int = 20
+    """Memory capacity in batches of ``batch`` samples (paper: 0, 10, 20)."""
+    p_em: float = 0.1
+    """Probability that a new sample replaces each memory element once full (paper: 0.1, 0.01)."""
+    batch: int = 16
+    """New samples per fit."""
+    update: str = "paper"
+    """``paper``: a fit per ``batch`` new samples; ``sliding``: the authors' sliding window of
+    the last ``batch`` samples, a fit (and a memory offer of all of them) per observation."""
+    replacement: str = "paper"
+    """Once full, ``paper``: each new sample replaces every element with probability ``p_em``;
+    ``one-slot`` (the authors' code): with probability ``p_em`` it replaces one random element."""
+    train_while_filling: bool = True
+    """Fit and follow the inverse model while memory fills (paper); the authors' code made
+    no fits and only random commands until memory was full."""
+
+    def __post_init__(self) -> None:
+        _check_range("memory", "mem_size", self.mem_size, 0)
+        _check_range("memory", "p_em", self.p_em, 0.0, 1.0)
+        _check_range("memory", "batch", self.batch, 1)
+        _check_choice("memory", "update", self.update, ("paper", "sliding"))
+        _check_choice("memory", "replacement", self.replacement, ("paper", "one-slot"))
+
+
+@dataclass(frozen=True)
+class LoopConfig:
+    """The learning loop's options and bookkeeping."""
+
+    pe: str = "observation"
+    """``observation``: PE = |fwd(P) - code of the image seen| (paper); ``goal``: |fwd(P) - goal code|
+    (authors' code)."""
+    metrics_every: int = 50
+    """Iterations between test-set evaluations."""
+    checkpoint_every: int = 500
+    """Iterations between checkpoints (resume restarts from the last one)."""
+    threads: int = 1
+    """Torch CPU threads (fixed so that results are reproducible; 1 is fastest for these nets)."""
+
+    def __post_init__(self) -> None:
+        _check_choice("loop", "pe", self.pe, ("observation", "goal"))
+        _check_range("loop", "metrics_every", self.metrics_every, 1)
+        _check_range("loop", "checkpoint_every", self.checkpoint_every, 1)
+        _check_range("loop", "threads", self.threads, 1)
+
+
+MODALITIES = ("gray", "depth", "gray+depth")
+
+
+@dataclass(frozen=True)
+class ModalityConfig:
+    """The camera images the agent learns from (see agent.learner.modalities)."""
+
+    use: str = "gray"
+    """``gray`` (the paper); ``depth``: the depth camera, its metres mapped to 8 bits by
+    ``agent.learner.modalities.depth_to_uint8``, with a CAE of its own trained and cached like
+    the gray one (``[cae]``'s preset, epochs and batch size); ``gray+depth``: both, each with
+    its CAE, forward and inverse model, and learning progress per (goal, modality): the
+    interest model picks the pair of highest LP."""
+
+    def __post_init__(self) -> None:
+        _check_choice("modality", "use", self.use, MODALITIES)
+
+    @property
+    def names(self) -> tuple[str, ...]:
+        """The modalities in use, in order; the run's ``eval_*`` metrics follow the first."""
+        return tuple(self.use.split("+"))
+
+    @property
+    def channels(self) -> tuple[str, ...]:
+        """The simulator channels a run needs: gray always (it is shown and checked), and depth."""
+        return ("gray", "depth") if "depth" in self.names else ("gray",)
+
+
+class LearnerConfig(Protocol):
+    """The sections of a run's configuration that the loop and its parts read
+    (:class:`agent.runs.config.RunConfig` is one)."""
+
+    @property
+    def seed(self) -> int: ...
+    @property
+    def iterations(self) -> int: ...
+    @property
+    def goals(self) -> GoalsConfig: ...
+    @property
+    def interest(self) -> InterestConfig: ...
+    @property
+    def models(self) -> ModelsConfig: ...
+    @property
+    def memory(self) -> MemoryConfig: ...
+    @property
+    def loop(self) -> LoopConfig: ...
+    @property
+    def cae(self) -> CAEConfig: ...
+    @property
+    def modality(self) -> ModalityConfig: ...
