@@ -1,7 +1,9 @@
 """Shared fixtures: small real scenes and gantries (real MuJoCo, real offscreen rendering)."""
 
 import pytest
+from grbl_client import RTF, Client, ServerThread
 
+from lettuce_mj.grbl.server import ServerConfig
 from lettuce_mj.sim.gantry import Gantry, GantryConfig
 from lettuce_mj.sim.scene import Marker, marker_scene
 
@@ -42,3 +44,28 @@ def assets(tmp_path_factory):
     images = load_images(root / "images.npz")
     train_cae(images.gray, CAETrainConfig(epochs=30, batch_size=32), root / "cae", progress=False)
     return root
+
+
+@pytest.fixture(scope="module")
+def emulator():
+    """A Grbl emulator (pseudo-terminal, TCP and camera) shared by a test module's tests."""
+    thread = ServerThread(
+        ServerConfig(realtime_factor=RTF, tcp=("127.0.0.1", 0), camera=("127.0.0.1", 0), image_size=(48, 64))
+    )
+    yield thread.server
+    thread.stop()
+
+
+@pytest.fixture
+def grbl(emulator):
+    """A client on an unlocked machine at rest at (0, 0, 0) with the parser reset."""
+    client = Client(emulator.pty.path)
+    client.reset()
+    client.send("$X")
+    if client.wait_idle() != (0.0, 0.0, 0.0):
+        client.send("G90 G0 X0 Y0")
+        client.wait_idle()
+    client.reset()
+    client.send("$X")
+    yield client
+    client.close()

@@ -10,6 +10,8 @@ import serial
 from lettuce_mj.grbl.server import GrblServer, ServerConfig
 from lettuce_mj.sim.scene import Marker, marker_scene
 
+RTF = 20.0  # simulated seconds per wall-clock second in the emulator tests
+
 
 class ServerThread:
     """A :class:`GrblServer` over a one-marker bed, built and run on its own thread (which owns GL)."""

@@ -10,35 +10,7 @@ import urllib.request
 import cv2
 import numpy as np
 import pytest
-from grbl_client import Client, ServerThread
-
-from lettuce_mj.grbl.server import ServerConfig
-
-RTF = 20.0  # simulated seconds per wall-clock second
-
-
-@pytest.fixture(scope="module")
-def emulator():
-    thread = ServerThread(
-        ServerConfig(realtime_factor=RTF, tcp=("127.0.0.1", 0), camera=("127.0.0.1", 0), image_size=(48, 64))
-    )
-    yield thread.server
-    thread.stop()
-
-
-@pytest.fixture
-def grbl(emulator):
-    """A client on an unlocked machine at rest at (0, 0, 0) with the parser reset."""
-    client = Client(emulator.pty.path)
-    client.reset()
-    client.send("$X")
-    if client.wait_idle() != (0.0, 0.0, 0.0):
-        client.send("G90 G0 X0 Y0")
-        client.wait_idle()
-    client.reset()
-    client.send("$X")
-    yield client
-    client.close()
+from grbl_client import RTF, Client
 
 
 def test_boot_banner_and_homing_lock(grbl):
