@@ -1,7 +1,6 @@
 """G-code as Grbl v1.1 reads it: one cleaned line into words, and the parser's modal state.
 
-:func:`clean_line` does what Grbl does to a received line before parsing (drops spaces,
-comments in parentheses or after ``;``, block-delete ``/`` and ``%``, and upper-cases).
+:func:`parse_words` splits a line as :mod:`lettuce_mj.grbl.lines` cleans it;
 :meth:`ParserState.execute` checks a whole block and returns the new state and the motions
 it asks for, or raises :class:`GrblError` with Grbl's code and changes nothing. Supported:
 G0 G1 G4 G17 G20 G21 G28 G28.1 G30 G30.1 G53 G54 G80 G90 G91 G94, M2 M30 M3 M4 M5 M9, and the
@@ -21,7 +20,6 @@ MM_PER_INCH = 25.4
 MAX_LINE_NUMBER = 9_999_999
 AXES = "XYZ"
 _NUMBER = re.compile(r"[+-]?(\d+\.?\d*|\.\d+)")
-_COMMENT = re.compile(r"\([^)]*\)?")
 
 # G and M codes -> their modal group (Grbl's groups; "nonmodal" ones act for one block).
 G_GROUPS = {
@@ -33,12 +31,6 @@ G_GROUPS = {
 M_GROUPS = {2: "program", 30: "program", 3: "spindle", 4: "spindle", 5: "spindle", 9: "coolant"}
 VALUE_LETTERS = set("FNPSTIJKLR") | set(AXES)
 NON_NEGATIVE = set("FNPST")
-
-
-def clean_line(raw: str) -> str:
-    """A received line as Grbl parses it: no spaces, comments, ``/`` or ``%``; upper case."""
-    line = _COMMENT.sub("", raw.split(";", 1)[0])
-    return "".join(c for c in line.upper() if c not in " \t/%" and c.isprintable())
 
 
 def parse_words(line: str) -> list[tuple[str, float]]:

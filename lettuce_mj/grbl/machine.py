@@ -107,7 +107,7 @@ class Machine:
         return not blocked and self.motion.free() >= 2
 
     def execute(self, line: str) -> None:
-        """Run one cleaned line (see :func:`lettuce_mj.grbl.gcode.clean_line`); answer ok or error:N."""
+        """Run one line as :class:`lettuce_mj.grbl.lines.LineReader` cleans it; answer ok or error:N."""
         try:
             done = self._system(line) if line.startswith("$") else self._gcode(line)
         except GrblError as error:

@@ -5,20 +5,20 @@ a 128-byte receive buffer and run one line at a time.
 the moment they arrive, wherever they are in the stream. Other bytes wait in the receive
 buffer; bytes beyond its 127 usable places are lost, as on Grbl's serial port, which is what
 the character-counting protocol (keep at most 128 bytes unanswered) and the send-response
-protocol (one line, then wait for ``ok``) guard against. A line leaves the buffer when the
-machine can take it (its planner has room and no dwell or homing is in progress), so a sender
-counting characters sees ``ok`` only once a line is planned. ``\\n`` and ``\\r`` both end a
-line; an empty line answers ``ok``; a line longer than 79 characters after cleaning answers
-``error:11``. Bytes from 0x80 up (Grbl's override and jog-cancel commands) are ignored.
+protocol (one line, then wait for ``ok``) guard against. Bytes leave the buffer for the line
+reader (:mod:`lettuce_mj.grbl.lines`) while the machine can take a line (its planner has room
+and no dwell or homing is in progress), so a sender counting characters sees ``ok`` only once
+a line is planned. An empty line answers ``ok``. Bytes from 0x80 up (Grbl's override and
+jog-cancel commands) are ignored.
 """
 
 from __future__ import annotations
 
-from lettuce_mj.grbl.gcode import clean_line
+from lettuce_mj.grbl.codes import GrblError
+from lettuce_mj.grbl.lines import LINE_ENDS, LineReader
 from lettuce_mj.grbl.machine import Machine
 
 RX_BUFFER_SIZE = 128
-LINE_BUFFER_SIZE = 80
 STATUS, FEED_HOLD, RESUME, RESET = ord("?"), ord("!"), ord("~"), 0x18
 
 
@@ -28,6 +28,7 @@ class Protocol:
     def __init__(self, machine: Machine) -> None:
         self.machine = machine
         self.rx = bytearray()
+        self.reader = LineReader()
         self.lost_bytes = 0
 
     def rx_free(self) -> int:
@@ -44,24 +45,37 @@ class Protocol:
                 machine.resume()
             elif byte == RESET:
                 self.rx.clear()
+                self.reader.reset()
                 machine.soft_reset()
             elif byte >= 0x80:
                 continue
-            elif len(self.rx) < RX_BUFFER_SIZE - 1:
-                self.rx.append(byte)
             else:
-                self.lost_bytes += 1
+                if len(self.rx) >= RX_BUFFER_SIZE - 1:
+                    self.run_lines()  # Grbl empties its buffer as fast as bytes arrive
+                if len(self.rx) < RX_BUFFER_SIZE - 1:
+                    self.rx.append(byte)
+                else:
+                    self.lost_bytes += 1
 
     def run_lines(self) -> None:
-        """Run the complete lines in the buffer while the machine can take them."""
-        while self.machine.ready():
-            ends = [at for at in (self.rx.find(b"\n"), self.rx.find(b"\r")) if at >= 0]
-            if not ends:
-                return
-            end = min(ends)
-            line = clean_line(self.rx[:end].decode("ascii"))
-            del self.rx[: end + 1]
-            if len(line) >= LINE_BUFFER_SIZE:
-                self.machine.out.append("error:11")
-            else:
+        """Read the buffer into lines and run them while the machine can take them."""
+        taken = 0
+        while taken < len(self.rx) and self.machine.ready():
+            byte = self.rx[taken]
+            taken += 1
+            try:
+                line = self.reader.feed(byte)
+            except GrblError as error:
+                self.machine.out.append(f"error:{error.code}")
+                continue
+            if line is not None:
                 self.machine.execute(line)
+        del self.rx[:taken]
+
+    def drop_partial_line(self) -> None:
+        """Forget the unfinished line of a sender that went away, so that it does not join
+        the next sender's first line."""
+        last_end = max(self.rx.rfind(end) for end in LINE_ENDS)
+        if last_end < 0:
+            self.reader.reset()
+        del self.rx[last_end + 1 :]

@@ -8,7 +8,7 @@ keep up (stepping costs about 30 us of CPU per 2 ms step), it runs as fast as it
 
 from __future__ import annotations
 
-import select
+import selectors
 import threading
 import time
 from dataclasses import dataclass
@@ -20,7 +20,7 @@ from lettuce_mj.grbl.camera import CameraChannel
 from lettuce_mj.grbl.machine import Machine
 from lettuce_mj.grbl.motion import Axes
 from lettuce_mj.grbl.protocol import Protocol
-from lettuce_mj.grbl.transport import Link, PtyLink, TcpListener
+from lettuce_mj.grbl.transport import MAX_TCP_CLIENTS, Link, PtyLink, TcpListener
 from lettuce_mj.sim._gl import import_mujoco
 from lettuce_mj.sim.gantry import Gantry, GantryConfig
 from lettuce_mj.sim.scene import Scene
@@ -59,6 +59,9 @@ class GrblServer:
         self.pty = PtyLink(self.config.port_link)
         self.links: list[Link] = [self.pty]
         self.tcp = TcpListener(*self.config.tcp) if self.config.tcp else None
+        self._selector = selectors.DefaultSelector()  # epoll: no limit on descriptor numbers
+        if self.tcp:
+            self._selector.register(self.tcp, selectors.EVENT_READ)
         self.camera = (
             CameraChannel(*self.config.camera, render=self._image, state=self._state)
             if self.config.camera
@@ -86,6 +89,8 @@ class GrblServer:
                     steps = MAX_STEPS_PER_TURN
                     clock_wall, clock_sim = time.monotonic(), data.time + steps * model.opt.timestep
                 for _ in range(steps):
+                    if not self.machine.needs_time:  # settled: stepping on would let it drift
+                        break
                     self.machine.step()
                 # until the next step is due, wait for bytes from the line instead of sleeping
                 wait_s = max(0.0, (data.time + model.opt.timestep - due) / self.config.realtime_factor)
@@ -104,22 +109,32 @@ class GrblServer:
             self.tcp.close()
         if self.camera:
             self.camera.close()
+        self._selector.close()
         self.gantry.close()
 
     def _read(self, timeout: float) -> None:
-        readable = [link for link in self.links if not link.closed]
-        sources = [*readable, self.tcp] if self.tcp else readable
-        ready, _, _ = select.select(sources, [], [], timeout)
-        for source in ready:
-            if source is self.tcp:
-                client = self.tcp.accept()
-                if client is not None:
-                    self.links.append(client)
-            else:
-                self.protocol.receive(source.read())
-        for link in [link for link in self.links if link.closed and link is not self.pty]:
-            link.close()
-            self.links.remove(link)
+        if self.pty.reopened():
+            self._selector.register(self.pty, selectors.EVENT_READ)
+        for key, _ in self._selector.select(timeout):
+            if key.fileobj is self.tcp:
+                self._accept()
+                continue
+            link = key.fileobj
+            self.protocol.receive(link.read())
+            if link.closed:
+                self._selector.unregister(link)
+                self.protocol.drop_partial_line()
+                if link is not self.pty:  # the terminal stays, for the next sender
+                    link.close()
+                    self.links.remove(link)
+
+    def _accept(self) -> None:
+        while (client := self.tcp.accept()) is not None:
+            if len(self.links) - 1 >= MAX_TCP_CLIENTS:
+                client.close()
+                continue
+            self.links.append(client)
+            self._selector.register(client, selectors.EVENT_READ)
 
     def _write(self) -> None:
         if self.machine.out:

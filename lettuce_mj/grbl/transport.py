@@ -1,19 +1,24 @@
 """Where the emulator's serial line is: a pseudo-terminal (a path any serial library opens,
 like ``/dev/ttyACM0`` of a real Grbl) and, optionally, TCP clients (like a serial-to-network
-bridge). Every link reads bytes into the same machine and gets every answer."""
+bridge). Every link reads bytes into the same machine and gets every answer; what a link's
+reader has gone away from is lost, as on a wire."""
 
 from __future__ import annotations
 
 import os
+import select
 import socket
 import tty
 from pathlib import Path
 
 MAX_BACKLOG = 1 << 16  # bytes kept for a link nobody reads; older output is dropped, as on a wire
+MAX_TCP_CLIENTS = 32  # connections beyond these are closed as soon as they are accepted
 
 
 class Link:
-    """One byte stream: non-blocking reads, and writes that queue what the reader has not taken."""
+    """One byte stream: non-blocking reads, and writes that queue what the reader has not taken.
+
+    :attr:`closed` turns true when the other end goes away (end of file or an error)."""
 
     def __init__(self, fd: int) -> None:
         self.fd = fd
@@ -31,10 +36,12 @@ class Link:
         except OSError:
             data = b""
         if not data:
-            self.closed = True
+            self.closed, self.backlog = True, bytearray()
         return data
 
     def write(self, data: bytes) -> None:
+        if self.closed:
+            return
         self.backlog += data
         if len(self.backlog) > MAX_BACKLOG:
             del self.backlog[: len(self.backlog) - MAX_BACKLOG]
@@ -59,33 +66,50 @@ class Link:
 class PtyLink(Link):
     """The emulator's end of a pseudo-terminal; :attr:`path` is the end a sender opens.
 
-    The emulator keeps the other end open too, so the port stays up between clients. With
-    ``link``, a symbolic link at that path points to the terminal (a fixed name for scripts).
+    The terminal stays up between senders: :attr:`closed` is true while no sender has it
+    open, and :meth:`reopened` tells when one opens it again. With ``link``, a symbolic link
+    at that path points to the terminal (a fixed name for scripts); it must not exist yet,
+    and it is removed on :meth:`close` only while it still points to this terminal.
     """
 
     def __init__(self, link: Path | None = None) -> None:
-        master, self._slave = os.openpty()
-        tty.setraw(self._slave)  # no echo or newline translation: bytes pass as on a wire
+        master, slave = os.openpty()
+        tty.setraw(slave)  # no echo or newline translation: bytes pass as on a wire
+        self.path = os.ttyname(slave)
+        os.close(slave)  # so that the terminal hangs up when its last sender closes it
         os.set_blocking(master, False)
         super().__init__(master)
-        self.path = os.ttyname(self._slave)
+        self.closed = True
+        self._hangup = select.poll()
+        self._hangup.register(master, select.POLLIN)
         self.link = link
         if link is not None:
-            if link.exists() and not link.is_symlink():
-                raise FileExistsError(f"--port {link} exists and is not a symbolic link; choose another path")
-            link.unlink(missing_ok=True)
-            link.symlink_to(self.path)
+            try:
+                link.symlink_to(self.path)
+            except FileExistsError:
+                os.close(master)
+                raise FileExistsError(
+                    f"--port {link} already exists (another emulator's port?); remove it or choose "
+                    "another path"
+                ) from None
 
-    def read(self) -> bytes:
-        data = super().read()
-        self.closed = False  # a client closing its end does not close the terminal
-        return data
+    def reopened(self) -> bool:
+        """Whether a sender has opened the terminal since it was last closed."""
+        if self.closed and not any(events & select.POLLHUP for _, events in self._hangup.poll(0)):
+            self.closed = False
+            return True
+        return False
 
     def close(self) -> None:
-        if self.link is not None and self.link.is_symlink():
+        if self.link is not None and self._owns_link():
             self.link.unlink()
-        super().close()
-        os.close(self._slave)
+        os.close(self.fd)
+
+    def _owns_link(self) -> bool:
+        try:
+            return os.readlink(self.link) == self.path
+        except OSError:
+            return False
 
 
 class TcpListener:
@@ -100,9 +124,10 @@ class TcpListener:
         return self.socket.fileno()
 
     def accept(self) -> Link | None:
+        """The next waiting client, or None when none is waiting."""
         try:
             connection, _ = self.socket.accept()
-        except BlockingIOError:
+        except (BlockingIOError, ConnectionAbortedError):
             return None
         connection.setblocking(False)
         connection.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)

@@ -1,0 +1,54 @@
+"""The Grbl emulator against hostile or careless input: over-long lines, dropped clients, many
+connections, slow HTTP clients, out-of-range settings (the security review, issue 25)."""
+
+import socket
+import time
+
+import pytest
+from grbl_client import Client
+
+
+@pytest.mark.parametrize(
+    "line, answer",
+    [
+        ("G0 X" + "1" * 150, "error:11"),  # longer than the 128-byte receive buffer
+        ("G0 X5 (" + "a" * 150 + ")", "ok"),  # a long comment is stripped as it is read
+        ("G0 X5 ; " + "b" * 200, "ok"),
+    ],
+)
+def test_a_line_longer_than_the_receive_buffer_is_answered_and_the_next_line_runs(grbl, line, answer):
+    assert grbl.send(line) == [answer]
+    assert grbl.send("G0 Y7") == ["ok"]
+    expected_x = 5.0 if answer == "ok" else 0.0
+    assert grbl.wait_idle() == (expected_x, 7.0, 0.0)
+
+
+def test_a_tcp_clients_half_line_is_dropped_when_it_disconnects(emulator, grbl):
+    with socket.create_connection(emulator.tcp.address, timeout=5) as first:
+        first.sendall(b"G0 X7")
+        time.sleep(0.1)
+    time.sleep(0.1)
+    with socket.create_connection(emulator.tcp.address, timeout=5) as second:
+        second.sendall(b"00 Y10\n")
+        assert second.recv(64).startswith(b"error:1\r\n")  # "00Y10" alone: no command letter
+    assert grbl.wait_idle() == (0.0, 0.0, 0.0)
+
+
+def test_a_serial_clients_half_line_is_dropped_when_it_closes_the_port(emulator, grbl):
+    grbl.close()
+    first = Client(emulator.pty.path)
+    first.port.write(b"G0 X7")
+    time.sleep(0.1)
+    first.close()
+    time.sleep(0.1)
+    grbl.port.open()
+    assert grbl.send("00 Y10") == ["error:1"]
+    assert grbl.wait_idle() == (0.0, 0.0, 0.0)
+
+
+def test_short_moves_end_idle_exactly_at_their_targets(grbl):
+    # the loop used to step on after a move had settled, so the carriage drifted off its
+    # target while reporting Idle
+    for y in [7.0, 0.0, 3.0, 11.0, 5.0, 0.5, 9.0, 1.0, 13.0, 2.0, 7.5, 0.0]:
+        grbl.send(f"G0 Y{y}")
+        assert grbl.wait_idle() == (0.0, y, 0.0)
