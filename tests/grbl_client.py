@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import sys
 import threading
 import time
 
@@ -11,6 +12,7 @@ from lettuce_mj.grbl.server import GrblServer, ServerConfig
 from lettuce_mj.sim.scene import Marker, marker_scene
 
 RTF = 20.0  # simulated seconds per wall-clock second in the emulator tests
+CLI = [sys.executable, "-c", "from lettuce_mj.cli.main import main; main()", "grbl"]
 
 
 class ServerThread:

@@ -3,14 +3,13 @@
 import signal
 import socket
 import subprocess
-import sys
 import time
 import urllib.request
 
 import cv2
 import numpy as np
 import pytest
-from grbl_client import RTF, Client
+from grbl_client import CLI, RTF, Client
 
 
 def test_boot_banner_and_homing_lock(grbl):
@@ -182,9 +181,6 @@ def test_tcp_clients_and_the_camera_side_channel(emulator, grbl):
     centre = images[0][20:28, 28:36].astype(int)
     assert centre[..., 1].mean() > centre[..., 2].mean() + 40  # the green marker under the camera
     assert not np.array_equal(images[0], images[1])
-
-
-CLI = [sys.executable, "-c", "from lettuce_mj.cli.main import main; main()", "grbl"]
 
 
 def test_the_cli_serves_the_port_at_the_given_path_until_sigterm(tmp_path):

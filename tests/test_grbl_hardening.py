@@ -1,11 +1,15 @@
 """The Grbl emulator against hostile or careless input: over-long lines, dropped clients, many
 connections, slow HTTP clients, out-of-range settings (the security review, issue 25)."""
 
+import os
 import socket
+import subprocess
 import time
 
 import pytest
-from grbl_client import Client
+from grbl_client import CLI, Client
+
+from lettuce_mj.grbl.transport import PtyLink
 
 
 @pytest.mark.parametrize(
@@ -52,3 +56,25 @@ def test_short_moves_end_idle_exactly_at_their_targets(grbl):
     for y in [7.0, 0.0, 3.0, 11.0, 5.0, 0.5, 9.0, 1.0, 13.0, 2.0, 7.5, 0.0]:
         grbl.send(f"G0 Y{y}")
         assert grbl.wait_idle() == (0.0, y, 0.0)
+
+
+def test_a_second_emulator_refuses_a_port_path_that_exists_and_leaves_it_alone(tmp_path):
+    link = tmp_path / "ttyGRBL"
+    first = PtyLink(link)
+    try:
+        with pytest.raises(FileExistsError, match="already exists"):
+            PtyLink(link)
+        assert os.readlink(link) == first.path
+        link.unlink()
+        link.symlink_to("/dev/null")  # someone else's link now: not the first emulator's to remove
+    finally:
+        first.close()
+    assert os.readlink(link) == "/dev/null"
+
+
+def test_the_cli_exits_with_an_error_when_the_port_path_exists(tmp_path):
+    link = tmp_path / "ttyGRBL"
+    link.symlink_to("/dev/null")
+    result = subprocess.run([*CLI, "--port", str(link)], capture_output=True, text=True, timeout=60)
+    assert result.returncode == 2 and f"--port {link} already exists" in result.stderr
+    assert os.readlink(link) == "/dev/null"
