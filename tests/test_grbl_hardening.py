@@ -2,6 +2,7 @@
 connections, slow HTTP clients, out-of-range settings (the security review, issue 25)."""
 
 import os
+import resource
 import socket
 import subprocess
 import time
@@ -78,3 +79,33 @@ def test_the_cli_exits_with_an_error_when_the_port_path_exists(tmp_path):
     result = subprocess.run([*CLI, "--port", str(link)], capture_output=True, text=True, timeout=60)
     assert result.returncode == 2 and f"--port {link} already exists" in result.stderr
     assert os.readlink(link) == "/dev/null"
+
+
+@pytest.fixture
+def many_descriptors():
+    """Room for this process's 1,100 client sockets (the emulator under test shares it)."""
+    soft, hard = resource.getrlimit(resource.RLIMIT_NOFILE)
+    wanted = 4096 if hard == resource.RLIM_INFINITY else min(4096, hard)
+    if wanted < 2400:
+        pytest.skip(f"the descriptor limit {hard} is too low for 1,100 connections")
+    resource.setrlimit(resource.RLIMIT_NOFILE, (max(soft, wanted), hard))
+    yield
+    resource.setrlimit(resource.RLIMIT_NOFILE, (soft, hard))
+
+
+def test_connections_beyond_the_cap_are_closed_and_the_serial_line_answers(emulator, grbl, many_descriptors):
+    clients = []
+    try:
+        for _ in range(1100):
+            clients.append(socket.create_connection(emulator.tcp.address, timeout=5))
+        assert grbl.status().startswith("<Idle")
+        assert clients[-1].recv(1) == b""  # refused: closed as soon as accepted
+        clients[0].sendall(b"?")
+        assert clients[0].recv(64).startswith(b"<Idle")
+    finally:
+        for client in clients:
+            client.close()
+    time.sleep(0.1)
+    with socket.create_connection(emulator.tcp.address, timeout=5) as late:
+        late.sendall(b"?")
+        assert late.recv(64).startswith(b"<Idle")  # the cap counts clients still connected
