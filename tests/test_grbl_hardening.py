@@ -109,3 +109,33 @@ def test_connections_beyond_the_cap_are_closed_and_the_serial_line_answers(emula
     with socket.create_connection(emulator.tcp.address, timeout=5) as late:
         late.sendall(b"?")
         assert late.recv(64).startswith(b"<Idle")  # the cap counts clients still connected
+
+
+@pytest.mark.parametrize(
+    "setting, code",
+    [
+        ("$110=99999999999", 12),  # above the 30 kHz step rate at 40 steps/mm
+        ("$112=10000", 12),  # z: 188.976 steps/mm
+        ("$100=99999999", 12),
+        ("$0=2", 6),  # step pulses are at least 3 us
+        ("$25=0", 4),  # homing would never get anywhere
+        ("$24=0", 4),
+    ],
+)
+def test_out_of_range_settings_are_refused_and_nothing_changes(grbl, setting, code):
+    before = grbl.send("$$")
+    assert grbl.send(setting) == [f"error:{code}"]
+    assert grbl.send("$$") == before
+    assert grbl.send("$H") == ["ok"]
+
+
+def test_moves_at_the_highest_rate_and_any_acceleration_end_at_their_targets(grbl):
+    try:
+        for setting in ["$110=45000", "$111=45000", "$120=99999999999", "$121=99999999999"]:
+            assert grbl.send(setting) == ["ok"]  # as Grbl takes them
+        for x in [1.0, 301.0, 302.0, 0.5, 0.0]:  # 1 mm at 750 mm/s: planned in one step
+            grbl.send(f"G0 X{x} Y{x / 2}")
+            assert grbl.wait_idle() == (x, x / 2, 0.0)
+    finally:
+        for setting in ["$110=8000", "$111=8000", "$120=500", "$121=500"]:
+            grbl.send(setting)

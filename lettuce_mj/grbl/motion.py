@@ -175,6 +175,7 @@ class MotionQueue:
         dt = model.opt.timestep
         if self.current is None and self.queue and not self.hold:
             self.current = self.queue.popleft()
+            self.settle_s = 0.0  # even if it ends in this step, the carriages have to get there
             if isinstance(self.current, Dwell):
                 self.dwell_left_s = self.current.seconds
         zero = np.zeros(3)

@@ -51,7 +51,9 @@ DEFAULTS: dict[int, tuple[float, bool, str]] = {
     131: (750.0, False, "y max travel, mm"),
     132: (0.0, False, "z max travel, mm"),
 }
-POSITIVE = {110, 111, 112, 120, 121, 122}
+POSITIVE = {24, 25, 110, 111, 112, 120, 121, 122}  # 0 would never move (homing, jogs, moves)
+MIN_STEP_PULSE_US = 3
+MAX_STEP_RATE_HZ = 30_000  # Grbl refuses steps/mm and max rates that would step faster
 
 
 class Settings:
@@ -69,12 +71,20 @@ class Settings:
             yield f"${number}={int(value)}" if whole else f"${number}={value:.3f}"
 
     def write(self, number: int, value: float) -> None:
-        """``$N=value``: error:3 for an unknown setting, error:4 for a bad value, error:10 for
-        soft limits without homing."""
+        """``$N=value``, checked as Grbl checks it: error:3 for an unknown setting, error:4 for a
+        negative value (or 0 where a rate must be positive), error:6 for a step pulse under
+        3 us, error:12 for a step rate over 30 kHz, error:10 for soft limits without homing."""
         if number not in DEFAULTS:
             raise GrblError(3)
         if value < 0 or (number in POSITIVE and value == 0):
             raise GrblError(4)
+        if number == 0 and int(value) < MIN_STEP_PULSE_US:
+            raise GrblError(6)
+        if 100 <= number <= 112:  # one axis's steps/mm or max rate
+            axis = number % 10
+            after = {n: self.values[n] for n in (100 + axis, 110 + axis)} | {number: value}
+            if after[100 + axis] * after[110 + axis] > MAX_STEP_RATE_HZ * 60.0:
+                raise GrblError(12)
         soft, homing = (value, self.values[22]) if number == 20 else (self.values[20], value)
         if number in (20, 22) and soft and not homing:
             raise GrblError(10)
