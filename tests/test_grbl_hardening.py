@@ -4,12 +4,17 @@ connections, slow HTTP clients, out-of-range settings (the security review, issu
 import os
 import resource
 import socket
+import struct
 import subprocess
+import threading
 import time
+import urllib.request
 
 import pytest
-from grbl_client import CLI, Client
+from grbl_client import CLI, RTF, Client, ServerThread
 
+from lettuce_mj.grbl.camera import MAX_CLIENTS, REQUEST_TIMEOUT_S
+from lettuce_mj.grbl.server import ServerConfig
 from lettuce_mj.grbl.transport import PtyLink
 
 
@@ -139,3 +144,93 @@ def test_moves_at_the_highest_rate_and_any_acceleration_end_at_their_targets(grb
     finally:
         for setting in ["$110=8000", "$111=8000", "$120=500", "$121=500"]:
             grbl.send(setting)
+
+
+@pytest.fixture(scope="module")
+def full_size_camera():
+    """An emulator whose camera draws full-size (480 x 640) images, as the CLI's default."""
+    thread = ServerThread(ServerConfig(realtime_factor=RTF, camera=("127.0.0.1", 0)))
+    client = Client(thread.server.pty.path)
+    client.reset()
+    client.send("$X")
+    yield client, thread.server
+    client.close()
+    thread.stop()
+
+
+def test_image_pollers_do_not_hold_up_the_serial_line(full_size_camera):
+    client, server = full_size_camera
+    url = "http://{}:{}/image.png".format(*server.camera.address)
+    stop, images = threading.Event(), []
+
+    def poll():
+        while not stop.is_set():
+            images.append(len(urllib.request.urlopen(url, timeout=10).read()))
+
+    pollers = [threading.Thread(target=poll) for _ in range(4)]
+    for poller in pollers:
+        poller.start()
+    try:
+        time.sleep(0.5)
+        latencies = []
+        for _ in range(40):
+            start = time.monotonic()
+            client.status()
+            latencies.append(time.monotonic() - start)
+            time.sleep(0.01)
+        start = time.monotonic()
+        client.send("G0 X300")  # 2.6 s simulated
+        assert client.wait_idle() == (300.0, 0.0, 0.0)
+        move_s = time.monotonic() - start
+    finally:
+        stop.set()
+        for poller in pollers:
+            poller.join(20)
+    print(f"worst ? latency {max(latencies) * 1000:.1f} ms, 300 mm move {move_s:.2f} s, {len(images)} images")
+    assert len(images) >= 4 and max(latencies) < 0.1
+    assert move_s < 2.0 * 2.6 / RTF + 0.1
+
+
+def test_a_half_sent_http_request_is_dropped_after_the_timeout(emulator):
+    with socket.create_connection(emulator.camera.address, timeout=10) as slow:
+        slow.sendall(b"GET /image.png HTTP/1.1\r\nHost: localhost\r\n")  # no blank line: unfinished
+        start = time.monotonic()
+        assert slow.recv(1024) == b""
+        assert time.monotonic() - start < REQUEST_TIMEOUT_S + 1.0
+
+
+def test_http_connections_beyond_the_cap_are_closed_at_once(emulator):
+    held = [socket.create_connection(emulator.camera.address, timeout=10) for _ in range(MAX_CLIENTS)]
+    try:
+        time.sleep(0.1)
+        with socket.create_connection(emulator.camera.address, timeout=1) as extra:
+            assert extra.recv(1024) == b""  # before the held ones' timeout
+    finally:
+        for connection in held:
+            connection.close()
+    time.sleep(0.1)
+    url = "http://{}:{}/state.json".format(*emulator.camera.address)
+    assert b'"state"' in urllib.request.urlopen(url, timeout=10).read()
+
+
+def test_no_frame_is_drawn_for_a_client_that_left(emulator):
+    drawn = emulator.camera.rendered
+    for _ in range(10):
+        with socket.create_connection(emulator.camera.address, timeout=10) as gone:
+            gone.sendall(b"GET /image.png HTTP/1.0\r\n\r\n")
+    time.sleep(0.5)
+    assert emulator.camera.rendered == drawn
+    url = "http://{}:{}/image.png".format(*emulator.camera.address)
+    assert urllib.request.urlopen(url, timeout=10).read().startswith(b"\x89PNG")
+    assert emulator.camera.rendered == drawn + 1
+
+
+def test_clients_leaving_mid_answer_print_no_traceback(full_size_camera, capfd):
+    _, server = full_size_camera
+    for delay_s in [0.0, 0.002, 0.005, 0.01, 0.02, 0.04, 0.08]:
+        with socket.create_connection(server.camera.address, timeout=10) as leaving:
+            leaving.sendall(b"GET /image.png HTTP/1.0\r\n\r\n")
+            time.sleep(delay_s)
+            leaving.setsockopt(socket.SOL_SOCKET, socket.SO_LINGER, struct.pack("ii", 1, 0))  # reset
+    time.sleep(0.5)
+    assert "Traceback" not in capfd.readouterr().err

@@ -1,8 +1,9 @@
 """The emulator's loop: serial bytes in, MuJoCo steps in simulated time, answers out.
 
-One thread does everything that touches MuJoCo (stepping, rendering), so the OpenGL context
-stays on it. Simulated time follows the wall clock times ``realtime_factor``: 1 moves like the
-real machine; higher values run moves faster for tests and batch scripts. When the loop cannot
+One thread steps MuJoCo and speaks the protocol; the camera's images are drawn on a thread
+of their own (:mod:`lettuce_mj.grbl.view`), so that no render holds up the serial line.
+Simulated time follows the wall clock times ``realtime_factor``: 1 moves like the real
+machine; higher values run moves faster for tests and batch scripts. When the loop cannot
 keep up (stepping costs about 30 us of CPU per 2 ms step), it runs as fast as it can.
 """
 
@@ -21,11 +22,9 @@ from lettuce_mj.grbl.machine import Machine
 from lettuce_mj.grbl.motion import Axes
 from lettuce_mj.grbl.protocol import Protocol
 from lettuce_mj.grbl.transport import MAX_TCP_CLIENTS, Link, PtyLink, TcpListener
-from lettuce_mj.sim._gl import import_mujoco
+from lettuce_mj.grbl.view import CameraView
 from lettuce_mj.sim.gantry import Gantry, GantryConfig
 from lettuce_mj.sim.scene import Scene
-
-mujoco = import_mujoco()
 
 MAX_STEPS_PER_TURN = 200  # physics steps between two looks at the serial line (a few ms)
 IDLE_POLL_S = 0.02
@@ -63,7 +62,7 @@ class GrblServer:
         if self.tcp:
             self._selector.register(self.tcp, selectors.EVENT_READ)
         self.camera = (
-            CameraChannel(*self.config.camera, render=self._image, state=self._state)
+            CameraChannel(*self.config.camera, renderer=CameraView(self.gantry), state=self._state)
             if self.config.camera
             else None
         )
@@ -95,8 +94,6 @@ class GrblServer:
                 # until the next step is due, wait for bytes from the line instead of sleeping
                 wait_s = max(0.0, (data.time + model.opt.timestep - due) / self.config.realtime_factor)
                 self.protocol.run_lines()
-            if self.camera:
-                self.camera.serve_pending()
             self._write()
 
     def stop(self) -> None:
@@ -145,10 +142,6 @@ class GrblServer:
         else:
             for link in self.links:
                 link.flush()
-
-    def _image(self) -> np.ndarray:
-        mujoco.mj_forward(self.gantry.model, self.gantry.data)
-        return self.gantry.observe()["rgb"]
 
     def _state(self) -> dict:
         return {
