@@ -48,5 +48,5 @@ class LineReader:
         elif len(self._chars) >= LINE_BUFFER_SIZE - 1:
             self._overflow = True
         else:
-            self._chars.append(char.upper())
+            self._chars.append(char.upper() if "a" <= char <= "z" else char)
         return None
