@@ -91,6 +91,8 @@ class GrblServer:
                     if not self.machine.needs_time:  # settled: stepping on would let it drift
                         break
                     self.machine.step()
+                    self._read(timeout=0)  # real-time commands act before the next step
+                    self.protocol.run_lines()
                 # until the next step is due, wait for bytes from the line instead of sleeping
                 wait_s = max(0.0, (data.time + model.opt.timestep - due) / self.config.realtime_factor)
                 self.protocol.run_lines()
