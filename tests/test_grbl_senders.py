@@ -31,3 +31,58 @@ def test_a_reset_during_a_fast_move_stops_it_where_it_was_sent(flat_out, attempt
     time.sleep(0.2)
     state, position = client.state_and_position()
     assert state == "Alarm" and abs(position[0] - sent_at) < 1.0, (position, sent_at)
+
+
+def report_field(client: Client, name: str) -> str:
+    """A field of the status report (WCO comes with one report in ten)."""
+    for _ in range(12):
+        fields = dict(field.split(":", 1) for field in client.status().strip("<>").split("|")[1:])
+        if name in fields:
+            return fields[name]
+    raise AssertionError(f"no {name} in the status reports")
+
+
+@pytest.fixture
+def restore_offsets(grbl):
+    yield grbl
+    grbl.reset()
+    grbl.send("$X")
+    for line in ["G10 L2 P1 X0 Y0 Z0", "G10 L2 P2 X0 Y0 Z0", "$10=1", "$13=0"]:
+        assert grbl.send(line) == ["ok"]
+
+
+def test_work_offsets_move_the_targets_and_show_in_wco_and_parameters(restore_offsets):
+    grbl = restore_offsets
+    assert grbl.send("G10 L2 P1 X100 Y50") == ["ok"]  # G54, the active system
+    grbl.send("G0 X10 Y10")
+    assert grbl.wait_idle() == (110.0, 60.0, 0.0)
+    assert report_field(grbl, "WCO") == "100.000,50.000,0.000"
+    assert grbl.send("G92 X0 Y0") == ["ok"]  # here is work (0, 0)
+    assert report_field(grbl, "WCO") == "110.000,60.000,0.000"
+    assert grbl.send("G10 L20 P2 X5") == ["ok"]  # G55: here is x = 5
+    parameters = grbl.send("$#")
+    assert "[G54:100.000,50.000,0.000]" in parameters and "[G55:95.000,0.000,0.000]" in parameters
+    assert "[G92:10.000,10.000,0.000]" in parameters
+    grbl.send("G55 G0 X0")
+    assert grbl.wait_idle() == (105.0, 60.0, 0.0)  # 95 + 10 of G92
+    assert grbl.send("$G")[0].startswith("[GC:G0 G55 ")
+    grbl.send("G53 G0 X20 Y30")  # machine coordinates, this block only
+    assert grbl.wait_idle() == (20.0, 30.0, 0.0)
+    assert grbl.send("G92.1") == ["ok"]
+    assert report_field(grbl, "WCO") == "95.000,0.000,0.000"
+    assert grbl.send("G10 L2 P7 X1") == ["error:29"]  # Grbl has six systems
+
+
+def test_status_reports_work_positions_with_dollar_10_0_and_inches_with_dollar_13_1(restore_offsets):
+    grbl = restore_offsets
+    grbl.send("G10 L2 P1 X4 Y2")
+    grbl.send("G0 X254 Y50.8")
+    assert grbl.wait_idle() == (258.0, 52.8, 0.0)
+    assert grbl.send("$10=0") == ["ok"]
+    assert report_field(grbl, "WPos") == "254.000,50.800,0.000"
+    assert grbl.send("$13=1") == ["ok"]
+    assert report_field(grbl, "WPos") == "10.0000,2.0000,0.0000"
+    assert report_field(grbl, "WCO") == "0.1575,0.0787,0.0000"
+    assert grbl.send("$10=1") == ["ok"]
+    assert report_field(grbl, "MPos") == "10.1575,2.0787,0.0000"
+    assert "[G54:0.1575,0.0787,0.0000]" in grbl.send("$#")

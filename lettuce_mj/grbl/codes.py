@@ -28,6 +28,7 @@ ERRORS = {
     26: "No axis words",
     27: "Invalid line number",
     28: "Value word missing",
+    29: "Unsupported coordinate system",
     31: "Unused axis words",
     33: "Invalid motion target",
     36: "Unused value words",

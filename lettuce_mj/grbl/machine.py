@@ -8,8 +8,8 @@ and then ignores every line until a soft reset (Ctrl-X); after it the machine st
 ``Alarm`` until ``$X`` or ``$H``, as Grbl does. A reset during motion reports ``ALARM:3``.
 
 Machine coordinates are the gantry's joints in mm: x and y home at 0 (their low end) and run
-to $130/$131; z homes at 0 and runs over its joint's range. There are no work offsets (WCO
-is 0), so MPos and WPos are equal.
+to $130/$131; z homes at 0 and runs over its joint's range. Work coordinates are machine ones
+less the work offset (G10 L2/L20, G92), reported as ``WCO`` and by ``$#``.
 """
 
 from __future__ import annotations
@@ -20,7 +20,7 @@ from enum import Enum
 import numpy as np
 
 from lettuce_mj.grbl.codes import ABORT_DURING_CYCLE_ALARM, HOMING_RESET_ALARM, SOFT_LIMIT_ALARM, GrblError
-from lettuce_mj.grbl.gcode import Dwell, Motion, ParserState, parse_words
+from lettuce_mj.grbl.gcode import MM_PER_INCH, Dwell, Motion, ParserState, parse_words
 from lettuce_mj.grbl.motion import Axes, MotionQueue, Segment
 from lettuce_mj.grbl.settings import Settings
 
@@ -61,17 +61,23 @@ class Machine:
 
     # -- real-time commands ------------------------------------------------------------
     def status(self, rx_free: int) -> str:
-        """The ``?`` report, e.g. ``<Run|MPos:12.000,0.000,0.000|FS:3000,0>``."""
+        """The ``?`` report, e.g. ``<Run|MPos:12.000,0.000,0.000|FS:3000,0>``: ``WPos`` instead
+        with $10=0, inches with $13=1."""
         state = self.state.value
         if self.state is State.HOLD:
             state += ":0" if self._hold_complete() else ":1"
-        x, y, z = self._reported_position()
-        fields = [state, f"MPos:{x:.3f},{y:.3f},{z:.3f}"]
-        if self.settings.report_buffer:
+        settings, offset = self.settings, self.parser.work_offset_mm()
+        if settings.report_machine_position:
+            fields = [state, f"MPos:{self._coordinates(self._reported_position())}"]
+        else:
+            fields = [state, f"WPos:{self._coordinates(self._reported_position() - offset)}"]
+        if settings.report_buffer:
             fields.append(f"Bf:{self.motion.free()},{rx_free}")
-        fields.append(f"FS:{self.motion.moving_speed_mm_s * 60:.0f},{self.parser.spindle_speed:.0f}")
+        feed = self.motion.moving_speed_mm_s * 60
+        feed_text = f"{feed / MM_PER_INCH:.1f}" if settings.report_inches else f"{feed:.0f}"
+        fields.append(f"FS:{feed_text},{self.parser.spindle_speed:.0f}")
         if self._reports % WCO_EVERY == 0:
-            fields.append("WCO:0.000,0.000,0.000")
+            fields.append(f"WCO:{self._coordinates(offset)}")
         self._reports += 1
         return "<" + "|".join(fields) + ">"
 
@@ -95,9 +101,7 @@ class Machine:
         self.critical, self._pending_alarm, self._waiting_ok = False, None, False
         if self.state is not State.ALARM:
             self.state = State.IDLE
-        self.parser = ParserState(
-            position_mm=self._reported_position(), g28_mm=self.parser.g28_mm, g30_mm=self.parser.g30_mm
-        )
+        self.parser = self.parser.after_reset(self._reported_position())
         self._boot()
 
     # -- lines -------------------------------------------------------------------------
@@ -169,13 +173,17 @@ class Machine:
         return True
 
     def _parameters(self) -> list[str]:
-        def mm(point: np.ndarray) -> str:
-            return ",".join(f"{value:.3f}" for value in point)
-
+        point, parser = self._coordinates, self.parser
+        systems = [f"[G{54 + i}:{point(offset)}]" for i, offset in enumerate(parser.systems_mm)]
+        stored = [f"[G28:{point(parser.g28_mm)}]", f"[G30:{point(parser.g30_mm)}]"]
         zero = np.zeros(3)
-        systems = [f"[G{54 + i}:{mm(zero)}]" for i in range(6)]
-        stored = [f"[G28:{mm(self.parser.g28_mm)}]", f"[G30:{mm(self.parser.g30_mm)}]"]
-        return [*systems, *stored, f"[G92:{mm(zero)}]", "[TLO:0.000]", f"[PRB:{mm(zero)}:0]"]
+        return [*systems, *stored, f"[G92:{point(parser.g92_mm)}]", "[TLO:0.000]", f"[PRB:{point(zero)}:0]"]
+
+    def _coordinates(self, point_mm: np.ndarray) -> str:
+        """A point as Grbl reports it: mm to 3 decimals, or inches to 4 with $13=1."""
+        if self.settings.report_inches:
+            return ",".join(f"{value / MM_PER_INCH + 0.0:.4f}" for value in point_mm)
+        return ",".join(f"{value + 0.0:.3f}" for value in point_mm)
 
     def _home(self) -> bool:
         if not self.settings.homing:
@@ -200,7 +208,7 @@ class Machine:
             self._waiting_ok = False
             if self.state is State.HOME:
                 self.state = State.IDLE
-                self.parser = ParserState(g28_mm=self.parser.g28_mm, g30_mm=self.parser.g30_mm)
+                self.parser = self.parser.after_reset(np.zeros(3))
             self.out.append("ok")
 
     @property

@@ -23,7 +23,7 @@ DEFAULTS: dict[int, tuple[float, bool, str]] = {
     4: (0, True, "step enable invert"),
     5: (0, True, "limit pins invert"),
     6: (0, True, "probe pin invert"),
-    10: (1, True, "status report mask: 1 = MPos, 2 = buffer state"),
+    10: (1, True, "status report mask: 1 = MPos (else WPos), 2 = buffer state"),
     11: (0.010, False, "junction deviation, mm"),
     12: (0.002, False, "arc tolerance, mm"),
     13: (0, True, "report inches"),
@@ -112,6 +112,14 @@ class Settings:
     @property
     def homing(self) -> bool:
         return bool(self.values[22])
+
+    @property
+    def report_machine_position(self) -> bool:
+        return bool(int(self.values[10]) & 1)
+
+    @property
+    def report_inches(self) -> bool:
+        return bool(self.values[13])
 
     @property
     def report_buffer(self) -> bool:
