@@ -95,8 +95,8 @@ def test_an_out_of_limits_move_alarms_and_locks_until_reset_and_unlock(grbl):
     grbl.port.write(b"G0 X10\n")  # ignored until a reset: no answer
     time.sleep(0.2)
     assert grbl.port.in_waiting == 0
-    assert grbl.state_and_position() == ("Alarm", (200.0, 100.0, 0.0))
     assert "[MSG:'$H'|'$X' to unlock]" in grbl.reset()
+    assert grbl.state_and_position() == ("Alarm", (200.0, 100.0, 0.0))
     assert grbl.send("G0 X10") == ["error:9"]
     assert grbl.send("$X") == ["[MSG:Caution: Unlocked]", "ok"]
     grbl.send("G0 X10")
@@ -107,9 +107,11 @@ def test_soft_limit_during_motion_stops_under_control_and_keeps_position(grbl):
     grbl.send("G1 X500 F6000")
     time.sleep(1.0 / RTF)
     grbl.port.write(b"G1 Y-1\n")
-    assert grbl.readline() == "ALARM:2"
+    assert [grbl.readline(), grbl.readline()] == ["ALARM:2", "[MSG:Reset to continue]"]
+    grbl.reset()
     state, position = grbl.state_and_position()
     assert state == "Alarm" and 0 < position[0] < 500
+    time.sleep(0.1)
     assert grbl.state_and_position()[1] == position
 
 

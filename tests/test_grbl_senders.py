@@ -86,3 +86,15 @@ def test_status_reports_work_positions_with_dollar_10_0_and_inches_with_dollar_1
     assert grbl.send("$10=1") == ["ok"]
     assert report_field(grbl, "MPos") == "10.1575,2.0787,0.0000"
     assert "[G54:0.1575,0.0787,0.0000]" in grbl.send("$#")
+
+
+def test_the_soft_limit_critical_state_answers_nothing_until_reset(grbl):
+    grbl.send("G0 X50")
+    grbl.wait_idle()
+    grbl.port.write(b"G0 X760\n")
+    assert [grbl.readline(), grbl.readline()] == ["ALARM:2", "[MSG:Reset to continue]"]
+    grbl.port.write(b"?!~?G0 X10\n?")  # status, hold and resume too: Grbl blocks all but reset
+    time.sleep(0.2)
+    assert grbl.port.in_waiting == 0
+    assert "[MSG:'$H'|'$X' to unlock]" in grbl.reset()
+    assert grbl.state_and_position() == ("Alarm", (50.0, 0.0, 0.0))

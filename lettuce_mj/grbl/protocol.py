@@ -2,7 +2,8 @@
 a 128-byte receive buffer and run one line at a time.
 
 ``?`` (status), ``!`` (feed hold), ``~`` (cycle start / resume) and Ctrl-X (soft reset) act
-the moment they arrive, wherever they are in the stream. Other bytes wait in the receive
+the moment they arrive, wherever they are in the stream (in the critical state after a soft
+limit, only Ctrl-X does). Other bytes wait in the receive
 buffer; bytes beyond its 127 usable places are lost, as on Grbl's serial port, which is what
 the character-counting protocol (keep at most 128 bytes unanswered) and the send-response
 protocol (one line, then wait for ``ok``) guard against. Bytes leave the buffer for the line
@@ -37,6 +38,8 @@ class Protocol:
     def receive(self, data: bytes) -> None:
         machine = self.machine
         for byte in data:
+            if machine.critical and byte in (STATUS, FEED_HOLD, RESUME):
+                continue  # after a soft-limit alarm Grbl blocks everything but a reset
             if byte == STATUS:
                 machine.out.append(machine.status(self.rx_free()))
             elif byte == FEED_HOLD:
