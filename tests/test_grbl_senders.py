@@ -98,3 +98,56 @@ def test_the_soft_limit_critical_state_answers_nothing_until_reset(grbl):
     assert grbl.port.in_waiting == 0
     assert "[MSG:'$H'|'$X' to unlock]" in grbl.reset()
     assert grbl.state_and_position() == ("Alarm", (50.0, 0.0, 0.0))
+
+
+def test_check_mode_runs_a_program_without_motion_and_reports_its_errors(grbl):
+    assert grbl.send("$C") == ["[MSG:Enabled]", "ok"]
+    assert grbl.state_and_position()[0] == "Check"
+    assert grbl.send("G1 X100 F500") == ["ok"]
+    assert grbl.send("G1 X10 Q1") == ["error:20"]
+    assert grbl.send("G4 P5") == ["ok"]  # no waiting either
+    time.sleep(0.1)
+    assert grbl.state_and_position() == ("Check", (0.0, 0.0, 0.0))
+    answer = grbl.send("$C")
+    assert answer[:2] == ["[MSG:Disabled]", "ok"]
+    grbl.reset()
+    assert grbl.state_and_position() == ("Idle", (0.0, 0.0, 0.0))
+    assert grbl.send("$G")[0].startswith("[GC:G0 ")  # the reset that ends check mode reset the parser
+
+
+def test_restoring_defaults_and_clearing_parameters(grbl):
+    assert grbl.send("$110=5000") == ["ok"]
+    grbl.send("G10 L2 P1 X3")
+    grbl.send("G28.1")
+    assert grbl.send("$RST=$") == ["[MSG:Restoring defaults]", "ok"]
+    settings = dict(line.split("=") for line in grbl.send("$$")[:-1])
+    assert settings["$110"] == "8000.000" and settings["$131"] == "750.000"
+    assert "[G54:3.000,0.000,0.000]" in grbl.send("$#")
+    assert grbl.send("$RST=#") == ["[MSG:Restoring defaults]", "ok"]
+    assert "[G54:0.000,0.000,0.000]" in grbl.send("$#")
+    assert grbl.send("$RST=X") == ["error:3"]
+
+
+def test_sleep_ignores_everything_until_a_reset(grbl):
+    assert grbl.send("$SLP") == ["ok"]
+    assert grbl.readline() == "[MSG:Sleeping]"
+    assert grbl.state_and_position()[0] == "Sleep"
+    grbl.port.write(b"G0 X10\n")
+    time.sleep(0.2)
+    assert grbl.port.in_waiting == 0
+    grbl.reset()
+    assert grbl.state_and_position() == ("Alarm", (0.0, 0.0, 0.0))  # sleeping steppers: home again
+
+
+def test_startup_blocks_run_after_each_reset(grbl):
+    try:
+        assert grbl.send("$N0=G91 G20") == ["ok"]
+        assert grbl.send("$N1=G4 Q1") == ["error:20"]  # checked as it is stored
+        assert grbl.send("$N") == ["$N0=G91G20", "$N1=", "ok"]
+        lines = grbl.reset()
+        grbl.send("$X")
+        lines += grbl.reset()
+        assert ">G91G20:ok" in lines
+        assert grbl.send("$G")[0].startswith("[GC:G0 G54 G17 G20 G91 ")
+    finally:
+        grbl.send("$N0=")

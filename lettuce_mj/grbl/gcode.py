@@ -92,6 +92,11 @@ class ParserState:
             position_mm=position_mm, g28_mm=self.g28_mm, g30_mm=self.g30_mm, systems_mm=self.systems_mm
         )
 
+    def cleared(self) -> ParserState:
+        """The same state with the coordinate systems and G28/G30 positions zeroed (``$RST=#``)."""
+        zero = np.zeros(3)
+        return replace(self, systems_mm=np.zeros_like(self.systems_mm), g28_mm=zero, g30_mm=zero.copy())
+
     def work_offset_mm(self) -> np.ndarray:
         """WCO: machine position less work position."""
         return self.systems_mm[self.coordinates - 54] + self.g92_mm

@@ -36,6 +36,8 @@ class State(Enum):
     HOLD = "Hold"
     HOME = "Home"
     ALARM = "Alarm"
+    CHECK = "Check"
+    SLEEP = "Sleep"
 
 
 class Machine:
@@ -57,6 +59,7 @@ class Machine:
         self._pending_alarm: int | None = None
         self._waiting_ok = False  # G4 and $H answer once done
         self._reports = 0
+        self.startup = ["", ""]  # $N0 and $N1: blocks run after each reset (kept, like EEPROM)
         self._boot()
 
     # -- real-time commands ------------------------------------------------------------
@@ -99,7 +102,9 @@ class Machine:
             self._alarm(ABORT_DURING_CYCLE_ALARM)
         self.motion.clear()
         self.critical, self._pending_alarm, self._waiting_ok = False, None, False
-        if self.state is not State.ALARM:
+        if self.state is State.SLEEP:  # the steppers were off: the position may be lost
+            self.state = State.ALARM
+        elif self.state is not State.ALARM:
             self.state = State.IDLE
         self.parser = self.parser.after_reset(self._reported_position())
         self._boot()
@@ -108,7 +113,7 @@ class Machine:
     def ready(self) -> bool:
         """Whether the next line can run now (Grbl leaves it in the receive buffer otherwise)."""
         blocked = self.critical or self._waiting_ok or self._pending_alarm is not None
-        return not blocked and self.motion.free() >= 2
+        return not blocked and self.state is not State.SLEEP and self.motion.free() >= 2
 
     def execute(self, line: str) -> None:
         """Run one line as :class:`lettuce_mj.grbl.lines.LineReader` cleans it; answer ok or error:N."""
@@ -130,6 +135,9 @@ class Machine:
             if isinstance(action, Motion) and not self._inside(action.target_mm):
                 self._soft_limit()
                 return False
+        if self.state is State.CHECK:  # checked, and the parser follows; nothing moves
+            self.parser = parser
+            return True
         start = self.parser.position_mm
         for action in actions:
             if isinstance(action, Dwell):
@@ -158,8 +166,20 @@ class Machine:
             if self.state in (State.RUN, State.HOLD):
                 raise GrblError(8)
             self.out.extend(self.settings.lines())
+        elif command == "C":
+            return self._check_mode()
         elif self.state not in (State.IDLE, State.ALARM):
             raise GrblError(8)
+        elif command == "SLP":
+            self.out.append("ok")  # the sleep starts once the line is done, as in Grbl
+            self.motion.clear()
+            self.state = State.SLEEP
+            self.out.append("[MSG:Sleeping]")
+            return False
+        elif command.startswith("RST="):
+            self._restore(command[4:])
+        elif command.startswith("N"):
+            self._startup_blocks(command[1:])
         elif command == "#":
             self.out.extend(self._parameters())
         elif command == "I":
@@ -171,6 +191,43 @@ class Machine:
         else:
             raise GrblError(3)
         return True
+
+    def _check_mode(self) -> bool:
+        """``$C``: into check mode from Idle; out of it through a soft reset."""
+        if self.state is State.CHECK:
+            self.out.extend(["[MSG:Disabled]", "ok"])
+            self.soft_reset()
+            return False
+        if self.state is not State.IDLE:
+            raise GrblError(8)
+        self.state = State.CHECK
+        self.out.append("[MSG:Enabled]")
+        return True
+
+    def _restore(self, what: str) -> None:
+        """``$RST=$`` (settings), ``$RST=#`` (offsets and stored positions) or ``$RST=*`` (all)."""
+        if what not in ("$", "#", "*"):
+            raise GrblError(3)
+        if what in ("$", "*"):
+            self.settings.restore()
+        if what in ("#", "*"):
+            self.parser = self.parser.cleared()
+        if what == "*":
+            self.startup = ["", ""]
+        self.out.append("[MSG:Restoring defaults]")
+
+    def _startup_blocks(self, rest: str) -> None:
+        """``$N`` lists the startup blocks; ``$Nn=block`` runs a block and, if it is good, stores it."""
+        if rest == "":
+            self.out.extend(f"$N{n}={block}" for n, block in enumerate(self.startup))
+            return
+        number, equals, block = rest.partition("=")
+        if not equals or number not in ("0", "1"):
+            raise GrblError(3)
+        if block.startswith("$"):
+            raise GrblError(3)
+        self._gcode(block)
+        self.startup[int(number)] = block
 
     def _parameters(self) -> list[str]:
         point, parser = self._coordinates, self.parser
@@ -252,6 +309,13 @@ class Machine:
         self.out.extend(["", BANNER])
         if self.state is State.ALARM:
             self.out.append("[MSG:'$H'|'$X' to unlock]")
+            return
+        for block in filter(None, self.startup):
+            try:
+                self._gcode(block)
+                self.out.append(f">{block}:ok")
+            except GrblError as error:
+                self.out.append(f">{block}:error:{error.code}")
 
     def _hold_complete(self) -> bool:
         return self.motion.stopped() and self.motion.at_rest()

@@ -60,8 +60,13 @@ class Settings:
     """The current values of Grbl's numbered settings (kept across soft resets, like EEPROM)."""
 
     def __init__(self, travel_mm: np.ndarray) -> None:
+        self._travel_mm = travel_mm
+        self.restore()
+
+    def restore(self) -> None:
+        """Every setting back to its default (``$RST=$``); travel is the model's."""
         self.values = {number: default for number, (default, _, _) in DEFAULTS.items()}
-        for axis, travel in enumerate(travel_mm):
+        for axis, travel in enumerate(self._travel_mm):
             self.values[130 + axis] = float(travel)
 
     def lines(self) -> Iterator[str]:
