@@ -1,6 +1,7 @@
 """What G-code senders expect of Grbl beyond streaming (issue 26): real-time commands acted on
 at once at any real-time factor, report options, the critical state."""
 
+import socket
 import time
 
 import pytest
@@ -12,25 +13,31 @@ from lettuce_mj.grbl.server import ServerConfig
 @pytest.fixture(scope="module")
 def flat_out():
     """An emulator asked for 1000 simulated seconds a second: it steps as fast as it can."""
-    thread = ServerThread(ServerConfig(realtime_factor=1000.0))
+    thread = ServerThread(ServerConfig(realtime_factor=1000.0, tcp=("127.0.0.1", 0)))
     client = Client(thread.server.pty.path)
-    yield client, thread.server
+    tcp = socket.create_connection(thread.server.tcp.address, timeout=5)
+    yield client, tcp, thread.server
+    tcp.close()
     client.close()
     thread.stop()
 
 
 @pytest.mark.parametrize("attempt", range(3))
 def test_a_reset_during_a_fast_move_stops_it_where_it_was_sent(flat_out, attempt):
-    client, server = flat_out
+    client, tcp, server = flat_out
     client.reset()
     client.send("$X")
     client.send(f"G1 X{200 + 250 * (attempt % 2)} F8000")  # back and forth
     time.sleep(0.01)
-    sent_at = server.machine.axes.position_mm()[0]
-    assert "ALARM:3" in client.reset()  # Ctrl-X, then the lines up to the banner
+    x = server.machine.axes.position_mm
+    before = x()[0]
+    tcp.sendall(b"\x18")  # over TCP, which a loaded machine delivers faster than a terminal
+    after = x()[0]  # the byte was sent between these two readings of the joint
+    assert "ALARM:3" in client.reset()  # (whose own Ctrl-X finds the machine at rest)
     time.sleep(0.2)
     state, position = client.state_and_position()
-    assert state == "Alarm" and abs(position[0] - sent_at) < 1.0, (position, sent_at)
+    low, high = sorted([before, after])
+    assert state == "Alarm" and low - 1.0 < position[0] < high + 1.0, (position, before, after)
 
 
 def report_field(client: Client, name: str) -> str:
@@ -151,3 +158,22 @@ def test_startup_blocks_run_after_each_reset(grbl):
         assert grbl.send("$G")[0].startswith("[GC:G0 G54 G17 G20 G91 ")
     finally:
         grbl.send("$N0=")
+
+
+def test_jogs_leave_the_modal_state_alone_and_jog_cancel_stops_them(grbl):
+    assert grbl.send("$J=G91 G20 X1 F100") == ["ok"]  # 25.4 mm at 2540 mm/min
+    assert grbl.state_and_position()[0] == "Jog"
+    assert grbl.send("G0 X5") == ["error:9"]  # no G-code while jogging
+    assert grbl.wait_idle() == (25.4, 0.0, 0.0)
+    assert grbl.send("$G")[0].startswith("[GC:G0 G54 G17 G21 G90 ")
+    assert grbl.send("$J=X800 F1000") == ["error:15"]  # out of travel: refused, no alarm
+    assert grbl.send("$J=G0 X10 F100") == ["error:16"]
+    assert grbl.send("$J=X10") == ["error:22"]
+    assert grbl.send("$J=X700 F6000") == ["ok"]
+    while grbl.state_and_position()[1][0] < 100:
+        time.sleep(0.005)
+    grbl.port.write(b"\x85")
+    stopped = grbl.wait_idle()
+    assert 100 < stopped[0] < 690
+    grbl.send("G91 G0 X-10")  # the parser continues from where the jog stopped
+    assert grbl.wait_idle() == (round(stopped[0] - 10, 3), 0.0, 0.0)

@@ -15,6 +15,7 @@ less the work offset (G10 L2/L20, G92), reported as ``WCO`` and by ``$#``.
 from __future__ import annotations
 
 import re
+from dataclasses import replace
 from enum import Enum
 
 import numpy as np
@@ -36,6 +37,7 @@ class State(Enum):
     HOLD = "Hold"
     HOME = "Home"
     ALARM = "Alarm"
+    JOG = "Jog"
     CHECK = "Check"
     SLEEP = "Sleep"
 
@@ -58,6 +60,7 @@ class Machine:
         self.critical = False  # after a soft-limit alarm: only real-time commands until a reset
         self._pending_alarm: int | None = None
         self._waiting_ok = False  # G4 and $H answer once done
+        self._cancelling_jog = False
         self._reports = 0
         self.startup = ["", ""]  # $N0 and $N1: blocks run after each reset (kept, like EEPROM)
         self._boot()
@@ -85,7 +88,9 @@ class Machine:
         return "<" + "|".join(fields) + ">"
 
     def feed_hold(self) -> None:
-        if self.state in (State.IDLE, State.RUN):
+        if self.state is State.JOG:  # a hold ends a jog
+            self.jog_cancel()
+        elif self.state in (State.IDLE, State.RUN):
             self.state = State.HOLD
             self.motion.hold = True
 
@@ -93,6 +98,11 @@ class Machine:
         if self.state is State.HOLD and self._hold_complete() and self._pending_alarm is None:
             self.motion.hold = False
             self.state = State.RUN if self.motion.moving else State.IDLE
+
+    def jog_cancel(self) -> None:
+        """0x85: slow the jog to a stop and drop the jogs queued after it."""
+        if self.state is State.JOG:
+            self.motion.hold, self._cancelling_jog = True, True
 
     def soft_reset(self) -> None:
         """Ctrl-X: stop at once, drop queued motion and reset the parser; alarms stay."""
@@ -102,6 +112,7 @@ class Machine:
             self._alarm(ABORT_DURING_CYCLE_ALARM)
         self.motion.clear()
         self.critical, self._pending_alarm, self._waiting_ok = False, None, False
+        self._cancelling_jog = False
         if self.state is State.SLEEP:  # the steppers were off: the position may be lost
             self.state = State.ALARM
         elif self.state is not State.ALARM:
@@ -128,7 +139,7 @@ class Machine:
     def _gcode(self, line: str) -> bool:
         if not line:
             return True
-        if self.state is State.ALARM:
+        if self.state in (State.ALARM, State.JOG):
             raise GrblError(9)
         parser, actions = self.parser.execute(parse_words(line))
         for action in actions:
@@ -155,7 +166,7 @@ class Machine:
     def _system(self, line: str) -> bool:
         command = line[1:]
         if command == "":
-            self.out.append("[HLP:$$ $# $G $I $N $x=val $C $X $H ~ ! ? ctrl-x]")
+            self.out.append("[HLP:$$ $# $G $I $N $x=val $Nx=line $J=line $SLP $C $X $H $RST ~ ! ? ctrl-x]")
         elif command == "G":
             self.out.append(self.parser.report())
         elif command == "X":
@@ -163,9 +174,11 @@ class Machine:
                 self.state = State.IDLE
                 self.out.append("[MSG:Caution: Unlocked]")
         elif command == "$":
-            if self.state in (State.RUN, State.HOLD):
+            if self.state in (State.RUN, State.HOLD, State.JOG):
                 raise GrblError(8)
             self.out.extend(self.settings.lines())
+        elif command.startswith("J="):
+            self._jog(command[2:])
         elif command == "C":
             return self._check_mode()
         elif self.state not in (State.IDLE, State.ALARM):
@@ -191,6 +204,30 @@ class Machine:
         else:
             raise GrblError(3)
         return True
+
+    def _jog(self, block: str) -> None:
+        """``$J=``: a G1 move at its own F, in its own units and distance mode, that leaves the
+        parser's modal state as it was; out of travel it is refused (error:15), not an alarm."""
+        if self.state not in (State.IDLE, State.JOG):
+            raise GrblError(8)
+        words = parse_words(block)
+        jog_words = {("G", 20), ("G", 21), ("G", 90), ("G", 91), ("G", 53)}
+        if any(
+            (letter in "GM" and (letter, value) not in jog_words) or letter in "NPSTL"
+            for letter, value in words
+        ):
+            raise GrblError(16)
+        if not any(letter == "F" for letter, _ in words):
+            raise GrblError(22)
+        moved, actions = self.parser.execute([("G", 1), *words])
+        if not actions:
+            raise GrblError(26)
+        target = actions[0].target_mm
+        if not self._inside(target):
+            raise GrblError(15)
+        self.motion.add(self._segment(self.parser.position_mm, target, moved.feed_mm_min / 60.0))
+        self.parser = replace(self.parser, position_mm=target)
+        self.state = State.JOG
 
     def _check_mode(self) -> bool:
         """``$C``: into check mode from Idle; out of it through a soft reset."""
@@ -259,7 +296,11 @@ class Machine:
         self.motion.step()
         if self._pending_alarm is not None and self._hold_complete():
             self._raise_critical(self._pending_alarm)
-        if self.state is State.RUN and not self.motion.moving:
+        if self._cancelling_jog and self._hold_complete():
+            self.motion.clear()
+            self.parser = replace(self.parser, position_mm=self._reported_position())
+            self._cancelling_jog = False
+        if self.state in (State.RUN, State.JOG) and not self.motion.moving:
             self.state = State.IDLE
         if self._waiting_ok and not self.motion.busy:
             self._waiting_ok = False

@@ -9,8 +9,8 @@ the character-counting protocol (keep at most 128 bytes unanswered) and the send
 protocol (one line, then wait for ``ok``) guard against. Bytes leave the buffer for the line
 reader (:mod:`lettuce_mj.grbl.lines`) while the machine can take a line (its planner has room
 and no dwell or homing is in progress), so a sender counting characters sees ``ok`` only once
-a line is planned. An empty line answers ``ok``. Bytes from 0x80 up (Grbl's override and
-jog-cancel commands) are ignored.
+a line is planned. An empty line answers ``ok``. 0x85 cancels a jog; other bytes from 0x80 up
+(Grbl's overrides) are ignored.
 """
 
 from __future__ import annotations
@@ -20,7 +20,7 @@ from lettuce_mj.grbl.lines import LINE_ENDS, LineReader
 from lettuce_mj.grbl.machine import Machine
 
 RX_BUFFER_SIZE = 128
-STATUS, FEED_HOLD, RESUME, RESET = ord("?"), ord("!"), ord("~"), 0x18
+STATUS, FEED_HOLD, RESUME, RESET, JOG_CANCEL = ord("?"), ord("!"), ord("~"), 0x18, 0x85
 
 
 class Protocol:
@@ -50,6 +50,8 @@ class Protocol:
                 self.rx.clear()
                 self.reader.reset()
                 machine.soft_reset()
+            elif byte == JOG_CANCEL:
+                machine.jog_cancel()
             elif byte >= 0x80:
                 continue
             else:
