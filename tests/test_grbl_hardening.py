@@ -217,6 +217,7 @@ def test_no_frame_is_drawn_for_a_client_that_left(emulator):
     drawn = emulator.camera.rendered
     for _ in range(10):
         with socket.create_connection(emulator.camera.address, timeout=10) as gone:
+            gone.setsockopt(socket.IPPROTO_TCP, socket.TCP_CORK, 1)  # the request leaves with the close
             gone.sendall(b"GET /image.png HTTP/1.0\r\n\r\n")
     time.sleep(0.5)
     assert emulator.camera.rendered == drawn

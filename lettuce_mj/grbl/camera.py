@@ -46,8 +46,9 @@ class _ImageRequest:
 
     def client_left(self) -> bool:
         """Whether the client closed its side (it will read no answer)."""
-        readable, _, _ = select.select([self.connection], [], [], 0)
-        if not readable:
+        poll = select.poll()  # not select(): it fails on descriptors past 1023
+        poll.register(self.connection, select.POLLIN)
+        if not poll.poll(0):
             return False
         try:
             return self.connection.recv(1, socket.MSG_PEEK) == b""
