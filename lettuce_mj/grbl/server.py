@@ -26,7 +26,7 @@ from lettuce_mj.grbl.view import CameraView
 from lettuce_mj.sim.gantry import Gantry, GantryConfig
 from lettuce_mj.sim.scene import Scene
 
-MAX_STEPS_PER_TURN = 200  # physics steps between two looks at the serial line (a few ms)
+MAX_STEPS_PER_TURN = 200  # physics steps between two writes of the answers (a few ms)
 IDLE_POLL_S = 0.02
 
 
@@ -95,7 +95,6 @@ class GrblServer:
                     self.protocol.run_lines()
                 # until the next step is due, wait for bytes from the line instead of sleeping
                 wait_s = max(0.0, (data.time + model.opt.timestep - due) / self.config.realtime_factor)
-                self.protocol.run_lines()
             self._write()
 
     def stop(self) -> None:
