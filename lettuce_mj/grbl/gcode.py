@@ -33,6 +33,7 @@ G_GROUPS = {
     58: "coordinates", 59: "coordinates",
 }  # fmt: skip
 COORDINATE_SYSTEMS = 6  # G54 to G59
+JOG_G_CODES = (20, 21, 53, 90, 91)
 M_GROUPS = {2: "program", 30: "program", 3: "spindle", 4: "spindle", 5: "spindle", 9: "coolant"}
 VALUE_LETTERS = set("FNPSTIJKLR") | set(AXES)
 NON_NEGATIVE = set("FNPST")
@@ -186,6 +187,20 @@ class ParserState:
         if m_codes.get("program") in (2, 30):
             state = replace(state, motion=1, distance=90, spindle=5, coordinates=54)
         return state, actions
+
+    def jog(self, words: list[tuple[str, float]]) -> Motion:
+        """A ``$J=`` block: a G1 move at its own F, in its own units and distance mode (G20/G21,
+        G90/G91, G53), that leaves the modal state alone; error:16 for any other G, M or value
+        word, error:22 without F, error:26 without axis words."""
+        allowed = {("G", code) for code in JOG_G_CODES} | {(axis, None) for axis in AXES} | {("F", None)}
+        if any((letter, value if letter == "G" else None) not in allowed for letter, value in words):
+            raise GrblError(16)
+        if not any(letter == "F" for letter, _ in words):
+            raise GrblError(22)
+        _, actions = self.execute([("G", 1), *words])
+        if not actions:
+            raise GrblError(26)
+        return actions[0]
 
     def _moved(
         self, axis_words: dict[str, float], rapid: bool, machine: bool = False

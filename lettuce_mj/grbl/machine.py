@@ -166,7 +166,7 @@ class Machine:
     def _system(self, line: str) -> bool:
         command = line[1:]
         if command == "":
-            self.out.append("[HLP:$$ $# $G $I $N $x=val $Nx=line $J=line $SLP $C $X $H $RST ~ ! ? ctrl-x]")
+            self.out.append("[HLP:$$ $# $G $I $N $x=val $Nx=line $J=line $SLP $C $X $H ~ ! ? ctrl-x]")
         elif command == "G":
             self.out.append(self.parser.report())
         elif command == "X":
@@ -210,23 +210,11 @@ class Machine:
         parser's modal state as it was; out of travel it is refused (error:15), not an alarm."""
         if self.state not in (State.IDLE, State.JOG):
             raise GrblError(8)
-        words = parse_words(block)
-        jog_words = {("G", 20), ("G", 21), ("G", 90), ("G", 91), ("G", 53)}
-        if any(
-            (letter in "GM" and (letter, value) not in jog_words) or letter in "NPSTL"
-            for letter, value in words
-        ):
-            raise GrblError(16)
-        if not any(letter == "F" for letter, _ in words):
-            raise GrblError(22)
-        moved, actions = self.parser.execute([("G", 1), *words])
-        if not actions:
-            raise GrblError(26)
-        target = actions[0].target_mm
-        if not self._inside(target):
+        move = self.parser.jog(parse_words(block))
+        if not self._inside(move.target_mm):
             raise GrblError(15)
-        self.motion.add(self._segment(self.parser.position_mm, target, moved.feed_mm_min / 60.0))
-        self.parser = replace(self.parser, position_mm=target)
+        self.motion.add(self._segment(self.parser.position_mm, move.target_mm, move.feed_mm_min / 60.0))
+        self.parser = replace(self.parser, position_mm=move.target_mm)
         self.state = State.JOG
 
     def _check_mode(self) -> bool:
@@ -260,8 +248,6 @@ class Machine:
             return
         number, equals, block = rest.partition("=")
         if not equals or number not in ("0", "1"):
-            raise GrblError(3)
-        if block.startswith("$"):
             raise GrblError(3)
         self._gcode(block)
         self.startup[int(number)] = block
