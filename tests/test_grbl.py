@@ -3,42 +3,13 @@
 import signal
 import socket
 import subprocess
-import sys
 import time
 import urllib.request
 
 import cv2
 import numpy as np
 import pytest
-from grbl_client import Client, ServerThread
-
-from lettuce_mj.grbl.server import ServerConfig
-
-RTF = 20.0  # simulated seconds per wall-clock second
-
-
-@pytest.fixture(scope="module")
-def emulator():
-    thread = ServerThread(
-        ServerConfig(realtime_factor=RTF, tcp=("127.0.0.1", 0), camera=("127.0.0.1", 0), image_size=(48, 64))
-    )
-    yield thread.server
-    thread.stop()
-
-
-@pytest.fixture
-def grbl(emulator):
-    """A client on an unlocked machine at rest at (0, 0, 0) with the parser reset."""
-    client = Client(emulator.pty.path)
-    client.reset()
-    client.send("$X")
-    if client.wait_idle() != (0.0, 0.0, 0.0):
-        client.send("G90 G0 X0 Y0")
-        client.wait_idle()
-    client.reset()
-    client.send("$X")
-    yield client
-    client.close()
+from grbl_client import CLI, RTF, Client
 
 
 def test_boot_banner_and_homing_lock(grbl):
@@ -124,8 +95,8 @@ def test_an_out_of_limits_move_alarms_and_locks_until_reset_and_unlock(grbl):
     grbl.port.write(b"G0 X10\n")  # ignored until a reset: no answer
     time.sleep(0.2)
     assert grbl.port.in_waiting == 0
-    assert grbl.state_and_position() == ("Alarm", (200.0, 100.0, 0.0))
     assert "[MSG:'$H'|'$X' to unlock]" in grbl.reset()
+    assert grbl.state_and_position() == ("Alarm", (200.0, 100.0, 0.0))
     assert grbl.send("G0 X10") == ["error:9"]
     assert grbl.send("$X") == ["[MSG:Caution: Unlocked]", "ok"]
     grbl.send("G0 X10")
@@ -136,9 +107,11 @@ def test_soft_limit_during_motion_stops_under_control_and_keeps_position(grbl):
     grbl.send("G1 X500 F6000")
     time.sleep(1.0 / RTF)
     grbl.port.write(b"G1 Y-1\n")
-    assert grbl.readline() == "ALARM:2"
+    assert [grbl.readline(), grbl.readline()] == ["ALARM:2", "[MSG:Reset to continue]"]
+    grbl.reset()
     state, position = grbl.state_and_position()
     assert state == "Alarm" and 0 < position[0] < 500
+    time.sleep(0.1)
     assert grbl.state_and_position()[1] == position
 
 
@@ -210,9 +183,6 @@ def test_tcp_clients_and_the_camera_side_channel(emulator, grbl):
     centre = images[0][20:28, 28:36].astype(int)
     assert centre[..., 1].mean() > centre[..., 2].mean() + 40  # the green marker under the camera
     assert not np.array_equal(images[0], images[1])
-
-
-CLI = [sys.executable, "-c", "from lettuce_mj.cli.main import main; main()", "grbl"]
 
 
 def test_the_cli_serves_the_port_at_the_given_path_until_sigterm(tmp_path):

@@ -8,19 +8,20 @@ and then ignores every line until a soft reset (Ctrl-X); after it the machine st
 ``Alarm`` until ``$X`` or ``$H``, as Grbl does. A reset during motion reports ``ALARM:3``.
 
 Machine coordinates are the gantry's joints in mm: x and y home at 0 (their low end) and run
-to $130/$131; z homes at 0 and runs over its joint's range. There are no work offsets (WCO
-is 0), so MPos and WPos are equal.
+to $130/$131; z homes at 0 and runs over its joint's range. Work coordinates are machine ones
+less the work offset (G10 L2/L20, G92), reported as ``WCO`` and by ``$#``.
 """
 
 from __future__ import annotations
 
 import re
+from dataclasses import replace
 from enum import Enum
 
 import numpy as np
 
 from lettuce_mj.grbl.codes import ABORT_DURING_CYCLE_ALARM, HOMING_RESET_ALARM, SOFT_LIMIT_ALARM, GrblError
-from lettuce_mj.grbl.gcode import Dwell, Motion, ParserState, parse_words
+from lettuce_mj.grbl.gcode import MM_PER_INCH, Dwell, Motion, ParserState, parse_words
 from lettuce_mj.grbl.motion import Axes, MotionQueue, Segment
 from lettuce_mj.grbl.settings import Settings
 
@@ -36,6 +37,9 @@ class State(Enum):
     HOLD = "Hold"
     HOME = "Home"
     ALARM = "Alarm"
+    JOG = "Jog"
+    CHECK = "Check"
+    SLEEP = "Sleep"
 
 
 class Machine:
@@ -56,27 +60,37 @@ class Machine:
         self.critical = False  # after a soft-limit alarm: only real-time commands until a reset
         self._pending_alarm: int | None = None
         self._waiting_ok = False  # G4 and $H answer once done
+        self._cancelling_jog = False
         self._reports = 0
+        self.startup = ["", ""]  # $N0 and $N1: blocks run after each reset (kept, like EEPROM)
         self._boot()
 
     # -- real-time commands ------------------------------------------------------------
     def status(self, rx_free: int) -> str:
-        """The ``?`` report, e.g. ``<Run|MPos:12.000,0.000,0.000|FS:3000,0>``."""
+        """The ``?`` report, e.g. ``<Run|MPos:12.000,0.000,0.000|FS:3000,0>``: ``WPos`` instead
+        with $10=0, inches with $13=1."""
         state = self.state.value
         if self.state is State.HOLD:
             state += ":0" if self._hold_complete() else ":1"
-        x, y, z = self._reported_position()
-        fields = [state, f"MPos:{x:.3f},{y:.3f},{z:.3f}"]
-        if self.settings.report_buffer:
+        settings, offset = self.settings, self.parser.work_offset_mm()
+        if settings.report_machine_position:
+            fields = [state, f"MPos:{self._coordinates(self._reported_position())}"]
+        else:
+            fields = [state, f"WPos:{self._coordinates(self._reported_position() - offset)}"]
+        if settings.report_buffer:
             fields.append(f"Bf:{self.motion.free()},{rx_free}")
-        fields.append(f"FS:{self.motion.moving_speed_mm_s * 60:.0f},{self.parser.spindle_speed:.0f}")
+        feed = self.motion.moving_speed_mm_s * 60
+        feed_text = f"{feed / MM_PER_INCH:.1f}" if settings.report_inches else f"{feed:.0f}"
+        fields.append(f"FS:{feed_text},{self.parser.spindle_speed:.0f}")
         if self._reports % WCO_EVERY == 0:
-            fields.append("WCO:0.000,0.000,0.000")
+            fields.append(f"WCO:{self._coordinates(offset)}")
         self._reports += 1
         return "<" + "|".join(fields) + ">"
 
     def feed_hold(self) -> None:
-        if self.state in (State.IDLE, State.RUN):
+        if self.state is State.JOG:  # a hold ends a jog
+            self.jog_cancel()
+        elif self.state in (State.IDLE, State.RUN):
             self.state = State.HOLD
             self.motion.hold = True
 
@@ -84,6 +98,11 @@ class Machine:
         if self.state is State.HOLD and self._hold_complete() and self._pending_alarm is None:
             self.motion.hold = False
             self.state = State.RUN if self.motion.moving else State.IDLE
+
+    def jog_cancel(self) -> None:
+        """0x85: slow the jog to a stop and drop the jogs queued after it."""
+        if self.state is State.JOG:
+            self.motion.hold, self._cancelling_jog = True, True
 
     def soft_reset(self) -> None:
         """Ctrl-X: stop at once, drop queued motion and reset the parser; alarms stay."""
@@ -93,21 +112,22 @@ class Machine:
             self._alarm(ABORT_DURING_CYCLE_ALARM)
         self.motion.clear()
         self.critical, self._pending_alarm, self._waiting_ok = False, None, False
-        if self.state is not State.ALARM:
+        self._cancelling_jog = False
+        if self.state is State.SLEEP:  # the steppers were off: the position may be lost
+            self.state = State.ALARM
+        elif self.state is not State.ALARM:
             self.state = State.IDLE
-        self.parser = ParserState(
-            position_mm=self._reported_position(), g28_mm=self.parser.g28_mm, g30_mm=self.parser.g30_mm
-        )
+        self.parser = self.parser.after_reset(self._reported_position())
         self._boot()
 
     # -- lines -------------------------------------------------------------------------
     def ready(self) -> bool:
         """Whether the next line can run now (Grbl leaves it in the receive buffer otherwise)."""
         blocked = self.critical or self._waiting_ok or self._pending_alarm is not None
-        return not blocked and self.motion.free() >= 2
+        return not blocked and self.state is not State.SLEEP and self.motion.free() >= 2
 
     def execute(self, line: str) -> None:
-        """Run one cleaned line (see :func:`lettuce_mj.grbl.gcode.clean_line`); answer ok or error:N."""
+        """Run one line as :class:`lettuce_mj.grbl.lines.LineReader` cleans it; answer ok or error:N."""
         try:
             done = self._system(line) if line.startswith("$") else self._gcode(line)
         except GrblError as error:
@@ -119,13 +139,16 @@ class Machine:
     def _gcode(self, line: str) -> bool:
         if not line:
             return True
-        if self.state is State.ALARM:
+        if self.state in (State.ALARM, State.JOG):
             raise GrblError(9)
         parser, actions = self.parser.execute(parse_words(line))
         for action in actions:
             if isinstance(action, Motion) and not self._inside(action.target_mm):
                 self._soft_limit()
                 return False
+        if self.state is State.CHECK:  # checked, and the parser follows; nothing moves
+            self.parser = parser
+            return True
         start = self.parser.position_mm
         for action in actions:
             if isinstance(action, Dwell):
@@ -143,7 +166,7 @@ class Machine:
     def _system(self, line: str) -> bool:
         command = line[1:]
         if command == "":
-            self.out.append("[HLP:$$ $# $G $I $N $x=val $C $X $H ~ ! ? ctrl-x]")
+            self.out.append("[HLP:$$ $# $G $I $N $x=val $Nx=line $J=line $SLP $C $X $H ~ ! ? ctrl-x]")
         elif command == "G":
             self.out.append(self.parser.report())
         elif command == "X":
@@ -151,11 +174,25 @@ class Machine:
                 self.state = State.IDLE
                 self.out.append("[MSG:Caution: Unlocked]")
         elif command == "$":
-            if self.state in (State.RUN, State.HOLD):
+            if self.state in (State.RUN, State.HOLD, State.JOG):
                 raise GrblError(8)
             self.out.extend(self.settings.lines())
+        elif command.startswith("J="):
+            self._jog(command[2:])
+        elif command == "C":
+            return self._check_mode()
         elif self.state not in (State.IDLE, State.ALARM):
             raise GrblError(8)
+        elif command == "SLP":
+            self.out.append("ok")  # the sleep starts once the line is done, as in Grbl
+            self.motion.clear()
+            self.state = State.SLEEP
+            self.out.append("[MSG:Sleeping]")
+            return False
+        elif command.startswith("RST="):
+            self._restore(command[4:])
+        elif command.startswith("N"):
+            self._startup_blocks(command[1:])
         elif command == "#":
             self.out.extend(self._parameters())
         elif command == "I":
@@ -168,14 +205,65 @@ class Machine:
             raise GrblError(3)
         return True
 
-    def _parameters(self) -> list[str]:
-        def mm(point: np.ndarray) -> str:
-            return ",".join(f"{value:.3f}" for value in point)
+    def _jog(self, block: str) -> None:
+        """``$J=``: a G1 move at its own F, in its own units and distance mode, that leaves the
+        parser's modal state as it was; out of travel it is refused (error:15), not an alarm."""
+        if self.state not in (State.IDLE, State.JOG):
+            raise GrblError(8)
+        move = self.parser.jog(parse_words(block))
+        if not self._inside(move.target_mm):
+            raise GrblError(15)
+        self.motion.add(self._segment(self.parser.position_mm, move.target_mm, move.feed_mm_min / 60.0))
+        self.parser = replace(self.parser, position_mm=move.target_mm)
+        self.state = State.JOG
 
+    def _check_mode(self) -> bool:
+        """``$C``: into check mode from Idle; out of it through a soft reset."""
+        if self.state is State.CHECK:
+            self.out.extend(["[MSG:Disabled]", "ok"])
+            self.soft_reset()
+            return False
+        if self.state is not State.IDLE:
+            raise GrblError(8)
+        self.state = State.CHECK
+        self.out.append("[MSG:Enabled]")
+        return True
+
+    def _restore(self, what: str) -> None:
+        """``$RST=$`` (settings), ``$RST=#`` (offsets and stored positions) or ``$RST=*`` (all)."""
+        if what not in ("$", "#", "*"):
+            raise GrblError(3)
+        if what in ("$", "*"):
+            self.settings.restore()
+        if what in ("#", "*"):
+            self.parser = self.parser.cleared()
+        if what == "*":
+            self.startup = ["", ""]
+        self.out.append("[MSG:Restoring defaults]")
+
+    def _startup_blocks(self, rest: str) -> None:
+        """``$N`` lists the startup blocks; ``$Nn=block`` runs a block and, if it is good, stores it."""
+        if rest == "":
+            self.out.extend(f"$N{n}={block}" for n, block in enumerate(self.startup))
+            return
+        number, equals, block = rest.partition("=")
+        if not equals or number not in ("0", "1"):
+            raise GrblError(3)
+        self._gcode(block)
+        self.startup[int(number)] = block
+
+    def _parameters(self) -> list[str]:
+        point, parser = self._coordinates, self.parser
+        systems = [f"[G{54 + i}:{point(offset)}]" for i, offset in enumerate(parser.systems_mm)]
+        stored = [f"[G28:{point(parser.g28_mm)}]", f"[G30:{point(parser.g30_mm)}]"]
         zero = np.zeros(3)
-        systems = [f"[G{54 + i}:{mm(zero)}]" for i in range(6)]
-        stored = [f"[G28:{mm(self.parser.g28_mm)}]", f"[G30:{mm(self.parser.g30_mm)}]"]
-        return [*systems, *stored, f"[G92:{mm(zero)}]", "[TLO:0.000]", f"[PRB:{mm(zero)}:0]"]
+        return [*systems, *stored, f"[G92:{point(parser.g92_mm)}]", "[TLO:0.000]", f"[PRB:{point(zero)}:0]"]
+
+    def _coordinates(self, point_mm: np.ndarray) -> str:
+        """A point as Grbl reports it: mm to 3 decimals, or inches to 4 with $13=1."""
+        if self.settings.report_inches:
+            return ",".join(f"{value / MM_PER_INCH + 0.0:.4f}" for value in point_mm)
+        return ",".join(f"{value + 0.0:.3f}" for value in point_mm)
 
     def _home(self) -> bool:
         if not self.settings.homing:
@@ -194,13 +282,17 @@ class Machine:
         self.motion.step()
         if self._pending_alarm is not None and self._hold_complete():
             self._raise_critical(self._pending_alarm)
-        if self.state is State.RUN and not self.motion.moving:
+        if self._cancelling_jog and self._hold_complete():
+            self.motion.clear()
+            self.parser = replace(self.parser, position_mm=self._reported_position())
+            self._cancelling_jog = False
+        if self.state in (State.RUN, State.JOG) and not self.motion.moving:
             self.state = State.IDLE
         if self._waiting_ok and not self.motion.busy:
             self._waiting_ok = False
             if self.state is State.HOME:
                 self.state = State.IDLE
-                self.parser = ParserState(g28_mm=self.parser.g28_mm, g30_mm=self.parser.g30_mm)
+                self.parser = self.parser.after_reset(np.zeros(3))
             self.out.append("ok")
 
     @property
@@ -244,6 +336,13 @@ class Machine:
         self.out.extend(["", BANNER])
         if self.state is State.ALARM:
             self.out.append("[MSG:'$H'|'$X' to unlock]")
+            return
+        for block in filter(None, self.startup):
+            try:
+                self._gcode(block)
+                self.out.append(f">{block}:ok")
+            except GrblError as error:
+                self.out.append(f">{block}:error:{error.code}")
 
     def _hold_complete(self) -> bool:
         return self.motion.stopped() and self.motion.at_rest()

@@ -1,14 +1,15 @@
 """The emulator's loop: serial bytes in, MuJoCo steps in simulated time, answers out.
 
-One thread does everything that touches MuJoCo (stepping, rendering), so the OpenGL context
-stays on it. Simulated time follows the wall clock times ``realtime_factor``: 1 moves like the
-real machine; higher values run moves faster for tests and batch scripts. When the loop cannot
+One thread steps MuJoCo and speaks the protocol; the camera's images are drawn on a thread
+of their own (:mod:`lettuce_mj.grbl.view`), so that no render holds up the serial line.
+Simulated time follows the wall clock times ``realtime_factor``: 1 moves like the real
+machine; higher values run moves faster for tests and batch scripts. When the loop cannot
 keep up (stepping costs about 30 us of CPU per 2 ms step), it runs as fast as it can.
 """
 
 from __future__ import annotations
 
-import select
+import selectors
 import threading
 import time
 from dataclasses import dataclass
@@ -20,14 +21,12 @@ from lettuce_mj.grbl.camera import CameraChannel
 from lettuce_mj.grbl.machine import Machine
 from lettuce_mj.grbl.motion import Axes
 from lettuce_mj.grbl.protocol import Protocol
-from lettuce_mj.grbl.transport import Link, PtyLink, TcpListener
-from lettuce_mj.sim._gl import import_mujoco
+from lettuce_mj.grbl.transport import MAX_TCP_CLIENTS, Link, PtyLink, TcpListener
+from lettuce_mj.grbl.view import CameraView
 from lettuce_mj.sim.gantry import Gantry, GantryConfig
 from lettuce_mj.sim.scene import Scene
 
-mujoco = import_mujoco()
-
-MAX_STEPS_PER_TURN = 200  # physics steps between two looks at the serial line (a few ms)
+MAX_STEPS_PER_TURN = 200  # physics steps between two writes of the answers (a few ms)
 IDLE_POLL_S = 0.02
 
 
@@ -59,8 +58,11 @@ class GrblServer:
         self.pty = PtyLink(self.config.port_link)
         self.links: list[Link] = [self.pty]
         self.tcp = TcpListener(*self.config.tcp) if self.config.tcp else None
+        self._selector = selectors.DefaultSelector()  # epoll: no limit on descriptor numbers
+        if self.tcp:
+            self._selector.register(self.tcp, selectors.EVENT_READ)
         self.camera = (
-            CameraChannel(*self.config.camera, render=self._image, state=self._state)
+            CameraChannel(*self.config.camera, renderer=CameraView(self.gantry), state=self._state)
             if self.config.camera
             else None
         )
@@ -86,12 +88,13 @@ class GrblServer:
                     steps = MAX_STEPS_PER_TURN
                     clock_wall, clock_sim = time.monotonic(), data.time + steps * model.opt.timestep
                 for _ in range(steps):
+                    if not self.machine.needs_time:  # settled: stepping on would let it drift
+                        break
                     self.machine.step()
+                    self._read(timeout=0)  # real-time commands act before the next step
+                    self.protocol.run_lines()
                 # until the next step is due, wait for bytes from the line instead of sleeping
                 wait_s = max(0.0, (data.time + model.opt.timestep - due) / self.config.realtime_factor)
-                self.protocol.run_lines()
-            if self.camera:
-                self.camera.serve_pending()
             self._write()
 
     def stop(self) -> None:
@@ -104,22 +107,32 @@ class GrblServer:
             self.tcp.close()
         if self.camera:
             self.camera.close()
+        self._selector.close()
         self.gantry.close()
 
     def _read(self, timeout: float) -> None:
-        readable = [link for link in self.links if not link.closed]
-        sources = [*readable, self.tcp] if self.tcp else readable
-        ready, _, _ = select.select(sources, [], [], timeout)
-        for source in ready:
-            if source is self.tcp:
-                client = self.tcp.accept()
-                if client is not None:
-                    self.links.append(client)
-            else:
-                self.protocol.receive(source.read())
-        for link in [link for link in self.links if link.closed and link is not self.pty]:
-            link.close()
-            self.links.remove(link)
+        if self.pty.reopened():
+            self._selector.register(self.pty, selectors.EVENT_READ)
+        for key, _ in self._selector.select(timeout):
+            if key.fileobj is self.tcp:
+                self._accept()
+                continue
+            link = key.fileobj
+            self.protocol.receive(link.read())
+            if link.closed:
+                self._selector.unregister(link)
+                self.protocol.drop_partial_line()
+                if link is not self.pty:  # the terminal stays, for the next sender
+                    link.close()
+                    self.links.remove(link)
+
+    def _accept(self) -> None:
+        while (client := self.tcp.accept()) is not None:
+            if len(self.links) - 1 >= MAX_TCP_CLIENTS:
+                client.close()
+                continue
+            self.links.append(client)
+            self._selector.register(client, selectors.EVENT_READ)
 
     def _write(self) -> None:
         if self.machine.out:
@@ -130,10 +143,6 @@ class GrblServer:
         else:
             for link in self.links:
                 link.flush()
-
-    def _image(self) -> np.ndarray:
-        mujoco.mj_forward(self.gantry.model, self.gantry.data)
-        return self.gantry.observe()["rgb"]
 
     def _state(self) -> dict:
         return {
