@@ -20,9 +20,11 @@ $(STAMP): pyproject.toml
 demo: $(STAMP)
 	$(BIN)/lettuce-agent demo -o runs/demo   # figures in runs/demo/figures, recording runs/demo/recording.rrd
 
-## test: lint, then the whole test suite
+## test: lint, the import layers, the type check, then the whole test suite
 test: $(STAMP)
 	$(BIN)/ruff check .
+	$(BIN)/lint-imports
+	$(BIN)/mypy
 	$(BIN)/python -m pytest
 
 ## bench: every benchmark, one table per section

@@ -19,7 +19,8 @@ import rerun.blueprint as rrb
 
 from agent.checkpoint import load_npz
 from agent.learner.camera_images import modality_images
-from agent.learner.modalities import code_columns
+from agent.learner.codes import code_columns
+from agent.learner.modalities import Modalities
 from agent.learner.simulator import Samples, Simulator
 from agent.networks.cae import CAE
 from agent.run_logger import (
@@ -107,10 +108,11 @@ class RunRecorder:
 
     def _chosen(self, state: LoopState) -> tuple[CAE, slice]:
         """The CAE and code columns of the modality chosen at the last iteration."""
-        if state.modalities is None:
+        modalities = state.part(Modalities.key)
+        if not isinstance(modalities, Modalities):
             return self.cae, code_columns(0)
-        modality = state.modalities.chosen[-1]
-        return state.modalities.caes[modality], code_columns(modality)
+        modality = modalities.chosen[-1]
+        return modalities.caes[modality], code_columns(modality)
 
     def flush(self) -> None:
         """Send what the iterations since the last send logged."""
@@ -118,7 +120,7 @@ class RunRecorder:
         if state is None or self._sent is None or state.iteration <= self._sent:
             return
         self.logger.send(state.arrays(), self._sent, state.iteration, poses=False)
-        if self._samples:
+        if self._samples and self.logger.scene is not None:
             positions, iterations, times = (
                 np.concatenate(column) for column in zip(*self._samples, strict=True)
             )

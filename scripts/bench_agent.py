@@ -3,12 +3,14 @@
     python scripts/bench_agent.py [--quick]
 
 Fit steps are their own section (scripts/bench_fit.py). Loop rows are whole runs (5000
-iterations, p_em 0.1, fast CAE) at the paper's density (every 5 mm along a move, on the
-replay of the default bed's 5 mm scan) at mem_size 0, 10 and 20, and on live rendering
-every 100 mm (mem 20), with the share of
-their time spent rendering (or looking up the path's images), encoding (or looking up
-codes), fitting and in the rest (bookkeeping). Targets on a 2-core CPU: a paper-density
-mem-20 run <= 8 min; live <= 5 min; the paper CAE encodes >= 100 images/s.
+iterations, p_em 0.1, fast CAE, one thread): on live rendering every 100 mm (mem 20), and
+at the paper's density (every 5 mm along a move, on the replay of the default bed's 5 mm
+scan) with the ``one-slot-adam`` preset at mem 20, on the reference fit path
+(``models.implementation = "fused"``) and on the default (``batched``), side by side; each
+with the share of its time spent rendering (or looking up the path's images), encoding (or
+looking up codes), fitting and in the rest (bookkeeping). Targets on a 2-core CPU: the
+default path's paper-density run >= 2x faster than the reference's and <= 6 min; live <= 5
+min; the paper CAE encodes >= 100 images/s.
 """
 
 from __future__ import annotations
@@ -23,7 +25,7 @@ import torch
 from bench_common import grid_and_cae
 
 from agent.networks.cae import CAE, autocast, to_tensor
-from agent.runs.config import RunConfig, SimulatorConfig, with_overrides
+from agent.runs.config import SimulatorConfig, load_config, with_overrides
 from agent.runs.run import start_run
 from agent.runs.run_inputs import replay_dataset
 
@@ -62,27 +64,31 @@ def _inputs_in(folder: Path) -> dict[str, str]:
     return {"data.images": str(folder / "images.npz"), "cae.checkpoint": str(folder / "cae" / "cae.pt")}
 
 
-def loop_speed(quick: bool, folder: Path, simulator: str, mem_size: int = 20) -> list[dict]:
-    """Iterations/s of a run (live every 100 mm, or the paper-density replay) and where its time goes."""
+def loop_speed(
+    quick: bool, folder: Path, simulator: str, preset: str = "paper", implementation: str = "batched"
+) -> list[dict]:
+    """Iterations/s of a mem-20 run (live every 100 mm, or the paper-density replay) of
+    ``preset`` on the fit path ``implementation``, and where its time goes."""
     iterations = 500 if quick else 5000
     inputs = grid_and_cae(folder) if not (folder / "images.npz").exists() else _inputs_in(folder)
     overrides = inputs | {
         "iterations": iterations,
-        "memory.mem_size": mem_size,
+        "memory.mem_size": 20,
         "memory.p_em": 0.1,
         "simulator.kind": simulator,
+        "models.implementation": implementation,
     }
     if simulator == "live":
         overrides["simulator.spacing_mm"] = 100.0
     else:  # the paper's density on the default bed's cached 5 mm scan
         overrides["simulator.dataset"] = str(replay_dataset(SimulatorConfig(), progress=False))
     started = time.perf_counter()
-    run_dir = folder / f"{simulator}-{mem_size}"
-    summary = start_run(with_overrides(RunConfig(), overrides), run_dir, progress=False)
+    run_dir = folder / f"{simulator}-{preset}-{implementation}"
+    summary = start_run(with_overrides(load_config(preset), overrides), run_dir, progress=False)
     seconds = time.perf_counter() - started
     loop_seconds = summary["seconds_this_session"]
     density = "every 100 mm" if simulator == "live" else "replay every 5 mm"
-    label = f"agent loop, {simulator} {density} ({iterations} it, mem {mem_size})"
+    label = f"agent loop, {simulator} {density}, {preset}, {implementation} ({iterations} it, mem 20)"
     rows = [
         {
             "benchmark": label,
@@ -114,8 +120,17 @@ def run(quick: bool) -> list[dict]:
     rows = cae_speed("fast", quick) + cae_speed("paper", quick)
     with tempfile.TemporaryDirectory() as folder:
         rows += loop_speed(quick, Path(folder), "live")
-        for mem_size in (0, 10, 20):
-            rows += loop_speed(quick, Path(folder), "replay", mem_size)
+        seconds = {}
+        for implementation in ("fused", "batched"):
+            rows += loop_speed(quick, Path(folder), "replay", "one-slot-adam", implementation)
+            seconds[implementation] = next(r["value"] for r in reversed(rows) if r["unit"] == "s")
+    rows.append(
+        {
+            "benchmark": "  one-slot-adam replay: reference (fused) / default (batched) time",
+            "value": seconds["fused"] / seconds["batched"],
+            "unit": "x",
+        }
+    )
     return rows
 
 

@@ -61,14 +61,14 @@ def test_a_fit_every_16_samples_on_new_samples_plus_memory(assets):
     images = load_images(assets / "images.npz")
     targets, _ = make_targets(config, images, cae, state.rngs["setup"], MotorSpace(*sim.workspace_mm))
     fit_sizes, memory_sizes = [], []
-    fit = state.pair.fit
+    fit = state.pairs[0].fit
 
     def recording_fit(motor, code, generator):
         fit_sizes.append(len(motor))
         memory_sizes.append(state.memory.size)
         return fit(motor, code, generator)
 
-    state.pair.fit = recording_fit
+    state.pairs[0].fit = recording_fit
     try:
         run_iterations(state, config, sim, cae, targets)
     finally:

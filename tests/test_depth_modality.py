@@ -9,8 +9,7 @@ from killed_runs import assert_a_killed_run_resumes_identically, lettuce_agent, 
 from rrd_reading import read_recording
 
 from agent.learner.camera_images import DEPTH_FAR_M, DEPTH_NEAR_M, depth_to_uint8
-from agent.learner.interest import InterestModel
-from agent.learner.modalities import choose_goal_and_modality
+from agent.learner.interest import InterestModel, choose_goal_and_modality
 from agent.runs.config import RunConfig, with_overrides
 from agent.runs.run import load_run_checkpoint, start_run
 

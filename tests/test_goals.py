@@ -33,7 +33,7 @@ def test_a_map_node_moves_toward_the_code_shown_and_its_neighbours_less():
 
 
 def test_online_goals_follow_the_codes_seen_and_slow_down_over_the_run():
-    from agent.learner.som import OnlineGoals
+    from agent.learner.moving_goals import OnlineGoals
 
     rng = np.random.default_rng(0)
     goals = OnlineGoals(rng.normal(size=(9, 32)), rate=0.05, radius=1.0, iterations=100)

@@ -13,10 +13,15 @@ import numpy as np
 
 from agent.learner.camera_images import modality_images
 from agent.learner.simulator import Samples, Simulator
-from agent.networks.cae import CAE
+from agent.networks.cae import CAE, LATENT_SIZE
 
 if TYPE_CHECKING:
     from lettuce_mj.datasets.grid import GridImages
+
+
+def code_columns(modality: int) -> slice:
+    """Modality ``modality``'s columns of codes stacked side by side (agent.learner.modalities)."""
+    return slice(modality * LATENT_SIZE, (modality + 1) * LATENT_SIZE)
 
 
 @runtime_checkable

@@ -3,15 +3,14 @@ and the evaluation the loop logs every ``loop.metrics_every`` iterations."""
 
 from __future__ import annotations
 
-import dataclasses
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
 import numpy as np
 import torch
 
+from agent.learner.codes import code_columns
 from agent.learner.metrics import mean_predictor_mse, r_squared
-from agent.learner.modalities import code_columns
 from agent.learner.motor import MotorSpace
 from agent.networks.fit_paths import Model
 
@@ -60,7 +59,7 @@ def model_errors(
     return forward_error, inverse_error, inverse.predict(goal_codes).numpy()
 
 
-def _goal_error_mm(goal_prediction: np.ndarray, targets: Targets) -> float:
+def goal_error_mm(goal_prediction: np.ndarray, targets: Targets) -> float:
     """Mean distance in mm of predicted goal positions to the goals'."""
     return float(
         (np.linalg.norm(goal_prediction - targets.goal_motor, axis=1) * targets.motor.span_mm).mean()
@@ -70,32 +69,19 @@ def _goal_error_mm(goal_prediction: np.ndarray, targets: Targets) -> float:
 def evaluate(state: LoopState, targets: Targets) -> None:
     """Log test-set MSEs (mean squared Euclidean error per sample), R² against the
     mean predictor, and the goal predictions with their mean error in mm, all of the first
-    modality; with several modalities, also every modality's scores. With an online CAE, goal
-    and test codes are those of the current encoder, and its reconstruction losses are logged."""
+    modality; then each part of the loop records what it adds (agent.learner.parts), on the
+    targets as the parts give them (an online CAE's current codes, say)."""
     log = state.log
-    if state.online_cae is not None:
-        goal_codes, test_codes = state.online_cae.current_codes()
-        targets = dataclasses.replace(targets, goal_codes=goal_codes, test_codes=test_codes)
-        state.online_cae.record(targets.forward_baseline)
+    for part in state.parts:
+        targets = part.evaluation_targets(targets)
     forward_error, inverse_error, goal_prediction = model_errors(state.forward, state.inverse, targets)
-    if state.moving_goals is not None:
-        moving = torch.from_numpy(state.moving_goals.codes).float()
-        state.moving_goals.record(state.inverse.predict(moving).double().numpy())
-    if state.modalities is not None:
-        scores = []
-        for modality, pair in enumerate(state.pairs()):
-            forward_mse, inverse_mse, prediction = model_errors(pair.forward, pair.inverse, targets, modality)
-            forward_r2 = r_squared(forward_mse, targets.code_baseline(modality))
-            inverse_r2 = r_squared(inverse_mse, targets.inverse_baseline)
-            scores.append(
-                [forward_mse, inverse_mse, forward_r2, inverse_r2, _goal_error_mm(prediction, targets)]
-            )
-        state.modalities.record(np.array(scores))
+    for part in state.parts:
+        part.on_evaluation(state, targets)
     log.eval_iteration.append(state.iteration)
     log.eval_forward_mse.append(forward_error)
     log.eval_inverse_mse.append(inverse_error)
     log.eval_forward_r2.append(float(r_squared(forward_error, targets.forward_baseline)))
     log.eval_inverse_r2.append(float(r_squared(inverse_error, targets.inverse_baseline)))
-    log.eval_goal_error_mm.append(_goal_error_mm(goal_prediction, targets))
+    log.eval_goal_error_mm.append(goal_error_mm(goal_prediction, targets))
     log.eval_goal_prediction.append(goal_prediction)
     log.eval_memory_fill.append(state.memory.size)

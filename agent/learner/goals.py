@@ -12,7 +12,7 @@ from scipy.cluster.vq import kmeans2
 
 from agent.learner.som import train_offline
 
-# som-online starts from dataset goals, which the run then moves (agent.learner.som.OnlineGoals).
+# som-online starts from dataset goals, which the run then moves (agent.learner.moving_goals.OnlineGoals).
 GOAL_STRATEGIES = ("dataset", "kmeans", "som", "som-online")
 
 

@@ -35,6 +35,12 @@ class InterestModel:
         self.last_pe[goal] = pe
         self.attempts[goal] += 1
 
+    def observe(self, goal: int, pe: float, random_command: bool) -> None:
+        """Goal ``goal``'s prediction error after a command: an :meth:`update`, unless the
+        command was random and ``lp_on_random_command`` is off (the authors' code)."""
+        if self.config.lp_on_random_command or not random_command:
+            self.update(goal, pe)
+
     def choose_goal(self, rng: np.random.Generator) -> tuple[int, bool]:
         """(goal, drawn at random): max LP, else uniform with probability ``p_random_goal``.
 
@@ -66,3 +72,12 @@ class InterestModel:
 
     def load_state_dict(self, state: dict) -> None:
         self.last_pe, self.lp, self.attempts = (np.array(state[k]) for k in ("last_pe", "lp", "attempts"))
+
+
+def choose_goal_and_modality(
+    interest: InterestModel, rng: np.random.Generator, modalities: int
+) -> tuple[int, int, bool]:
+    """(goal, modality, drawn at random) from an interest model over goal * ``modalities`` pairs."""
+    choice, random = interest.choose_goal(rng)
+    goal, modality = divmod(choice, modalities)
+    return goal, modality, random

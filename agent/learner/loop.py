@@ -7,26 +7,31 @@ Units: positions on the simulator side are mm; the networks see normalised motor
 from __future__ import annotations
 
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from typing import Protocol
 
 import numpy as np
 import torch
 
-from agent.learner.codes import SampleCodes
+from agent.learner.codes import SampleCodes, code_columns
 from agent.learner.config import LearnerConfig
 from agent.learner.evaluation import Targets, evaluate
-from agent.learner.interest import InterestModel
+from agent.learner.interest import InterestModel, choose_goal_and_modality
 from agent.learner.memory import EpisodicMemory, FitBatcher
-from agent.learner.modalities import Modalities, choose_goal_and_modality, code_columns
-from agent.learner.online_cae import OnlineCAE
+from agent.learner.part_table import enabled_parts
+from agent.learner.parts import CodesOf, LoopPart, Step
 from agent.learner.simulator import Samples, Simulator
-from agent.learner.som import OnlineGoals
 from agent.networks.cae import CAE, IMAGE_SIZE, LATENT_SIZE
 from agent.networks.fit_paths import Model, ModelPair, model_pair
 
 RNG_STREAMS = ("setup", "interest", "command", "memory")
+
+PE_REFERENCES: dict[str, Callable[[np.ndarray, np.ndarray], np.ndarray]] = {
+    "observation": lambda goal_code, codes: codes[-1],  # the image seen at the target (paper)
+    "goal": lambda goal_code, codes: goal_code,  # the goal's code (authors' code)
+}
+"""``loop.pe``: what the forward model's prediction is compared with, from (goal code, codes)."""
 
 
 @dataclass
@@ -89,7 +94,7 @@ class Log:
 class LoopState:
     """Everything that changes during a run; checkpointing it makes a resume exact."""
 
-    pair: ModelPair  # the first modality's forward and inverse model
+    pairs: list[ModelPair]  # the forward and inverse model of each modality, in order
     interest: InterestModel
     memory: EpisodicMemory
     batcher: FitBatcher
@@ -97,37 +102,32 @@ class LoopState:
     shuffle: torch.Generator
     log: Log = field(default_factory=Log)
     iteration: int = 0
-    moving_goals: OnlineGoals | None = None  # goals.strategy = "som-online"
-    online_cae: OnlineCAE | None = None  # cae.online
-    modalities: Modalities | None = None  # modality.use other than "gray"
+    parts: list[LoopPart] = field(default_factory=list)  # the options in use (agent.learner.parts)
 
     @property
     def forward(self) -> Model:
-        return self.pair.forward
+        """The first modality's forward model."""
+        return self.pairs[0].forward
 
     @property
     def inverse(self) -> Model:
-        return self.pair.inverse
+        """The first modality's inverse model."""
+        return self.pairs[0].inverse
 
-    def pairs(self) -> list[ModelPair]:
-        """The model pair of each modality in use, in order."""
-        more = self.modalities.more_pairs if self.modalities is not None else []
-        return [self.pair, *more]
+    def part(self, key: str) -> LoopPart | None:
+        """The part of that name (agent.learner.part_table.PARTS), if the run uses it."""
+        return next((part for part in self.parts if part.key == key), None)
 
     def goal_codes(self, targets: Targets) -> np.ndarray:
-        """The goals aimed at now: the goal images' codes (as last re-encoded by an online CAE),
-        or the online map's nodes."""
-        if self.moving_goals is not None:
-            return self.moving_goals.codes
-        return targets.goal_codes if self.online_cae is None else self.online_cae.goal_codes
+        """The goals aimed at now: the goal images' codes, as the parts give them."""
+        codes = targets.goal_codes
+        for part in self.parts:
+            codes = part.aimed_goal_codes(codes)
+        return codes
 
     def arrays(self) -> dict[str, np.ndarray]:
-        """What metrics.npz holds: the log's columns, and those of the moving goals, the online
-        CAE and the modalities when there are any."""
-        parts = (self.moving_goals, self.online_cae, self.modalities)
-        return self.log.arrays() | {
-            k: v for part in parts if part is not None for k, v in part.arrays().items()
-        }
+        """What metrics.npz holds: the log's columns, and those of the parts."""
+        return self.log.arrays() | {k: v for part in self.parts for k, v in part.arrays().items()}
 
     def state_dict(self) -> dict:
         return {
@@ -140,15 +140,7 @@ class LoopState:
             "shuffle": self.shuffle.get_state(),
             "log": self.log,
             "iteration": self.iteration,
-        } | {
-            name: part.state_dict()
-            for name, part in (
-                ("moving_goals", self.moving_goals),
-                ("online_cae", self.online_cae),
-                ("modalities", self.modalities),
-            )
-            if part is not None
-        }
+        } | {part.key: part.state_dict() for part in self.parts}
 
     def load_state_dict(self, state: dict) -> None:
         self.forward.load_state_dict(state["forward"])
@@ -160,16 +152,13 @@ class LoopState:
             self.rngs[name].bit_generator.state = rng_state
         self.shuffle.set_state(state["shuffle"])
         self.log, self.iteration = state["log"], state["iteration"]
-        if self.moving_goals is not None:
-            self.moving_goals.load_state_dict(state["moving_goals"])
-        if self.online_cae is not None:
-            self.online_cae.load_state_dict(state["online_cae"])
-        if self.modalities is not None:
-            self.modalities.load_state_dict(state["modalities"])
+        for part in self.parts:
+            part.load_state_dict(state[part.key])
 
 
 def new_state(config: LearnerConfig) -> LoopState:
-    """Fresh models, interest, memory and generators, all derived from ``config.seed``."""
+    """Fresh models, interest, memory and generators, all derived from ``config.seed``; the
+    parts are added once the run's inputs are ready (agent.learner.part_table.build_parts)."""
     seeds = np.random.SeedSequence(config.seed).spawn(len(RNG_STREAMS) + 2)
     rngs = {name: np.random.default_rng(seed) for name, seed in zip(RNG_STREAMS, seeds, strict=False)}
     torch.manual_seed(int(seeds[-2].generate_state(1)[0]))
@@ -177,15 +166,18 @@ def new_state(config: LearnerConfig) -> LoopState:
     names = config.modality.names
     pairs = [model_pair(config.models) for _ in names]
     code_size = LATENT_SIZE * len(names)
-    images = (IMAGE_SIZE, IMAGE_SIZE) if config.cae.online else None  # kept to re-encode them
+    keeps_images = any(part.keeps_images for part in enabled_parts(config))
+    images = (IMAGE_SIZE, IMAGE_SIZE) if keeps_images else None  # kept for a part to re-encode
+    memory = EpisodicMemory(
+        mem.mem_size * mem.batch, mem.p_em, mem.replacement, code_size, images, not mem.train_while_filling
+    )
     return LoopState(
-        pair=pairs[0],
+        pairs=pairs,
         interest=InterestModel(config.goals.count * len(names), config.interest),
-        memory=EpisodicMemory(mem.mem_size * mem.batch, mem.p_em, mem.replacement, code_size, images),
+        memory=memory,
         batcher=FitBatcher(config.memory.batch, config.memory.update, code_size, images),
         rngs=rngs,
         shuffle=torch.Generator().manual_seed(int(seeds[-1].generate_state(1)[0])),
-        modalities=None if names == ("gray",) else Modalities(names, pairs[1:]),
     )
 
 
@@ -211,13 +203,11 @@ def run_iterations(
     """Run the loop from ``state.iteration`` to ``config.iterations``, telling each observer,
     in order, after every iteration."""
     interest, memory, batcher, log = state.interest, state.memory, state.batcher, state.log
-    online = state.online_cae
-    pairs = state.pairs()
-    if state.modalities is None:
-        codes_of = SampleCodes(sim, cae, frozen=online is None)
-    else:
-        codes_of = state.modalities.codes_of(sim)
-    fit_while_filling = config.memory.train_while_filling
+    pairs, parts = state.pairs, state.parts
+    codes_of: CodesOf = SampleCodes(sim, cae)
+    for part in parts:
+        codes_of = part.encoder(codes_of, sim, cae)
+    pe_reference = PE_REFERENCES[config.loop.pe]
     if state.iteration == 0 and not log.eval_iteration:
         evaluate(state, targets)
     while state.iteration < config.iterations:
@@ -227,8 +217,9 @@ def run_iterations(
         forward, inverse = pairs[modality].forward, pairs[modality].inverse
         columns = code_columns(modality)
         # 3. The inverse model maps the goal's code to a command; noise or a random command
-        # (always random while memory fills, if the models wait for a full memory).
-        goal_code = torch.from_numpy(state.goal_codes(targets)[goal : goal + 1, columns]).float()
+        # (always random while the models wait for memory to fill, if they do).
+        goal_codes = state.goal_codes(targets)
+        goal_code = torch.from_numpy(goal_codes[goal : goal + 1, columns]).float()
         predicted_motor = inverse.predict(goal_code)[0].double().numpy()
         if not np.isfinite(predicted_motor).all():
             raise ValueError(
@@ -236,8 +227,7 @@ def run_iterations(
                 f"is {predicted_motor.tolist()}); lower models.lr (now {config.models.lr:g}) and "
                 "start again in a new -o folder (this run's checkpoint holds the diverged models)"
             )
-        filling = not (fit_while_filling or memory.full)
-        command, command_random = interest.command(predicted_motor, state.rngs["command"], filling)
+        command, command_random = interest.command(predicted_motor, state.rngs["command"], not memory.ready)
         # 4. The forward model predicts the code at the command actually sent.
         predicted_code = forward.predict(torch.from_numpy(command[None]).float())[0].numpy()
         # 5. The camera moves; every sample along the path is an observation.
@@ -249,39 +239,36 @@ def run_iterations(
         log.seconds["render"] += encoded - started
         log.seconds["encode"] += time.perf_counter() - encoded
         # 7. PE against the image seen at the target (or, as the authors did, the goal's code).
-        reference = (state.goal_codes(targets)[goal] if config.loop.pe == "goal" else codes[-1])[columns]
-        pe = float(np.linalg.norm(predicted_code - reference))
-        # 8. The goal's learning progress is updated with PE (the authors skipped random commands).
-        if config.interest.lp_on_random_command or not command_random:
-            interest.update(goal * len(pairs) + modality, pe)
+        pe = float(np.linalg.norm(predicted_code - pe_reference(goal_codes[goal], codes)[columns]))
+        # 8. The goal's learning progress is updated with PE.
+        interest.observe(goal * len(pairs) + modality, pe, command_random)
+        for part in parts:
+            part.on_samples(Step(state.iteration, goal, modality, samples, codes))
         # 9-10. A fit of both models (of every modality) per batch of new samples, on the batch
         # plus all of memory;
         # 11. then the batch goes to the episodic memory.
         fitted = time.perf_counter()
-        fits, cae_seconds = 0, 0.0
-        gray = samples.gray if online is not None else None
-        if online is not None:
-            online.observe(gray)
+        fits, part_seconds = 0, dict.fromkeys((p.fit_seconds_key for p in parts if p.fit_seconds_key), 0.0)
+        gray = samples.gray if batcher.keeps_images else None
         for new_motor, new_codes, new_gray in batcher.push(
             targets.motor.to_motor(samples.positions_mm), codes, gray
         ):
-            if fit_while_filling or memory.full:
+            if memory.ready:
                 memory_motor, memory_codes = memory.contents()
                 motor = torch.from_numpy(np.concatenate([new_motor, memory_motor]))
                 code = torch.from_numpy(np.concatenate([new_codes, memory_codes]))
                 for m, pair in enumerate(pairs):
                     pair.fit(motor, code[:, code_columns(m)], state.shuffle)
-                if online is not None:
-                    trained = time.perf_counter()
-                    online.fit()
-                    cae_seconds += time.perf_counter() - trained
+                for part in parts:
+                    part_started = time.perf_counter()
+                    part.after_fit()
+                    if part.fit_seconds_key:
+                        part_seconds[part.fit_seconds_key] += time.perf_counter() - part_started
                 fits += 1
             memory.add(new_motor, new_codes, state.rngs["memory"], new_gray)
-        log.seconds["fit"] += time.perf_counter() - fitted - cae_seconds
-        if online is not None:
-            log.seconds["cae_fit"] = log.seconds.get("cae_fit", 0.0) + cae_seconds
-        if state.moving_goals is not None:  # the goals follow what the camera saw
-            state.moving_goals.observe(codes, state.iteration)
+        log.seconds["fit"] += time.perf_counter() - fitted - sum(part_seconds.values())
+        for key, seconds in part_seconds.items():
+            log.seconds[key] = log.seconds.get(key, 0.0) + seconds
         # 12. Record, and repeat until the last iteration.
         log.goal.append(goal)
         log.goal_random.append(goal_random)
@@ -290,13 +277,11 @@ def run_iterations(
         log.pe.append(pe)
         log.lp.append(interest.lp.copy())
         log.fits.append(fits)
-        if state.modalities is not None:
-            state.modalities.chosen.append(modality)
         log.sample_iteration.append(np.full(len(samples.positions_mm), state.iteration))
         log.sample_position_mm.append(np.asarray(samples.positions_mm, np.float64))
         state.iteration += 1
-        if online is not None and state.iteration % config.cae.online_reencode_every == 0:
-            online.reencode(memory, batcher)
+        for part in parts:
+            part.after_iteration(state)
         if state.iteration % config.loop.metrics_every == 0 or state.iteration == config.iterations:
             evaluate(state, targets)
         for observer in observers:

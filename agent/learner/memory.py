@@ -34,8 +34,10 @@ class EpisodicMemory:
         replacement: str = "paper",
         code_size: int = LATENT_SIZE,
         image_shape: tuple[int, ...] | None = None,
+        wait_until_full: bool = False,
     ) -> None:
         self.capacity = capacity
+        self.wait_until_full = wait_until_full
         self.p_em = p_em
         self.replacement = replacement
         self.motor = np.zeros((capacity, MOTOR_SIZE), np.float32)
@@ -75,6 +77,12 @@ class EpisodicMemory:
     def full(self) -> bool:
         return self.size == self.capacity
 
+    @property
+    def ready(self) -> bool:
+        """Whether the models fit and follow the inverse model now: always (the paper), or
+        only once memory is full (``wait_until_full``, the authors' code)."""
+        return self.full or not self.wait_until_full
+
     def contents(self) -> tuple[np.ndarray, np.ndarray]:
         return self.motor[: self.size], self.code[: self.size]
 
@@ -105,6 +113,10 @@ class FitBatcher:
         self.motor = np.zeros((0, MOTOR_SIZE), np.float32)
         self.code = np.zeros((0, code_size), np.float32)
         self.gray = _no_images(image_shape)
+
+    @property
+    def keeps_images(self) -> bool:
+        return self.gray is not None
 
     def push(
         self, motor: np.ndarray, code: np.ndarray, gray: np.ndarray | None = None

@@ -17,39 +17,45 @@ Each modality's images reach its CAE through :func:`agent.learner.camera_images.
 
 from __future__ import annotations
 
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from agent.learner.codes import SampleCodes
-from agent.learner.interest import InterestModel
-from agent.learner.simulator import Samples, Simulator
-from agent.networks.cae import CAE, LATENT_SIZE
+from agent.learner.config import LearnerConfig
+from agent.learner.evaluation import Targets, goal_error_mm, model_errors
+from agent.learner.metrics import r_squared
+from agent.learner.parts import CodesOf, LoopPart, PartInputs, Step
+from agent.learner.simulator import Simulator
+from agent.networks.cae import CAE
 from agent.networks.fit_paths import ModelPair
+
+if TYPE_CHECKING:
+    from agent.learner.loop import LoopState
 
 EVALUATIONS = ("forward_mse", "inverse_mse", "forward_r2", "inverse_r2", "goal_error_mm")
 """Test-set scores recorded per modality at every evaluation (see agent.learner.loop.evaluate)."""
 
 
-def code_columns(modality: int) -> slice:
-    """Modality ``modality``'s columns of the stacked codes."""
-    return slice(modality * LATENT_SIZE, (modality + 1) * LATENT_SIZE)
+class Modalities(LoopPart):
+    """What several modalities add to a run: the models of modalities after the first
+    (checkpointed here; the first's are the loop state's own), the modality chosen at each
+    iteration and the test-set scores of every modality at each evaluation; and the frozen
+    CAEs, one per modality (not checkpointed). The loop's part for ``modality.use`` other
+    than gray."""
 
+    key = "modalities"
 
-def choose_goal_and_modality(
-    interest: InterestModel, rng: np.random.Generator, modalities: int
-) -> tuple[int, int, bool]:
-    """(goal, modality, drawn at random) from an interest model over goal * ``modalities`` pairs."""
-    choice, random = interest.choose_goal(rng)
-    goal, modality = divmod(choice, modalities)
-    return goal, modality, random
+    @classmethod
+    def enabled(cls, config: LearnerConfig) -> bool:
+        return config.modality.names != ("gray",)
 
-
-class Modalities:
-    """What several modalities add to a run's state: the models of modalities after the first
-    (the first's are the loop state's own), the modality chosen at each iteration and the
-    test-set scores of every modality at each evaluation; and the frozen CAEs, one per
-    modality, set when the run's inputs are built (not checkpointed)."""
+    @classmethod
+    def build(cls, config: LearnerConfig, inputs: PartInputs) -> Modalities:
+        modalities = cls(config.modality.names, inputs.pairs[1:])
+        modalities.caes = list(inputs.caes)
+        return modalities
 
     def __init__(self, names: Sequence[str], more_pairs: list[ModelPair]) -> None:
         if len(more_pairs) != len(names) - 1:
@@ -60,7 +66,24 @@ class Modalities:
         self.chosen: list[int] = []
         self.scores: list[np.ndarray] = []  # (M, len(EVALUATIONS)) per evaluation
 
-    def codes_of(self, sim: Simulator) -> Callable[[Samples], np.ndarray]:
+    def encoder(self, codes_of: CodesOf, sim: Simulator, cae: CAE) -> CodesOf:
+        return self.codes_of(sim)
+
+    def on_samples(self, step: Step) -> None:
+        self.chosen.append(step.modality)
+
+    def on_evaluation(self, state: LoopState, targets: Targets) -> None:
+        scores = []
+        for modality, pair in enumerate(state.pairs):
+            forward_mse, inverse_mse, prediction = model_errors(pair.forward, pair.inverse, targets, modality)
+            forward_r2 = r_squared(forward_mse, targets.code_baseline(modality))
+            inverse_r2 = r_squared(inverse_mse, targets.inverse_baseline)
+            scores.append(
+                [forward_mse, inverse_mse, forward_r2, inverse_r2, goal_error_mm(prediction, targets)]
+            )
+        self.record(np.array(scores))
+
+    def codes_of(self, sim: Simulator) -> CodesOf:
         """``codes(samples)`` -> (N, 32 * M): the samples' codes in every modality, side by side."""
         per_modality = [SampleCodes(sim, cae, name) for cae, name in zip(self.caes, self.names, strict=True)]
         return lambda samples: np.concatenate([codes(samples) for codes in per_modality], axis=1)

@@ -13,13 +13,24 @@ uniformly from the buffer. Codes go stale when the encoder changes, so:
 
 from __future__ import annotations
 
+import dataclasses
+from typing import TYPE_CHECKING
+
 import numpy as np
 import torch
 
+from agent.learner.codes import SampleCodes
+from agent.learner.config import LearnerConfig
+from agent.learner.evaluation import Targets
 from agent.learner.memory import EpisodicMemory, FitBatcher
+from agent.learner.parts import CodesOf, LoopPart, PartInputs, Step
+from agent.learner.simulator import Simulator
 from agent.networks.cae import CAE
 from agent.networks.cae_train import held_out_mse, reconstruction_step
 from agent.networks.config import CAEConfig
+
+if TYPE_CHECKING:
+    from agent.learner.loop import LoopState
 
 SEED_STREAM = 101
 """The spawn key of the online CAE's random stream: apart from the loop's streams, so that a
@@ -73,9 +84,21 @@ class ImageBuffer:
         self.images[: self.size] = state["images"]
 
 
-class OnlineCAE:
+class OnlineCAE(LoopPart):
     """The run's CAE with its optimiser and buffer, the goal and test images it re-encodes,
-    and the goal codes it last gave."""
+    and the goal codes it last gave: the loop's part for ``cae.online``."""
+
+    key = "online_cae"
+    keeps_images = True
+    fit_seconds_key = "cae_fit"
+
+    @classmethod
+    def enabled(cls, config: LearnerConfig) -> bool:
+        return config.cae.online
+
+    @classmethod
+    def build(cls, config: LearnerConfig, inputs: PartInputs) -> OnlineCAE:
+        return cls(inputs.cae, config.cae, inputs.goal_gray, inputs.test_gray, config.seed)
 
     def __init__(
         self, cae: CAE, config: CAEConfig, goal_gray: np.ndarray, test_gray: np.ndarray, run_seed: int
@@ -89,6 +112,30 @@ class OnlineCAE:
         self.goal_codes = cae.encode(goal_gray)
         self.steps = 0
         self.evaluations: list[tuple[float, float, float]] = []  # test loss, recent loss, baseline
+
+    def encoder(self, codes_of: CodesOf, sim: Simulator, cae: CAE) -> CodesOf:
+        """Every sample encoded as it arrives, by the current encoder."""
+        return SampleCodes(sim, cae, frozen=False)
+
+    def aimed_goal_codes(self, codes: np.ndarray) -> np.ndarray:
+        return self.goal_codes
+
+    def on_samples(self, step: Step) -> None:
+        self.observe(step.samples.gray)
+
+    def after_fit(self) -> None:
+        self.fit()
+
+    def after_iteration(self, state: LoopState) -> None:
+        if state.iteration % self.config.online_reencode_every == 0:
+            self.reencode(state.memory, state.batcher)
+
+    def evaluation_targets(self, targets: Targets) -> Targets:
+        goal_codes, test_codes = self.current_codes()
+        return dataclasses.replace(targets, goal_codes=goal_codes, test_codes=test_codes)
+
+    def on_evaluation(self, state: LoopState, targets: Targets) -> None:
+        self.record(targets.forward_baseline)
 
     def observe(self, gray: np.ndarray) -> None:
         """Camera images to learn from."""

@@ -32,6 +32,10 @@ class WorldView(Protocol):
         """Gantry poses at ``positions_mm`` (N, 2) on the given rerun time columns."""
         ...
 
+    def log_sample_images(self, samples: Samples, iteration: int) -> None:
+        """The images of a move's last sample, at ``iteration``."""
+        ...
+
     def send_samples(self, positions_mm: np.ndarray, iterations: np.ndarray, times_s: np.ndarray) -> None:
         """The poses of camera samples, on the ``iteration`` and ``sim_time`` timelines."""
         ...

@@ -2,7 +2,7 @@
 codes presented to them (Kohonen's rule, Gaussian neighbourhood on the grid).
 
 Used offline to pick goal images (``goals.strategy = "som"``) and online as goals that
-organise themselves from what the camera sees (``"som-online"``).
+organise themselves from what the camera sees (``"som-online"``, agent.learner.moving_goals).
 """
 
 from __future__ import annotations
@@ -49,51 +49,3 @@ def train_offline(codes: np.ndarray, count: int, rng: np.random.Generator, steps
         rate, radius = 0.5 * (1 - fraction) + 0.01, max(som.side / 2 * (1 - fraction), 0.5)
         som.present(codes[rng.integers(len(codes))][None], rate, radius)
     return som.weights
-
-
-class OnlineGoals:
-    """Goals that organise themselves during a run: the nodes of a map trained on the codes
-    of every camera sample. Its rate and radius fall linearly over the run, from ``rate`` to a
-    tenth of it and from ``radius`` to 0.5 grid cells."""
-
-    def __init__(self, initial_codes: np.ndarray, rate: float, radius: float, iterations: int) -> None:
-        self.som = SelfOrganisingMap(initial_codes)
-        self.rate, self.radius, self.iterations = rate, radius, iterations
-        self.evaluated_codes: list[np.ndarray] = []  # the goals at each evaluation
-        self.evaluated_predictions: list[np.ndarray] = []  # the inverse model's motor for each
-
-    @property
-    def codes(self) -> np.ndarray:
-        """The current goals: (G, 32), one per node."""
-        return self.som.weights
-
-    def observe(self, codes: np.ndarray, iteration: int) -> None:
-        """Train the map on the codes of one iteration's samples."""
-        fraction = min(iteration / self.iterations, 1.0)
-        rate = self.rate * (1 - 0.9 * fraction)
-        radius = max(self.radius * (1 - fraction), 0.5)
-        self.som.present(codes, rate, radius)
-
-    def record(self, predicted_motor: np.ndarray) -> None:
-        """Keep the goals of an evaluation and where the inverse model puts them."""
-        self.evaluated_codes.append(self.codes.copy())
-        self.evaluated_predictions.append(np.asarray(predicted_motor, np.float64))
-
-    def arrays(self) -> dict[str, np.ndarray]:
-        """``eval_som_code`` (E, G, 32) and ``eval_som_prediction`` (E, G, 2, motor units)."""
-        return {
-            "eval_som_code": np.array(self.evaluated_codes, np.float64),
-            "eval_som_prediction": np.array(self.evaluated_predictions, np.float64),
-        }
-
-    def state_dict(self) -> dict:
-        return {
-            "weights": self.som.weights.copy(),
-            "evaluated_codes": list(self.evaluated_codes),
-            "evaluated_predictions": list(self.evaluated_predictions),
-        }
-
-    def load_state_dict(self, state: dict) -> None:
-        self.som.weights[:] = state["weights"]
-        self.evaluated_codes = list(state["evaluated_codes"])
-        self.evaluated_predictions = list(state["evaluated_predictions"])

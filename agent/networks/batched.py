@@ -110,7 +110,10 @@ class BatchedPair:
         shapes = [((2, o, i), (2, 1, o)) for i, o in zip(self.sizes, self.sizes[1:], strict=False)]
         total = sum(math.prod(w) + math.prod(b) for w, b in shapes)
         self.flat, self.grad = torch.zeros(total), torch.zeros(total)
-        self.weights, self.biases, self.weight_grads, self.bias_grads = [], [], [], []
+        self.weights: list[torch.Tensor] = []
+        self.biases: list[torch.Tensor] = []
+        self.weight_grads: list[torch.Tensor] = []
+        self.bias_grads: list[torch.Tensor] = []
         self.output_sizes = (linears[INVERSE][-1].out_features, linears[FORWARD][-1].out_features)
         # where each member's parameters lie in the flat tensors: (span, stacked shape, region)
         self._member_slices: dict[int, list[tuple[slice, tuple[int, ...], tuple]]] = {

@@ -38,8 +38,11 @@ class Model(Protocol):
 class ModelPair(Protocol):
     """A modality's forward and inverse model and their joint fit."""
 
-    forward: Model
-    inverse: Model
+    @property
+    def forward(self) -> Model: ...
+
+    @property
+    def inverse(self) -> Model: ...
 
     def fit(self, motor: torch.Tensor, code: torch.Tensor, generator: torch.Generator) -> None: ...
 

@@ -48,7 +48,10 @@ class FusedMLP:
         parameters = [p for layer in self.linears for p in (layer.weight, layer.bias)]
         self.flat = torch.cat([p.detach().reshape(-1) for p in parameters])
         self.grad = torch.zeros_like(self.flat)
-        self.weights, self.biases, self.weight_grads, self.bias_grads = [], [], [], []
+        self.weights: list[torch.Tensor] = []
+        self.biases: list[torch.Tensor] = []
+        self.weight_grads: list[torch.Tensor] = []
+        self.bias_grads: list[torch.Tensor] = []
         offset = 0
         for layer in self.linears:
             for param, values, grads in (

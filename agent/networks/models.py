@@ -60,6 +60,7 @@ class OnlineModel:
 
     def __init__(self, network: nn.Module, config: ModelsConfig) -> None:
         self.network = network
+        self.optimizer: torch.optim.Optimizer
         if config.optimizer == "adam":
             self.optimizer = torch.optim.Adam(network.parameters(), lr=config.lr)
         else:

@@ -33,9 +33,10 @@ from agent.learner.evaluation import Targets
 from agent.learner.goals import choose_goals
 from agent.learner.loop import IterationObserver, Log, LoopState, new_state, run_iterations
 from agent.learner.motor import MotorSpace
-from agent.learner.online_cae import OnlineCAE, cae_from_state, random_cae
+from agent.learner.online_cae import cae_from_state, random_cae
+from agent.learner.part_table import build_parts
+from agent.learner.parts import PartInputs
 from agent.learner.simulator import Simulator
-from agent.learner.som import OnlineGoals
 from agent.networks.cae import CAE, IMAGE_SIZE
 from agent.networks.cae_train import held_out_of
 from agent.runs import run_files
@@ -215,7 +216,7 @@ def _restore(state: LoopState, saved: dict, checkpoint: Path) -> None:
 
 
 def _flat(values: dict, prefix: str = "") -> dict:
-    flat = {}
+    flat: dict[str, object] = {}
     for key, value in values.items():
         flat |= _flat(value, f"{prefix}{key}.") if isinstance(value, dict) else {f"{prefix}{key}": value}
     return flat
@@ -262,16 +263,9 @@ def _prepare(config: RunConfig, sim: Simulator, progress: bool) -> tuple[CAE, Lo
     state = new_state(config)
     motor = MotorSpace(*sim.workspace_mm)
     targets, saved = make_targets(config, images, cae, state.rngs["setup"], motor, more_caes)
-    if state.modalities is not None:
-        state.modalities.caes = [cae, *more_caes]
-    if config.cae.online:
-        test_gray = images.gray[saved["test_index"]]
-        state.online_cae = OnlineCAE(cae, config.cae, saved["goal_gray"], test_gray, config.seed)
-    if config.goals.strategy == "som-online":
-        goals = config.goals
-        state.moving_goals = OnlineGoals(
-            targets.goal_codes, goals.som_rate, goals.som_radius, config.iterations
-        )
+    test_gray = images.gray[saved["test_index"]]
+    inputs = PartInputs(cae, [cae, *more_caes], targets, saved["goal_gray"], test_gray, state.pairs)
+    state.parts = build_parts(config, inputs)
     return cae, state, targets, saved, provenance(cae.checkpoint_path, images.gray, images.positions_mm)
 
 
@@ -345,7 +339,7 @@ def _continue(
         "random_goal_share": float(np.mean(log.goal_random)),
         "random_command_share": float(np.mean(log.command_random)),
         "sampling_this_session": sim.sampling_report(),
-        "fit_path_this_session": state.pair.describe(),
+        "fit_path_this_session": state.pairs[0].describe(),
         "seconds_this_session": seconds,
         "iterations_per_s_this_session": (state.iteration - first) / seconds if seconds else None,
         "seconds_by_part_all_sessions": log.seconds,
