@@ -14,6 +14,7 @@ mem-20 run <= 8 min; live <= 5 min; the paper CAE encodes >= 100 images/s.
 from __future__ import annotations
 
 import argparse
+import math
 import tempfile
 import time
 from pathlib import Path
@@ -22,40 +23,40 @@ import numpy as np
 import torch
 from bench_common import grid_and_cae
 
-from agent.networks.cae import CAE, autocast, to_tensor
+from agent.networks.cae import CAE
+from agent.networks.precision import PRECISIONS, cae_precision, training_speed
 from agent.runs.config import RunConfig, SimulatorConfig, with_overrides
 from agent.runs.run import start_run
 from agent.runs.run_inputs import replay_dataset
 
 
 def cae_speed(preset: str, quick: bool) -> list[dict]:
-    """Adam steps (bf16 autocast, channels_last) and encoding, in images/s, on 2 threads."""
+    """Adam steps (channels_last) in bf16 autocast and in float32 side by side, the precision
+    the CAE picks here (agent.networks.precision), and encoding in it, in images/s, on 2 threads."""
     torch.set_num_threads(2)
-    model = CAE(preset).to(memory_format=torch.channels_last)
-    optimizer = torch.optim.Adam(model.parameters())
-    gray = np.random.default_rng(0).integers(0, 256, (256, 64, 64), dtype=np.uint8)
     batch = 16 if preset == "paper" else 32
     steps = (2 if quick else 6) if preset == "paper" else (10 if quick else 40)
-    for step in range(steps + 1):
-        if step == 1:  # the first step warms up
-            started = time.perf_counter()
-        images = to_tensor(gray[(step * batch) % 224 :][:batch])
-        with autocast("cpu"):
-            loss = torch.nn.functional.mse_loss(model(images).float(), images)
-        optimizer.zero_grad()
-        loss.backward()
-        optimizer.step()
-    train = steps * batch / (time.perf_counter() - started)
-    model.eval()
+    rows = [
+        {
+            "benchmark": f"CAE {preset}: train {which} (batch {batch})",
+            "value": training_speed(which, preset, steps=steps, batch=batch, budget_s=math.inf),
+            "unit": "img/s",
+        }
+        for which in PRECISIONS
+    ]
+    picked = cae_precision("cpu", preset)  # the default's own (cached) measurement
+    ratio = rows[0]["value"] / rows[1]["value"]
+    rows.append(
+        {"benchmark": f"CAE {preset}: bf16 / float32 speed", "value": ratio, "unit": f"x; default: {picked}"}
+    )
+    model = CAE(preset).to(memory_format=torch.channels_last).eval()
+    gray = np.random.default_rng(0).integers(0, 256, (256, 64, 64), dtype=np.uint8)
     encode_count = 64 if preset == "paper" else 256
     model.encode(gray[:8])
     started = time.perf_counter()
     model.encode(gray[:encode_count])
     encode = encode_count / (time.perf_counter() - started)
-    return [
-        {"benchmark": f"CAE {preset}: train (batch {batch})", "value": train, "unit": "img/s"},
-        {"benchmark": f"CAE {preset}: encode", "value": encode, "unit": "img/s"},
-    ]
+    return [*rows, {"benchmark": f"CAE {preset}: encode ({picked})", "value": encode, "unit": "img/s"}]
 
 
 def _inputs_in(folder: Path) -> dict[str, str]:

@@ -82,13 +82,13 @@ class CAE(nn.Module):
     def encode(self, gray: np.ndarray, batch_size: int = 256) -> np.ndarray:
         """Codes (N, 32) float32 of uint8 images (N, 64, 64).
 
-        Runs channels_last under bf16 autocast: on a 2-core CPU that was 2.7x (fast) and
-        3x (paper) faster than float32 (9300 and 130 images/s).
+        Runs channels_last in the precision chosen for this machine (agent.networks.precision):
+        bf16 autocast where it is faster than float32.
         """
         device = next(self.parameters()).device
         codes = []
         for start in range(0, len(gray), batch_size):
-            with autocast(device):
+            with autocast(device, self.preset):
                 code = self.encoder(to_tensor(gray[start : start + batch_size], device))
             codes.append(code.float().cpu())
         if not codes:
@@ -119,9 +119,11 @@ def to_tensor(gray: np.ndarray, device: torch.device | str = "cpu") -> torch.Ten
     return tensor.contiguous(memory_format=torch.channels_last)
 
 
-def autocast(device: torch.device | str) -> torch.autocast:
-    """bf16 autocast on the given device (CPU or CUDA)."""
-    return torch.autocast(torch.device(device).type, dtype=torch.bfloat16)
+def autocast(device: torch.device | str, preset: str) -> torch.autocast:
+    """Autocast on ``device`` in the precision chosen for ``preset`` here (agent.networks.precision)."""
+    from agent.networks.precision import autocast_in, cae_precision  # which imports this module
+
+    return autocast_in(cae_precision(device, preset), device)
 
 
 def default_preset() -> str:

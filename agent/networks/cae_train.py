@@ -69,10 +69,10 @@ def held_out_mse(model: CAE, gray: np.ndarray) -> float:
 
 def reconstruction_step(model: CAE, optimizer: torch.optim.Optimizer, gray: np.ndarray) -> float:
     """One optimiser step on the mean squared reconstruction error of uint8 images (N, 64, 64)
-    (bf16 autocast, as the encoder runs); returns the batch's loss before the step."""
+    (in the precision the encoder runs in); returns the batch's loss before the step."""
     device = next(model.parameters()).device
     batch = to_tensor(gray, device)
-    with autocast(device):
+    with autocast(device, model.preset):
         loss = torch.nn.functional.mse_loss(model(batch).float(), batch)
     optimizer.zero_grad(set_to_none=True)
     loss.backward()

@@ -59,7 +59,9 @@ def git_commit() -> str | None:
 def provenance(cae_checkpoint: Path | None, gray: np.ndarray, positions_mm: np.ndarray) -> dict:
     """Package versions, the code's git commit, the CAE checkpoint (path and content hash;
     None for a CAE started from random weights) and the content hash of the image set the
-    goals and test set come from."""
+    goals and test set come from, and the CAE's precision by device and preset."""
+    from agent.networks.precision import chosen_precisions  # torch: only when a run starts
+
     return {
         "python": platform.python_version(),
         "versions": package_versions(),
@@ -68,4 +70,5 @@ def provenance(cae_checkpoint: Path | None, gray: np.ndarray, positions_mm: np.n
         if cae_checkpoint is None
         else {"path": str(cae_checkpoint), "sha256": file_sha256(cae_checkpoint)},
         "image_set_sha256": arrays_sha256(gray, positions_mm),
+        "cae_precision": chosen_precisions(),
     }
