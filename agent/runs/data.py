@@ -38,11 +38,7 @@ class ImageSet:
 def render_grid(sim: Simulator, spacing_mm: float, progress: bool = True) -> ImageSet:
     """One image at every point of a square grid over the workspace, ``spacing_mm`` apart (with
     depth too when ``sim`` renders it)."""
-    low, high = sim.workspace_mm
-    if not 0 < spacing_mm <= high - low:
-        raise ValueError(f"grid spacing {spacing_mm} mm must be in (0, {high - low:g}]")
-    axis = np.arange(low, high + 1e-9, spacing_mm)
-    points = np.array([(x, y) for y in axis for x in axis])
+    points = grid_points(sim.workspace_mm, spacing_mm)
     rendered = [
         sim.render_at(x, y).images
         for x, y in tqdm(points, desc="render grid", unit="img", disable=not progress)
@@ -50,6 +46,15 @@ def render_grid(sim: Simulator, spacing_mm: float, progress: bool = True) -> Ima
     gray = np.stack([images["gray"][0] for images in rendered])
     depth = np.stack([images["depth"][0] for images in rendered]) if "depth" in rendered[0] else None
     return ImageSet(points, gray, depth)
+
+
+def grid_points(workspace_mm: tuple[float, float], spacing_mm: float) -> np.ndarray:
+    """(N, 2) points of a square grid over the workspace ``(low, high)``, ``spacing_mm`` apart, y-major."""
+    low, high = workspace_mm
+    if not 0 < spacing_mm <= high - low:
+        raise ValueError(f"grid spacing {spacing_mm} mm must be in (0, {high - low:g}]")
+    axis = np.arange(low, high + 1e-9, spacing_mm)
+    return np.array([(x, y) for y in axis for x in axis])
 
 
 def save_images(path: Path, images: ImageSet) -> None:

@@ -12,12 +12,15 @@ import time
 from collections.abc import Callable
 from pathlib import Path
 
+import numpy as np
+
 from agent.learner.camera_images import modality_images
 from agent.learner.simulator import Simulator
 from agent.networks.cae import CAE, default_preset, load_cae
 from agent.networks.cae_train import CAETrainConfig, train_cae
 from agent.runs.config import RunConfig, SimulatorConfig
-from agent.runs.data import ImageSet, load_images, render_grid, save_images
+from agent.runs.data import ImageSet, grid_points, load_images, render_grid, save_images
+from agent.runs.first_use import announce, cae_training_seconds, rendering_seconds
 from lettuce_mj.files import arrays_sha256, exclusive_lock
 
 
@@ -84,12 +87,16 @@ def replay_dataset(
     path.parent.mkdir(parents=True, exist_ok=True)
     source = SceneSource.from_file(config.layout or None)
     grid = ScanConfig(grid=Grid(spacing_mm=config.scan_spacing_mm), channels=channels)
+    announced = False
     while True:
         try:
             open_dataset(path)
             return path
         except ValueError:
             pass  # not there yet, unfinished, or half-created
+        if not announced:
+            _announce_scan(config, grid.grid.positions_mm(), channels, path)
+            announced = True
         try:
             resumable = _opens(path)
             scan(
@@ -104,6 +111,27 @@ def replay_dataset(
             return path
         except LockedError:
             time.sleep(2.0)  # another run is making this scan: use it once it is done
+
+
+def _announce_scan(
+    config: SimulatorConfig, positions: np.ndarray, channels: tuple[str, ...], path: Path
+) -> None:
+    from lettuce_mj.sim.gantry import Gantry, GantryConfig
+
+    with Gantry(_scene(config.layout), GantryConfig(channels=channels)) as gantry:
+
+        def render(x: float, y: float) -> dict:
+            gantry.place(np.array([x, y]))
+            return gantry.observe()
+
+        seconds = rendering_seconds(render, positions, os.cpu_count() or 1)
+    announce(
+        f"scanning the bed for the replay ({len(positions)} images every {config.scan_spacing_mm:g} mm, "
+        f"cached in {path})",
+        seconds,
+        "skip it with a scan of your own (simulator.dataset, e.g. --set simulator.dataset=STORE.zarr), "
+        "a coarser one (simulator.scan_spacing_mm) or live rendering (simulator.kind = 'live')",
+    )
 
 
 def _opens(path: Path) -> bool:
@@ -164,6 +192,13 @@ def image_set(config: RunConfig, sim: Simulator | None, progress: bool = True) -
         return load_images(path)
     if sim is None:
         raise ValueError("no image set given (data.images) and no simulator to render one")
+    points = grid_points(sim.workspace_mm, config.data.grid_spacing_mm)
+    announce(
+        f"rendering the image set ({len(points)} images every {config.data.grid_spacing_mm:g} mm, "
+        f"cached in {path})",
+        rendering_seconds(sim.render_at, points),
+        "skip it with an image set of your own (data.images, e.g. --images SET.npz)",
+    )
     images = render_grid(sim, config.data.grid_spacing_mm, progress)
     save_images(path, images)
     return images
@@ -200,8 +235,24 @@ def trained_cae(config: RunConfig, images: ImageSet, progress: bool = True, moda
     path = folder / "cae.pt"
     with exclusive_lock(folder, "CAE cache", wait=True):  # another run may be training it
         if not (folder / "cae_summary.json").exists():
+            _announce_cae(inputs, train, modality, folder)
             train_cae(inputs, train, folder, resume=True, progress=progress)
     return load_cae(path, preset)
+
+
+def _announce_cae(inputs: np.ndarray, train: CAETrainConfig, modality: str, folder: Path) -> None:
+    skip = (
+        "skip it with a trained CAE (cae.checkpoint, e.g. --cae cae.pt from `lettuce-agent train-cae`) "
+        "or fewer epochs (cae.epochs)"
+        if modality == "gray"
+        else "it is trained once and cached; fewer epochs: cae.epochs"
+    )
+    announce(
+        f"training the {modality} CAE ({train.preset}, {train.epochs} epochs on {len(inputs)} images, "
+        f"cached in {folder})",
+        cae_training_seconds(inputs, train),
+        skip,
+    )
 
 
 def modality_caes(config: RunConfig, images: ImageSet, progress: bool = True) -> list[CAE]:
