@@ -34,6 +34,8 @@ def test_a_cold_run_announces_its_scan_and_cae_training_under_quiet(tmp_path, mo
     assert summary["provenance"]["cae_precision"] == {"cpu fast": "float32"}
 
 
-@pytest.mark.parametrize(("seconds", "text"), [(0.2, "1 s"), (40, "40 s"), (720, "12 min"), (45000, "12.5 h")])
+@pytest.mark.parametrize(
+    ("seconds", "text"), [(0.2, "1 s"), (40, "40 s"), (720, "12 min"), (45000, "12.5 h")]
+)
 def test_durations_read_in_the_unit_that_fits(seconds, text):
     assert duration(seconds) == text
