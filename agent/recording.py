@@ -164,7 +164,7 @@ def run_identity(run_dir: Path) -> dict:
 def run_recorder(options: RerunOptions, out_dir: Path, sim: Simulator, cae: CAE) -> Iterator[RunRecorder]:
     """A live recorder for the run in ``out_dir``, connected to ``options.sink``."""
     setup = load_npz(Path(out_dir) / run_files.SETUP, RUN_FILE_REMEDY)
-    blueprint = run_blueprint(setup_modalities(setup))
+    blueprint = run_dir_blueprint(out_dir)
     with open_recording(options.sink, APPLICATION_ID, blueprint, **run_identity(out_dir)) as recording:
         recorder = RunRecorder(recording, sim, cae, setup, options.image_every)
         yield recorder
@@ -172,8 +172,12 @@ def run_recorder(options: RerunOptions, out_dir: Path, sim: Simulator, cae: CAE)
 
 
 def run_dir_blueprint(run_dir: Path) -> rrb.Blueprint:
-    """The blueprint of the run in ``run_dir`` (its views follow the run's modalities)."""
-    return run_blueprint(setup_modalities(load_npz(Path(run_dir) / run_files.SETUP, RUN_FILE_REMEDY)))
+    """The blueprint of the run in ``run_dir``: its views follow the run's modalities and options."""
+    from agent.runs.config import load_config
+
+    setup = load_npz(Path(run_dir) / run_files.SETUP, RUN_FILE_REMEDY)
+    online = load_config(Path(run_dir) / run_files.CONFIG).cae.online
+    return run_blueprint(setup_modalities(setup), online_cae=online)
 
 
 def check_run_dir(run_dir: Path) -> None:

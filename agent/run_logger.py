@@ -250,9 +250,10 @@ class RunLogger:
         self.recording.log(HULL, rr.LineStrips2D([self._plane(np.concatenate([self._hull, self._hull[:1]]))]))
 
 
-def run_blueprint(modalities: Sequence[str] = ("gray",)) -> rrb.Blueprint:
+def run_blueprint(modalities: Sequence[str] = ("gray",), online_cae: bool = False) -> rrb.Blueprint:
     """3D world and camera views (gray, and depth when it is a modality); goals, decoded images
-    and motor plane; the time series (and the selected modality, beyond gray alone)."""
+    and motor plane; the time series (and the selected modality beyond gray alone, and the
+    online CAE's losses for ``cae.online``)."""
     accumulate = rrb.VisibleTimeRanges(
         timeline="iteration",
         start=rrb.TimeRangeBoundary.infinite(),
@@ -277,7 +278,11 @@ def run_blueprint(modalities: Sequence[str] = ("gray",)) -> rrb.Blueprint:
         rrb.TimeSeriesView(origin=SERIES["inverse"], name="inverse test MSE (normalised motor)"),
         rrb.TimeSeriesView(origin="series/r2", name="test R² (forward, inverse)"),
         rrb.TimeSeriesView(origin=SERIES["memory"], name="memory fill"),
-        rrb.TimeSeriesView(origin="series/cae_loss", name="online CAE reconstruction MSE"),
+        *(
+            [rrb.TimeSeriesView(origin="series/cae_loss", name="online CAE reconstruction MSE")]
+            if online_cae
+            else []
+        ),
     )
     world = rrb.Spatial3DView(origin=WORLD, name="3D", overrides={WORLD_EXPLORED: accumulate})
     cameras = [camera_view("gray"), *([camera_view("depth")] if "depth" in modalities else [])]

@@ -41,3 +41,15 @@ def read_recording(path: Path) -> dict[str, Entity]:
         for timeline in chunk.timeline_names:
             entity.times[timeline].update(batch.column(timeline).cast(pa.int64()).to_pylist())
     return dict(entities)
+
+
+def blueprint_views(path: Path) -> dict[str, str]:
+    """View name -> space origin of the blueprint saved in a recording."""
+    reader = RrdReader(path)
+    (store,) = reader.blueprints()
+    views = {}
+    for chunk in reader.stream(store=store):
+        for row in chunk.to_record_batch().to_pylist():
+            if row.get("ViewBlueprint:display_name"):
+                views[row["ViewBlueprint:display_name"][0]] = row["ViewBlueprint:space_origin"][0]
+    return views

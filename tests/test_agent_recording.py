@@ -7,7 +7,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 from rerun.chunk import RrdReader
-from rrd_reading import read_recording
+from rrd_reading import blueprint_views, read_recording
 from typer.testing import CliRunner
 
 
@@ -44,6 +44,58 @@ def live_run(assets):
     )
     assert result.exit_code == 0, result.output
     return run_dir, read_recording(path), path
+
+
+@pytest.fixture(scope="module")
+def replay_run(assets, tmp_path_factory):
+    """A run on the replay of a 200 mm scan of the default bed, recorded live."""
+    from lettuce_mj.datasets.grid import Grid
+    from lettuce_mj.datasets.scan import ScanConfig, SceneSource, scan
+
+    root = tmp_path_factory.mktemp("replay-run")
+    scan(root / "bed.zarr", SceneSource.from_file(), ScanConfig(grid=Grid(spacing_mm=200.0)), progress=False)
+    run_dir, path = root / "run", root / "live.rrd"
+    result = _agent(
+        "run",
+        *("-o", str(run_dir), "-q", "--iterations", "10", "--rerun", f"save:{path}"),
+        *("--images", str(assets / "images.npz"), "--cae", str(assets / "cae" / "cae.pt")),
+        *("--set", f"simulator.dataset={root / 'bed.zarr'}", "--set", "loop.metrics_every=10"),
+    )
+    assert result.exit_code == 0, result.output
+    return run_dir, path
+
+
+def test_a_replay_recording_shows_the_plants_of_the_scanned_layout(replay_run, tmp_path):
+    from lettuce_mj.datasets.dataset import open_dataset
+
+    run_dir, live = replay_run
+    plants = len(open_dataset(run_dir.parent / "bed.zarr").metadata["scene"]["plants"])
+    viewed = tmp_path / "view.rrd"
+    assert _agent("view", str(run_dir), "-q", "--rerun", f"save:{viewed}").exit_code == 0
+    for path in (live, viewed):
+        entities = read_recording(path)
+        meshes = {
+            name.split("/")[2]
+            for name, entity in entities.items()
+            if name.startswith("world/plants/") and "Mesh3D" in entity.static
+        }
+        assert len(meshes) == plants > 0, path
+
+
+def test_the_blueprint_shows_the_online_cae_panel_only_for_online_runs(replay_run, tmp_path):
+    from agent.recording import run_dir_blueprint
+    from agent.runs.config import load_config, to_toml, with_overrides
+    from lettuce_mj.viewing.rerun_sink import open_recording, parse_sink
+
+    run_dir, live = replay_run
+    assert "series/cae_loss" not in blueprint_views(live).values()
+    assert "forward test MSE (latent)" in blueprint_views(live)
+    config = with_overrides(load_config(run_dir / "config.toml"), {"cae.online": True})
+    (run_dir / "config.toml").write_text(to_toml(config))
+    online = tmp_path / "online.rrd"
+    with open_recording(parse_sink(f"save:{online}"), "test", run_dir_blueprint(run_dir)):
+        pass
+    assert blueprint_views(online)["online CAE reconstruction MSE"] == "series/cae_loss"
 
 
 def recording_identity(path: Path) -> tuple[str, dict[str, str], str]:

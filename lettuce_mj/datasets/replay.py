@@ -57,10 +57,12 @@ class ReplaySimulator:
         **config: object,
     ) -> None:
         camera_height_m = None  # the scene's default
+        self.layout: dict | None = None  # the layout a scan store records, for the world view
         if isinstance(source, str | Path):
             source = open_dataset(source)
         if isinstance(source, Dataset):
             camera_height_m = source.metadata["camera"]["height_m"]
+            self.layout = source.metadata.get("layout", {}).get("json")
             source = source.load(channels)
         missing = set(channels) - set(source.images)
         if missing:
@@ -203,10 +205,21 @@ class ReplaySimulator:
         )
 
     def world_view(self, recording: object) -> object:
-        """A :class:`lettuce_mj.viewing.recording.SceneLogger` of the bare gantry (MuJoCo, on demand)."""
+        """A :class:`lettuce_mj.viewing.recording.SceneLogger` of the scene the store recorded (its
+        layout's plants under the gantry), or of the bare gantry for images without a layout
+        (MuJoCo, on demand)."""
         from lettuce_mj.viewing.recording import SceneLogger
 
-        return SceneLogger(recording, self._bare_scene())
+        return SceneLogger(recording, self._recorded_scene())
+
+    def _recorded_scene(self) -> object:
+        if self.layout is None:
+            return self._bare_scene()
+        from lettuce_mj.beds.bed import build_scene
+        from lettuce_mj.beds.layout import layout_from_dict
+        from lettuce_mj.sim.scene import DEFAULT_CAMERA_HEIGHT_M
+
+        return build_scene(layout_from_dict(self.layout), self.camera_height_m or DEFAULT_CAMERA_HEIGHT_M)
 
     def close(self) -> None:
         if self._physics:
