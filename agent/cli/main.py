@@ -1,4 +1,5 @@
-"""``lettuce-agent``: train the CAE, run, resume and plot curiosity runs, and the demo."""
+"""``lettuce-agent``: train the CAE; run, resume, view and plot curiosity runs; sweeps and their
+reports; the demo."""
 
 from __future__ import annotations
 
@@ -13,13 +14,15 @@ from agent.cli.sweep import report_command, sweep_command
 from agent.networks.cae_train import CAETrainConfig
 from agent.runs import run_files
 from agent.runs.config import DataConfig, shipped_presets
+from lettuce_mj import __version__
 from lettuce_mj.cli.app import run_app
 
 if TYPE_CHECKING:
     from agent.recording import RerunOptions
 
 app = typer.Typer(
-    help="The curiosity-driven agent: CAE training, curiosity runs, resume, figures, demo.",
+    help="The curiosity-driven agent: CAE training, curiosity runs (run, resume), sweeps and their "
+    "reports, rerun views, figures, demo.",
     no_args_is_help=True,
     pretty_exceptions_enable=False,
 )
@@ -53,6 +56,27 @@ def _rerun_options(rerun: str | None, image_every: int) -> RerunOptions | None:
     from lettuce_mj.viewing.rerun_sink import parse_sink
 
     return RerunOptions(parse_sink(rerun), image_every)
+
+
+def _print_version(value: bool) -> None:
+    if value:
+        typer.echo(f"lettuce-agent {__version__} (package lettuce-mj)")
+        raise typer.Exit()
+
+
+@app.callback()
+def _root_options(
+    version: Annotated[
+        bool,
+        typer.Option(
+            "--version",
+            help="Print the lettuce-agent version and exit.",
+            callback=_print_version,
+            is_eager=True,
+        ),
+    ] = False,
+) -> None:
+    pass
 
 
 app.command("sweep")(sweep_command)

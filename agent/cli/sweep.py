@@ -2,23 +2,53 @@
 
 from __future__ import annotations
 
+import dataclasses
 from pathlib import Path
 from typing import Annotated
 
 import typer
 
-from agent.runs.sweep import DEFAULT_SWEEP
+from agent.runs.sweep import DEFAULT_SWEEP, SweepSpec
 from lettuce_mj.cli.app import RayAddressOption, UseRayOption
+
+SHIPPED_SWEEPS = DEFAULT_SWEEP.parent
+
+
+def shipped_sweeps() -> list[str]:
+    """The names of the sweeps shipped in agent/sweeps (``paper``, ``one-slot``, ...)."""
+    return sorted(path.stem for path in SHIPPED_SWEEPS.glob("*.toml"))
+
+
+def sweep_spec(sweep: str, seeds: list[int] | None = None, iterations: int | None = None) -> SweepSpec:
+    """The sweep of a file or a shipped sweep's name, with its seeds and iterations overridden
+    when given."""
+    from agent.runs.sweep import load_sweep
+
+    path = Path(sweep)
+    if not path.is_file() and (SHIPPED_SWEEPS / f"{sweep}.toml").is_file():
+        path = SHIPPED_SWEEPS / f"{sweep}.toml"
+    elif not path.is_file():
+        raise FileNotFoundError(
+            f"sweep {sweep} is neither a file nor a shipped sweep ({', '.join(shipped_sweeps())})"
+        )
+    spec = load_sweep(path)
+    if seeds:
+        if len(set(seeds)) != len(seeds) or min(seeds) < 0:
+            raise ValueError(f"--seeds {seeds}: give distinct seeds >= 0")
+        spec = dataclasses.replace(spec, seeds=tuple(seeds))
+    if iterations is not None:
+        spec = dataclasses.replace(spec, overrides=spec.overrides | {"iterations": iterations})
+    return spec
 
 
 def sweep_command(
-    sweep_file: Annotated[
-        Path,
+    sweep: Annotated[
+        str,
         typer.Argument(
-            help="A sweep TOML file; default: the paper's sweep, agent/sweeps/paper.toml in the package.",
-            show_default=False,
+            help=f"A sweep TOML file, or a shipped sweep: {', '.join(shipped_sweeps())}.",
+            show_default="paper",
         ),
-    ] = DEFAULT_SWEEP,
+    ] = "paper",
     out: Annotated[Path, typer.Option("--out", "-o", help="Folder of the sweep's run directories.")] = Path(
         "runs/paper"
     ),
@@ -27,6 +57,12 @@ def sweep_command(
     ] = None,
     ray: UseRayOption = False,
     ray_address: RayAddressOption = None,
+    seeds: Annotated[
+        list[int] | None, typer.Option("--seeds", help="Run these seeds instead of the file's (repeatable).")
+    ] = None,
+    iterations: Annotated[
+        int | None, typer.Option(min=1, help="Iterations of every run, instead of the file's.")
+    ] = None,
     quiet: Annotated[bool, typer.Option("--quiet", "-q", help="No progress bar.")] = False,
 ) -> None:
     """Run a grid of configurations x seeds; finished runs are skipped, interrupted ones resumed.
@@ -35,9 +71,9 @@ def sweep_command(
     5000 iterations at the paper's density (replay of the default bed's 5 mm scan). Stop it
     at any time (Ctrl-C) and run the same command again to continue.
     """
-    from agent.runs.sweep import load_sweep, run_sweep
+    from agent.runs.sweep import run_sweep
 
-    spec = load_sweep(sweep_file)
+    spec = sweep_spec(sweep, seeds, iterations)
     outcomes = run_sweep(
         spec,
         out,
