@@ -175,3 +175,35 @@ def test_both_tools_print_the_package_version(tool):
         text=True,
     )
     assert result.returncode == 0 and result.stdout.strip() == f"lettuce-mj {version('lettuce-mj')}"
+
+
+def test_help_names_every_command_and_version_names_the_tool(monkeypatch, capsys):
+    from agent.cli.main import app
+
+    description = app.info.help
+    for command in ("run", "resume", "sweep", "report", "view", "figures", "demo"):
+        assert command in description, command
+    monkeypatch.setattr(sys, "argv", ["lettuce-agent", "--version"])
+    with pytest.raises(SystemExit):
+        main()
+    assert capsys.readouterr().out.startswith("lettuce-agent ")
+
+
+def test_a_shipped_sweep_is_named_like_a_preset_and_takes_seeds_and_iterations():
+    from agent.cli.sweep import shipped_sweeps, sweep_spec
+
+    assert {"paper", "one-slot"} <= set(shipped_sweeps())
+    spec = sweep_spec("one-slot", seeds=[3, 7], iterations=20)
+    assert spec.base == "one-slot" and spec.seeds == (3, 7)
+    assert spec.overrides["iterations"] == 20 and "interest.mode" in spec.grid
+    assert sweep_spec("one-slot").seeds == (0, 1, 2, 3, 4)
+
+
+def test_sweep_refuses_an_unknown_name_and_repeated_seeds(monkeypatch, capsys, tmp_path):
+    code, error = lettuce_agent(monkeypatch, capsys, "sweep", "nonesuch", "-o", str(tmp_path / "s"))
+    assert code == 2 and "sweep nonesuch is neither a file nor a shipped sweep (" in error, error
+    assert "one-slot" in error
+    args = ("sweep", "one-slot", "--seeds", "1", "--seeds", "1", "-o", str(tmp_path / "s"))
+    code, error = lettuce_agent(monkeypatch, capsys, *args)
+    assert code == 2 and "--seeds [1, 1]: give distinct seeds >= 0" in error, error
+    assert not (tmp_path / "s").exists()
