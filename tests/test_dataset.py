@@ -160,3 +160,35 @@ def test_xarray_opens_a_scan_and_selects_images_by_position(store):
     )
     assert ds.depth.attrs["units"] == "m" and ds.x.attrs["units"] == "mm"
     assert ds.depth.mean("position").dims == ("row", "column")
+
+
+def test_xarray_opens_a_fresh_store_without_a_warning(store):
+    xr = pytest.importorskip("xarray")
+    import warnings
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        ds = xr.open_zarr(store)
+    assert ds.gray.shape[1:] == (64, 64)
+
+
+def test_xarray_plots_a_camera_image_as_seen(store):
+    xr = pytest.importorskip("xarray")
+    import matplotlib
+
+    matplotlib.use("Agg")
+    image = xr.open_zarr(store).gray.isel(position=0)
+    rows = image.row.values
+    assert rows[0] == 0 and np.all(np.diff(rows) < 0)  # row 0, the image's top, has the largest value
+    axes = image.plot()
+    bottom, top = axes.axes.get_ylim()
+    assert top > bottom and abs(top - rows[0]) < abs(bottom - rows[0])  # row 0 is drawn at the top
+
+
+def test_the_nearest_image_to_a_position_is_one_documented_selection(store):
+    xr = pytest.importorskip("xarray")
+    ds = xr.open_zarr(store).set_index(position=("y", "x")).unstack("position")
+    dataset = open_dataset(store)
+    index = int(np.flatnonzero((dataset.positions_mm == [300.0, 260.0]).all(axis=1))[0])
+    nearest = ds.gray.sel(x=303.0, y=257.0, method="nearest")
+    np.testing.assert_array_equal(nearest, dataset.read("gray", slice(index, index + 1))[0])

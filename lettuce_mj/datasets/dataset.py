@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import json
 import math
+import warnings
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -30,6 +31,7 @@ FORMAT_VERSION = 1
 METADATA_KEY = "lettuce_mj_scan"
 POSITIONS = "positions_mm"
 DONE = "done"
+COORDINATES = ("x", "y", "row", "rgb_row")  # arrays that only give xarray its coordinates
 CHUNK_BYTES = 8 * 2**20  # target size of the largest channel's raw chunk
 MAX_CHUNK_LEN = 256
 
@@ -46,6 +48,8 @@ CHANNEL_FORMATS: dict[str, tuple[str, tuple[int, ...], int | float]] = {
 ARRAY_ATTRIBUTES: dict[str, dict[str, str]] = {
     POSITIONS: {"units": "mm", "long_name": "camera position (x, y) on the bed", "coordinates": "y x"},
     "x": {"units": "mm", "long_name": "camera x position"},
+    "row": {"units": "px", "long_name": "image row, 0 at the top, negative downward (plots upright)"},
+    "rgb_row": {"units": "px", "long_name": "RGB image row, 0 at the top, negative downward (plots upright)"},
     "y": {"units": "mm", "long_name": "camera y position"},
     "gray": {
         "units": "1",
@@ -335,10 +339,12 @@ def create_dataset(
         dimension_names=("chunk",),
         attributes=ARRAY_ATTRIBUTES[DONE],
     )
+    rows: dict[str, int] = {}
     for name, (height, width) in channels.items():
         dtype, trailing, fill = CHANNEL_FORMATS[name]
         # RGB has its own image size, so its own row and column dimensions for xarray
         dims = ("position", "rgb_row", "rgb_column", "channel") if trailing else ("position", "row", "column")
+        rows[dims[1]] = height
         group.create_array(
             name,
             shape=(count, height, width, *trailing),
@@ -349,6 +355,14 @@ def create_dataset(
             dimension_names=dims,
             attributes=ARRAY_ATTRIBUTES[name],
         )
+    for dim, height in rows.items():  # decreasing, so that xarray plots row 0 at the top
+        coordinate = group.create_array(
+            dim, shape=(height,), dtype="float64", dimension_names=(dim,), attributes=ARRAY_ATTRIBUTES[dim]
+        )
+        coordinate[:] = -np.arange(height, dtype=np.float64)
+    with warnings.catch_warnings():  # "not part of the Zarr 3 spec": xarray and zarr-python read it
+        warnings.simplefilter("ignore", zarr.errors.ZarrUserWarning)
+        zarr.consolidate_metadata(str(path))  # the metadata is final: xarray opens it without a warning
     return Dataset(path, group, writable=True)
 
 

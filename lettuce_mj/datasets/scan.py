@@ -30,6 +30,7 @@ from tqdm import tqdm
 from lettuce_mj.beds.bed import DEFAULT_BED, build_scene
 from lettuce_mj.beds.layout import layout_from_dict, load_layout
 from lettuce_mj.datasets.dataset import (
+    COORDINATES,
     DONE,
     POSITIONS,
     Dataset,
@@ -292,7 +293,7 @@ def _prepare(output: Path, job: _Job, attrs: dict, resume: bool, overwrite: bool
             metadata = open_scan_root(output)  # a store killed while its arrays were created still counts
         except DatasetError as error:
             raise ScanError(f"refusing to overwrite {output}: it is not a scan store ({error})") from error
-        own = {"zarr.json", POSITIONS, DONE, "x", "y", *metadata.get("channels", {})}
+        own = {"zarr.json", POSITIONS, DONE, *COORDINATES, *metadata.get("channels", {})}
         foreign = sorted(entry.name for entry in output.iterdir() if entry.name not in own)
         if foreign:
             raise ScanError(
