@@ -164,8 +164,11 @@ def test_disk_and_memory_errors_are_one_line_with_exit_2(monkeypatch, capsys, tm
     assert message in text
 
 
-@pytest.mark.parametrize("tool", ["lettuce_mj.cli.main", "agent.cli.main"])
-def test_both_tools_print_the_package_version(tool):
+@pytest.mark.parametrize(
+    ("tool", "name"),
+    [("lettuce_mj.cli.main", "lettuce-mj {}"), ("agent.cli.main", "lettuce-agent {} (package lettuce-mj)")],
+)
+def test_both_tools_print_their_name_and_the_package_version(tool, name):
     import subprocess
     from importlib.metadata import version
 
@@ -174,19 +177,14 @@ def test_both_tools_print_the_package_version(tool):
         capture_output=True,
         text=True,
     )
-    assert result.returncode == 0 and result.stdout.strip() == f"lettuce-mj {version('lettuce-mj')}"
+    assert result.returncode == 0 and result.stdout.strip() == name.format(version("lettuce-mj"))
 
 
-def test_help_names_every_command_and_version_names_the_tool(monkeypatch, capsys):
+def test_help_names_every_command():
     from agent.cli.main import app
 
-    description = app.info.help
     for command in ("run", "resume", "sweep", "report", "view", "figures", "demo"):
-        assert command in description, command
-    monkeypatch.setattr(sys, "argv", ["lettuce-agent", "--version"])
-    with pytest.raises(SystemExit):
-        main()
-    assert capsys.readouterr().out.startswith("lettuce-agent ")
+        assert command in app.info.help, command
 
 
 def test_a_shipped_sweep_is_named_like_a_preset_and_takes_seeds_and_iterations():
