@@ -98,3 +98,8 @@ def arrays_sha256(*arrays: np.ndarray) -> str:
         digest.update(f"{array.dtype.str}{array.shape}".encode())
         digest.update(array.data)
     return digest.hexdigest()
+
+
+def cache_root() -> Path:
+    """The project's cache folder: ``$LETTUCE_MJ_CACHE``, else ``~/.cache/lettuce-mj``."""
+    return Path(os.environ.get("LETTUCE_MJ_CACHE") or Path.home() / ".cache" / "lettuce-mj")

@@ -164,8 +164,11 @@ def test_disk_and_memory_errors_are_one_line_with_exit_2(monkeypatch, capsys, tm
     assert message in text
 
 
-@pytest.mark.parametrize("tool", ["lettuce_mj.cli.main", "agent.cli.main"])
-def test_both_tools_print_the_package_version(tool):
+@pytest.mark.parametrize(
+    ("tool", "name"),
+    [("lettuce_mj.cli.main", "lettuce-mj {}"), ("agent.cli.main", "lettuce-agent {} (package lettuce-mj)")],
+)
+def test_both_tools_print_their_name_and_the_package_version(tool, name):
     import subprocess
     from importlib.metadata import version
 
@@ -174,4 +177,31 @@ def test_both_tools_print_the_package_version(tool):
         capture_output=True,
         text=True,
     )
-    assert result.returncode == 0 and result.stdout.strip() == f"lettuce-mj {version('lettuce-mj')}"
+    assert result.returncode == 0 and result.stdout.strip() == name.format(version("lettuce-mj"))
+
+
+def test_help_names_every_command():
+    from agent.cli.main import app
+
+    for command in ("run", "resume", "sweep", "report", "view", "figures", "demo"):
+        assert command in app.info.help, command
+
+
+def test_a_shipped_sweep_is_named_like_a_preset_and_takes_seeds_and_iterations():
+    from agent.cli.sweep import shipped_sweeps, sweep_spec
+
+    assert {"paper", "one-slot"} <= set(shipped_sweeps())
+    spec = sweep_spec("one-slot", seeds=[3, 7], iterations=20)
+    assert spec.base == "one-slot" and spec.seeds == (3, 7)
+    assert spec.overrides["iterations"] == 20 and "interest.mode" in spec.grid
+    assert sweep_spec("one-slot").seeds == (0, 1, 2, 3, 4)
+
+
+def test_sweep_refuses_an_unknown_name_and_repeated_seeds(monkeypatch, capsys, tmp_path):
+    code, error = lettuce_agent(monkeypatch, capsys, "sweep", "nonesuch", "-o", str(tmp_path / "s"))
+    assert code == 2 and "sweep nonesuch is neither a file nor a shipped sweep (" in error, error
+    assert "one-slot" in error
+    args = ("sweep", "one-slot", "--seeds", "1", "--seeds", "1", "-o", str(tmp_path / "s"))
+    code, error = lettuce_agent(monkeypatch, capsys, *args)
+    assert code == 2 and "--seeds [1, 1]: give distinct seeds >= 0" in error, error
+    assert not (tmp_path / "s").exists()

@@ -143,7 +143,7 @@ def _start_run(config: RunConfig, out_dir: Path, progress: bool, recorder: Recor
             "or choose another -o"
         )
     configure_torch(config)
-    sim = make_simulator(config.simulator, channels=config.modality.channels)
+    sim = make_simulator(config.simulator, progress, channels=config.modality.channels)
     try:
         cae, state, targets, saved, origin = _prepare(config, sim, progress)
         save_npz(out_dir / run_files.SETUP, saved)
@@ -192,7 +192,7 @@ def _resume_run(out_dir: Path, progress: bool, recorder: Recorder | None) -> dic
         saved = load_run_checkpoint(checkpoint)
         _check_same_config(saved.get("config"), config, out_dir)
     configure_torch(config)
-    sim = make_simulator(config.simulator, channels=config.modality.channels)
+    sim = make_simulator(config.simulator, progress, channels=config.modality.channels)
     try:
         cae, state, targets, _, origin = _prepare(config, sim, progress)
         if saved is not None:

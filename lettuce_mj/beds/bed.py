@@ -13,7 +13,6 @@ bounding_radius_mm, height_mm, leaf_count, triangles), ``bed`` (centre and size 
 from __future__ import annotations
 
 import math
-import os
 import warnings
 import zipfile
 from pathlib import Path
@@ -23,7 +22,7 @@ import numpy as np
 
 from lettuce_mj.beds.layout import Layout, Plant, Soil, load_layout
 from lettuce_mj.beds.plants import DEFAULT_LOD, PlantMesh, PlantParams, generate_plant, params_key
-from lettuce_mj.files import arrays_sha256, atomic_write
+from lettuce_mj.files import arrays_sha256, atomic_write, cache_root
 from lettuce_mj.resources import asset_path
 from lettuce_mj.sim._gl import import_mujoco
 from lettuce_mj.sim.scene import DEFAULT_CAMERA_HEIGHT_M, Scene, compile_scene, gantry_spec
@@ -38,8 +37,8 @@ SOIL_TEXELS_PER_M = 900
 
 
 def cache_dir() -> Path:
-    """Where generated plant meshes are cached."""
-    return Path(os.environ.get("LETTUCE_MJ_CACHE") or Path.home() / ".cache" / "lettuce-mj")
+    """Where generated plant meshes are cached (under the project's cache folder)."""
+    return cache_root()
 
 
 _MESH_ARRAYS = ("vertices", "faces", "texcoords", "texture", "leaf_count")
