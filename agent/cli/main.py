@@ -167,8 +167,8 @@ def train_cae_command(
         finally:
             sim.close()
     summary = train_cae(images.gray, config, out, resume=resume, progress=not quiet)
-    held_out = split(len(images.gray), config.held_out, config.seed)[1][:8]
-    cae_reconstruction_figure(load_cae(out / "cae.pt"), images.gray[held_out], out / "reconstruction.png")
+    shown = split(len(images.gray), config.held_out, config.seed)[1][:8]
+    cae_reconstruction_figure(load_cae(out / "cae.pt"), images.gray[shown], out / "reconstruction.png")
     typer.echo(
         f"held-out MSE {summary['held_out_mse']:.5f} on {summary['held_out_images']} images; "
         f"checkpoint {summary['checkpoint']}"

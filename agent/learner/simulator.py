@@ -6,7 +6,8 @@ it; so could a driver for the real robot.
 
 from __future__ import annotations
 
-from typing import Protocol
+from collections.abc import Mapping
+from typing import Any, Protocol
 
 import numpy as np
 
@@ -14,11 +15,30 @@ import numpy as np
 class Samples(Protocol):
     """Camera samples of one move, in path order."""
 
-    positions_mm: np.ndarray  # (N, 2) float64, Grbl-style WPos in mm
-    times_s: np.ndarray  # (N,) simulated time of each sample
-    gray: np.ndarray  # (N, H, W) uint8
-    images: dict[str, np.ndarray]  # every rendered channel, (N, ...) each
-    grid_index: np.ndarray | None  # (N,) recorded-image index on a replay, else None
+    @property
+    def positions_mm(self) -> np.ndarray:
+        """(N, 2) float64, Grbl-style WPos in mm."""
+        ...
+
+    @property
+    def times_s(self) -> np.ndarray:
+        """(N,) simulated time of each sample."""
+        ...
+
+    @property
+    def gray(self) -> np.ndarray:
+        """(N, H, W) uint8."""
+        ...
+
+    @property
+    def images(self) -> Mapping[str, np.ndarray]:
+        """Every rendered channel, (N, ...) each."""
+        ...
+
+    @property
+    def grid_index(self) -> np.ndarray | None:
+        """(N,) recorded-image index on a replay, else None."""
+        ...
 
     def __len__(self) -> int: ...
 
@@ -32,7 +52,7 @@ class WorldView(Protocol):
         """Gantry poses at ``positions_mm`` (N, 2) on the given rerun time columns."""
         ...
 
-    def log_sample_images(self, samples: Samples, iteration: int) -> None:
+    def log_sample_images(self, samples: Any, iteration: int) -> None:
         """The images of a move's last sample, at ``iteration``."""
         ...
 
@@ -69,7 +89,7 @@ class Simulator(Protocol):
         lettuce_mj.viewing's scene logger); None: a simulator without a 3D world."""
         ...
 
-    def sampling_report(self) -> dict[str, float | int]:
+    def sampling_report(self) -> dict[str, float | int | None]:
         """Numbers about the samples given so far, for the run's summary (may be empty)."""
         ...
 

@@ -65,6 +65,8 @@ _BUILDERS = {"paper": (_paper_encoder, _paper_decoder), "fast": (_fast_encoder, 
 class CAE(nn.Module):
     """Encoder to a 32-d code and decoder back to a (1, 64, 64) image in [0, 1]."""
 
+    checkpoint_path: Path | None  # the file it was loaded from (None: built in this process)
+
     def __init__(self, preset: str = "fast") -> None:
         super().__init__()
         if preset not in PRESETS:

@@ -129,9 +129,10 @@ def _cached_or_measured(path: Path, key: str, measure: Callable[[str], float]) -
     if isinstance(cached, dict) and cached.get(key, {}).get("precision") in PRECISIONS:
         return cached[key]["precision"]
     timings = {precision: measure(precision) for precision in PRECISIONS}
-    entry = {"precision": faster(timings), "images_per_s": timings}
+    chosen = faster(timings)
+    entry = {"precision": chosen, "images_per_s": timings}
     save_json(path, (cached if isinstance(cached, dict) else {}) | {key: entry})
-    return entry["precision"]
+    return chosen
 
 
 def chosen_precisions() -> dict[str, str]:

@@ -11,6 +11,7 @@ import os
 import time
 from collections.abc import Callable
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -24,6 +25,9 @@ from agent.runs.data import ImageSet, grid_points, load_images, render_grid, sav
 from agent.runs.first_use import announce, cae_training_seconds, rendering_seconds
 from lettuce_mj.files import arrays_sha256, exclusive_lock
 
+if TYPE_CHECKING:
+    from lettuce_mj.sim.scene import Scene
+
 
 def _replay(config: SimulatorConfig, progress: bool, channels: tuple[str, ...]) -> Simulator:
     from lettuce_mj.datasets.grid import GridImages
@@ -32,7 +36,7 @@ def _replay(config: SimulatorConfig, progress: bool, channels: tuple[str, ...]) 
     path = replay_dataset(config, progress, channels)
     if path.is_file():  # an image set of ours (.npz), held in memory
         images = load_images(path)
-        source = GridImages(images.positions_mm, images.channels())
+        source: GridImages | Path = GridImages(images.positions_mm, images.channels())
     else:
         source = path
     return ReplaySimulator(source, mode=config.mode, spacing_mm=config.spacing_mm, channels=channels)
@@ -149,7 +153,7 @@ def _scan_key(config: SimulatorConfig) -> str:
     return f"scene-{_scene(config.layout).fingerprint()}-scan{config.scan_spacing_mm:g}mm"
 
 
-def _scene(layout: str) -> object:
+def _scene(layout: str) -> Scene:
     """The compiled scene of ``layout`` (empty: the default bed), compiled once per process
     and layout file version: a run start asks for it up to three times (simulator, scan key,
     grid key)."""
@@ -158,7 +162,7 @@ def _scene(layout: str) -> object:
 
 
 @functools.lru_cache(maxsize=2)
-def _compiled_scene(layout: str, stamp: int | None) -> object:
+def _compiled_scene(layout: str, stamp: int | None) -> Scene:
     from lettuce_mj.beds.bed import load_scene
 
     return load_scene(layout or None)

@@ -16,6 +16,7 @@ import math
 import warnings
 import zipfile
 from pathlib import Path
+from typing import Any
 
 import cv2
 import numpy as np
@@ -166,7 +167,7 @@ def build_scene(
     """Compile the gantry over ``layout``'s bed; plant ``i`` is segmentation label ``i``."""
     spec = gantry_spec(camera_height_m)
     _configure_bed(spec, layout)
-    plants_meta = []
+    plants_meta: list[dict[str, Any]] = []
     for index, plant in enumerate(layout.plants):
         mesh = cached_plant(plant.params, lod)
         _add_plant(spec, index, plant, mesh)

@@ -44,7 +44,9 @@ def stacked(overview: np.ndarray, strip: np.ndarray) -> np.ndarray:
 def view_positions(plants: list[dict], views: int) -> list[np.ndarray]:
     """Camera positions (mm): over plants spread through the layout, and one workspace corner."""
     low, high = WORKSPACE_MM
-    picks = np.linspace(0, len(plants) - 1, max(1, views - 1)).round().astype(int) if plants else []
+    picks: list[int] | np.ndarray = []
+    if plants:
+        picks = np.linspace(0, len(plants) - 1, max(1, views - 1)).round().astype(int)
     positions = [np.clip([plants[i]["x_mm"], plants[i]["y_mm"]], low, high) for i in picks]
     return [*positions, np.array([low, low])][:views]
 

@@ -9,7 +9,9 @@ mesh is also its collision.
 from __future__ import annotations
 
 import xml.etree.ElementTree as ET
+from functools import partial
 from pathlib import Path
+from typing import IO
 
 import trimesh
 
@@ -33,7 +35,11 @@ def _write_obj(geometry: trimesh.Trimesh, folder: Path, name: str) -> None:
     text, files = trimesh.exchange.obj.export_obj(geometry, return_texture=True, mtl_name=f"{name}.mtl")
     atomic_write(folder / f"{name}.obj", lambda stream: stream.write(text.encode()))
     for file_name, data in files.items():
-        atomic_write(folder / file_name, lambda stream, data=data: stream.write(data))
+        atomic_write(folder / file_name, partial(_write_bytes, data))
+
+
+def _write_bytes(data: bytes, stream: IO[bytes]) -> None:
+    stream.write(data)
 
 
 def write_sdf_world(scene: trimesh.Scene, path: Path, world_name: str) -> Path:

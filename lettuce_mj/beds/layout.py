@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import json
 import math
+from collections.abc import Callable
 from dataclasses import asdict, dataclass, field, fields
 from pathlib import Path
 from typing import Any
@@ -184,6 +185,11 @@ def _section(cls: type, where: str, data: Any, checks: dict[str, Any]) -> Any:
     return cls(**{k: checks[k](f"{where}.{k}", v) for k, v in data.items()})
 
 
+def _unless_none(check: Callable[[str, Any], Any]) -> Callable[[str, Any], Any]:
+    """``check`` for a field that may also be null (left to its default)."""
+    return lambda where, value: None if value is None else check(where, value)
+
+
 def _parse_plant(index: int, data: Any, bed: Bed) -> Plant:
     where = f"plants[{index}]"
     names = {f.name for f in fields(Plant)}
@@ -196,14 +202,14 @@ def _parse_plant(index: int, data: Any, bed: Bed) -> Plant:
         "ruffle": lambda w, v: _number(w, v, *RUFFLE_RANGE),
         "color": lambda w, v: _vector(w, v, 3, 0.0, 1.0),
     }
-    checks = {
+    checks: dict[str, Callable[[str, Any], Any]] = {
         "x_mm": lambda w, v: _number(w, v),
         "y_mm": lambda w, v: _number(w, v),
         "seed": lambda w, v: _integer(w, v, 0),
         "rotation_deg": lambda w, v: _number(w, v),
         "age_days": lambda w, v: _number(w, v, *AGE_DAYS_RANGE),
         "size": lambda w, v: _number(w, v, *SIZE_RANGE),
-        **{k: (lambda w, v, c=c: None if v is None else c(w, v)) for k, c in optional.items()},
+        **{k: _unless_none(check) for k, check in optional.items()},
     }
     values = {k: checks[k](f"{where}.{k}", v) for k, v in data.items() if k != "species"}
     plant = Plant(species=species, **values)

@@ -31,7 +31,7 @@ app = typer.Typer(
 )
 
 
-Lod = StrEnum("Lod", {name: name for name in LODS})
+Lod = StrEnum("Lod", {name: name for name in LODS})  # type: ignore[misc]  # members from LODS
 DEFAULT_LOD_CHOICE = Lod(DEFAULT_LOD)
 
 

@@ -112,7 +112,7 @@ class GantryGymEnv(gymnasium.Env):
             shape = self._as_image(np.empty(self._dict_space[self._image_key].shape, np.uint8)).shape
             self.observation_space = spaces.Box(0, 255, shape, np.uint8)
 
-    def _make_simulator(self) -> Gantry:
+    def _make_simulator(self) -> Gantry | ReplaySimulator:
         config = self._config
         if self.dataset is not None:
             return ReplaySimulator(self.dataset, config.mode, config.spacing_mm, config.channels)

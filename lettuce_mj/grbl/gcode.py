@@ -198,7 +198,7 @@ class ParserState:
         if not any(letter == "F" for letter, _ in words):
             raise GrblError(22)
         _, actions = self.execute([("G", 1), *words])
-        if not actions:
+        if not actions or not isinstance(actions[0], Motion):
             raise GrblError(26)
         return actions[0]
 

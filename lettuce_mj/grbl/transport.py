@@ -107,7 +107,7 @@ class PtyLink(Link):
 
     def _owns_link(self) -> bool:
         try:
-            return os.readlink(self.link) == self.path
+            return self.link is not None and os.readlink(self.link) == self.path
         except OSError:
             return False
 

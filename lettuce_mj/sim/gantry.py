@@ -205,7 +205,7 @@ class Gantry:
 
     def _render_channels(self) -> dict[str, np.ndarray]:
         config, data, camera = self.config, self.data, self.camera
-        observation = {}
+        observation: dict[str, np.ndarray] = {}
         for channel in config.channels:
             if channel == "gray":
                 observation[channel] = camera.gray(data, *config.gray_size)
@@ -231,7 +231,7 @@ class Gantry:
         """The scene this gantry renders, for recordings (lettuce_mj.viewing.recording.SceneLogger)."""
         return self.scene
 
-    def sampling_report(self) -> dict[str, float | int]:
+    def sampling_report(self) -> dict[str, float | int | None]:
         """What a run's summary should know about the samples: nothing for live renders
         (each is exact); the replay reports its distances to the recorded images."""
         return {}

@@ -72,7 +72,8 @@ class Scene:
 def z_travel_mm(model: mujoco.MjModel) -> tuple[float, float]:
     """The z carriage's travel (low, high) in mm from home (0), from its joint's range."""
     z_joint = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, "z")
-    return tuple(float(v) * 1000.0 for v in model.jnt_range[z_joint])
+    low, high = (float(v) * 1000.0 for v in model.jnt_range[z_joint])
+    return low, high
 
 
 def gantry_spec(camera_height_m: float = DEFAULT_CAMERA_HEIGHT_M) -> mujoco.MjSpec:
