@@ -25,8 +25,8 @@ import numpy as np
 import torch
 from bench_common import grid_and_cae
 
-from agent.networks.cae import CAE
-from agent.networks.precision import PRECISIONS, cae_precision, training_speed
+from agent.networks.cae import CAE, training_speed
+from agent.networks.precision import PRECISIONS, cae_precision
 from agent.runs.config import SimulatorConfig, load_config, with_overrides
 from agent.runs.run import start_run
 from agent.runs.run_inputs import replay_dataset
@@ -46,7 +46,7 @@ def cae_speed(preset: str, quick: bool) -> list[dict]:
         }
         for which in PRECISIONS
     ]
-    picked = cae_precision("cpu", preset)  # the default's own (cached) measurement
+    picked = cae_precision("cpu", preset, training_speed)  # the default's own (cached) measurement
     ratio = rows[0]["value"] / rows[1]["value"]
     rows.append(
         {"benchmark": f"CAE {preset}: bf16 / float32 speed", "value": ratio, "unit": f"x; default: {picked}"}

@@ -8,7 +8,7 @@ import pytest
 import torch
 
 from agent.networks import precision
-from agent.networks.cae import CAE, autocast, to_tensor
+from agent.networks.cae import CAE, autocast, to_tensor, training_speed
 
 
 @pytest.fixture
@@ -67,11 +67,11 @@ def test_the_environment_variable_overrides_the_measurement(cold_cache, monkeypa
 def test_a_misspelt_override_is_refused(cold_cache, monkeypatch):
     monkeypatch.setenv(precision.ENV_VAR, "fp16")
     with pytest.raises(ValueError, match="LETTUCE_AGENT_CAE_PRECISION='fp16'; choose auto, bf16 or float32"):
-        precision.cae_precision("cpu", "fast")
+        precision.cae_precision("cpu", "fast", training_speed)
 
 
 def test_a_real_measurement_gives_both_speeds(cold_cache):
-    chosen = precision.cae_precision("cpu", "fast")
+    chosen = precision.cae_precision("cpu", "fast", training_speed)
     (entry,) = json.loads(cold_cache.read_text()).values()
     speeds = entry["images_per_s"]
     assert set(speeds) == {"bf16", "float32"} and min(speeds.values()) > 0

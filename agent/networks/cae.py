@@ -9,6 +9,7 @@ Two presets, both with a 32-d linear latent code:
 
 from __future__ import annotations
 
+import time
 from pathlib import Path
 
 import numpy as np
@@ -16,6 +17,7 @@ import torch
 from torch import nn
 
 from agent.checkpoint import load_checkpoint
+from agent.networks.precision import autocast_in, cae_precision, synchronize
 
 LATENT_SIZE = 32
 IMAGE_SIZE = 64
@@ -123,9 +125,41 @@ def to_tensor(gray: np.ndarray, device: torch.device | str = "cpu") -> torch.Ten
 
 def autocast(device: torch.device | str, preset: str) -> torch.autocast:
     """Autocast on ``device`` in the precision chosen for ``preset`` here (agent.networks.precision)."""
-    from agent.networks.precision import autocast_in, cae_precision  # which imports this module
+    return autocast_in(cae_precision(device, preset, training_speed), device)
 
-    return autocast_in(cae_precision(device, preset), device)
+
+def training_speed(
+    precision: str, preset: str, device: str = "cpu", steps: int = 3, batch: int = 4, budget_s: float = 0.5
+) -> float:
+    """Images/s of Adam steps on the MSE of a ``preset`` CAE in ``precision``: a warm-up step,
+    then ``steps`` timed ones, or fewer (at least one) once they took ``budget_s``.
+
+    A step of the paper's CAE in bf16 on a CPU without bf16 units takes seconds per image,
+    hence the small batch and the budget."""
+    with torch.inference_mode(False), torch.enable_grad():  # also when first asked from an encode
+        return _timed_steps(precision, preset, device, steps, batch, budget_s)
+
+
+def _timed_steps(precision: str, preset: str, device: str, steps: int, batch: int, budget_s: float) -> float:
+    model = CAE(preset).to(device, memory_format=torch.channels_last)
+    optimizer = torch.optim.Adam(model.parameters())
+    gray = np.random.default_rng(0).integers(0, 256, (batch, 64, 64), dtype=np.uint8)
+    images = to_tensor(gray, device)
+    timed, started = 0, 0.0
+    for step in range(steps + 1):
+        if step == 1:
+            synchronize(device)
+            started = time.perf_counter()
+        elif step > 1 and time.perf_counter() - started > budget_s:
+            break
+        with autocast_in(precision, device):
+            loss = torch.nn.functional.mse_loss(model(images).float(), images)
+        optimizer.zero_grad(set_to_none=True)
+        loss.backward()
+        optimizer.step()
+        timed = step
+    synchronize(device)
+    return timed * batch / (time.perf_counter() - started)
 
 
 def default_preset() -> str:

@@ -13,16 +13,13 @@ from __future__ import annotations
 import json
 import os
 import platform
-import time
 from collections.abc import Callable
 from pathlib import Path
 
-import numpy as np
 import torch
 
 from agent.cache import cache_dir
 from agent.checkpoint import save_json
-from agent.networks.cae import CAE, to_tensor
 
 ENV_VAR = "LETTUCE_AGENT_CAE_PRECISION"
 PRECISIONS = ("bf16", "float32")
@@ -39,36 +36,8 @@ def autocast_in(precision: str, device: torch.device | str) -> torch.autocast:
     return torch.autocast(torch.device(device).type, dtype=torch.bfloat16, enabled=precision == "bf16")
 
 
-def training_speed(
-    precision: str, preset: str, device: str = "cpu", steps: int = 3, batch: int = 4, budget_s: float = 0.5
-) -> float:
-    """Images/s of Adam steps on the MSE of a ``preset`` CAE in ``precision``: a warm-up step,
-    then ``steps`` timed ones, or fewer (at least one) once they took ``budget_s``.
-
-    A step of the paper's CAE in bf16 on a CPU without bf16 units takes seconds per image,
-    hence the small batch and the budget."""
-    model = CAE(preset).to(device, memory_format=torch.channels_last)
-    optimizer = torch.optim.Adam(model.parameters())
-    gray = np.random.default_rng(0).integers(0, 256, (batch, 64, 64), dtype=np.uint8)
-    images = to_tensor(gray, device)
-    timed, started = 0, 0.0
-    for step in range(steps + 1):
-        if step == 1:
-            _synchronize(device)
-            started = time.perf_counter()
-        elif step > 1 and time.perf_counter() - started > budget_s:
-            break
-        with autocast_in(precision, device):
-            loss = torch.nn.functional.mse_loss(model(images).float(), images)
-        optimizer.zero_grad(set_to_none=True)
-        loss.backward()
-        optimizer.step()
-        timed = step
-    _synchronize(device)
-    return timed * batch / (time.perf_counter() - started)
-
-
-def _synchronize(device: str) -> None:
+def synchronize(device: str) -> None:
+    """Wait for the device's queued work (CUDA); nothing on the CPU."""
     if torch.device(device).type == "cuda":
         torch.cuda.synchronize(device)
 
@@ -91,9 +60,10 @@ def faster(timings: dict[str, float]) -> str:
     return "bf16" if timings["bf16"] > timings["float32"] else "float32"
 
 
-def cae_precision(device: torch.device | str, preset: str, measure: Measure = training_speed) -> str:
+def cae_precision(device: torch.device | str, preset: str, measure: Measure) -> str:
     """The precision the CAE trains and encodes in: ``LETTUCE_AGENT_CAE_PRECISION`` when set to
-    ``bf16`` or ``float32``, else the faster one measured on this machine (cached)."""
+    ``bf16`` or ``float32``, else the faster one by ``measure`` on this machine (cached;
+    agent.networks.cae.training_speed measures the CAE itself)."""
     kind = torch.device(device).type
     precision = _override() or _measured(kind, preset, measure)
     _used[f"{kind} {preset}"] = precision
