@@ -69,8 +69,8 @@ def test_memory_is_ready_at_once_or_only_when_full_as_the_authors_had_it():
 def test_random_commands_update_lp_unless_the_authors_rule_skips_them():
     paper, authors = InterestModel(2), InterestModel(2, InterestConfig(lp_on_random_command=False))
     for model in (paper, authors):
-        model.observe(0, 3.0, random_command=True)
-        model.observe(1, 2.0, random_command=False)
+        model.observe(0, 3.0, True, np.zeros(32), np.zeros(32))
+        model.observe(1, 2.0, False, np.zeros(32), np.zeros(32))
     np.testing.assert_allclose(paper.lp, [np.tanh(3.0), np.tanh(2.0)])
     np.testing.assert_allclose(authors.lp, [0.0, np.tanh(2.0)])
     assert list(authors.attempts) == [0, 1]

@@ -9,6 +9,7 @@ from typing import Protocol
 from agent.config_checks import check_choice as _check_choice
 from agent.config_checks import check_range as _check_range
 from agent.learner.goals import GOAL_STRATEGIES
+from agent.learner.lp_rules import LP_RULES
 from agent.networks.config import CAEConfig, ModelsConfig
 
 
@@ -44,8 +45,19 @@ class GoalsConfig:
 class InterestConfig:
     """Learning progress and the choice of goal and command."""
 
+    lp_rule: str = "paper"
+    """The progress ``p`` in LP = tanh(gain * p) (agent.learner.lp_rules): ``paper``:
+    ``|PE_g(t) - PE_g(t-1)|``; ``windowed``: ``max(0, -slope)`` of the least-squares line
+    through PE / code scale over the goal's last ``lp_window`` attempts (the authors' 2020
+    successor work, explauto); ``competence``: competence progress, ``max(0, mean of the
+    newer half - mean of the older half)`` of the last ``lp_window`` competences ``-||code
+    seen at the target - goal code|| / code scale``. Both new rules give 0 below 2 attempts;
+    the code scale is the RMS norm of the goal codes."""
+    lp_window: int = 10
+    """``windowed`` and ``competence``: the attempts per goal the rule reads (at least 2)."""
     gain: float = 1.0
-    """LP = tanh(gain * |PE_g(t) - PE_g(t-1)|); paper 1, authors' code 2."""
+    """LP = tanh(gain * p), ``p`` the progress of ``lp_rule`` (paper: |PE_g(t) - PE_g(t-1)|);
+    paper 1, authors' code 2."""
     decay: float = 1.0
     """All LPs are multiplied by this at every update; paper 1 (none), authors' code 0.9."""
     floor: float = 0.0
@@ -66,6 +78,8 @@ class InterestConfig:
 
     def __post_init__(self) -> None:
         _check_choice("interest", "mode", self.mode, ("lp", "random-goal", "babbling"))
+        _check_choice("interest", "lp_rule", self.lp_rule, tuple(LP_RULES))
+        _check_range("interest", "lp_window", self.lp_window, 2)
         _check_range("interest", "gain", self.gain, 0.0)
         _check_range("interest", "decay", self.decay, 0.0, 1.0)
         _check_range("interest", "floor", self.floor, 0.0, 1.0)

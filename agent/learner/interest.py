@@ -1,8 +1,9 @@
 """The interest model: learning progress per goal, goal choice, and the motor command.
 
-``LP_g = tanh(gain * |PE_g(t) - PE_g(t-1)|)``, where ``t-1`` is goal g's previous attempt
-(``PE_g`` starts at 0). Every update first multiplies all LPs by ``decay``, then writes
-the attempted goal's new LP, then zeroes LPs below ``floor``.
+``LP_g = tanh(gain * p_g)``, ``p_g`` goal g's progress by the rule ``lp_rule`` names
+(agent.learner.lp_rules); the paper's is ``p_g = |PE_g(t) - PE_g(t-1)|``, where ``t-1`` is
+goal g's previous attempt (``PE_g`` starts at 0). Every update first multiplies all LPs by
+``decay``, then writes the attempted goal's new LP, then zeroes LPs below ``floor``.
 
 ``mode`` ``lp`` is the paper's interest model; ``random-goal`` and ``babbling`` are the
 baselines it is measured against (a uniformly random goal every iteration; a uniformly
@@ -14,32 +15,55 @@ from __future__ import annotations
 import numpy as np
 
 from agent.learner.config import InterestConfig
+from agent.learner.lp_rules import LP_RULES, Attempt
 
 
 class InterestModel:
     """Per-goal prediction-error history and learning progress, plus the choice rules of
-    ``config`` (the run's ``[interest]`` section)."""
+    ``config`` (the run's ``[interest]`` section).
 
-    def __init__(self, goals: int, config: InterestConfig | None = None) -> None:
+    ``code_scale`` divides PE and competence for the rules that read them (``windowed``,
+    ``competence``): the RMS norm of the goal codes (agent.learner.lp_rules.rms_code_norm),
+    set by the loop's caller before the run starts or resumes.
+    """
+
+    def __init__(self, goals: int, config: InterestConfig | None = None, code_scale: float = 1.0) -> None:
         self.goals = goals
         self.config = config or InterestConfig()
+        self.rule = LP_RULES[self.config.lp_rule]
+        self.code_scale = code_scale
         self.last_pe = np.zeros(goals)
         self.lp = np.zeros(goals)
         self.attempts = np.zeros(goals, dtype=np.int64)
+        self.window = self._empty_window()
 
-    def update(self, goal: int, pe: float) -> None:
-        """Record goal ``goal``'s new prediction error ``pe``."""
+    def _empty_window(self) -> np.ndarray:
+        """Per goal, the rule's signal of its last ``lp_window`` attempts, oldest first (NaN: none yet)."""
+        return np.full((self.goals, self.config.lp_window), np.nan)
+
+    def update(self, goal: int, pe: float, competence: float = 0.0) -> None:
+        """Record goal ``goal``'s new prediction error ``pe`` (and ``competence``, which only
+        the ``competence`` rule reads: see :meth:`observe`)."""
+        attempt = Attempt(abs(pe - self.last_pe[goal]), pe / self.code_scale, competence)
+        window = self.window[goal]
+        window[:-1] = window[1:]
+        window[-1] = self.rule.signal(attempt)
         self.lp *= self.config.decay
-        self.lp[goal] = np.tanh(self.config.gain * abs(pe - self.last_pe[goal]))
+        self.lp[goal] = np.tanh(self.config.gain * self.rule.progress(attempt, window[~np.isnan(window)]))
         self.lp[self.lp < self.config.floor] = 0.0
         self.last_pe[goal] = pe
         self.attempts[goal] += 1
 
-    def observe(self, goal: int, pe: float, random_command: bool) -> None:
-        """Goal ``goal``'s prediction error after a command: an :meth:`update`, unless the
-        command was random and ``lp_on_random_command`` is off (the authors' code)."""
+    def observe(
+        self, goal: int, pe: float, random_command: bool, seen_code: np.ndarray, goal_code: np.ndarray
+    ) -> None:
+        """Goal ``goal``'s prediction error after a command, and the code seen at the target
+        and the goal's (in the goal's modality): an :meth:`update` with competence
+        ``-||seen_code - goal_code|| / code_scale``, unless the command was random and
+        ``lp_on_random_command`` is off (the authors' code)."""
         if self.config.lp_on_random_command or not random_command:
-            self.update(goal, pe)
+            competence = -float(np.linalg.norm(seen_code - goal_code)) / self.code_scale
+            self.update(goal, pe, competence)
 
     def choose_goal(self, rng: np.random.Generator) -> tuple[int, bool]:
         """(goal, drawn at random): max LP, else uniform with probability ``p_random_goal``.
@@ -68,10 +92,18 @@ class InterestModel:
         return np.clip(noisy, 0.0, 1.0), False
 
     def state_dict(self) -> dict:
-        return {"last_pe": self.last_pe.copy(), "lp": self.lp.copy(), "attempts": self.attempts.copy()}
+        return {
+            "last_pe": self.last_pe.copy(),
+            "lp": self.lp.copy(),
+            "attempts": self.attempts.copy(),
+            "window": self.window.copy(),
+        }
 
     def load_state_dict(self, state: dict) -> None:
+        """Restore :meth:`state_dict`; a checkpoint from before the windows (the paper's rule
+        alone) starts them empty."""
         self.last_pe, self.lp, self.attempts = (np.array(state[k]) for k in ("last_pe", "lp", "attempts"))
+        self.window = np.array(state["window"]) if "window" in state else self._empty_window()
 
 
 def choose_goal_and_modality(

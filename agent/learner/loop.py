@@ -240,8 +240,10 @@ def run_iterations(
         log.seconds["encode"] += time.perf_counter() - encoded
         # 7. PE against the image seen at the target (or, as the authors did, the goal's code).
         pe = float(np.linalg.norm(predicted_code - pe_reference(goal_codes[goal], codes)[columns]))
-        # 8. The goal's learning progress is updated with PE.
-        interest.observe(goal * len(pairs) + modality, pe, command_random)
+        # 8. The goal's learning progress is updated with PE (and what was seen against the goal).
+        interest.observe(
+            goal * len(pairs) + modality, pe, command_random, codes[-1, columns], goal_codes[goal, columns]
+        )
         for part in parts:
             part.on_samples(Step(state.iteration, goal, modality, samples, codes))
         # 9-10. A fit of both models (of every modality) per batch of new samples, on the batch

@@ -32,6 +32,7 @@ from agent.checkpoint import (
 from agent.learner.evaluation import Targets
 from agent.learner.goals import choose_goals
 from agent.learner.loop import IterationObserver, Log, LoopState, new_state, run_iterations
+from agent.learner.lp_rules import rms_code_norm
 from agent.learner.motor import MotorSpace
 from agent.learner.online_cae import cae_from_state, random_cae
 from agent.learner.part_table import build_parts
@@ -263,6 +264,7 @@ def _prepare(config: RunConfig, sim: Simulator, progress: bool) -> tuple[CAE, Lo
     state = new_state(config)
     motor = MotorSpace(*sim.workspace_mm)
     targets, saved = make_targets(config, images, cae, state.rngs["setup"], motor, more_caes)
+    state.interest.code_scale = rms_code_norm(targets.goal_codes, len(config.modality.names))
     test_gray = images.gray[saved["test_index"]]
     inputs = PartInputs(cae, [cae, *more_caes], targets, saved["goal_gray"], test_gray, state.pairs)
     state.parts = build_parts(config, inputs)
