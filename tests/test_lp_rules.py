@@ -92,7 +92,8 @@ def test_competence_progress_leaves_a_goal_that_cannot_be_reached_which_the_pape
 
 
 def test_an_unknown_rule_or_a_window_below_2_is_refused_naming_the_key():
-    with pytest.raises(ValueError, match=r"interest\.lp_rule = 'slope'; choose one of paper, windowed, competence"):
+    refused = r"interest\.lp_rule = 'slope'; choose one of paper, windowed, competence"
+    with pytest.raises(ValueError, match=refused):
         with_overrides(RunConfig(), {"interest.lp_rule": "slope"})
     with pytest.raises(ValueError, match=r"interest\.lp_window = 1 is out of range; it must be >= 2"):
         InterestConfig(lp_window=1)
