@@ -6,6 +6,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from agent.checkpoint import load_checkpoint, save_torch
 from agent.learner.interest import InterestModel
 from agent.learner.lp_rules import LP_RULES, half_change, rms_code_norm, window_slope
 from agent.runs.config import InterestConfig, RunConfig, with_overrides
@@ -101,13 +102,15 @@ def test_an_unknown_rule_or_a_window_below_2_is_refused_naming_the_key():
 
 
 @pytest.mark.parametrize("rule", list(LP_RULES))
-def test_each_rule_resumes_exactly_from_its_state(rule: str):
+def test_each_rule_resumes_exactly_from_its_checkpointed_state(rule: str, tmp_path):
     config = InterestConfig(lp_rule=rule, lp_window=5, decay=0.9)
     inputs = np.random.default_rng(2).random((40, 3))
     whole, resumed = InterestModel(3, config, code_scale=1.5), InterestModel(3, config, code_scale=1.5)
+    path, kind = tmp_path / "checkpoint.pt", "lettuce-agent-run"
     for step, (goal, pe, distance) in enumerate(inputs):
         if step == 20:
-            resumed.load_state_dict(whole.state_dict())
+            save_torch(path, {"format": kind, "interest": whole.state_dict()})
+            resumed.load_state_dict(load_checkpoint(path, kind, "`lettuce-agent run`")["interest"])
         for model in (whole, resumed) if step >= 20 else (whole,):
             model.observe(int(goal * 3), float(pe), False, _seen(distance), GOAL_CODE)
     assert np.array_equal(whole.lp, resumed.lp) and whole.lp.any()
