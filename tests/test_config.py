@@ -78,3 +78,10 @@ def test_a_checkpoint_written_before_a_config_field_existed_matches_its_default(
     changed = with_overrides(config, {"goals.som_rate": 0.5})
     with pytest.raises(ValueError, match=r"goals.som_rate \(checkpoint 0.02, config.toml 0.5\)"):
         _check_same_config(older, changed, tmp_path)
+
+
+@pytest.mark.parametrize("key", ["interest.noise_sigma", "simulator.spacing_mm", "models.lr", "cae.online_lr"])
+@pytest.mark.parametrize("value", [float("inf"), float("nan")])
+def test_non_finite_values_are_refused_naming_the_key(key, value):
+    with pytest.raises(ValueError, match=rf"{key} = {value!r} is not a finite number"):
+        with_overrides(RunConfig(), {key: value})

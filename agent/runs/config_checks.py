@@ -2,10 +2,15 @@
 
 from __future__ import annotations
 
+import math
+
 
 def check_range(section: str, name: str, value: float, low: float, high: float = float("inf")) -> None:
+    """``low <= value <= high``, and ``value`` finite (inf and nan are never a setting)."""
+    bound = f">= {low:g}" if high == float("inf") else f"in [{low:g}, {high:g}]"
+    if not math.isfinite(value):
+        raise ValueError(f"{section}.{name} = {value!r} is not a finite number; it must be {bound}")
     if not low <= value <= high:
-        bound = f">= {low:g}" if high == float("inf") else f"in [{low:g}, {high:g}]"
         raise ValueError(f"{section}.{name} = {value!r} is out of range; it must be {bound}")
 
 
