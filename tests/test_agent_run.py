@@ -466,3 +466,33 @@ def test_a_log_pickled_by_an_earlier_release_gives_its_arrays(tmp_path):
     save_torch(tmp_path / "checkpoint.pt", {"format": CHECKPOINT_FORMAT, "log": earlier})
     arrays = load_run_checkpoint(tmp_path / "checkpoint.pt")["log"].arrays()
     assert arrays["it_goal"].tolist() == [3, 1] and arrays["it_pe"].tolist() == [0.5, 0.25]
+
+
+def _replace_images(path) -> None:
+    images = load_images(path)
+    np.savez(path, gray=images.gray[::-1].copy(), positions_mm=images.positions_mm)
+
+
+def _replace_cae(path) -> None:
+    saved = torch.load(path, weights_only=False)
+    for tensor in saved["model"].values():
+        tensor.mul_(0.9)
+    torch.save(saved, path)
+
+
+@pytest.mark.parametrize(
+    ("replace", "named"),
+    [(_replace_images, "images.npz"), (_replace_cae, "cae.pt")],
+)
+def test_resume_refuses_input_files_replaced_since_the_run_started(assets, tmp_path, replace, named):
+    inputs = tmp_path / "inputs"
+    shutil.copytree(assets, inputs)
+    run_dir = tmp_path / "run"
+    config = small_config(inputs, iterations=20, **{"loop.checkpoint_every": 10})
+    start_run(config, run_dir, progress=False)
+    (run_dir / "summary.json").unlink()  # as if killed after its last checkpoint
+    replace(inputs / ("images.npz" if named == "images.npz" else "cae/cae.pt"))
+    with pytest.raises(ValueError, match=f"{named} has changed since the run started") as error:
+        resume_run(run_dir, progress=False)
+    assert "lettuce-agent run" in str(error.value)
+    assert not (run_dir / "summary.json").exists()

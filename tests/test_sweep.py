@@ -251,3 +251,39 @@ def test_a_diverging_configuration_fails_alone_and_is_reported(assets, tmp_path)
     by_config = {Path(run).parent.name: outcome for run, outcome in outcomes.items()}
     assert by_config["mem_size-2_lr-0.0014"] == "ran"
     assert by_config["mem_size-2_lr-10.0"].startswith("failed: the models diverged by iteration")
+
+
+def test_a_sweep_whose_base_config_changed_is_refused_naming_the_key(assets, tmp_path):
+    base = tmp_path / "base.toml"
+    base.write_text("[models]\nlr = 0.002\n")
+    path = write_sweep(tmp_path / "based.toml", assets, iterations=10)
+    text = (
+        path.read_text()
+        .replace('base = "paper"', f'base = "{base}"')
+        .replace("seeds = [0, 1]", "seeds = [0]")
+    )
+    path.write_text(text.replace('"memory.mem_size" = [0, 2]', '"memory.mem_size" = [2]'))
+    out = tmp_path / "out"
+    assert run_sweep(load_sweep(path), out, workers=1, progress=False) == {
+        str(out / "mem_size-2" / "seed-0"): "ran"
+    }
+    base.write_text("[models]\nlr = 0.003\n")
+    record = (out / "sweep.json").read_bytes()
+    with pytest.raises(ValueError, match=r"models\.lr \(was 0\.002, now 0\.003\)") as error:
+        run_sweep(load_sweep(path), out, workers=1, progress=False)
+    assert str(base) in str(error.value) and "another -o" in str(error.value)
+    assert (out / "sweep.json").read_bytes() == record
+
+
+def test_local_ray_listens_on_loopback_only():
+    import psutil
+
+    from lettuce_mj.workers import ray_session
+
+    with ray_session(None):
+        pids = {os.getpid(), *(p.pid for p in psutil.Process().children(recursive=True))}
+        listening = [
+            c for c in psutil.net_connections("inet") if c.status == psutil.CONN_LISTEN and c.pid in pids
+        ]
+    assert len(listening) >= 2  # at least the GCS and the raylet
+    assert {c.laddr.ip for c in listening} == {"127.0.0.1"}, listening

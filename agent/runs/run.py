@@ -4,6 +4,7 @@ A run directory holds::
 
     config.toml      the resolved config (``lettuce-agent run --config`` reads it back)
     setup.npz        goal indices, images, codes and positions; test positions and codes
+    inputs.json      the digests of the CAE checkpoint and image set (resume refuses others)
     metrics.npz      columnar metrics (see :meth:`agent.learner.loop.Log.arrays`), at each checkpoint
     checkpoint.pt    models, optimisers, memory, interest, RNG states, log (atomic, periodic)
     summary.json     written when the run finishes
@@ -40,7 +41,9 @@ from agent.runs.checkpoint import (
     save_torch,
 )
 from agent.runs.config import RunConfig, load_config, to_dict, to_toml
+from agent.runs.config_diff import config_differences
 from agent.runs.data import ImageSet
+from agent.runs.input_digests import check_inputs, record_inputs
 from agent.runs.modality_inputs import modality_codes, modality_setup
 from agent.runs.provenance import provenance
 from agent.runs.run_inputs import cae_preset, image_set, make_simulator, modality_caes
@@ -139,6 +142,7 @@ def _start_run(config: RunConfig, out_dir: Path, progress: bool, rerun: RerunOpt
     try:
         cae, state, targets, saved, origin = _prepare(config, sim, progress)
         save_npz(out_dir / run_files.SETUP, saved)
+        record_inputs(out_dir, origin)
         atomic_write(out_dir / run_files.CONFIG, lambda file: file.write(to_toml(config).encode()))
         return _continue(config, out_dir, sim, cae, targets, state, origin, progress, rerun)
     finally:
@@ -187,6 +191,7 @@ def _resume_run(out_dir: Path, progress: bool, rerun: RerunOptions | None) -> di
     sim = make_simulator(config.simulator, channels=config.modality.channels)
     try:
         cae, state, targets, _, origin = _prepare(config, sim, progress)
+        check_inputs(out_dir, config, origin)
         if saved is not None:
             _restore(state, saved, checkpoint)
             sim.render_at(*saved["position_mm"])  # put the camera back where the run left it
@@ -207,13 +212,6 @@ def _restore(state: LoopState, saved: dict, checkpoint: Path) -> None:
         ) from error
 
 
-def _flat(values: dict, prefix: str = "") -> dict:
-    flat = {}
-    for key, value in values.items():
-        flat |= _flat(value, f"{prefix}{key}.") if isinstance(value, dict) else {f"{prefix}{key}": value}
-    return flat
-
-
 def _check_same_config(saved: dict | None, config: RunConfig, out_dir: Path) -> None:
     """Refuse to resume when config.toml is not the config the checkpoint was written with."""
     if saved is None:
@@ -221,14 +219,9 @@ def _check_same_config(saved: dict | None, config: RunConfig, out_dir: Path) -> 
             f"{out_dir}/checkpoint.pt records no config (written by an older version); "
             f"start the run again with `lettuce-agent run`"
         )
-    before, now = _flat(saved), _flat(to_dict(config))
-    # A field added since the checkpoint was written is the same config if it has its default.
-    defaults = _flat(to_dict(RunConfig()))
-    before |= {key: defaults[key] for key in now.keys() - before.keys() if key in defaults}
     differing = [
-        f"{key} (checkpoint {before.get(key, 'absent')!r}, config.toml {now.get(key, 'absent')!r})"
-        for key in sorted(set(before) | set(now))
-        if before.get(key) != now.get(key)
+        f"{key} (checkpoint {before!r}, config.toml {now!r})"
+        for key, before, now in config_differences(saved, config)
     ]
     if differing:
         raise ValueError(

@@ -31,7 +31,8 @@ from typing import Any
 from tqdm import tqdm
 
 from agent.runs.checkpoint import save_json
-from agent.runs.config import RunConfig, load_config, resolve_config_path, with_overrides
+from agent.runs.config import RunConfig, load_config, resolve_config_path, to_dict, with_overrides
+from agent.runs.config_diff import config_differences
 from agent.runs.run import configure_torch, resume_run, start_run
 from agent.runs.run_files import run_status
 from lettuce_mj.workers import process_map, ray_map  # stdlib only (Ray imported when used)
@@ -139,12 +140,17 @@ def grid_points(spec: SweepSpec) -> Iterator[dict[str, Any]]:
         yield dict(zip(keys, values, strict=True))
 
 
+def base_config(spec: SweepSpec) -> RunConfig:
+    """The sweep's base config with its ``[set]`` overrides: what every run starts from."""
+    return load_config(resolve_config_path(spec.base), spec.overrides)
+
+
 def plan(spec: SweepSpec, out_dir: Path) -> list[PlannedRun]:
     """Every run of the sweep, seed by seed, configurations in grid order within a seed.
 
     Seeds outermost: a sweep stopped part way has every configuration at its first seeds,
     which is what a report can compare."""
-    base = load_config(resolve_config_path(spec.base), spec.overrides)
+    base = base_config(spec)
     points = list(grid_points(spec))
     names = [config_name(point) for point in points]
     if len(set(names)) != len(names):
@@ -178,16 +184,34 @@ def execute(run: PlannedRun) -> str:
 
 
 def prepare_sweep_dir(spec: SweepSpec, out_dir: Path) -> None:
-    """Write ``sweep.json``, or check that an existing one describes this same sweep."""
+    """Write ``sweep.json`` (the sweep and its resolved base config), or check that an existing
+    one describes this same sweep on the same base config."""
     record = out_dir / "sweep.json"
+    base = base_config(spec)
     if record.exists():
         if load_sweep_record(out_dir) != spec:
             raise ValueError(
                 f"{out_dir} holds a different sweep ({record}); use the same sweep file or another -o"
             )
+        _check_same_base(json.loads(record.read_text()).get("base_config"), base, spec, out_dir)
     elif out_dir.exists() and any(out_dir.iterdir()):
         raise FileExistsError(f"{out_dir} is not empty and holds no sweep.json; choose an empty or new -o")
-    save_json(record, {"format": SWEEP_FORMAT, "sweep": spec.to_json()})
+    save_json(record, {"format": SWEEP_FORMAT, "sweep": spec.to_json(), "base_config": to_dict(base)})
+
+
+def _check_same_base(recorded: dict | None, base: RunConfig, spec: SweepSpec, out_dir: Path) -> None:
+    """Refuse a base config that changed since the sweep began: its runs would mix two configs
+    (a sweep.json written before base configs were recorded is not checked)."""
+    if recorded is None:
+        return
+    differing = [
+        f"{key} (was {before!r}, now {now!r})" for key, before, now in config_differences(recorded, base)
+    ]
+    if differing:
+        raise ValueError(
+            f"the base config {spec.base} of the sweep in {out_dir} has changed since it began: "
+            f"{'; '.join(differing)}. Restore it, or run the changed sweep into another -o"
+        )
 
 
 def load_sweep_record(out_dir: Path) -> SweepSpec:
