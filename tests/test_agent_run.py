@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import shutil
+import subprocess
 import sys
 import time
 
@@ -496,3 +497,17 @@ def test_resume_refuses_input_files_replaced_since_the_run_started(assets, tmp_p
         resume_run(run_dir, progress=False)
     assert "lettuce-agent run" in str(error.value)
     assert not (run_dir / "summary.json").exists()
+
+
+def test_provenance_records_the_cpu_and_torch_s_kernels_and_threads(reference_run):
+    import json
+
+    cpu = json.loads((reference_run / "summary.json").read_text())["provenance"]["cpu"]
+    lscpu = subprocess.run(["lscpu"], capture_output=True, text=True, check=True).stdout
+    model = next(
+        line.split(":", 1)[1].strip() for line in lscpu.splitlines() if line.startswith("Model name")
+    )
+    assert cpu["model"] == model and cpu["logical_cores"] > 0
+    assert cpu["torch_capability"] == torch.backends.cpu.get_cpu_capability()
+    assert cpu["torch_threads"] == RunConfig().loop.threads
+    assert cpu["mkl"] is None or cpu["mkl"].startswith("20")

@@ -80,7 +80,9 @@ def test_a_checkpoint_written_before_a_config_field_existed_matches_its_default(
         _check_same_config(older, changed, tmp_path)
 
 
-@pytest.mark.parametrize("key", ["interest.noise_sigma", "simulator.spacing_mm", "models.lr", "cae.online_lr"])
+@pytest.mark.parametrize(
+    "key", ["interest.noise_sigma", "simulator.spacing_mm", "models.lr", "cae.online_lr"]
+)
 @pytest.mark.parametrize("value", [float("inf"), float("nan")])
 def test_non_finite_values_are_refused_naming_the_key(key, value):
     with pytest.raises(ValueError, match=rf"{key} = {value!r} is not a finite number"):
