@@ -30,9 +30,9 @@ def atomic_write(path: str | Path, write: Callable[[IO[bytes]], Any]) -> Path:
     rename it over ``path``.
 
     ``path`` holds either its old content or the complete new one; on an error the
-    temporary file is removed and ``path`` is untouched. The file gets the permissions
-    of any new file under the current umask (mkstemp alone would make it 0600, which the
-    other nodes of a cluster sharing the folder could not read).
+    temporary file is removed and ``path`` is untouched (an OSError names ``path``). The file
+    gets the permissions of any new file under the current umask (mkstemp alone would make it
+    0600, which the other nodes of a cluster sharing the folder could not read).
     """
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
@@ -44,8 +44,10 @@ def atomic_write(path: str | Path, write: Callable[[IO[bytes]], Any]) -> Path:
             stream.flush()
             os.fsync(stream.fileno())
         os.replace(temporary, path)
-    except BaseException:
+    except BaseException as error:
         Path(temporary).unlink(missing_ok=True)
+        if isinstance(error, OSError) and error.filename is None:
+            error.filename = str(path)  # a full disk names the file it could not write
         raise
     return path
 

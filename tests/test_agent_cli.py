@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import errno
+import os
 import re
 import sys
 
@@ -175,3 +177,52 @@ def test_both_tools_print_the_package_version(tool):
         text=True,
     )
     assert result.returncode == 0 and result.stdout.strip() == f"lettuce-mj {version('lettuce-mj')}"
+
+
+class _FullDisk:
+    """A file whose writes fail as on a full disk (the first block goes through)."""
+
+    def __init__(self, stream) -> None:
+        self.stream, self.written = stream, 0
+
+    def write(self, data) -> int:
+        self.written += len(data)
+        if self.written > 512:
+            raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
+        return self.stream.write(data)
+
+    def __getattr__(self, name):
+        return getattr(self.stream, name)
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.stream.close()
+
+
+def test_a_full_disk_while_checkpointing_is_the_one_line_of_any_full_disk(monkeypatch, capsys, inputs):
+    real_fdopen = os.fdopen
+
+    def fdopen(fd, *args, **kwargs):
+        stream = real_fdopen(fd, *args, **kwargs)
+        return _FullDisk(stream) if ".checkpoint.pt." in os.readlink(f"/proc/self/fd/{fd}") else stream
+
+    monkeypatch.setattr(os, "fdopen", fdopen)
+    out = inputs / "run"
+    args = ["--images", str(inputs / "images.npz"), "--cae", str(inputs / "fast.pt"), "--iterations", "20"]
+    settings = [
+        "simulator.kind=live",
+        "simulator.spacing_mm=100",
+        "loop.checkpoint_every=10",
+        "data.test_size=20",
+    ]
+    code, error = lettuce_agent(
+        monkeypatch, capsys, "run", "-o", str(out), "-q", *args, *(f"--set={s}" for s in settings)
+    )
+    assert code == 2 and len(error.strip().splitlines()) == 1, error
+    assert error.strip() == (
+        f"error: cannot write {out / 'checkpoint.pt'}: No space left on device; "
+        "free some space or write elsewhere"
+    )
+    assert not (out / "checkpoint.pt").exists() and not list(out.glob("*.tmp"))

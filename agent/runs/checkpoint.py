@@ -26,7 +26,11 @@ __all__ = [
 
 
 def save_torch(path: Path, obj: Any) -> None:
-    atomic_write(path, lambda file: torch.save(obj, file))
+    """``obj`` serialised in memory, then written: a full disk is then an OSError naming
+    ``path`` (torch writing to the file itself would report only an ``unexpected pos``)."""
+    buffer = io.BytesIO()
+    torch.save(obj, buffer)
+    atomic_write(path, lambda file: file.write(buffer.getbuffer()))
 
 
 def save_json(path: Path, obj: Any) -> None:
