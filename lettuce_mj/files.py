@@ -19,6 +19,11 @@ class LockedError(ValueError):
     """Another process holds the lock of a store or run directory."""
 
 
+class LockedByParentError(ValueError):
+    """This process's parent holds the lock this process needs, and waits for this process:
+    waiting (or retrying) would never end."""
+
+
 def _umask() -> int:
     mask = os.umask(0)
     os.umask(mask)
@@ -66,23 +71,33 @@ def exclusive_lock(target: str | Path, what: str, wait: bool = False) -> Iterato
     host, or, with ``wait`` (caches that another process may be filling), waits for the
     holder to finish. The lock is an ``flock`` on :func:`lock_path`: the kernel drops it when
     its holder exits, even by SIGKILL, so a crash never leaves a stale lock behind. It is
-    per open file, so a process must not take the same lock twice.
+    per open file, so a process must not take the same lock twice. A lock held by this
+    process's own parent raises :class:`LockedByParentError` (the parent waits for this
+    process, e.g. a pool's worker, which would otherwise wait forever).
     """
     path = lock_path(target)
     path.parent.mkdir(parents=True, exist_ok=True)
     with open(path, "a+") as stream:
         try:
-            fcntl.flock(stream, fcntl.LOCK_EX if wait else fcntl.LOCK_EX | fcntl.LOCK_NB)
+            fcntl.flock(stream, fcntl.LOCK_EX | fcntl.LOCK_NB)
         except BlockingIOError:
             stream.seek(0)
             holder = stream.read().strip() or "an unknown process"
-            raise LockedError(
-                f"{what} {target} is in use by {holder}; wait for it to finish or stop it "
-                f"(the lock is {path})"
-            ) from None
+            if holder == _holder(os.getppid()):
+                raise LockedByParentError(
+                    f"{what} {target} is held by this process's parent ({holder}), which waits for "
+                    "this process: a worker it spawned re-ran the script that started it. Put the "
+                    'script\'s code under `if __name__ == "__main__":`'
+                ) from None
+            if not wait:
+                raise LockedError(
+                    f"{what} {target} is in use by {holder}; wait for it to finish or stop it "
+                    f"(the lock is {path})"
+                ) from None
+            fcntl.flock(stream, fcntl.LOCK_EX)
         stream.seek(0)
         stream.truncate()
-        stream.write(f"process {os.getpid()} on {socket.gethostname()}")
+        stream.write(_holder(os.getpid()))
         stream.flush()
         try:
             yield
@@ -90,6 +105,11 @@ def exclusive_lock(target: str | Path, what: str, wait: bool = False) -> Iterato
             stream.seek(0)
             stream.truncate()
             fcntl.flock(stream, fcntl.LOCK_UN)
+
+
+def _holder(pid: int) -> str:
+    """What a lock file says of the process ``pid`` of this host while it holds the lock."""
+    return f"process {pid} on {socket.gethostname()}"
 
 
 def arrays_sha256(*arrays: np.ndarray) -> str:

@@ -93,7 +93,8 @@ def ray_session(address: str | None) -> Iterator[None]:
             _check_reachable(address)
             ray.init(address=address, log_to_driver=False)
         else:
-            ray.init(num_cpus=os.cpu_count(), include_dashboard=False, log_to_driver=False)
+            with _loopback_node():
+                ray.init(num_cpus=os.cpu_count(), include_dashboard=False, log_to_driver=False)
     except (ConnectionError, OSError, RuntimeError, ValueError) as error:
         raise RuntimeError(
             f"cannot reach a Ray cluster at {address!r} ({error}); start one with "
@@ -104,6 +105,25 @@ def ray_session(address: str | None) -> Iterator[None]:
         yield
     finally:
         ray.shutdown()
+
+
+@contextmanager
+def _loopback_node() -> Iterator[None]:
+    """Ray started meanwhile listens on 127.0.0.1 alone.
+
+    Ray's servers (GCS, raylet, workers, agents) listen on loopback only when the node's
+    address is 127.0.0.1, and ``ray.init`` takes that address only where Ray clusters are
+    off (``ray_constants.ENABLE_RAY_CLUSTER``, false on Windows and macOS); on Linux it would
+    take the address of the default route and listen on every interface.
+    """
+    from ray._private import ray_constants
+
+    enabled = ray_constants.ENABLE_RAY_CLUSTER
+    ray_constants.ENABLE_RAY_CLUSTER = False
+    try:
+        yield
+    finally:
+        ray_constants.ENABLE_RAY_CLUSTER = enabled
 
 
 def _check_reachable(address: str, timeout_s: float = 5.0) -> None:

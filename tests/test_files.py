@@ -38,3 +38,37 @@ def test_a_failed_write_leaves_the_old_file(tmp_path):
     with pytest.raises(OSError, match="disk full"):
         atomic_write(path, failing)
     assert path.read_bytes() == b"old" and not list(tmp_path.glob(".*.tmp"))
+
+
+UNGUARDED_SCRIPT = """
+import tempfile
+
+from agent.runs.config import RunConfig, with_overrides
+from agent.runs.run import start_run
+
+config = with_overrides(
+    RunConfig(), {{"simulator.layout": {layout!r}, "simulator.scan_spacing_mm": 100.0, "iterations": 5}}
+)
+start_run(config, tempfile.mkdtemp(dir={runs!r}), progress=False)
+"""
+
+
+@pytest.mark.skipif((os.cpu_count() or 1) < 2, reason="a scan on one core spawns no workers")
+def test_a_script_without_a_main_guard_ends_with_a_clear_message_on_a_cold_cache(tmp_path):
+    """The scan's spawned workers re-run such a script (here into a run folder of their own)
+    and would wait forever for the scan store's lock, which their own parent holds."""
+    import subprocess
+    import sys
+
+    from lettuce_mj.beds.layout import save_layout
+    from lettuce_mj.beds.layout_generators import grid_layout
+
+    layout = save_layout(grid_layout(3, columns=2, rows=1, spacing_mm=200.0), tmp_path / "bed.json")
+    script = tmp_path / "unguarded.py"
+    script.write_text(UNGUARDED_SCRIPT.format(layout=str(layout), runs=str(tmp_path)))
+    env = os.environ | {"LETTUCE_MJ_CACHE": str(tmp_path / "cache")}
+    result = subprocess.run(
+        [sys.executable, str(script)], cwd=tmp_path, env=env, capture_output=True, text=True, timeout=120
+    )
+    assert result.returncode != 0
+    assert 'if __name__ == "__main__":' in result.stderr, result.stderr[-3000:]

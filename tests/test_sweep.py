@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import ipaddress
 import json
 import os
 import signal
@@ -286,4 +287,24 @@ def test_local_ray_listens_on_loopback_only():
             c for c in psutil.net_connections("inet") if c.status == psutil.CONN_LISTEN and c.pid in pids
         ]
     assert len(listening) >= 2  # at least the GCS and the raylet
-    assert {c.laddr.ip for c in listening} == {"127.0.0.1"}, listening
+    for address in (ipaddress.ip_address(c.laddr.ip) for c in listening):
+        assert (getattr(address, "ipv4_mapped", None) or address).is_loopback, listening
+
+
+def test_report_writes_only_under_its_output_folder(pool_sweep, tmp_path):
+    import shutil
+
+    sweep = tmp_path / "sweep"
+    shutil.copytree(pool_sweep / "pool", sweep, ignore=shutil.ignore_patterns("figures"))
+    before = sorted((str(p), p.stat().st_mtime_ns) for p in sweep.rglob("*"))
+    folders = [sweep, *(p for p in sweep.rglob("*") if p.is_dir())]
+    for folder in folders:
+        folder.chmod(0o555)  # read-only (for a user other than root)
+    try:
+        written = write_report(sweep, tmp_path / "report")
+    finally:
+        for folder in folders:
+            folder.chmod(0o755)
+    assert sorted((str(p), p.stat().st_mtime_ns) for p in sweep.rglob("*")) == before
+    assert all(Path(p).parent == tmp_path / "report" for p in written["figures"])
+    assert (tmp_path / "report" / "with_memory_explored.png").stat().st_size > 5000

@@ -212,28 +212,31 @@ def _run_cae(run_dir: Path) -> CAE | None:
     return load_cae(path) if path.is_file() else None
 
 
-def run_figures(run_dir: Path) -> list[Path]:
-    """Draw every figure of a run into ``run_dir/figures``; returns their paths."""
+def run_figures(run_dir: Path, out: Path | None = None, prefix: str = "") -> list[Path]:
+    """Draw every figure of a run into ``out`` (default ``run_dir/figures``), each file name
+    after ``prefix``; returns their paths. Nothing is written into ``run_dir`` unless ``out``
+    is in it."""
     run_dir = Path(run_dir)
     remedy = f"is {run_dir} a run directory? Resume or rerun the run to rewrite it"
     metrics, setup = (
         load_npz(run_dir / run_files.METRICS, remedy),
         load_npz(run_dir / run_files.SETUP, remedy),
     )
-    out = run_dir / "figures"
+    out = run_dir / run_files.FIGURES if out is None else Path(out)
     paths = [
-        out / name for name in ("explored.png", "goal_predictions.png", "learning_progress.png", "mse.png")
+        out / f"{prefix}{name}"
+        for name in ("explored.png", "goal_predictions.png", "learning_progress.png", "mse.png")
     ]
     explored_positions(metrics, setup, paths[0])
     goal_predictions(metrics, setup, paths[1])
     learning_progress(metrics, paths[2])
     mse_curves(metrics, setup, paths[3])
     if "eval_cae_test_loss" in metrics:
-        paths.append(out / "online_cae.png")
+        paths.append(out / f"{prefix}online_cae.png")
         online_cae_losses(metrics, paths[-1])
     if "eval_som_code" in metrics:
         cae = _run_cae(run_dir)
         decoded = cae.decode(metrics["eval_som_code"][-1]) if cae is not None else None
-        paths.append(out / "moving_goals.png")
+        paths.append(out / f"{prefix}moving_goals.png")
         moving_goals(metrics, setup, decoded, paths[-1])
     return paths

@@ -14,7 +14,6 @@ from __future__ import annotations
 import csv
 import io
 import json
-import shutil
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -382,8 +381,6 @@ def write_report(out_dir: Path, report_dir: Path) -> dict:
         ("online_cae", online_cae),
     ):
         if chosen:
-            for drawn in figures.run_figures(chosen[0].run_dirs[0]):
-                written.append(report_dir / f"{tag}_{drawn.name}")
-                shutil.copyfile(drawn, written[-1])
+            written += figures.run_figures(chosen[0].run_dirs[0], report_dir, f"{tag}_")
     figures_written = [str(p) for p in written]
     return {"rows": rows, "comparisons": tests, "modalities": per_modality, "figures": figures_written}
