@@ -95,6 +95,10 @@ def ray_session(address: str | None) -> Iterator[None]:
         else:
             with _loopback_node():
                 ray.init(num_cpus=os.cpu_count(), include_dashboard=False, log_to_driver=False)
+    except ray.exceptions.AuthenticationError as error:
+        raise RuntimeError(
+            f"the Ray cluster at {address!r} refused this client's authentication: {error}"
+        ) from error
     except (ConnectionError, OSError, RuntimeError, ValueError) as error:
         raise RuntimeError(
             f"cannot reach a Ray cluster at {address!r} ({error}); start one with "

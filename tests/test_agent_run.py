@@ -427,7 +427,9 @@ def test_a_simulator_whose_images_the_cae_cannot_take_is_refused_before_anything
 
     grid = np.array([(x, y) for y in (0.0, 750.0) for x in (0.0, 750.0)])
     small = GridImages(grid, {"gray": np.zeros((4, 32, 32), np.uint8)})
-    monkeypatch.setattr("agent.runs.run.make_simulator", lambda _config, **_: ReplaySimulator(small))
+    monkeypatch.setattr(
+        "agent.runs.shipped_inputs.make_simulator", lambda _config, **_: ReplaySimulator(small)
+    )
     with pytest.raises(ValueError, match=r"gray images are 32x32; the CAE takes 64x64: .*--gray-size 64"):
         start_run(small_config(assets), tmp_path / "run", progress=False)
     assert not (tmp_path / "run" / "setup.npz").exists()

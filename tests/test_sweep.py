@@ -308,3 +308,77 @@ def test_report_writes_only_under_its_output_folder(pool_sweep, tmp_path):
     assert sorted((str(p), p.stat().st_mtime_ns) for p in sweep.rglob("*")) == before
     assert all(Path(p).parent == tmp_path / "report" for p in written["figures"])
     assert (tmp_path / "report" / "with_memory_explored.png").stat().st_size > 5000
+
+
+def test_ray_is_reached_before_any_input_is_prepared(pool_sweep, tmp_path, monkeypatch):
+    prepared = []
+    monkeypatch.setattr("agent.runs.sweep.prepare_shared_inputs", prepared.append)
+    with pytest.raises(RuntimeError, match="cannot reach a Ray cluster"):
+        run_sweep(
+            load_sweep(pool_sweep / "tiny.toml"), tmp_path / "r", ray_address="127.0.0.1:1", use_ray=True
+        )
+    assert prepared == []
+
+
+@pytest.fixture(scope="module")
+def cluster():
+    from ray_cluster import two_node_cluster
+
+    with two_node_cluster() as found:
+        yield found
+
+
+def sweep_on(address: str, sweep_file: Path, out: Path, driver_home: Path) -> subprocess.CompletedProcess:
+    """``lettuce-agent sweep --ray-address`` from a driver with a HOME and cache of its own."""
+    env = os.environ | {"HOME": str(driver_home), "LETTUCE_MJ_CACHE": str(driver_home / "cache")}
+    command = [sys.executable, "-c", "from agent.cli.main import main; main()", "sweep", str(sweep_file)]
+    return subprocess.run(
+        [*command, "-o", str(out), "--ray-address", address, "-q"],
+        env=env,
+        cwd=driver_home,
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
+
+
+def test_a_cluster_refusing_the_client_s_token_is_named_an_authentication_error(assets, cluster, tmp_path):
+    from ray_cluster import home
+
+    address, _, _ = cluster
+    sweep_file = write_sweep(tmp_path / "tiny.toml", assets)
+    result = sweep_on(address, sweep_file, tmp_path / "out", home(tmp_path, "driver", token=None))
+    assert result.returncode == 3, result.stderr[-3000:]
+    error = result.stderr.strip().splitlines()
+    assert len(error) == 1 and error[0].startswith(
+        f"error: the Ray cluster at '{address}' refused this client's authentication"
+    ), result.stderr[-3000:]
+    assert "auth_token" in error[0] and "ray start --head" not in error[0]
+
+
+def test_a_sweep_on_nodes_sharing_no_files_lands_whole_in_the_driver_s_folder(
+    assets, pool_sweep, cluster, tmp_path
+):
+    import hashlib
+
+    from ray_cluster import home
+
+    address, root, token = cluster
+    out = tmp_path / "out"
+    result = sweep_on(address, pool_sweep / "tiny.toml", out, home(tmp_path, "driver", token))
+    assert result.returncode == 0, result.stderr[-3000:]
+    runs = run_dirs(out)
+    assert [p.relative_to(out) for p in runs] == [
+        p.relative_to(pool_sweep / "pool") for p in run_dirs(pool_sweep / "pool")
+    ]
+    shipped = root / "node" / "cache" / "agent" / "shipped"
+    cae_sha256 = hashlib.sha256((assets / "cae" / "cae.pt").read_bytes()).hexdigest()
+    for run_dir in runs:
+        cae = json.loads((run_dir / "summary.json").read_text())["provenance"]["cae_checkpoint"]
+        assert Path(cae["path"]).is_relative_to(shipped) and cae["sha256"] == cae_sha256  # read on the node
+        reference = metrics(pool_sweep / "pool" / run_dir.relative_to(out))
+        for key, values in metrics(run_dir).items():
+            np.testing.assert_array_equal(values, reference[key], err_msg=key)
+    assert not list((root / "node").rglob("config.toml"))  # no run stays behind on the node
+    written = write_report(out, tmp_path / "report")
+    assert (tmp_path / "report" / "summary.md").is_file() and len(written["figures"]) >= 3

@@ -46,12 +46,14 @@ from agent.runs.data import ImageSet
 from agent.runs.input_digests import check_inputs, record_inputs
 from agent.runs.modality_inputs import modality_codes, modality_setup
 from agent.runs.provenance import provenance
-from agent.runs.run_inputs import cae_preset, image_set, make_simulator, modality_caes
+from agent.runs.run_inputs import cae_preset
+from agent.runs.shipped_inputs import LocalInputs, RunInputs
 
 if TYPE_CHECKING:
     from agent.recording import RerunOptions
 
 CHECKPOINT_FORMAT = "lettuce-agent-run"
+LOCAL_INPUTS = LocalInputs()
 
 
 def _is_run_file(name: str) -> bool:
@@ -112,18 +114,25 @@ def configure_torch(config: RunConfig) -> None:
 
 
 def start_run(
-    config: RunConfig, out_dir: Path, progress: bool = True, rerun: RerunOptions | None = None
+    config: RunConfig,
+    out_dir: Path,
+    progress: bool = True,
+    rerun: RerunOptions | None = None,
+    inputs: RunInputs = LOCAL_INPUTS,
 ) -> dict:
     """A new run in ``out_dir`` (which must not hold a run yet); returns the summary.
 
-    ``rerun`` (optional) records the run to rerun as it goes (see agent.recording).
+    ``rerun`` (optional) records the run to rerun as it goes (see agent.recording); ``inputs``:
+    where the simulator, image set and CAEs come from (another node's, shipped here).
     """
     out_dir = Path(out_dir)
     with exclusive_lock(out_dir, "run directory"):
-        return _start_run(config, out_dir, progress, rerun)
+        return _start_run(config, out_dir, progress, rerun, inputs)
 
 
-def _start_run(config: RunConfig, out_dir: Path, progress: bool, rerun: RerunOptions | None) -> dict:
+def _start_run(
+    config: RunConfig, out_dir: Path, progress: bool, rerun: RerunOptions | None, inputs: RunInputs
+) -> dict:
     foreign = (
         sorted(p.name for p in out_dir.iterdir() if not _is_run_file(p.name)) if out_dir.is_dir() else []
     )
@@ -138,9 +147,9 @@ def _start_run(config: RunConfig, out_dir: Path, progress: bool, rerun: RerunOpt
             "or choose another -o"
         )
     configure_torch(config)
-    sim = make_simulator(config.simulator, channels=config.modality.channels)
+    sim = inputs.simulator(config)
     try:
-        cae, state, targets, saved, origin = _prepare(config, sim, progress)
+        cae, state, targets, saved, origin = _prepare(config, sim, progress, inputs)
         save_npz(out_dir / run_files.SETUP, saved)
         record_inputs(out_dir, origin)
         atomic_write(out_dir / run_files.CONFIG, lambda file: file.write(to_toml(config).encode()))
@@ -149,11 +158,13 @@ def _start_run(config: RunConfig, out_dir: Path, progress: bool, rerun: RerunOpt
         sim.close()
 
 
-def resume_run(out_dir: Path, progress: bool = True, rerun: RerunOptions | None = None) -> dict:
+def resume_run(
+    out_dir: Path, progress: bool = True, rerun: RerunOptions | None = None, inputs: RunInputs = LOCAL_INPUTS
+) -> dict:
     """Continue the run in ``out_dir`` from its last checkpoint (or from the start)."""
     out_dir = Path(out_dir)
     with exclusive_lock(out_dir, "run directory"):
-        return _resume_run(out_dir, progress, rerun)
+        return _resume_run(out_dir, progress, rerun, inputs)
 
 
 def load_run_checkpoint(path: Path) -> dict:
@@ -170,7 +181,7 @@ def online_cae_of(run_dir: Path) -> CAE:
     return cae_from_state(state["online_cae"])
 
 
-def _resume_run(out_dir: Path, progress: bool, rerun: RerunOptions | None) -> dict:
+def _resume_run(out_dir: Path, progress: bool, rerun: RerunOptions | None, inputs: RunInputs) -> dict:
     if not (out_dir / run_files.CONFIG).exists():
         raise FileNotFoundError(
             f"{out_dir} holds no run (no config.toml); start one with `lettuce-agent run`"
@@ -188,9 +199,9 @@ def _resume_run(out_dir: Path, progress: bool, rerun: RerunOptions | None) -> di
         saved = load_run_checkpoint(checkpoint)
         _check_same_config(saved.get("config"), config, out_dir)
     configure_torch(config)
-    sim = make_simulator(config.simulator, channels=config.modality.channels)
+    sim = inputs.simulator(config)
     try:
-        cae, state, targets, _, origin = _prepare(config, sim, progress)
+        cae, state, targets, _, origin = _prepare(config, sim, progress, inputs)
         check_inputs(out_dir, config, origin)
         if saved is not None:
             _restore(state, saved, checkpoint)
@@ -230,7 +241,9 @@ def _check_same_config(saved: dict | None, config: RunConfig, out_dir: Path) -> 
         )
 
 
-def _prepare(config: RunConfig, sim: Simulator, progress: bool) -> tuple[CAE, LoopState, Targets, dict, dict]:
+def _prepare(
+    config: RunConfig, sim: Simulator, progress: bool, inputs: RunInputs
+) -> tuple[CAE, LoopState, Targets, dict, dict]:
     """The CAE, a fresh loop state, the goals and test set (and the arrays to save), and the
     provenance of the inputs: the same for a start and a resume."""
     if tuple(sim.gray_shape) != (IMAGE_SIZE, IMAGE_SIZE):
@@ -239,12 +252,12 @@ def _prepare(config: RunConfig, sim: Simulator, progress: bool) -> tuple[CAE, Lo
             f"{IMAGE_SIZE}x{IMAGE_SIZE}: replay a store scanned with "
             f"`lettuce-mj scan run --gray-size {IMAGE_SIZE}`"
         )
-    images = image_set(config, sim, progress)
+    images = inputs.images(config, sim, progress)
     sim.render_at(0.0, 0.0)  # home: rendering the image set on first use moved the camera
     if config.cae.start == "random":  # gray only (checked in the config)
         cae, more_caes = random_cae(cae_preset(config), config.seed), []
     else:
-        cae, *more_caes = modality_caes(config, images, progress)
+        cae, *more_caes = inputs.caes(config, images, progress)
     state = new_state(config)
     motor = MotorSpace(*sim.workspace_mm)
     targets, saved = make_targets(config, images, cae, state.rngs["setup"], motor, more_caes)

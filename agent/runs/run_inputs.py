@@ -28,10 +28,14 @@ def cache_dir() -> Path:
 
 
 def _replay(config: SimulatorConfig, progress: bool, channels: tuple[str, ...]) -> Simulator:
+    return replay_simulator(replay_dataset(config, progress, channels), config, channels)
+
+
+def replay_simulator(path: Path, config: SimulatorConfig, channels: tuple[str, ...]) -> Simulator:
+    """The replay of the grid recorded at ``path`` (a scan store or an image set file)."""
     from lettuce_mj.datasets.grid import GridImages
     from lettuce_mj.datasets.replay import ReplaySimulator
 
-    path = replay_dataset(config, progress, channels)
     if path.is_file():  # an image set of ours (.npz), held in memory
         images = load_images(path)
         source = GridImages(images.positions_mm, images.channels())
@@ -150,18 +154,28 @@ def scene_key(config: SimulatorConfig) -> str:
     return f"scene-{_scene(config.layout).fingerprint()}"
 
 
+def image_set_path(config: RunConfig, progress: bool = True) -> Path:
+    """Where the image set is read from: ``data.images``, the replayed scan, or the cached grid
+    of the live scene (which :func:`image_set` renders when it is missing)."""
+    channels = config.modality.channels
+    if config.data.images:
+        return Path(config.data.images)
+    if config.simulator.kind == "replay":
+        return replay_dataset(config.simulator, progress, channels)
+    name = f"{scene_key(config.simulator)}-{config.data.grid_spacing_mm:g}mm{_channels_key(channels)}.npz"
+    return cache_dir() / "grids" / name
+
+
+def load_image_set(path: Path, channels: tuple[str, ...]) -> ImageSet:
+    """``channels`` of the image set at ``path``: a Zarr scan or an ``.npz`` of ours."""
+    return _load_scan(path, channels) if path.is_dir() else load_images(path)
+
+
 def image_set(config: RunConfig, sim: Simulator | None, progress: bool = True) -> ImageSet:
     """The configured image set, the replayed scan, or a grid rendered from ``sim`` once and cached."""
-    source, channels = config.data.images, config.modality.channels
-    if not source and config.simulator.kind == "replay":
-        source = str(replay_dataset(config.simulator, progress, channels))
-    if source:
-        path = Path(source)
-        return _load_scan(path, channels) if path.is_dir() else load_images(path)
-    name = f"{scene_key(config.simulator)}-{config.data.grid_spacing_mm:g}mm{_channels_key(channels)}.npz"
-    path = cache_dir() / "grids" / name
-    if path.exists():
-        return load_images(path)
+    path = image_set_path(config, progress)
+    if path.exists() or config.data.images or config.simulator.kind == "replay":
+        return load_image_set(path, config.modality.channels)
     if sim is None:
         raise ValueError("no image set given (data.images) and no simulator to render one")
     images = render_grid(sim, config.data.grid_spacing_mm, progress)

@@ -24,6 +24,7 @@ import os
 import re
 import tomllib
 from collections.abc import Iterator
+from contextlib import nullcontext
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -33,9 +34,10 @@ from tqdm import tqdm
 from agent.runs.checkpoint import save_json
 from agent.runs.config import RunConfig, load_config, resolve_config_path, to_dict, with_overrides
 from agent.runs.config_diff import config_differences
-from agent.runs.run import configure_torch, resume_run, start_run
+from agent.runs.run import LOCAL_INPUTS, configure_torch, resume_run, start_run
 from agent.runs.run_files import run_status
-from lettuce_mj.workers import process_map, ray_map  # stdlib only (Ray imported when used)
+from agent.runs.shipped_inputs import RunInputs
+from lettuce_mj.workers import process_map, ray_session  # stdlib only (Ray imported when used)
 
 SWEEP_FORMAT = "lettuce-agent-sweep/1"
 SWEEP_KEYS = {"base", "seeds", "grid", "set"}
@@ -166,18 +168,19 @@ def plan(spec: SweepSpec, out_dir: Path) -> list[PlannedRun]:
     return runs
 
 
-def execute(run: PlannedRun) -> str:
+def execute(run: PlannedRun, inputs: RunInputs = LOCAL_INPUTS) -> str:
     """Bring one run to completion; returns what was done (``skipped``, ``resumed``, ``ran``,
     or ``failed: <why>`` for a run that stopped with a user-level error, e.g. diverging models,
-    so that one bad configuration does not hold up or hide the rest of the sweep)."""
+    so that one bad configuration does not hold up or hide the rest of the sweep). ``inputs``:
+    where its simulator, image set and CAEs come from."""
     status = run_status(run.run_dir)
     try:
         if status == "done":
             return "skipped"
         if status == "interrupted":
-            resume_run(run.run_dir, progress=False)
+            resume_run(run.run_dir, progress=False, inputs=inputs)
             return "resumed"
-        start_run(run.config, run.run_dir, progress=False)
+        start_run(run.config, run.run_dir, progress=False, inputs=inputs)
         return "ran"
     except (ValueError, FileNotFoundError, FileExistsError) as error:
         return f"failed: {error}"
@@ -237,13 +240,18 @@ def load_sweep_record(out_dir: Path) -> SweepSpec:
     )
 
 
+def input_key(run: PlannedRun) -> tuple:
+    """The config sections a run's inputs (simulator, image set, CAEs) depend on."""
+    return (run.config.simulator, run.config.data, run.config.cae, run.config.modality)
+
+
 def prepare_shared_inputs(runs: list[PlannedRun]) -> None:
     """Render the image sets and train the CAEs once, here, so parallel runs only read caches."""
     from agent.runs.run_inputs import image_set, make_simulator, modality_caes
 
     seen = set()
     for run in runs:
-        key = (run.config.simulator, run.config.data, run.config.cae, run.config.modality)
+        key = input_key(run)
         if key in seen or run_status(run.run_dir) == "done":
             continue
         seen.add(key)
@@ -263,21 +271,30 @@ def run_sweep(
     use_ray: bool = False,
     progress: bool = True,
 ) -> dict[str, str]:
-    """Run every planned run not yet done; returns run directory -> what was done."""
+    """Run every planned run not yet done; returns run directory -> what was done.
+
+    On Ray (reached before any input is prepared) the runs need no file system shared with
+    the driver: see :mod:`agent.runs.ray_runs`."""
     out_dir = Path(out_dir)
     runs = plan(spec, out_dir)
     prepare_sweep_dir(spec, out_dir)
-    prepare_shared_inputs(runs)
     workers = workers or os.cpu_count() or 1
     if workers < 1:
         raise ValueError(f"--workers {workers}: use at least 1 worker")
-    bar = tqdm(total=len(runs), unit="run", desc="sweep", disable=not progress)
-    outcomes: dict[str, str] = {}
-    done = ray_map(execute, runs, ray_address) if use_ray else process_map(execute, runs, workers)
-    for run, outcome in done:
-        outcomes[str(run.run_dir)] = outcome
-        bar.update(1)
-        running = min(len(runs) - len(outcomes), workers)
-        bar.set_postfix(done=len(outcomes), running=running, left=len(runs) - len(outcomes) - running)
-    bar.close()
+    with ray_session(ray_address) if use_ray else nullcontext():
+        prepare_shared_inputs(runs)
+        if use_ray:
+            from agent.runs.ray_runs import ray_runs  # it imports this module
+
+            done = ray_runs(runs, ray_address)
+        else:
+            done = process_map(execute, runs, workers)
+        bar = tqdm(total=len(runs), unit="run", desc="sweep", disable=not progress)
+        outcomes: dict[str, str] = {}
+        for run, outcome in done:
+            outcomes[str(run.run_dir)] = outcome
+            bar.update(1)
+            running = min(len(runs) - len(outcomes), workers)
+            bar.set_postfix(done=len(outcomes), running=running, left=len(runs) - len(outcomes) - running)
+        bar.close()
     return outcomes
