@@ -9,6 +9,7 @@ them with :func:`gather_inputs`; a worker writes them once into its cache under
 
 from __future__ import annotations
 
+import functools
 import hashlib
 from dataclasses import dataclass
 from pathlib import Path
@@ -54,9 +55,10 @@ class ShippedFile:
     def read(cls, path: Path) -> ShippedFile:
         if path.is_file():
             return cls(path.name, {"": path.read_bytes()})
-        files = sorted(p for p in path.rglob("*") if p.is_file() and not p.name.endswith(".lock"))
+        files = sorted(p for p in path.rglob("*") if p.is_file())
         return cls(path.name, {str(p.relative_to(path)): p.read_bytes() for p in files})
 
+    @functools.cached_property
     def local_path(self) -> Path:
         """The copy in this node's cache, written on first use (atomically, file by file)."""
         digest = hashlib.sha256()
@@ -85,13 +87,13 @@ class ShippedInputs:
         channels = config.modality.channels
         if self.replay_file is None:
             return make_simulator(config.simulator, channels=channels)
-        return replay_simulator(self.replay_file.local_path(), config.simulator, channels)
+        return replay_simulator(self.replay_file.local_path, config.simulator, channels)
 
     def images(self, config: RunConfig, sim: Simulator, progress: bool) -> ImageSet:
-        return load_image_set(self.image_file.local_path(), config.modality.channels)
+        return load_image_set(self.image_file.local_path, config.modality.channels)
 
     def caes(self, config: RunConfig, images: ImageSet, progress: bool) -> list[CAE]:
-        return [load_cae(cae.local_path()) for cae in self.cae_files]
+        return [load_cae(cae.local_path) for cae in self.cae_files]
 
 
 RunInputs = LocalInputs | ShippedInputs
