@@ -349,11 +349,9 @@ def test_a_cluster_refusing_the_client_s_token_is_named_an_authentication_error(
     sweep_file = write_sweep(tmp_path / "tiny.toml", assets)
     result = sweep_on(address, sweep_file, tmp_path / "out", home(tmp_path, "driver", token=None))
     assert result.returncode == 3, result.stderr[-3000:]
-    error = result.stderr.strip().splitlines()
-    assert len(error) == 1 and error[0].startswith(
-        f"error: the Ray cluster at '{address}' refused this client's authentication"
-    ), result.stderr[-3000:]
-    assert "auth_token" in error[0] and "ray start --head" not in error[0]
+    last = result.stderr.strip().splitlines()[-1]  # after Ray's own log line of connecting
+    assert last.startswith(f"error: the Ray cluster at '{address}' refused this client's authentication")
+    assert "auth_token" in last and "ray start --head" not in result.stderr
 
 
 def test_a_sweep_on_nodes_sharing_no_files_lands_whole_in_the_driver_s_folder(
