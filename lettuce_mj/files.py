@@ -5,6 +5,7 @@ from __future__ import annotations
 import contextlib
 import fcntl
 import hashlib
+import multiprocessing
 import os
 import socket
 import tempfile
@@ -20,8 +21,8 @@ class LockedError(ValueError):
 
 
 class LockedByParentError(ValueError):
-    """This process's parent holds the lock this process needs, and waits for this process:
-    waiting (or retrying) would never end."""
+    """A worker process re-running its parent's script needs the lock the parent holds while
+    it waits for the worker: waiting (or retrying) would never end."""
 
 
 def _umask() -> int:
@@ -71,9 +72,9 @@ def exclusive_lock(target: str | Path, what: str, wait: bool = False) -> Iterato
     host, or, with ``wait`` (caches that another process may be filling), waits for the
     holder to finish. The lock is an ``flock`` on :func:`lock_path`: the kernel drops it when
     its holder exits, even by SIGKILL, so a crash never leaves a stale lock behind. It is
-    per open file, so a process must not take the same lock twice. A lock held by this
-    process's own parent raises :class:`LockedByParentError` (the parent waits for this
-    process, e.g. a pool's worker, which would otherwise wait forever).
+    per open file, so a process must not take the same lock twice. A worker spawned by
+    multiprocessing that re-runs its parent's script without a main guard, and so asks for a
+    lock its parent holds while the parent waits for it, gets :class:`LockedByParentError`.
     """
     path = lock_path(target)
     path.parent.mkdir(parents=True, exist_ok=True)
@@ -83,7 +84,7 @@ def exclusive_lock(target: str | Path, what: str, wait: bool = False) -> Iterato
         except BlockingIOError:
             stream.seek(0)
             holder = stream.read().strip() or "an unknown process"
-            if holder == _holder(os.getppid()):
+            if _rerun_by_a_worker_of(holder):
                 raise LockedByParentError(
                     f"{what} {target} is held by this process's parent ({holder}), which waits for "
                     "this process: a worker it spawned re-ran the script that started it. Put the "
@@ -105,6 +106,14 @@ def exclusive_lock(target: str | Path, what: str, wait: bool = False) -> Iterato
             stream.seek(0)
             stream.truncate()
             fcntl.flock(stream, fcntl.LOCK_UN)
+
+
+def _rerun_by_a_worker_of(holder: str) -> bool:
+    """Whether this process is a multiprocessing worker still starting, i.e. running its
+    parent's main script again (the flag multiprocessing's own check of that reads, see
+    ``multiprocessing.spawn._check_not_importing_main``), and the lock's ``holder`` is that parent."""
+    starting = getattr(multiprocessing.current_process(), "_inheriting", False)
+    return starting and holder == _holder(os.getppid())
 
 
 def _holder(pid: int) -> str:
