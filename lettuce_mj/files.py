@@ -5,6 +5,7 @@ from __future__ import annotations
 import contextlib
 import fcntl
 import hashlib
+import multiprocessing
 import os
 import socket
 import tempfile
@@ -19,6 +20,11 @@ class LockedError(ValueError):
     """Another process holds the lock of a store or run directory."""
 
 
+class LockedByParentError(ValueError):
+    """A worker process re-running its parent's script needs the lock the parent holds while
+    it waits for the worker: waiting (or retrying) would never end."""
+
+
 def _umask() -> int:
     mask = os.umask(0)
     os.umask(mask)
@@ -30,9 +36,9 @@ def atomic_write(path: str | Path, write: Callable[[IO[bytes]], Any]) -> Path:
     rename it over ``path``.
 
     ``path`` holds either its old content or the complete new one; on an error the
-    temporary file is removed and ``path`` is untouched. The file gets the permissions
-    of any new file under the current umask (mkstemp alone would make it 0600, which the
-    other nodes of a cluster sharing the folder could not read).
+    temporary file is removed and ``path`` is untouched (an OSError names ``path``). The file
+    gets the permissions of any new file under the current umask (mkstemp alone would make it
+    0600, which the other nodes of a cluster sharing the folder could not read).
     """
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
@@ -44,8 +50,10 @@ def atomic_write(path: str | Path, write: Callable[[IO[bytes]], Any]) -> Path:
             stream.flush()
             os.fsync(stream.fileno())
         os.replace(temporary, path)
-    except BaseException:
+    except BaseException as error:
         Path(temporary).unlink(missing_ok=True)
+        if isinstance(error, OSError) and error.errno is not None and error.filename is None:
+            error.filename = str(path)  # a full disk names the file it could not write
         raise
     return path
 
@@ -64,23 +72,33 @@ def exclusive_lock(target: str | Path, what: str, wait: bool = False) -> Iterato
     host, or, with ``wait`` (caches that another process may be filling), waits for the
     holder to finish. The lock is an ``flock`` on :func:`lock_path`: the kernel drops it when
     its holder exits, even by SIGKILL, so a crash never leaves a stale lock behind. It is
-    per open file, so a process must not take the same lock twice.
+    per open file, so a process must not take the same lock twice. A worker spawned by
+    multiprocessing that re-runs its parent's script without a main guard, and so asks for a
+    lock its parent holds while the parent waits for it, gets :class:`LockedByParentError`.
     """
     path = lock_path(target)
     path.parent.mkdir(parents=True, exist_ok=True)
     with open(path, "a+") as stream:
         try:
-            fcntl.flock(stream, fcntl.LOCK_EX if wait else fcntl.LOCK_EX | fcntl.LOCK_NB)
+            fcntl.flock(stream, fcntl.LOCK_EX | fcntl.LOCK_NB)
         except BlockingIOError:
             stream.seek(0)
             holder = stream.read().strip() or "an unknown process"
-            raise LockedError(
-                f"{what} {target} is in use by {holder}; wait for it to finish or stop it "
-                f"(the lock is {path})"
-            ) from None
+            if _rerun_by_a_worker_of(holder):
+                raise LockedByParentError(
+                    f"{what} {target} is held by this process's parent ({holder}), which waits for "
+                    "this process: a worker it spawned re-ran the script that started it. Put the "
+                    'script\'s code under `if __name__ == "__main__":`'
+                ) from None
+            if not wait:
+                raise LockedError(
+                    f"{what} {target} is in use by {holder}; wait for it to finish or stop it "
+                    f"(the lock is {path})"
+                ) from None
+            fcntl.flock(stream, fcntl.LOCK_EX)
         stream.seek(0)
         stream.truncate()
-        stream.write(f"process {os.getpid()} on {socket.gethostname()}")
+        stream.write(_holder(os.getpid()))
         stream.flush()
         try:
             yield
@@ -88,6 +106,19 @@ def exclusive_lock(target: str | Path, what: str, wait: bool = False) -> Iterato
             stream.seek(0)
             stream.truncate()
             fcntl.flock(stream, fcntl.LOCK_UN)
+
+
+def _rerun_by_a_worker_of(holder: str) -> bool:
+    """Whether this process is a multiprocessing worker still starting, i.e. running its
+    parent's main script again (the flag multiprocessing's own check of that reads, see
+    ``multiprocessing.spawn._check_not_importing_main``), and the lock's ``holder`` is that parent."""
+    starting = getattr(multiprocessing.current_process(), "_inheriting", False)
+    return starting and holder == _holder(os.getppid())
+
+
+def _holder(pid: int) -> str:
+    """What a lock file says of the process ``pid`` of this host while it holds the lock."""
+    return f"process {pid} on {socket.gethostname()}"
 
 
 def arrays_sha256(*arrays: np.ndarray) -> str:
@@ -98,6 +129,11 @@ def arrays_sha256(*arrays: np.ndarray) -> str:
         digest.update(f"{array.dtype.str}{array.shape}".encode())
         digest.update(array.data)
     return digest.hexdigest()
+
+
+def atomic_write_bytes(path: str | Path, data: bytes) -> Path:
+    """:func:`atomic_write` of ``data``."""
+    return atomic_write(path, lambda stream: stream.write(data))
 
 
 def cache_root() -> Path:

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import shutil
+import subprocess
 import sys
 import time
 
@@ -426,7 +427,9 @@ def test_a_simulator_whose_images_the_cae_cannot_take_is_refused_before_anything
 
     grid = np.array([(x, y) for y in (0.0, 750.0) for x in (0.0, 750.0)])
     small = GridImages(grid, {"gray": np.zeros((4, 32, 32), np.uint8)})
-    monkeypatch.setattr("agent.runs.run.make_simulator", lambda _config, *_, **__: ReplaySimulator(small))
+    monkeypatch.setattr(
+        "agent.runs.shipped_inputs.make_simulator", lambda _config, *_, **__: ReplaySimulator(small)
+    )
     with pytest.raises(ValueError, match=r"gray images are 32x32; the CAE takes 64x64: .*--gray-size 64"):
         start_run(small_config(assets), tmp_path / "run", progress=False)
     assert not (tmp_path / "run" / "setup.npz").exists()
@@ -466,3 +469,47 @@ def test_a_log_pickled_by_an_earlier_release_gives_its_arrays(tmp_path):
     save_torch(tmp_path / "checkpoint.pt", {"format": CHECKPOINT_FORMAT, "log": earlier})
     arrays = load_run_checkpoint(tmp_path / "checkpoint.pt")["log"].arrays()
     assert arrays["it_goal"].tolist() == [3, 1] and arrays["it_pe"].tolist() == [0.5, 0.25]
+
+
+def _replace_images(path) -> None:
+    images = load_images(path)
+    np.savez(path, gray=images.gray[::-1].copy(), positions_mm=images.positions_mm)
+
+
+def _replace_cae(path) -> None:
+    saved = torch.load(path, weights_only=False)
+    for tensor in saved["model"].values():
+        tensor.mul_(0.9)
+    torch.save(saved, path)
+
+
+@pytest.mark.parametrize(
+    ("replace", "named"),
+    [(_replace_images, "images.npz"), (_replace_cae, "cae.pt")],
+)
+def test_resume_refuses_input_files_replaced_since_the_run_started(assets, tmp_path, replace, named):
+    inputs = tmp_path / "inputs"
+    shutil.copytree(assets, inputs)
+    run_dir = tmp_path / "run"
+    config = small_config(inputs, iterations=20, **{"loop.checkpoint_every": 10})
+    start_run(config, run_dir, progress=False)
+    (run_dir / "summary.json").unlink()  # as if killed after its last checkpoint
+    replace(inputs / ("images.npz" if named == "images.npz" else "cae/cae.pt"))
+    with pytest.raises(ValueError, match=f"{named} has changed since the run started") as error:
+        resume_run(run_dir, progress=False)
+    assert "lettuce-agent run" in str(error.value)
+    assert not (run_dir / "summary.json").exists()
+
+
+def test_provenance_records_the_cpu_and_torch_s_kernels_and_threads(reference_run):
+    import json
+
+    cpu = json.loads((reference_run / "summary.json").read_text())["provenance"]["cpu"]
+    lscpu = subprocess.run(["lscpu"], capture_output=True, text=True, check=True).stdout
+    model = next(
+        line.split(":", 1)[1].strip() for line in lscpu.splitlines() if line.startswith("Model name")
+    )
+    assert cpu["model"] == model and cpu["logical_cores"] > 0
+    assert cpu["torch_capability"] == torch.backends.cpu.get_cpu_capability()
+    assert cpu["torch_threads"] == RunConfig().loop.threads
+    assert cpu["mkl"] is None or cpu["mkl"].startswith("20")

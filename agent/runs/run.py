@@ -4,6 +4,7 @@ A run directory holds::
 
     config.toml      the resolved config (``lettuce-agent run --config`` reads it back)
     setup.npz        goal indices, images, codes and positions; test positions and codes
+    inputs.json      the digests of the CAE checkpoint and image set (resume refuses others)
     metrics.npz      columnar metrics (see :meth:`agent.learner.loop.Log.arrays`), at each checkpoint
     checkpoint.pt    models, optimisers, memory, interest, RNG states, log (atomic, periodic)
     summary.json     written when the run finishes
@@ -42,10 +43,13 @@ from agent.networks.cae import CAE, IMAGE_SIZE
 from agent.networks.cae_train import held_out_of
 from agent.runs import run_files
 from agent.runs.config import RunConfig, load_config, to_dict, to_toml
+from agent.runs.config_diff import config_differences
 from agent.runs.data import ImageSet
+from agent.runs.input_digests import check_inputs, record_inputs
 from agent.runs.modality_inputs import modality_codes, modality_setup
 from agent.runs.provenance import provenance
-from agent.runs.run_inputs import cae_preset, image_set, make_simulator, modality_caes
+from agent.runs.run_inputs import cae_preset
+from agent.runs.shipped_inputs import LocalInputs, RunInputs
 
 
 class Recorder(Protocol):
@@ -58,6 +62,7 @@ class Recorder(Protocol):
 
 
 CHECKPOINT_FORMAT = "lettuce-agent-run"
+LOCAL_INPUTS = LocalInputs()
 
 
 def _is_run_file(name: str) -> bool:
@@ -118,18 +123,25 @@ def configure_torch(config: RunConfig) -> None:
 
 
 def start_run(
-    config: RunConfig, out_dir: Path, progress: bool = True, recorder: Recorder | None = None
+    config: RunConfig,
+    out_dir: Path,
+    progress: bool = True,
+    recorder: Recorder | None = None,
+    inputs: RunInputs = LOCAL_INPUTS,
 ) -> dict:
     """A new run in ``out_dir`` (which must not hold a run yet); returns the summary.
 
-    ``recorder`` (optional) records the run as it goes (see agent.recording.run_recorder).
+    ``recorder`` (optional) records the run as it goes (see agent.recording.run_recorder);
+    ``inputs``: where the simulator, image set and CAEs come from (another node's, shipped here).
     """
     out_dir = Path(out_dir)
     with exclusive_lock(out_dir, "run directory"):
-        return _start_run(config, out_dir, progress, recorder)
+        return _start_run(config, out_dir, progress, recorder, inputs)
 
 
-def _start_run(config: RunConfig, out_dir: Path, progress: bool, recorder: Recorder | None) -> dict:
+def _start_run(
+    config: RunConfig, out_dir: Path, progress: bool, recorder: Recorder | None, inputs: RunInputs
+) -> dict:
     foreign = (
         sorted(p.name for p in out_dir.iterdir() if not _is_run_file(p.name)) if out_dir.is_dir() else []
     )
@@ -144,21 +156,24 @@ def _start_run(config: RunConfig, out_dir: Path, progress: bool, recorder: Recor
             "or choose another -o"
         )
     configure_torch(config)
-    sim = make_simulator(config.simulator, progress, channels=config.modality.channels)
+    sim = inputs.simulator(config, progress)
     try:
-        cae, state, targets, saved, origin = _prepare(config, sim, progress)
+        cae, state, targets, saved, origin = _prepare(config, sim, progress, inputs)
         save_npz(out_dir / run_files.SETUP, saved)
+        record_inputs(out_dir, origin)
         atomic_write(out_dir / run_files.CONFIG, lambda file: file.write(to_toml(config).encode()))
         return _continue(config, out_dir, sim, cae, targets, state, origin, progress, recorder)
     finally:
         sim.close()
 
 
-def resume_run(out_dir: Path, progress: bool = True, recorder: Recorder | None = None) -> dict:
+def resume_run(
+    out_dir: Path, progress: bool = True, recorder: Recorder | None = None, inputs: RunInputs = LOCAL_INPUTS
+) -> dict:
     """Continue the run in ``out_dir`` from its last checkpoint (or from the start)."""
     out_dir = Path(out_dir)
     with exclusive_lock(out_dir, "run directory"):
-        return _resume_run(out_dir, progress, recorder)
+        return _resume_run(out_dir, progress, recorder, inputs)
 
 
 def load_run_checkpoint(path: Path) -> dict:
@@ -175,7 +190,7 @@ def online_cae_of(run_dir: Path) -> CAE:
     return cae_from_state(state["online_cae"])
 
 
-def _resume_run(out_dir: Path, progress: bool, recorder: Recorder | None) -> dict:
+def _resume_run(out_dir: Path, progress: bool, recorder: Recorder | None, inputs: RunInputs) -> dict:
     if not (out_dir / run_files.CONFIG).exists():
         raise FileNotFoundError(
             f"{out_dir} holds no run (no config.toml); start one with `lettuce-agent run`"
@@ -193,9 +208,10 @@ def _resume_run(out_dir: Path, progress: bool, recorder: Recorder | None) -> dic
         saved = load_run_checkpoint(checkpoint)
         _check_same_config(saved.get("config"), config, out_dir)
     configure_torch(config)
-    sim = make_simulator(config.simulator, progress, channels=config.modality.channels)
+    sim = inputs.simulator(config, progress)
     try:
-        cae, state, targets, _, origin = _prepare(config, sim, progress)
+        cae, state, targets, _, origin = _prepare(config, sim, progress, inputs)
+        check_inputs(out_dir, config, origin)
         if saved is not None:
             _restore(state, saved, checkpoint)
             sim.render_at(*saved["position_mm"])  # put the camera back where the run left it
@@ -216,13 +232,6 @@ def _restore(state: LoopState, saved: dict, checkpoint: Path) -> None:
         ) from error
 
 
-def _flat(values: dict, prefix: str = "") -> dict:
-    flat: dict[str, object] = {}
-    for key, value in values.items():
-        flat |= _flat(value, f"{prefix}{key}.") if isinstance(value, dict) else {f"{prefix}{key}": value}
-    return flat
-
-
 def _check_same_config(saved: dict | None, config: RunConfig, out_dir: Path) -> None:
     """Refuse to resume when config.toml is not the config the checkpoint was written with."""
     if saved is None:
@@ -230,14 +239,9 @@ def _check_same_config(saved: dict | None, config: RunConfig, out_dir: Path) -> 
             f"{out_dir}/checkpoint.pt records no config (written by an older version); "
             f"start the run again with `lettuce-agent run`"
         )
-    before, now = _flat(saved), _flat(to_dict(config))
-    # A field added since the checkpoint was written is the same config if it has its default.
-    defaults = _flat(to_dict(RunConfig()))
-    before |= {key: defaults[key] for key in now.keys() - before.keys() if key in defaults}
     differing = [
-        f"{key} (checkpoint {before.get(key, 'absent')!r}, config.toml {now.get(key, 'absent')!r})"
-        for key in sorted(set(before) | set(now))
-        if before.get(key) != now.get(key)
+        f"{key} (checkpoint {before!r}, config.toml {now!r})"
+        for key, before, now in config_differences(saved, config)
     ]
     if differing:
         raise ValueError(
@@ -246,7 +250,9 @@ def _check_same_config(saved: dict | None, config: RunConfig, out_dir: Path) -> 
         )
 
 
-def _prepare(config: RunConfig, sim: Simulator, progress: bool) -> tuple[CAE, LoopState, Targets, dict, dict]:
+def _prepare(
+    config: RunConfig, sim: Simulator, progress: bool, inputs: RunInputs
+) -> tuple[CAE, LoopState, Targets, dict, dict]:
     """The CAE, a fresh loop state, the goals and test set (and the arrays to save), and the
     provenance of the inputs: the same for a start and a resume."""
     if tuple(sim.gray_shape) != (IMAGE_SIZE, IMAGE_SIZE):
@@ -255,19 +261,19 @@ def _prepare(config: RunConfig, sim: Simulator, progress: bool) -> tuple[CAE, Lo
             f"{IMAGE_SIZE}x{IMAGE_SIZE}: replay a store scanned with "
             f"`lettuce-mj scan run --gray-size {IMAGE_SIZE}`"
         )
-    images = image_set(config, sim, progress)
+    images = inputs.images(config, sim, progress)
     sim.render_at(0.0, 0.0)  # home: rendering the image set on first use moved the camera
     if config.cae.start == "random":  # gray only (checked in the config)
         cae, more_caes = random_cae(cae_preset(config), config.seed), []
     else:
-        cae, *more_caes = modality_caes(config, images, progress)
+        cae, *more_caes = inputs.caes(config, images, progress)
     state = new_state(config)
     motor = MotorSpace(*sim.workspace_mm)
     targets, saved = make_targets(config, images, cae, state.rngs["setup"], motor, more_caes)
     state.interest.code_scale = rms_code_norm(targets.goal_codes, len(config.modality.names))
     test_gray = images.gray[saved["test_index"]]
-    inputs = PartInputs(cae, [cae, *more_caes], targets, saved["goal_gray"], test_gray, state.pairs)
-    state.parts = build_parts(config, inputs)
+    part_inputs = PartInputs(cae, [cae, *more_caes], targets, saved["goal_gray"], test_gray, state.pairs)
+    state.parts = build_parts(config, part_inputs)
     return cae, state, targets, saved, provenance(cae.checkpoint_path, images.gray, images.positions_mm)
 
 

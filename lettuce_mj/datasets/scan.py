@@ -104,7 +104,11 @@ class ScanConfig:
             )
 
     def channel_sizes(self) -> dict[str, tuple[int, int]]:
-        return {c: tuple(self.rgb_size if c == "rgb" else self.gray_size) for c in self.channels}
+        sizes = {}
+        for channel in self.channels:
+            height, width = self.rgb_size if channel == "rgb" else self.gray_size
+            sizes[channel] = (int(height), int(width))
+        return sizes
 
     @property
     def resolved_chunk_len(self) -> int:
