@@ -201,3 +201,16 @@ def test_the_state_names_parts_by_key():
     config = with_overrides(RunConfig(), {"modality.use": "gray+depth"})
     state = new_state(config)
     assert len(state.pairs) == 2 and state.part("modalities") is None  # parts come with the inputs
+
+
+def test_a_divergence_names_every_learning_rate_in_play_the_online_cae_s_too():
+    from agent.learner.loop import check_finite
+    from agent.learner.online_cae import random_cae
+
+    config = with_overrides(RunConfig(), {"cae.online": True, "cae.online_lr": 1e30})
+    state = new_state(config)
+    gray = np.zeros((2, 64, 64), np.uint8)
+    state.parts = [OnlineCAE(random_cae("fast", 0), config.cae, gray, gray, 0)]
+    check_finite(np.array([0.5, 0.5]), state, config)  # finite: nothing to say
+    with pytest.raises(ValueError, match=r"lower models.lr \(now 0.0014\) or cae.online_lr \(now 1e\+30\)"):
+        check_finite(np.array([np.nan, 0.5]), state, config)

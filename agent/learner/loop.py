@@ -181,6 +181,22 @@ def new_state(config: LearnerConfig) -> LoopState:
     )
 
 
+def check_finite(predicted_motor: np.ndarray, state: LoopState, config: LearnerConfig) -> None:
+    """Stop a run whose models diverged, naming every learning rate in play (the models', and
+    those of parts that train during the run)."""
+    if np.isfinite(predicted_motor).all():
+        return
+    rates = {"models.lr": config.models.lr}
+    for part in state.parts:
+        rates |= part.learning_rates(config)
+    lower = " or ".join(f"{key} (now {value:g})" for key, value in rates.items())
+    raise ValueError(
+        f"the models diverged by iteration {state.iteration} (the inverse model's command is "
+        f"{predicted_motor.tolist()}); lower {lower} and start again in a new -o folder (this "
+        "run's checkpoint holds the diverged models)"
+    )
+
+
 class IterationObserver(Protocol):
     """Something that follows the loop: progress and checkpoints, a rerun recording."""
 
@@ -221,12 +237,7 @@ def run_iterations(
         goal_codes = state.goal_codes(targets)
         goal_code = torch.from_numpy(goal_codes[goal : goal + 1, columns]).float()
         predicted_motor = inverse.predict(goal_code)[0].double().numpy()
-        if not np.isfinite(predicted_motor).all():
-            raise ValueError(
-                f"the models diverged by iteration {state.iteration} (the inverse model's command "
-                f"is {predicted_motor.tolist()}); lower models.lr (now {config.models.lr:g}) and "
-                "start again in a new -o folder (this run's checkpoint holds the diverged models)"
-            )
+        check_finite(predicted_motor, state, config)
         command, command_random = interest.command(predicted_motor, state.rngs["command"], not memory.ready)
         # 4. The forward model predicts the code at the command actually sent.
         predicted_code = forward.predict(torch.from_numpy(command[None]).float())[0].numpy()

@@ -120,6 +120,9 @@ class OnlineCAE(LoopPart):
     def aimed_goal_codes(self, codes: np.ndarray) -> np.ndarray:
         return self.goal_codes
 
+    def learning_rates(self, config: LearnerConfig) -> dict[str, float]:
+        return {"cae.online_lr": config.cae.online_lr}
+
     def on_samples(self, step: Step) -> None:
         self.observe(step.samples.gray)
 

@@ -12,6 +12,7 @@ each option (the online CAE, the self-organising goals, several modalities) is a
 - :meth:`LoopPart.after_fit`: after every fit of the forward and inverse models;
 - :meth:`LoopPart.after_iteration`: once the iteration is counted, before any evaluation;
 - :meth:`LoopPart.evaluation_targets` and :meth:`LoopPart.on_evaluation`: at each evaluation;
+- :meth:`LoopPart.learning_rates`: named when the models diverge;
 - :meth:`LoopPart.arrays`, :meth:`LoopPart.state_dict`, :meth:`LoopPart.load_state_dict`: its
   columns in metrics.npz and its entry (``key``) in the checkpoint.
 
@@ -105,6 +106,11 @@ class LoopPart:
 
     def on_evaluation(self, state: LoopState, targets: Targets) -> None:
         return None
+
+    def learning_rates(self, config: LearnerConfig) -> dict[str, float]:
+        """The config keys and values of the learning rates it trains with (for a divergence
+        message)."""
+        return {}
 
     def arrays(self) -> dict[str, np.ndarray]:
         return {}
