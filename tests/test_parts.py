@@ -9,6 +9,7 @@ import textwrap
 from dataclasses import dataclass
 
 import numpy as np
+import pytest
 import torch
 
 from agent.learner import loop, part_table
