@@ -6,7 +6,7 @@ import json
 import math
 import tomllib
 
-from hypothesis import given, settings
+from hypothesis import example, given, settings
 from hypothesis import strategies as st
 
 from agent.runs.config import RunConfig, config_from_dict, to_dict, to_toml
@@ -96,6 +96,7 @@ config_values = (
 
 @FAST
 @given(path=st.sampled_from(CONFIG_PATHS), value=config_values)
+@example(path="simulator.layout", value="\x1f")  # found: to_toml wrote control characters raw
 def test_one_config_value_is_refused_naming_its_key_or_accepted_and_finite(path, value):
     try:
         config = config_from_dict(_replaced(DEFAULT_CONFIG, path, value))

@@ -29,8 +29,9 @@ from agent.results.stats import benjamini_hochberg, bootstrap_ci, welch_p
 from agent.results.table_cells import cell, interval, mean_sd_ci, number
 from agent.runs import run_files
 from agent.runs.config import RunConfig
+from agent.runs.planned_runs import PlannedRun
 from agent.runs.run_files import run_status
-from agent.runs.sweep import PlannedRun, config_name, grid_points, load_sweep_record, plan
+from agent.runs.sweep import config_name, grid_points, load_sweep_record, plan
 
 MODELS = ("forward", "inverse")
 UNITS = {"forward": "latent units²", "inverse": "normalised motor units²"}

@@ -15,9 +15,9 @@ from collections.abc import Iterator
 from dataclasses import dataclass, replace
 from pathlib import Path
 
+from agent.runs.planned_runs import PlannedRun, execute, input_key
 from agent.runs.run_files import run_status
 from agent.runs.shipped_inputs import ShippedInputs, gather_inputs
-from agent.runs.sweep import PlannedRun, execute, input_key
 from lettuce_mj.files import atomic_write_bytes
 from lettuce_mj.workers import ray_map
 
@@ -47,7 +47,7 @@ def write_files(folder: Path, files: dict[str, bytes]) -> None:
 
 def execute_shipped(inputs: tuple[ShippedInputs, ...], shipped: ShippedRun) -> tuple[str, dict[str, bytes]]:
     """Bring a shipped run to completion in a folder of this node; returns what was done (see
-    :func:`agent.runs.sweep.execute`) and the run folder's files."""
+    :func:`agent.runs.planned_runs.execute`) and the run folder's files."""
     with tempfile.TemporaryDirectory(prefix="lettuce-run-") as folder:
         run_dir = Path(folder) / "run"
         write_files(run_dir, shipped.files)

@@ -34,9 +34,9 @@ from tqdm import tqdm
 from agent.checkpoint import save_json
 from agent.runs.config import RunConfig, load_config, resolve_config_path, to_dict, with_overrides
 from agent.runs.config_diff import config_differences
-from agent.runs.run import LOCAL_INPUTS, configure_torch, resume_run, start_run
+from agent.runs.planned_runs import PlannedRun, execute, input_key
+from agent.runs.run import configure_torch
 from agent.runs.run_files import run_status
-from agent.runs.shipped_inputs import RunInputs
 from lettuce_mj.workers import process_map, ray_session  # stdlib only (Ray imported when used)
 
 SWEEP_FORMAT = "lettuce-agent-sweep/1"
@@ -64,20 +64,6 @@ class SweepSpec:
             "grid": {k: list(v) for k, v in self.grid.items()},
             "set": self.overrides,
         }
-
-
-@dataclass(frozen=True)
-class PlannedRun:
-    """One run of a sweep: its grid point, seed, resolved config and directory."""
-
-    point: dict[str, Any]
-    seed: int
-    config: RunConfig
-    run_dir: Path
-
-    @property
-    def config_name(self) -> str:
-        return self.run_dir.parent.name
 
 
 def load_sweep(path: str | Path) -> SweepSpec:
@@ -168,24 +154,6 @@ def plan(spec: SweepSpec, out_dir: Path) -> list[PlannedRun]:
     return runs
 
 
-def execute(run: PlannedRun, inputs: RunInputs = LOCAL_INPUTS) -> str:
-    """Bring one run to completion; returns what was done (``skipped``, ``resumed``, ``ran``,
-    or ``failed: <why>`` for a run that stopped with a user-level error, e.g. diverging models,
-    so that one bad configuration does not hold up or hide the rest of the sweep). ``inputs``:
-    where its simulator, image set and CAEs come from."""
-    status = run_status(run.run_dir)
-    try:
-        if status == "done":
-            return "skipped"
-        if status == "interrupted":
-            resume_run(run.run_dir, progress=False, inputs=inputs)
-            return "resumed"
-        start_run(run.config, run.run_dir, progress=False, inputs=inputs)
-        return "ran"
-    except (ValueError, FileNotFoundError, FileExistsError) as error:
-        return f"failed: {error}"
-
-
 def prepare_sweep_dir(spec: SweepSpec, out_dir: Path) -> None:
     """Write ``sweep.json`` (the sweep and its resolved base config), or check that an existing
     one describes this same sweep on the same base config."""
@@ -240,11 +208,6 @@ def load_sweep_record(out_dir: Path) -> SweepSpec:
     )
 
 
-def input_key(run: PlannedRun) -> tuple:
-    """The config sections a run's inputs (simulator, image set, CAEs) depend on."""
-    return (run.config.simulator, run.config.data, run.config.cae, run.config.modality)
-
-
 def prepare_shared_inputs(runs: list[PlannedRun]) -> None:
     """Render the image sets and train the CAEs once, here, so parallel runs only read caches."""
     from agent.runs.run_inputs import image_set, make_simulator, modality_caes
@@ -284,7 +247,7 @@ def run_sweep(
     with ray_session(ray_address) if use_ray else nullcontext():
         prepare_shared_inputs(runs)
         if use_ray:
-            from agent.runs.ray_runs import ray_runs  # it imports this module
+            from agent.runs.ray_runs import ray_runs  # Ray is imported only when used
 
             done = ray_runs(runs, ray_address)
         else:

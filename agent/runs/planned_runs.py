@@ -1,0 +1,49 @@
+"""One run of a sweep, and how it is brought to completion (in a worker, locally or on Ray)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from agent.runs.config import RunConfig
+from agent.runs.run import LOCAL_INPUTS, resume_run, start_run
+from agent.runs.run_files import run_status
+from agent.runs.shipped_inputs import RunInputs
+
+
+@dataclass(frozen=True)
+class PlannedRun:
+    """One run of a sweep: its grid point, seed, resolved config and directory."""
+
+    point: dict[str, Any]
+    seed: int
+    config: RunConfig
+    run_dir: Path
+
+    @property
+    def config_name(self) -> str:
+        return self.run_dir.parent.name
+
+
+def execute(run: PlannedRun, inputs: RunInputs = LOCAL_INPUTS) -> str:
+    """Bring one run to completion; returns what was done (``skipped``, ``resumed``, ``ran``,
+    or ``failed: <why>`` for a run that stopped with a user-level error, e.g. diverging models,
+    so that one bad configuration does not hold up or hide the rest of the sweep). ``inputs``:
+    where its simulator, image set and CAEs come from."""
+    status = run_status(run.run_dir)
+    try:
+        if status == "done":
+            return "skipped"
+        if status == "interrupted":
+            resume_run(run.run_dir, progress=False, inputs=inputs)
+            return "resumed"
+        start_run(run.config, run.run_dir, progress=False, inputs=inputs)
+        return "ran"
+    except (ValueError, FileNotFoundError, FileExistsError) as error:
+        return f"failed: {error}"
+
+
+def input_key(run: PlannedRun) -> tuple:
+    """The config sections a run's inputs (simulator, image set, CAEs) depend on."""
+    return (run.config.simulator, run.config.data, run.config.cae, run.config.modality)
