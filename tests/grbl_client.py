@@ -5,6 +5,8 @@ from __future__ import annotations
 import sys
 import threading
 import time
+from collections.abc import Iterator
+from contextlib import contextmanager
 
 import serial
 
@@ -91,3 +93,17 @@ class Client:
 
     def close(self) -> None:
         self.port.close()
+
+
+@contextmanager
+def unlocked_emulator(config: ServerConfig) -> Iterator[tuple[Client, GrblServer]]:
+    """An emulator of its own on ``config``, and a client that reset and unlocked it."""
+    thread = ServerThread(config)
+    client = Client(thread.server.pty.path)
+    try:
+        client.reset()
+        client.send("$X")
+        yield client, thread.server
+    finally:
+        client.close()
+        thread.stop()

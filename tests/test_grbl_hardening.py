@@ -11,7 +11,7 @@ import time
 import urllib.request
 
 import pytest
-from grbl_client import CLI, RTF, Client, ServerThread
+from grbl_client import CLI, RTF, Client, unlocked_emulator
 
 from lettuce_mj.grbl.camera import MAX_CLIENTS, REQUEST_TIMEOUT_S
 from lettuce_mj.grbl.server import ServerConfig
@@ -149,13 +149,8 @@ def test_moves_at_the_highest_rate_and_any_acceleration_end_at_their_targets(grb
 @pytest.fixture(scope="module")
 def full_size_camera():
     """An emulator whose camera draws full-size (480 x 640) images, as the CLI's default."""
-    thread = ServerThread(ServerConfig(realtime_factor=RTF, camera=("127.0.0.1", 0)))
-    client = Client(thread.server.pty.path)
-    client.reset()
-    client.send("$X")
-    yield client, thread.server
-    client.close()
-    thread.stop()
+    with unlocked_emulator(ServerConfig(realtime_factor=RTF, camera=("127.0.0.1", 0))) as pair:
+        yield pair
 
 
 def test_image_pollers_do_not_hold_up_the_serial_line(full_size_camera):

@@ -5,7 +5,7 @@ import urllib.request
 import cv2
 import numpy as np
 import pytest
-from grbl_client import Client, ServerThread
+from grbl_client import unlocked_emulator
 
 from lettuce_mj.grbl.server import ServerConfig
 from lettuce_mj.sim.gantry import Gantry, GantryConfig
@@ -53,13 +53,9 @@ def test_renders_with_z_at_home_are_bit_identical_to_the_gantry_without_z(mode):
 
 @pytest.fixture(scope="module")
 def grbl():
-    thread = ServerThread(ServerConfig(realtime_factor=20.0, camera=("127.0.0.1", 0), image_size=(48, 64)))
-    client = Client(thread.server.pty.path)
-    client.reset()
-    client.send("$X")
-    yield client, thread.server
-    client.close()
-    thread.stop()
+    config = ServerConfig(realtime_factor=20.0, camera=("127.0.0.1", 0), image_size=(48, 64))
+    with unlocked_emulator(config) as pair:
+        yield pair
 
 
 def test_grbl_moves_z_within_its_travel_and_the_view_narrows(grbl):
