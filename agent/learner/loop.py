@@ -255,8 +255,9 @@ def run_iterations(
         interest.observe(
             goal * len(pairs) + modality, pe, command_random, codes[-1, columns], goal_codes[goal, columns]
         )
+        step = Step(state.iteration, goal, modality, samples, codes)
         for part in parts:
-            part.on_samples(Step(state.iteration, goal, modality, samples, codes))
+            part.on_samples(step)
         # 9-10. A fit of both models (of every modality) per batch of new samples, on the batch
         # plus all of memory;
         # 11. then the batch goes to the episodic memory.

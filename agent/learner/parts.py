@@ -5,7 +5,6 @@ each option (the online CAE, the self-organising goals, several modalities) is a
 :class:`LoopPart` that overrides the hooks it needs, listed by name in
 :data:`agent.learner.part_table.PARTS`. The hooks, in the order the loop calls them:
 
-- :meth:`LoopPart.model_pairs`: more model pairs to fit (one per extra modality);
 - :meth:`LoopPart.encoder`: how samples become codes (a chain: each part may wrap the last);
 - :meth:`LoopPart.aimed_goal_codes`: the goals aimed at now (a chain, like the encoder);
 - :meth:`LoopPart.on_samples`: what one iteration chose and saw, before its fits;
@@ -82,9 +81,6 @@ class LoopPart:
     @classmethod
     def build(cls, config: LearnerConfig, inputs: PartInputs) -> LoopPart:
         raise NotImplementedError
-
-    def model_pairs(self) -> list[ModelPair]:
-        return []
 
     def encoder(self, codes_of: CodesOf, sim: Simulator, cae: CAE) -> CodesOf:
         return codes_of
