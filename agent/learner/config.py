@@ -8,6 +8,7 @@ from typing import Protocol
 
 from agent.config_checks import check_choice as _check_choice
 from agent.config_checks import check_range as _check_range
+from agent.learner.budget import BUDGETS
 from agent.learner.goals import GOAL_STRATEGIES
 from agent.learner.lp_rules import LP_RULES
 from agent.networks.config import CAEConfig, ModelsConfig
@@ -120,17 +121,26 @@ class MemoryConfig:
 class LoopConfig:
     """The learning loop's options and bookkeeping."""
 
+    budget: str = "iterations"
+    """What the run spends and stops on (agent.learner.budget): ``iterations`` (``iterations``
+    of them, the paper), ``samples`` (camera samples) or ``fits`` (fits of the models): the last
+    two compare explorers on the data they received; ``iterations`` then only caps the run."""
+    budget_amount: int = 0
+    """``samples`` and ``fits`` budgets: how many; unused for ``iterations``."""
     pe: str = "observation"
     """``observation``: PE = |fwd(P) - code of the image seen| (paper); ``goal``: |fwd(P) - goal code|
     (authors' code)."""
     metrics_every: int = 50
-    """Iterations between test-set evaluations."""
+    """Test-set evaluations every this many units of ``budget`` (iterations, samples or fits)."""
     checkpoint_every: int = 500
     """Iterations between checkpoints (resume restarts from the last one)."""
     threads: int = 1
     """Torch CPU threads (fixed so that results are reproducible; 1 is fastest for these nets)."""
 
     def __post_init__(self) -> None:
+        _check_choice("loop", "budget", self.budget, BUDGETS)
+        if self.budget != "iterations":
+            _check_range("loop", "budget_amount", self.budget_amount, 1)
         _check_choice("loop", "pe", self.pe, ("observation", "goal"))
         _check_range("loop", "metrics_every", self.metrics_every, 1)
         _check_range("loop", "checkpoint_every", self.checkpoint_every, 1)

@@ -47,16 +47,17 @@ class Targets:
 
 def model_errors(
     forward: Model, inverse: Model, targets: Targets, modality: int = 0
-) -> tuple[float, float, np.ndarray]:
-    """Test MSEs (mean squared Euclidean error per sample) of a modality's forward and inverse
-    models, and the inverse model's (G, 2) predictions of the goals' positions."""
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Squared Euclidean errors (T,) of a modality's forward and inverse models on each test
+    image (their means are the test MSEs), and the inverse model's (G, 2) predictions of the
+    goals' positions."""
     columns = code_columns(modality)
     test_motor = torch.from_numpy(targets.test_motor).float()
     test_codes = torch.from_numpy(np.ascontiguousarray(targets.test_codes[:, columns])).float()
-    forward_error = float((forward.predict(test_motor) - test_codes).pow(2).sum(1).mean())
-    inverse_error = float((inverse.predict(test_codes) - test_motor).pow(2).sum(1).mean())
+    forward_errors = (forward.predict(test_motor) - test_codes).pow(2).sum(1).double().numpy()
+    inverse_errors = (inverse.predict(test_codes) - test_motor).pow(2).sum(1).double().numpy()
     goal_codes = torch.from_numpy(np.ascontiguousarray(targets.goal_codes[:, columns])).float()
-    return forward_error, inverse_error, inverse.predict(goal_codes).numpy()
+    return forward_errors, inverse_errors, inverse.predict(goal_codes).numpy()
 
 
 def goal_error_mm(goal_prediction: np.ndarray, targets: Targets) -> float:
@@ -74,10 +75,15 @@ def evaluate(state: LoopState, targets: Targets) -> None:
     log = state.log
     for part in state.parts:
         targets = part.evaluation_targets(targets)
-    forward_error, inverse_error, goal_prediction = model_errors(state.forward, state.inverse, targets)
+    forward_errors, inverse_errors, goal_prediction = model_errors(state.forward, state.inverse, targets)
+    forward_error, inverse_error = float(forward_errors.mean()), float(inverse_errors.mean())
     for part in state.parts:
         part.on_evaluation(state, targets)
     log.eval_iteration.append(state.iteration)
+    log.eval_fits.append(log.total_fits)
+    log.eval_samples.append(log.total_samples)
+    log.eval_forward_sq_error.append(forward_errors)
+    log.eval_inverse_sq_error.append(inverse_errors)
     log.eval_forward_mse.append(forward_error)
     log.eval_inverse_mse.append(inverse_error)
     log.eval_forward_r2.append(float(r_squared(forward_error, targets.forward_baseline)))

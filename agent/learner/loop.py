@@ -14,6 +14,7 @@ from typing import Protocol
 import numpy as np
 import torch
 
+from agent.learner.budget import Budget
 from agent.learner.codes import SampleCodes, code_columns
 from agent.learner.config import LearnerConfig
 from agent.learner.evaluation import Targets, evaluate
@@ -55,6 +56,12 @@ class Log:
     eval_goal_error_mm: list[float] = field(default_factory=list)
     eval_goal_prediction: list[np.ndarray] = field(default_factory=list)
     eval_memory_fill: list[int] = field(default_factory=list)
+    eval_fits: list[int] = field(default_factory=list)
+    eval_samples: list[int] = field(default_factory=list)
+    eval_forward_sq_error: list[np.ndarray] = field(default_factory=list)
+    eval_inverse_sq_error: list[np.ndarray] = field(default_factory=list)
+    total_samples: int = 0
+    total_fits: int = 0
     seconds: dict[str, float] = field(default_factory=lambda: dict.fromkeys(("render", "encode", "fit"), 0.0))
 
     def arrays(self) -> dict[str, np.ndarray]:
@@ -64,6 +71,7 @@ class Log:
             return np.array(values, dtype) if values else np.zeros((0, *shape), dtype)
 
         lp_shape = (len(self.lp[0]),) if self.lp else (0,)
+        tests = (len(self.eval_forward_sq_error[0]),) if self.eval_forward_sq_error else (0,)
         goals = (len(self.eval_goal_prediction[0]), 2) if self.eval_goal_prediction else (0, 2)
         return {
             "it_goal": stack(self.goal, (), np.int64),
@@ -87,7 +95,20 @@ class Log:
             "eval_goal_error_mm": stack(self.eval_goal_error_mm, (), np.float64),
             "eval_goal_prediction": stack(self.eval_goal_prediction, goals, np.float64),
             "eval_memory_fill": stack(self.eval_memory_fill, (), np.int64),
+            "eval_fits": stack(self.eval_fits, (), np.int64),
+            "eval_samples": stack(self.eval_samples, (), np.int64),
+            "eval_forward_sq_error": stack(self.eval_forward_sq_error, tests, np.float64),
+            "eval_inverse_sq_error": stack(self.eval_inverse_sq_error, tests, np.float64),
         }
+
+    def __setstate__(self, state: dict) -> None:
+        """A log from a checkpoint; those written before the budgets lack their counters."""
+        self.__dict__.update(state)
+        if "total_fits" not in state:
+            self.total_fits = int(sum(self.fits))
+            self.total_samples = int(sum(len(s) for s in self.sample_iteration))
+            self.eval_fits, self.eval_samples = [], []
+            self.eval_forward_sq_error, self.eval_inverse_sq_error = [], []
 
 
 @dataclass
@@ -216,17 +237,19 @@ def run_iterations(
     targets: Targets,
     observers: Sequence[IterationObserver] = (),
 ) -> None:
-    """Run the loop from ``state.iteration`` to ``config.iterations``, telling each observer,
-    in order, after every iteration."""
+    """Run the loop from ``state.iteration`` until the budget is spent (``loop.budget``),
+    telling each observer, in order, after every iteration."""
     interest, memory, batcher, log = state.interest, state.memory, state.batcher, state.log
     pairs, parts = state.pairs, state.parts
     codes_of: CodesOf = SampleCodes(sim, cae)
     for part in parts:
         codes_of = part.encoder(codes_of, sim, cae)
     pe_reference = PE_REFERENCES[config.loop.pe]
+    budget = Budget(config)
     if state.iteration == 0 and not log.eval_iteration:
         evaluate(state, targets)
-    while state.iteration < config.iterations:
+    while not budget.finished(state):
+        spent_before = budget.spent(log)
         # 1. (set-up) the goals are encoded images; PE and LP start at 0 in the interest model.
         # 2. The interest model picks a goal (and modality): max LP, or a random one.
         goal, modality, goal_random = choose_goal_and_modality(interest, state.rngs["interest"], len(pairs))
@@ -291,12 +314,14 @@ def run_iterations(
         log.pe.append(pe)
         log.lp.append(interest.lp.copy())
         log.fits.append(fits)
+        log.total_fits += fits
+        log.total_samples += len(samples.positions_mm)
         log.sample_iteration.append(np.full(len(samples.positions_mm), state.iteration))
         log.sample_position_mm.append(np.asarray(samples.positions_mm, np.float64))
         state.iteration += 1
         for part in parts:
             part.after_iteration(state)
-        if state.iteration % config.loop.metrics_every == 0 or state.iteration == config.iterations:
+        if budget.evaluation_due(spent_before, state):
             evaluate(state, targets)
         for observer in observers:
             observer.on_iteration(state, samples, predicted_code, codes)

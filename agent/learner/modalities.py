@@ -75,7 +75,10 @@ class Modalities(LoopPart):
     def on_evaluation(self, state: LoopState, targets: Targets) -> None:
         scores = []
         for modality, pair in enumerate(state.pairs):
-            forward_mse, inverse_mse, prediction = model_errors(pair.forward, pair.inverse, targets, modality)
+            forward_errors, inverse_errors, prediction = model_errors(
+                pair.forward, pair.inverse, targets, modality
+            )
+            forward_mse, inverse_mse = float(forward_errors.mean()), float(inverse_errors.mean())
             forward_r2 = r_squared(forward_mse, targets.code_baseline(modality))
             inverse_r2 = r_squared(inverse_mse, targets.inverse_baseline)
             scores.append(

@@ -30,6 +30,7 @@ from agent.checkpoint import (
     save_npz,
     save_torch,
 )
+from agent.learner.budget import Budget
 from agent.learner.evaluation import Targets
 from agent.learner.goals import choose_goals
 from agent.learner.loop import IterationObserver, Log, LoopState, new_state, run_iterations
@@ -293,13 +294,13 @@ def save_checkpoint(out_dir: Path, config: RunConfig, state: LoopState, sim: Sim
 class _Checkpoints:
     """The loop's observer that advances the progress bar and checkpoints the run when due."""
 
-    def __init__(self, out_dir: Path, config: RunConfig, sim: Simulator, bar: tqdm) -> None:
-        self.out_dir, self.config, self.sim, self.bar = out_dir, config, sim, bar
+    def __init__(self, out_dir: Path, config: RunConfig, sim: Simulator, bar: tqdm, budget: Budget) -> None:
+        self.out_dir, self.config, self.sim, self.bar, self.budget = out_dir, config, sim, bar, budget
 
     def on_iteration(self, state: LoopState, *_: object) -> None:
-        self.bar.update(1)
+        self.bar.update(min(self.budget.spent(state.log), self.budget.total) - self.bar.n)
         config = self.config
-        if state.iteration % config.loop.checkpoint_every == 0 or state.iteration == config.iterations:
+        if state.iteration % config.loop.checkpoint_every == 0 or self.budget.finished(state):
             save_checkpoint(self.out_dir, config, state, self.sim)
             self.bar.set_postfix(
                 fwd=f"{state.log.eval_forward_mse[-1]:.3g}",
@@ -321,8 +322,16 @@ def _continue(
 ) -> dict:
     started = time.perf_counter()
     first = state.iteration
-    bar = tqdm(total=config.iterations, initial=first, unit="it", desc="curiosity", disable=not progress)
-    checkpoints = _Checkpoints(out_dir, config, sim, bar)
+    budget = Budget(config)
+    unit = {"iterations": "it", "samples": "sample", "fits": "fit"}[budget.kind]
+    bar = tqdm(
+        total=budget.total,
+        initial=min(budget.spent(state.log), budget.total),
+        unit=unit,
+        desc="curiosity",
+        disable=not progress,
+    )
+    checkpoints = _Checkpoints(out_dir, config, sim, bar, budget)
     with nullcontext() if recorder is None else recorder(out_dir, sim, cae) as live:
         observers = [checkpoints] if live is None else [live, checkpoints]
         run_iterations(state, config, sim, cae, targets, observers)
@@ -333,6 +342,7 @@ def _continue(
         "iterations": state.iteration,
         "samples": int(sum(len(s) for s in log.sample_iteration)),
         "fits": int(sum(log.fits)),
+        "budget": {"kind": budget.kind, "amount": budget.total, "spent": budget.spent(log)},
         "forward_mse": {"first": log.eval_forward_mse[0], "last": log.eval_forward_mse[-1]},
         "inverse_mse": {"first": log.eval_inverse_mse[0], "last": log.eval_inverse_mse[-1]},
         "forward_mean_predictor_mse": targets.forward_baseline,
