@@ -54,7 +54,7 @@ def reference_run(assets, tmp_path_factory):
 
 
 def test_a_fit_every_16_samples_on_new_samples_plus_memory(assets):
-    config = small_config(assets, **{"memory.mem_size": 2, "iterations": 60})
+    config = small_config(assets, **{"memory.mem_size": 2, "iterations": 60, "data.test_from": "all"})
     configure_torch(config)
     sim = make_simulator(config.simulator)
     cae = load_cae(assets / "cae" / "cae.pt")

@@ -28,12 +28,30 @@ class GoalsConfig:
     """``som-online``: the map's learning rate at the start; it falls linearly to a tenth."""
     som_radius: float = 1.0
     """``som-online``: the neighbourhood's width in grid cells at the start; it falls to 0.5."""
+    unreachable: int = 0
+    """Extra goals that no command can reach: images of another bed (a random layout of
+    ``unreachable_bed_seed``) taken at reachable positions, so the camera gets there but never
+    sees them (setup.npz ``goal_class`` 2). Their goal error is reported apart."""
+    unreachable_bed_seed: int = 1
+    """The seed of the other bed's random layout (lettuce_mj.beds.layout_generators)."""
+
+    @property
+    def total(self) -> int:
+        """Every goal: ``count`` of the bed and the ``unreachable`` ones."""
+        return self.count + self.unreachable
 
     def __post_init__(self) -> None:
         _check_choice("goals", "strategy", self.strategy, GOAL_STRATEGIES)
         _check_range("goals", "count", self.count, 1)
         _check_range("goals", "som_rate", self.som_rate, 1e-9, 1.0)
         _check_range("goals", "som_radius", self.som_radius, 0.1)
+        _check_range("goals", "unreachable", self.unreachable, 0)
+        _check_range("goals", "unreachable_bed_seed", self.unreachable_bed_seed, 0)
+        if self.unreachable and self.strategy == "som-online":
+            raise ValueError(
+                "goals.unreachable adds fixed goals of another bed; goals.strategy = 'som-online' moves "
+                "every goal: use goals.strategy = 'dataset', 'kmeans' or 'som'"
+            )
         side = round(self.count**0.5)
         if self.strategy in ("som", "som-online") and side * side != self.count:
             raise ValueError(

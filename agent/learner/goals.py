@@ -15,6 +15,10 @@ from agent.learner.som import train_offline
 # som-online starts from dataset goals, which the run then moves (agent.learner.moving_goals.OnlineGoals).
 GOAL_STRATEGIES = ("dataset", "kmeans", "som", "som-online")
 
+# setup.npz ``goal_class``: what kind of goal each is (worlds with distractors add their own).
+GOAL_LEARNABLE = 0
+GOAL_UNREACHABLE = 2
+
 
 def choose_goals(codes: np.ndarray, count: int, strategy: str, rng: np.random.Generator) -> np.ndarray:
     """Indices of ``count`` goal images among ``codes`` (N, 32)."""

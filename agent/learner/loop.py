@@ -194,7 +194,7 @@ def new_state(config: LearnerConfig) -> LoopState:
     )
     return LoopState(
         pairs=pairs,
-        interest=InterestModel(config.goals.count * len(names), config.interest),
+        interest=InterestModel(config.goals.total * len(names), config.interest),
         memory=memory,
         batcher=FitBatcher(config.memory.batch, config.memory.update, code_size, images),
         rngs=rngs,

@@ -30,6 +30,11 @@ class MotorSpace:
     def to_mm(self, motor: np.ndarray) -> np.ndarray:
         return self.low_mm + motor * self.span_mm
 
+    def reaches(self, positions_mm: np.ndarray) -> np.ndarray:
+        """(N,) whether each (x, y) lies inside the travel."""
+        positions = np.asarray(positions_mm, np.float64)
+        return np.all((positions >= self.low_mm - 1e-9) & (positions <= self.high_mm + 1e-9), axis=1)
+
     @classmethod
     def of_setup(cls, setup: dict[str, np.ndarray]) -> MotorSpace:
         """The motor space a run's setup.npz records."""

@@ -58,6 +58,9 @@ class SimulatorConfig:
             )
 
 
+TEST_SOURCES = ("off-grid", "all", "cae-held-out")
+
+
 @dataclass(frozen=True)
 class DataConfig:
     """The image set (with positions) that goals and test images are drawn from."""
@@ -68,12 +71,18 @@ class DataConfig:
     """Rendered grid: spacing in mm (15 mm gives 51 x 51 = 2601 images)."""
     test_size: int = 50
     """Test images with known positions for the forward/inverse MSE."""
-    test_from: str = "all"
-    """``all``: any image of the set (the paper); ``cae-held-out``: only images the CAE was not
-    trained on (needs a CAE trained by lettuce-agent on this image set)."""
+    test_from: str = "off-grid"
+    """``off-grid``: images rendered at the centres of the image set's grid cells inside the
+    reachable workspace, never a sample the agent sees (agent.runs.test_images); ``all``: any
+    image of the set (the paper: in-sample on a replay); ``cae-held-out``: only images the CAE
+    was not trained on (needs a CAE trained by lettuce-agent on this image set)."""
+    test_seed: int = -1
+    """-1: each seed draws its own test set; a seed >= 0: one test set for every run (the
+    paper's "same test dataset")."""
 
     def __post_init__(self) -> None:
-        _check_choice("data", "test_from", self.test_from, ("all", "cae-held-out"))
+        _check_choice("data", "test_from", self.test_from, TEST_SOURCES)
+        _check_range("data", "test_seed", self.test_seed, -1)
         _check_range("data", "grid_spacing_mm", self.grid_spacing_mm, 1.0)
         _check_range("data", "test_size", self.test_size, 1)
 
@@ -103,6 +112,11 @@ class RunConfig:
             raise ValueError(
                 f"goals.strategy = 'som-online' maps the codes of one modality; modality.use = "
                 f"{self.modality.use!r} has {len(self.modality.names)}: choose gray or depth"
+            )
+        if self.goals.unreachable and self.modality.use != "gray":
+            raise ValueError(
+                f"goals.unreachable images another bed in gray; modality.use = {self.modality.use!r}: "
+                "set modality.use = 'gray' or goals.unreachable = 0"
             )
         if (self.cae.online or self.cae.start == "random") and self.modality.use != "gray":
             raise ValueError(

@@ -22,18 +22,19 @@ def modality_setup(
     config: ModalityConfig,
     images: ImageSet,
     per_modality: Sequence[np.ndarray],
+    test_per_modality: Sequence[np.ndarray],
     goals: np.ndarray,
-    test: np.ndarray,
 ) -> dict[str, np.ndarray]:
     """setup.npz's arrays of a run with ``modality.use`` other than gray: ``modality_names``
-    (M,), and per modality ``goal_code_<name>`` (G, 32) and ``test_code_<name>`` (T, 32);
-    with depth, ``goal_depth`` (G, 64, 64), the goals' depth images as the CAE sees them.
-    (``goal_code`` and ``test_code`` are the first modality's.)"""
+    (M,), and per modality ``goal_code_<name>`` (G, 32) (the codes of ``goals`` among
+    ``per_modality``, the image set's) and ``test_code_<name>`` (T, 32); with depth,
+    ``goal_depth`` (G, 64, 64), the goals' depth images as the CAE sees them. (``goal_code``
+    and ``test_code`` are the first modality's.)"""
     if config.names == ("gray",):
         return {}
     saved = {"modality_names": np.array(config.names)}
-    for name, codes in zip(config.names, per_modality, strict=True):
-        saved |= {f"goal_code_{name}": codes[goals], f"test_code_{name}": codes[test]}
+    for name, codes, test_codes in zip(config.names, per_modality, test_per_modality, strict=True):
+        saved |= {f"goal_code_{name}": codes[goals], f"test_code_{name}": test_codes}
     if "depth" in config.names:
         saved["goal_depth"] = modality_images(images.channels(), "depth")[goals]
     return saved

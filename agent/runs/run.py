@@ -31,8 +31,9 @@ from agent.checkpoint import (
     save_torch,
 )
 from agent.learner.budget import Budget
+from agent.learner.codes import code_columns
 from agent.learner.evaluation import Targets
-from agent.learner.goals import choose_goals
+from agent.learner.goals import GOAL_UNREACHABLE, choose_goals
 from agent.learner.loop import IterationObserver, Log, LoopState, new_state, run_iterations
 from agent.learner.lp_rules import rms_code_norm
 from agent.learner.motor import MotorSpace
@@ -51,6 +52,7 @@ from agent.runs.modality_inputs import modality_codes, modality_setup
 from agent.runs.provenance import provenance
 from agent.runs.run_inputs import cae_preset
 from agent.runs.shipped_inputs import LocalInputs, RunInputs
+from agent.runs.test_images import grid_spacing, test_positions, unreachable_goal_positions
 
 
 class Recorder(Protocol):
@@ -78,43 +80,72 @@ def make_targets(
     rng: np.random.Generator,
     motor: MotorSpace,
     more_caes: Sequence[CAE] = (),
+    test_images: ImageSet | None = None,
+    unreachable_goals: ImageSet | None = None,
 ) -> tuple[Targets, dict]:
-    """Test set (seeded, disjoint from the goals) and goals from the image set, as motor values
-    in ``motor``; also the arrays to save. ``more_caes``: those of the modalities after the
-    first (the codes are those of every modality, side by side)."""
-    if len(images) < config.data.test_size + config.goals.count:
-        raise ValueError(
-            f"the image set has {len(images)} images; data.test_size + goals.count = "
-            f"{config.data.test_size + config.goals.count} are needed (use a finer data.grid_spacing_mm)"
-        )
-    per_modality = modality_codes(config.modality.names, [cae, *more_caes], images)
+    """Goals and test set as motor values in ``motor``, both inside its reachable workspace,
+    and the arrays to save. The test set is ``test_images`` (off the grid: ``data.test_from =
+    "off-grid"``), else drawn from the image set disjoint from the goals; goals are drawn
+    from the rest, then ``unreachable_goals`` (gray only: images of another bed) after them.
+    ``more_caes``: those of the modalities after the first (the codes are those of every
+    modality, side by side)."""
+    caes = [cae, *more_caes]
+    per_modality = modality_codes(config.modality.names, caes, images)
     codes = np.concatenate(per_modality, axis=1)
-    pool = np.arange(len(images)) if config.data.test_from == "all" else held_out_of(cae, len(images))
-    if len(pool) < config.data.test_size:
-        raise ValueError(
-            f"data.test_size = {config.data.test_size} exceeds the {len(pool)} images to test on"
+    reachable = np.flatnonzero(motor.reaches(images.positions_mm))
+    if test_images is None:
+        pool = (
+            reachable
+            if config.data.test_from == "all"
+            else np.intersect1d(reachable, held_out_of(cae, len(images)))
         )
-    test = pool[rng.choice(len(pool), config.data.test_size, replace=False)]
-    rest = np.setdiff1d(np.arange(len(images)), test)
+        if len(pool) < config.data.test_size:
+            raise ValueError(
+                f"data.test_size = {config.data.test_size} exceeds the {len(pool)} images to test on "
+                f"inside the reachable workspace ({motor.low_mm:g}..{motor.high_mm:g} mm)"
+            )
+        test = pool[rng.choice(len(pool), config.data.test_size, replace=False)]
+        test_per_modality = [modality[test] for modality in per_modality]
+        test_positions = images.positions_mm[test]
+    else:
+        test = np.full(len(test_images), -1)
+        test_per_modality = modality_codes(config.modality.names, caes, test_images)
+        test_positions = test_images.positions_mm
+    rest = np.setdiff1d(reachable, test)
+    if len(rest) < config.goals.count:
+        raise ValueError(
+            f"the image set has {len(rest)} images inside the reachable workspace besides the test "
+            f"set; goals.count = {config.goals.count} are needed (use a finer data.grid_spacing_mm)"
+        )
     goals = rest[choose_goals(codes[rest], config.goals.count, config.goals.strategy, rng)]
+    goal_codes, goal_positions, goal_gray = codes[goals], images.positions_mm[goals], images.gray[goals]
+    goal_class = np.zeros(len(goals), np.int64)
+    if unreachable_goals is not None:
+        goal_codes = np.concatenate([goal_codes, cae.encode(unreachable_goals.gray)])
+        goal_positions = np.concatenate([goal_positions, unreachable_goals.positions_mm])
+        goal_gray = np.concatenate([goal_gray, unreachable_goals.gray])
+        goal_class = np.concatenate([goal_class, np.full(len(unreachable_goals), GOAL_UNREACHABLE)])
+        goals = np.concatenate([goals, np.full(len(unreachable_goals), -1)])
     targets = Targets(
-        goal_codes=codes[goals],
-        goal_motor=motor.to_motor(images.positions_mm[goals]),
-        test_codes=codes[test],
-        test_motor=motor.to_motor(images.positions_mm[test]),
+        goal_codes=goal_codes,
+        goal_motor=motor.to_motor(goal_positions),
+        test_codes=np.concatenate(test_per_modality, axis=1),
+        test_motor=motor.to_motor(test_positions),
         motor=motor,
     )
     saved = {
         "goal_index": goals,
-        "goal_position_mm": images.positions_mm[goals],
-        "goal_gray": images.gray[goals],
-        "goal_code": per_modality[0][goals],
+        "goal_position_mm": goal_positions,
+        "goal_gray": goal_gray,
+        "goal_code": goal_codes[:, code_columns(0)],
+        "goal_class": goal_class,
         "test_index": test,
-        "test_position_mm": images.positions_mm[test],
-        "test_code": per_modality[0][test],
+        "test_position_mm": test_positions,
+        "test_code": test_per_modality[0],
+        "test_learnable": np.ones(len(test), bool),
         "workspace_mm": np.array([motor.low_mm, motor.high_mm]),
     }
-    return targets, saved | modality_setup(config.modality, images, per_modality, goals, test)
+    return targets, saved | modality_setup(config.modality, images, per_modality, test_per_modality, goals)
 
 
 def configure_torch(config: RunConfig) -> None:
@@ -270,9 +301,21 @@ def _prepare(
         cae, *more_caes = inputs.caes(config, images, progress)
     state = new_state(config)
     motor = MotorSpace(*sim.workspace_mm)
-    targets, saved = make_targets(config, images, cae, state.rngs["setup"], motor, more_caes)
+    test_images = None
+    if config.data.test_from == "off-grid":
+        positions = test_positions(
+            config, sim.workspace_mm, grid_spacing(images.positions_mm), state.rngs["setup"]
+        )
+        test_images = inputs.test_images(config, positions)
+    unreachable = None
+    if config.goals.unreachable:
+        positions = unreachable_goal_positions(config, sim.workspace_mm, grid_spacing(images.positions_mm))
+        unreachable = inputs.other_bed_images(config, positions)
+    targets, saved = make_targets(
+        config, images, cae, state.rngs["setup"], motor, more_caes, test_images, unreachable
+    )
     state.interest.code_scale = rms_code_norm(targets.goal_codes, len(config.modality.names))
-    test_gray = images.gray[saved["test_index"]]
+    test_gray = images.gray[saved["test_index"]] if test_images is None else test_images.gray
     part_inputs = PartInputs(cae, [cae, *more_caes], targets, saved["goal_gray"], test_gray, state.pairs)
     state.parts = build_parts(config, part_inputs)
     return cae, state, targets, saved, provenance(cae.checkpoint_path, images.gray, images.positions_mm)

@@ -6,10 +6,11 @@ modules load without MuJoCo.
 
 from __future__ import annotations
 
+import contextlib
 import functools
 import os
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import TYPE_CHECKING
 
@@ -23,6 +24,7 @@ from agent.networks.cae_train import CAETrainConfig, train_cae
 from agent.runs.config import RunConfig, SimulatorConfig
 from agent.runs.data import ImageSet, grid_points, load_images, render_grid, save_images
 from agent.runs.first_use import announce, cae_training_seconds, rendering_seconds
+from agent.runs.test_images import rendered_test_images
 from lettuce_mj.files import arrays_sha256, exclusive_lock
 
 if TYPE_CHECKING:
@@ -191,6 +193,48 @@ def image_set_path(config: RunConfig, progress: bool = True) -> Path:
         return replay_dataset(config.simulator, progress, channels)
     name = f"{scene_key(config.simulator)}-{config.data.grid_spacing_mm:g}mm{_channels_key(channels)}.npz"
     return cache_dir() / "grids" / name
+
+
+def off_grid_test_images(config: RunConfig, positions_mm: np.ndarray) -> ImageSet:
+    """The held-out test images at ``positions_mm``, rendered on the configured bed by a
+    gantry of their own (cached; agent.runs.test_images)."""
+    if config.simulator.kind == "replay" and config.simulator.dataset:
+        raise ValueError(
+            "data.test_from = 'off-grid' renders test images of simulator.layout's bed, but "
+            f"simulator.dataset = {config.simulator.dataset!r} replays a recorded store that may show "
+            "another: set data.test_from = 'all' or 'cae-held-out'"
+        )
+    from lettuce_mj.sim.gantry import Gantry, GantryConfig
+
+    channels = config.modality.channels
+    layout = config.simulator.layout
+    return rendered_test_images(
+        positions_mm,
+        lambda: _rendering(Gantry(_scene(layout), GantryConfig(channels=channels))),
+        scene_key(config.simulator),
+        channels,
+    )
+
+
+def other_bed_images(config: RunConfig, positions_mm: np.ndarray) -> ImageSet:
+    """Gray images at ``positions_mm`` of another bed than the run's: the random layout of
+    ``goals.unreachable_bed_seed`` (cached like the test images)."""
+    from lettuce_mj.beds.bed import build_scene
+    from lettuce_mj.beds.layout_generators import random_layout
+    from lettuce_mj.sim.gantry import Gantry
+
+    scene = build_scene(random_layout(config.goals.unreachable_bed_seed))
+    return rendered_test_images(
+        positions_mm, lambda: _rendering(Gantry(scene)), f"scene-{scene.fingerprint()}", ("gray",)
+    )
+
+
+@contextlib.contextmanager
+def _rendering(simulator: Simulator) -> Iterator[Callable[[float, float], object]]:
+    try:
+        yield simulator.render_at
+    finally:
+        simulator.close()
 
 
 def load_image_set(path: Path, channels: tuple[str, ...]) -> ImageSet:

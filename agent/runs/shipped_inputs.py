@@ -14,6 +14,8 @@ import hashlib
 from dataclasses import dataclass
 from pathlib import Path
 
+import numpy as np
+
 from agent.learner.simulator import Simulator
 from agent.networks.cae import CAE, load_cae
 from agent.runs.config import RunConfig
@@ -25,6 +27,8 @@ from agent.runs.run_inputs import (
     load_image_set,
     make_simulator,
     modality_caes,
+    off_grid_test_images,
+    other_bed_images,
     replay_dataset,
     replay_simulator,
 )
@@ -42,6 +46,12 @@ class LocalInputs:
 
     def caes(self, config: RunConfig, images: ImageSet, progress: bool) -> list[CAE]:
         return modality_caes(config, images, progress)
+
+    def test_images(self, config: RunConfig, positions_mm: np.ndarray) -> ImageSet:
+        return off_grid_test_images(config, positions_mm)
+
+    def other_bed_images(self, config: RunConfig, positions_mm: np.ndarray) -> ImageSet:
+        return other_bed_images(config, positions_mm)
 
 
 @dataclass(frozen=True)
@@ -94,6 +104,14 @@ class ShippedInputs:
 
     def caes(self, config: RunConfig, images: ImageSet, progress: bool) -> list[CAE]:
         return [load_cae(cae.local_path) for cae in self.cae_files]
+
+    def test_images(self, config: RunConfig, positions_mm: np.ndarray) -> ImageSet:
+        """Rendered on this node (a few dozen images of the configured bed)."""
+        return off_grid_test_images(config, positions_mm)
+
+    def other_bed_images(self, config: RunConfig, positions_mm: np.ndarray) -> ImageSet:
+        """Rendered on this node, like the test images."""
+        return other_bed_images(config, positions_mm)
 
 
 RunInputs = LocalInputs | ShippedInputs

@@ -7,6 +7,10 @@ A sweep file (TOML) names a base config, the seeds, the grid and fixed overrides
     [grid]                               # dotted config keys -> values to cross
     "memory.mem_size" = [0, 10, 20]
     "memory.p_em" = [0.1, 0.01]
+    arm = [                              # or tables of keys set together (arms)
+        {"interest.mode" = "lp", "interest.lp_rule" = "paper"},
+        {"interest.mode" = "random-goal", "interest.lp_rule" = "paper"},
+    ]
     [set]                                # dotted config keys -> one value for every run
     iterations = 5000
 
@@ -90,6 +94,12 @@ def load_sweep(path: str | Path) -> SweepSpec:
     for key, options in grid.items():
         if not isinstance(options, list) or not options or len(set(map(repr, options))) != len(options):
             raise ValueError(f"sweep file {path}: grid.{key} must be a non-empty list of distinct values")
+        bundles = [option for option in options if isinstance(option, dict)]
+        if bundles and (len(bundles) != len(options) or len({tuple(b) for b in bundles}) != 1):
+            raise ValueError(
+                f"sweep file {path}: grid.{key} mixes values and tables, or tables of different keys; "
+                "a grid entry of tables (an arm each) gives every table the same dotted keys"
+            )
     spec = SweepSpec(
         base=str(values.get("base", "paper")),
         seeds=tuple(seeds),
@@ -123,9 +133,14 @@ def _name_part(value: Any) -> str:
 
 
 def grid_points(spec: SweepSpec) -> Iterator[dict[str, Any]]:
+    """Every combination of the grid's values, as dotted config keys -> values; a grid entry
+    whose values are tables (arms: several keys set together) contributes each table's keys."""
     keys = list(spec.grid)
     for values in itertools.product(*(spec.grid[key] for key in keys)):
-        yield dict(zip(keys, values, strict=True))
+        point: dict[str, Any] = {}
+        for key, value in zip(keys, values, strict=True):
+            point |= value if isinstance(value, dict) else {key: value}
+        yield point
 
 
 def base_config(spec: SweepSpec) -> RunConfig:

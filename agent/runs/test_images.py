@@ -1,0 +1,100 @@
+"""The held-out test set: images rendered at positions off the replayed grid, inside the
+reachable workspace, so that no test image is ever a sample the agent saw (``data.test_from
+= "off-grid"``, the default).
+
+The positions are the centres of the cells of the image set's grid (grid + half a
+spacing), drawn without replacement from the setup stream, or from ``data.test_seed`` to
+keep one test set across seeds; the images are rendered once and cached by the scene's
+fingerprint, the positions and the channels.
+"""
+
+from __future__ import annotations
+
+import hashlib
+from collections.abc import Callable
+from contextlib import AbstractContextManager
+
+import numpy as np
+
+from agent.cache import cache_dir
+from agent.runs.config import RunConfig
+from agent.runs.data import ImageSet, load_images, save_images
+
+Render = Callable[[float, float], object]
+"""``render(x_mm, y_mm)`` -> one sample (agent.learner.simulator.Samples) taken there."""
+
+
+def off_grid_positions(
+    workspace_mm: tuple[float, float], spacing_mm: float, count: int, rng: np.random.Generator
+) -> np.ndarray:
+    """(count, 2) distinct cell centres of the ``spacing_mm`` grid from the workspace's low
+    corner, all inside the workspace ``(low, high)``."""
+    low, high = workspace_mm
+    axis = np.arange(low + spacing_mm / 2, high, spacing_mm)
+    if len(axis) ** 2 < count:
+        raise ValueError(
+            f"data.test_size = {count} exceeds the {len(axis) ** 2} cell centres of a "
+            f"{spacing_mm:g} mm grid over {low:g}..{high:g} mm; lower data.test_size"
+        )
+    cells = np.array([(x, y) for y in axis for x in axis])
+    return cells[np.sort(rng.choice(len(cells), count, replace=False))]
+
+
+def test_positions(
+    config: RunConfig, workspace_mm: tuple[float, float], spacing_mm: float, setup_rng: np.random.Generator
+) -> np.ndarray:
+    """The run's off-grid test positions: from the setup stream, or from ``data.test_seed``."""
+    seed = config.data.test_seed
+    rng = setup_rng if seed < 0 else np.random.default_rng(seed)
+    return off_grid_positions(workspace_mm, spacing_mm, config.data.test_size, rng)
+
+
+def unreachable_goal_positions(
+    config: RunConfig, workspace_mm: tuple[float, float], spacing_mm: float
+) -> np.ndarray:
+    """Where the ``goals.unreachable`` images of the other bed are taken: cell centres drawn
+    from a stream of their own, so the bed's goals and test set are those of a run without them."""
+    rng = np.random.default_rng([config.seed, config.goals.unreachable_bed_seed, 2])
+    return off_grid_positions(workspace_mm, spacing_mm, config.goals.unreachable, rng)
+
+
+def grid_spacing(positions_mm: np.ndarray) -> float:
+    """The spacing of the square grid an image set was taken on (its smallest step along x,
+    every coordinate a whole number of steps from the lowest)."""
+    coordinates = np.unique(np.round(positions_mm, 6))
+    steps = np.diff(coordinates)
+    spacing = float(steps.min()) if len(steps) else 0.0
+    offsets = (positions_mm - coordinates[0]) / spacing if spacing else np.ones(1) / 2
+    if not np.allclose(offsets, np.round(offsets), atol=1e-3):
+        raise ValueError(
+            "data.test_from = 'off-grid' renders test images between the points of the image set's "
+            "grid, but its positions form no square grid: set data.test_from = 'all' or 'cae-held-out'"
+        )
+    return spacing
+
+
+def rendered_test_images(
+    positions_mm: np.ndarray,
+    renderer: Callable[[], AbstractContextManager[Render]],
+    scene_key: str,
+    channels: tuple[str, ...],
+) -> ImageSet:
+    """The images taken at ``positions_mm`` by the render function that ``renderer()`` opens
+    (only on a cache miss)."""
+    digest = hashlib.sha256(np.ascontiguousarray(positions_mm, np.float64).tobytes())
+    digest.update("-".join(channels).encode())
+    path = cache_dir() / "test-sets" / f"{scene_key}-{digest.hexdigest()[:16]}.npz"
+    if path.exists():
+        return load_images(path)
+    with renderer() as render:
+        samples = [render(x, y) for x, y in positions_mm]
+    gray = np.stack([sample.gray[0] for sample in samples])  # type: ignore[attr-defined]
+    depth = (
+        np.stack([sample.images["depth"][0] for sample in samples])  # type: ignore[attr-defined]
+        if "depth" in channels
+        else None
+    )
+    images = ImageSet(np.asarray(positions_mm, np.float64), gray, depth)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    save_images(path, images)
+    return images
