@@ -1,4 +1,4 @@
-"""``lettuce-mj scan``: scan a layout into a dataset store, verify it, export it."""
+"""``lettuce-mj scan``: scan a layout into a dataset store, verify it, export it, import photos."""
 
 from __future__ import annotations
 
@@ -13,7 +13,7 @@ from lettuce_mj.cli.app import RayAddressOption, UseRayOption, deprecated_alias,
 
 app = typer.Typer(
     help="Grid scans of a layout: render the camera at every grid point into a Zarr store, "
-    "check a store, export it as the original dataset's image folder.",
+    "check a store, export it as the original dataset's image folder, import recorded photos.",
     no_args_is_help=True,
 )
 
@@ -122,3 +122,69 @@ def export(
 
     export_folder(path, output, quality=quality, overwrite=overwrite)
     typer.echo(f"exported {path} to {output} ({format.value})")
+
+
+@app.command("import")
+def import_photos(
+    folder: Annotated[
+        Path,
+        typer.Argument(
+            help="Folder of photos named x{XXX}_y{YYY}.jpeg (.jpg, .png; mm), or any names with --positions."
+        ),
+    ],
+    output: Annotated[
+        Path, typer.Option("--output", "-o", help="Folder of the Zarr store to write (e.g. photos.zarr).")
+    ],
+    positions: Annotated[
+        Path | None,
+        typer.Option(
+            "--positions", help="CSV of file,x,y rows (mm; files relative to FOLDER) placing the photos."
+        ),
+    ] = None,
+    channels: Annotated[
+        str | None,
+        typer.Option(
+            "--channels",
+            "-c",
+            help="gray, or gray,rgb. Default: gray,rgb for colour photos, gray for gray ones.",
+        ),
+    ] = None,
+    gray_size: Annotated[str, typer.Option(help="Gray image size in the store: N or HxW.")] = "64",
+    rgb_size: Annotated[str, typer.Option(help="RGB image size in the store: N or HxW.")] = "256",
+    tolerance_mm: Annotated[
+        float, typer.Option("--tolerance-mm", help="How far a position may be from its grid point, mm.")
+    ] = 0.01,
+    camera_height_m: Annotated[
+        float | None,
+        typer.Option(
+            "--camera-height-m", help="Camera above the bed when the photos were taken, m (recorded)."
+        ),
+    ] = None,
+    overwrite: Annotated[bool, typer.Option("--overwrite", help="Replace the scan store at OUTPUT.")] = False,
+    progress: Annotated[bool, typer.Option(help="Show a progress bar with rate and ETA.")] = True,
+) -> None:
+    """Import photos taken on a grid (e.g. by the robot) into a scan store for replay and the agent.
+
+    The positions must form a complete square grid; its spacing is inferred and recorded.
+    Photos are resized to the store's sizes; colour photos give gray (BT.601 luma) and rgb.
+    """
+    from lettuce_mj.datasets.import_photos import import_photos as import_folder
+
+    dataset = import_folder(
+        folder,
+        output,
+        positions_csv=positions,
+        channels=None if channels is None else tuple(c.strip() for c in channels.split(",") if c.strip()),
+        gray_size=image_size(gray_size),
+        rgb_size=image_size(rgb_size),
+        tolerance_mm=tolerance_mm,
+        camera_height_m=camera_height_m,
+        overwrite=overwrite,
+        progress=progress,
+    )
+    grid = dataset.grid
+    side = grid.shape[1]
+    typer.echo(
+        f"imported {len(dataset)} photos ({', '.join(dataset.channels)}) on a {grid.spacing_mm:g} mm grid, "
+        f"{side} x {side} over {grid.low_mm:g}..{grid.high_mm:g} mm on x and y, to {output}"
+    )

@@ -1,0 +1,133 @@
+"""The grid that recorded photos' positions form: its spacing and extent, inferred and checked.
+
+A scan store holds a complete square grid (:class:`~lettuce_mj.datasets.grid.Grid`: one
+spacing and one extent for x and y, every point present), which is what the replay and
+the agent assume. :func:`photo_grid` infers that grid from the positions of a set of photos
+and says in one line what keeps them from forming one: two photos at one position, a photo
+off the grid, different spacings or extents on x and y, a grid point without a photo.
+Positions count as on the grid within ``tolerance_mm`` (robots log positions rounded or
+slightly off); the store records the grid's exact positions.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+
+import numpy as np
+
+from lettuce_mj.datasets.grid import Grid
+
+
+class PhotoGridError(ValueError):
+    """Photo positions that do not form a complete square grid."""
+
+
+def photo_grid(
+    positions_mm: np.ndarray, labels: Sequence[str], tolerance_mm: float
+) -> tuple[Grid, np.ndarray]:
+    """The grid ``positions_mm`` (N, 2) form, and for each grid point (y-major) its photo's index.
+
+    ``labels`` name the photos in the errors (a file name, or a CSV row). Raises
+    :class:`PhotoGridError` naming the photo (or the grid point) at fault and the fix.
+    """
+    positions_mm = np.asarray(positions_mm, dtype=np.float64).reshape(-1, 2)
+    if not (math.isfinite(tolerance_mm) and tolerance_mm >= 0):
+        raise PhotoGridError(f"tolerance {tolerance_mm} mm: give a distance >= 0 in mm")
+    _check_distinct(positions_mm, labels)
+    x_axis = _axis(positions_mm[:, 0], "x", tolerance_mm)
+    y_axis = _axis(positions_mm[:, 1], "y", tolerance_mm)
+    grid = _square_grid(x_axis, y_axis, tolerance_mm)
+    axis = grid.axis_mm
+    steps = (positions_mm - grid.low_mm) / grid.spacing_mm
+    index = np.rint(steps).astype(np.int64)
+    off = np.abs(positions_mm - (grid.low_mm + index * grid.spacing_mm)).max(axis=1) > tolerance_mm
+    off |= ((index < 0) | (index >= len(axis))).any(axis=1)
+    if off.any():
+        photo = int(np.flatnonzero(off)[0])
+        nearest = axis[np.clip(index[photo], 0, len(axis) - 1)]
+        raise PhotoGridError(
+            f"{labels[photo]} at {_mm(positions_mm[photo])} mm is off the {grid.spacing_mm:g} mm grid "
+            f"over {grid.low_mm:g}..{grid.high_mm:g} mm that the other photos form (nearest point "
+            f"{_mm(nearest)} mm, more than {tolerance_mm:g} mm away); fix its position or remove it"
+        )
+    flat = index[:, 1] * len(axis) + index[:, 0]
+    photo_at = np.full(len(grid), -1, dtype=np.int64)
+    for photo, point in enumerate(flat):
+        if photo_at[point] >= 0:
+            raise PhotoGridError(
+                f"{labels[photo_at[point]]} and {labels[photo]} are both at the grid point "
+                f"{_mm(grid.positions_mm()[point])} mm (within {tolerance_mm:g} mm); keep one of them"
+            )
+        photo_at[point] = photo
+    missing = np.flatnonzero(photo_at < 0)
+    if len(missing):
+        raise PhotoGridError(
+            f"the {grid.spacing_mm:g} mm grid over {grid.low_mm:g}..{grid.high_mm:g} mm on x and y has no "
+            f"photo at {_mm(grid.positions_mm()[missing[0]])} mm ({len(missing)} of {len(grid)} points lack "
+            "one); add the photos taken there: replay needs every grid point"
+        )
+    return grid, photo_at
+
+
+def _check_distinct(positions_mm: np.ndarray, labels: Sequence[str]) -> None:
+    first: dict[tuple[float, float], int] = {}
+    for photo, position in enumerate(map(tuple, positions_mm.tolist())):
+        if position in first:
+            raise PhotoGridError(
+                f"{labels[first[position]]} and {labels[photo]} both give the position "
+                f"{_mm(position)} mm; keep one of them"
+            )
+        first[position] = photo
+
+
+def _axis(values: np.ndarray, name: str, tolerance_mm: float) -> tuple[float, float, int]:
+    """(low, spacing, count) of the grid positions along one axis take.
+
+    Values within the tolerance of each other are one grid coordinate; the spacing is the
+    median step between coordinates and the origin the one that puts the most coordinates on
+    the grid, so that a few stray photos are named as off the grid instead of shifting it.
+    """
+    ordered = np.sort(values)
+    breaks = np.flatnonzero(np.diff(ordered) > tolerance_mm) + 1
+    coordinates = np.array([group.mean() for group in np.split(ordered, breaks)])
+    if len(coordinates) < 2:
+        raise PhotoGridError(
+            f"every photo is at {name} = {coordinates[0]:g} mm; a grid needs at least 2 positions "
+            "on x and on y"
+        )
+    spacing = float(np.median(np.diff(coordinates)))
+    if spacing <= 2 * tolerance_mm:
+        raise PhotoGridError(
+            f"the positions on {name} are {spacing:g} mm apart, within twice the tolerance of "
+            f"{tolerance_mm:g} mm; give a smaller tolerance"
+        )
+    steps = (coordinates[None, :] - coordinates[:, None]) / spacing
+    on_grid = np.abs(steps - np.rint(steps)) * spacing <= tolerance_mm
+    members = coordinates[on_grid[int(np.argmax(on_grid.sum(axis=1)))]]
+    decimals = max(0, math.ceil(-math.log10(tolerance_mm))) if tolerance_mm > 0 else 12
+    low, spacing = round(float(members[0]), decimals), round(spacing, decimals)
+    return low, spacing, int(round((members[-1] - low) / spacing)) + 1
+
+
+def _square_grid(
+    x_axis: tuple[float, float, int], y_axis: tuple[float, float, int], tolerance_mm: float
+) -> Grid:
+    (x_low, x_spacing, nx), (y_low, y_spacing, ny) = x_axis, y_axis
+    x_high, y_high = x_low + x_spacing * (nx - 1), y_low + y_spacing * (ny - 1)
+    if abs(x_spacing - y_spacing) > tolerance_mm:
+        raise PhotoGridError(
+            f"the photos are {x_spacing:g} mm apart on x and {y_spacing:g} mm on y; a scan store's grid "
+            "has one spacing on both axes: import every other row or column to make them equal"
+        )
+    if abs(x_low - y_low) > tolerance_mm or nx != ny:
+        raise PhotoGridError(
+            f"the photos cover x {x_low:g}..{x_high:g} mm ({nx} columns) and y {y_low:g}..{y_high:g} mm "
+            f"({ny} rows); a scan store's grid is square, with the same positions on x and y: "
+            "import a square part of the grid"
+        )
+    return Grid(x_spacing, x_low, x_high)
+
+
+def _mm(position: Sequence[float] | np.ndarray) -> str:
+    return "(" + ", ".join(f"{float(v):g}" for v in position) + ")"
