@@ -203,10 +203,16 @@ def _write(
     ):
         for chunk in range(dataset.nchunks):
             where = dataset.chunk_slice(chunk)
-            images = list(pool.map(lambda photo: _store_images(photo, sizes, first), photos[where]))
-            stacked = {c: np.stack([image[c] for image in images]) for c in sizes}
-            dataset.write_chunk(chunk, positions[where], stacked)
-            bar.update(len(images))
+            block = {
+                c: np.empty((where.stop - where.start, *dataset.images[c].shape[1:]), np.uint8) for c in sizes
+            }
+            for offset, images in enumerate(
+                pool.map(lambda p: _store_images(p, sizes, first), photos[where])
+            ):
+                for channel, image in images.items():
+                    block[channel][offset] = image
+                bar.update()
+            dataset.write_chunk(chunk, positions[where], block)
 
 
 def _store_images(photo: Photo, sizes: dict[str, tuple[int, int]], first: str) -> dict[str, np.ndarray]:

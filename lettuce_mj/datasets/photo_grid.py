@@ -35,9 +35,9 @@ def photo_grid(
     if not (math.isfinite(tolerance_mm) and tolerance_mm >= 0):
         raise PhotoGridError(f"tolerance {tolerance_mm} mm: give a distance >= 0 in mm")
     _check_distinct(positions_mm, labels)
-    x_axis = _axis(positions_mm[:, 0], "x", tolerance_mm)
-    y_axis = _axis(positions_mm[:, 1], "y", tolerance_mm)
-    grid = _square_grid(x_axis, y_axis, tolerance_mm)
+    grid = _square_grid(
+        _axis(positions_mm, 0, tolerance_mm), _axis(positions_mm, 1, tolerance_mm), tolerance_mm
+    )
     axis = grid.axis_mm
     steps = (positions_mm - grid.low_mm) / grid.spacing_mm
     index = np.rint(steps).astype(np.int64)
@@ -64,8 +64,8 @@ def photo_grid(
     if len(missing):
         raise PhotoGridError(
             f"the {grid.spacing_mm:g} mm grid over {grid.low_mm:g}..{grid.high_mm:g} mm on x and y has no "
-            f"photo at {_mm(grid.positions_mm()[missing[0]])} mm ({len(missing)} of {len(grid)} points lack "
-            "one); add the photos taken there: replay needs every grid point"
+            f"photo at {_mm(grid.positions_mm()[missing[0]])} mm ({len(missing)} of the {len(grid)} "
+            "points have none); add the photos taken there: replay needs every grid point"
         )
     return grid, photo_at
 
@@ -81,33 +81,50 @@ def _check_distinct(positions_mm: np.ndarray, labels: Sequence[str]) -> None:
         first[position] = photo
 
 
-def _axis(values: np.ndarray, name: str, tolerance_mm: float) -> tuple[float, float, int]:
-    """(low, spacing, count) of the grid positions along one axis take.
+def _axis(positions_mm: np.ndarray, axis: int, tolerance_mm: float) -> tuple[float, float, int]:
+    """(low, spacing, count) of the grid along ``axis`` (0: x, 1: y).
 
-    Values within the tolerance of each other are one grid coordinate; the spacing is the
-    median step between coordinates and the origin the one that puts the most coordinates on
-    the grid, so that a few stray photos are named as off the grid instead of shifting it.
+    Values within the tolerance of each other are one grid coordinate. The spacing is the
+    median step between neighbouring photos of a row (of a column, for y), and the origin
+    the coordinate that puts the most photos on the grid: a stray photo is then named as
+    off the grid instead of halving the spacing or shifting the grid.
     """
-    ordered = np.sort(values)
-    breaks = np.flatnonzero(np.diff(ordered) > tolerance_mm) + 1
-    coordinates = np.array([group.mean() for group in np.split(ordered, breaks)])
+    name = "xy"[axis]
+    coordinates, cluster = _clusters(positions_mm[:, axis], tolerance_mm)
     if len(coordinates) < 2:
         raise PhotoGridError(
             f"every photo is at {name} = {coordinates[0]:g} mm; a grid needs at least 2 positions "
             "on x and on y"
         )
-    spacing = float(np.median(np.diff(coordinates)))
+    _, line = _clusters(positions_mm[:, 1 - axis], tolerance_mm)
+    order = np.lexsort((cluster, line))  # by line, then along it
+    steps = np.diff(coordinates[cluster[order]])[line[order][1:] == line[order][:-1]]
+    steps = steps[steps > 0]
+    spacing = float(np.median(steps if len(steps) else np.diff(coordinates)))
     if spacing <= 2 * tolerance_mm:
         raise PhotoGridError(
             f"the positions on {name} are {spacing:g} mm apart, within twice the tolerance of "
-            f"{tolerance_mm:g} mm; give a smaller tolerance"
+            f"{tolerance_mm:g} mm; give a smaller --tolerance-mm"
         )
-    steps = (coordinates[None, :] - coordinates[:, None]) / spacing
-    on_grid = np.abs(steps - np.rint(steps)) * spacing <= tolerance_mm
-    members = coordinates[on_grid[int(np.argmax(on_grid.sum(axis=1)))]]
+    offsets = (coordinates[None, :] - coordinates[:, None]) / spacing
+    on_grid = np.abs(offsets - np.rint(offsets)) * spacing <= tolerance_mm
+    photos = np.bincount(cluster, minlength=len(coordinates))
+    members = coordinates[on_grid[int(np.argmax(on_grid @ photos))]]
     decimals = max(0, math.ceil(-math.log10(tolerance_mm))) if tolerance_mm > 0 else 12
     low, spacing = round(float(members[0]), decimals), round(spacing, decimals)
     return low, spacing, int(round((members[-1] - low) / spacing)) + 1
+
+
+def _clusters(values: np.ndarray, tolerance_mm: float) -> tuple[np.ndarray, np.ndarray]:
+    """The coordinates ``values`` take (ascending: means of runs of values less than the
+    tolerance apart) and each value's coordinate index."""
+    order = np.argsort(values, kind="stable")
+    ordered = values[order]
+    sorted_cluster = np.cumsum(np.concatenate([[True], np.diff(ordered) > tolerance_mm])) - 1
+    cluster = np.empty(len(values), dtype=np.int64)
+    cluster[order] = sorted_cluster
+    coordinates = np.bincount(sorted_cluster, weights=ordered) / np.bincount(sorted_cluster)
+    return coordinates, cluster
 
 
 def _square_grid(

@@ -1,0 +1,294 @@
+"""`lettuce-mj scan import`: recorded photos into a scan store (real files, OpenCV, Zarr, runs)."""
+
+from __future__ import annotations
+
+import csv
+import shutil
+import subprocess
+import sys
+import tracemalloc
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pytest
+
+from lettuce_mj.beds.layout_generators import grid_layout
+from lettuce_mj.cli.main import main
+from lettuce_mj.datasets.dataset import open_dataset, verify_dataset
+from lettuce_mj.datasets.export import image_name
+from lettuce_mj.datasets.grid import Grid
+from lettuce_mj.datasets.import_photos import import_photos
+from lettuce_mj.datasets.scan import ScanConfig, SceneSource, scan
+
+LETTUCE_MJ = [sys.executable, "-c", "from lettuce_mj.cli.main import main; main()"]
+
+
+@pytest.fixture(scope="module")
+def store(tmp_path_factory):
+    """A 6 x 6 scan of a small bed, every 20 mm: gray 64x64."""
+    source = SceneSource(grid_layout(5, columns=2, rows=2, spacing_mm=150.0).to_dict())
+    path = tmp_path_factory.mktemp("store") / "scan.zarr"
+    scan(path, source, ScanConfig(grid=Grid(20.0, 240.0, 340.0)), progress=False)
+    return path
+
+
+@pytest.fixture
+def cli(capsys, monkeypatch):
+    """Run ``lettuce-mj ARGS`` in this process (its real entry point): (exit status, stdout, stderr)."""
+
+    def run(*args: object) -> tuple[int, str, str]:
+        monkeypatch.setattr(sys, "argv", ["lettuce-mj", *map(str, args)])
+        with pytest.raises(SystemExit) as exit:
+            main()
+        captured = capsys.readouterr()
+        return exit.value.code, captured.out, captured.err
+
+    return run
+
+
+def png_folder(dataset_path: Path, folder: Path) -> Path:
+    """The store's gray images as lossless PNGs named as `scan export` names its JPEGs."""
+    dataset = open_dataset(dataset_path)
+    folder.mkdir()
+    for (x, y), image in zip(dataset.positions_mm, dataset.read("gray", slice(None)), strict=True):
+        assert cv2.imwrite(str(folder / Path(image_name(x, y)).with_suffix(".png")), image)
+    return folder
+
+
+def test_scan_export_then_import_gives_the_positions_and_the_exported_pixels(store, tmp_path, cli):
+    exported, imported = tmp_path / "photos", tmp_path / "imported.zarr"
+    assert cli("scan", "export", store, "-o", exported)[0] == 0
+    status, out, _ = cli("scan", "import", exported, "-o", imported, "--no-progress")
+    assert status == 0 and "36 photos (gray) on a 20 mm grid, 6 x 6 over 240..340 mm" in out
+    original, result = open_dataset(store), open_dataset(imported)
+    np.testing.assert_array_equal(result.positions_mm, original.positions_mm)
+    assert result.metadata["grid"] == original.metadata["grid"] and result.channels == ("gray",)
+    gray = result.read("gray", slice(None))
+    for (x, y), image in zip(result.positions_mm, gray, strict=True):  # exactly what the files hold
+        np.testing.assert_array_equal(
+            image, cv2.imread(str(exported / image_name(x, y)), cv2.IMREAD_GRAYSCALE)
+        )
+    error = np.abs(gray.astype(int) - original.read("gray", slice(None)).astype(int))
+    assert error.mean() < 2.0 and error.max() <= 16  # the export's JPEG (quality 95), as test_dataset states
+    assert str(verify_dataset(imported)).endswith("OK")
+
+
+def test_a_png_folder_round_trips_a_store_exactly(store, tmp_path):
+    imported = import_photos(
+        png_folder(store, tmp_path / "photos"), tmp_path / "imported.zarr", progress=False
+    )
+    original = open_dataset(store)
+    np.testing.assert_array_equal(imported.positions_mm, original.positions_mm)
+    np.testing.assert_array_equal(imported.read("gray", slice(None)), original.read("gray", slice(None)))
+    assert imported.grid == original.grid and imported.metadata["photos"]["count"] == 36
+
+
+def test_a_replay_run_on_an_imported_store_gives_the_original_s_metrics(tmp_path):
+    from agent.runs.config import RunConfig, with_overrides
+    from agent.runs.run import start_run
+
+    source = SceneSource(grid_layout(3, columns=3, rows=3, spacing_mm=220.0).to_dict())
+    original = scan(tmp_path / "bed.zarr", source, ScanConfig(grid=Grid(50.0, 0.0, 750.0)), progress=False)
+    imported = import_photos(
+        png_folder(original.path, tmp_path / "photos"), tmp_path / "photos.zarr", progress=False
+    )
+    metrics = {}
+    for dataset in (original, imported):
+        values = {
+            "simulator.kind": "replay",
+            "simulator.dataset": str(dataset.path),
+            "simulator.spacing_mm": 100.0,
+            "cae.start": "random",  # seeded random weights: no CAE to train
+            "iterations": 60,
+        }
+        run_dir = tmp_path / f"run-{dataset.path.stem}"
+        start_run(with_overrides(RunConfig(), values), run_dir, progress=False)
+        with np.load(run_dir / "metrics.npz") as data:
+            metrics[dataset.path.stem] = {key: data[key] for key in data.files}
+    first, second = metrics["bed"], metrics["photos"]
+    assert first.keys() == second.keys() and len(first["eval_forward_mse"]) >= 2
+    for key in first:
+        np.testing.assert_array_equal(first[key], second[key], err_msg=key)
+
+
+def test_a_csv_places_colour_jpegs_of_several_sizes_resized_with_gray_derived(tmp_path, cli):
+    folder = tmp_path / "photos"
+    folder.mkdir()
+    rng = np.random.default_rng(0)
+    sizes = [(90, 120), (120, 90), (48, 64), (200, 150)]
+    rows, files = [], {}
+    for index, (ix, iy) in enumerate((ix, iy) for iy in range(3) for ix in range(3)):
+        height, width = sizes[index % len(sizes)]
+        photo = cv2.GaussianBlur(rng.integers(0, 256, (height, width, 3), dtype=np.uint8), (9, 9), 3)
+        name = f"IMG_{index:04d}.JPG"
+        assert cv2.imwrite(str(folder / name), photo, [cv2.IMWRITE_JPEG_QUALITY, 90])
+        x, y = 100 + 12.5 * ix, 100 + 12.5 * iy
+        rows.append([name, f"{x + (0.004 if index == 4 else 0):.3f}", f"{y:.3f}"])  # within the tolerance
+        files[(x, y)] = folder / name
+    rng.shuffle(rows)
+    positions = tmp_path / "positions.csv"
+    with open(positions, "w", newline="") as stream:
+        csv.writer(stream).writerows([["file", "x", "y"], *rows])
+    output = tmp_path / "photos.zarr"
+    sizes = ["--gray-size", 32, "--rgb-size", "24x40"]
+    status, out, err = cli(
+        "scan", "import", folder, "--positions", positions, "-o", output, *sizes, "--no-progress"
+    )
+    assert status == 0 and "9 photos (gray, rgb) on a 12.5 mm grid" in out, err
+    dataset = open_dataset(output)
+    assert dataset.channels == ("gray", "rgb") and dataset.metadata["grid"]["spacing_mm"] == 12.5
+    assert dataset.gray.shape == (9, 32, 32) and dataset.images["rgb"].shape == (9, 24, 40, 3)
+    np.testing.assert_array_equal(dataset.positions_mm, Grid(12.5, 100.0, 125.0).positions_mm())
+    for index, (x, y) in enumerate(dataset.positions_mm):
+        photo = cv2.imread(str(files[(x, y)]), cv2.IMREAD_COLOR)
+        gray = cv2.resize(cv2.cvtColor(photo, cv2.COLOR_BGR2GRAY), (32, 32), interpolation=cv2.INTER_AREA)
+        rgb = cv2.resize(cv2.cvtColor(photo, cv2.COLOR_BGR2RGB), (40, 24), interpolation=cv2.INTER_AREA)
+        np.testing.assert_array_equal(dataset.read("gray", np.array([index]))[0], gray)
+        np.testing.assert_array_equal(dataset.read("rgb", np.array([index]))[0], rgb)
+
+
+def test_a_large_import_holds_a_few_chunks_of_images_at_a_time(store, tmp_path):
+    """36 photos stored at 2048x2048 (144 MiB) in chunks of 2 (8 MiB): the import holds a few chunks."""
+    photos = png_folder(store, tmp_path / "photos")
+    tracemalloc.start()
+    try:
+        dataset = import_photos(photos, tmp_path / "large.zarr", gray_size=(2048, 2048), progress=False)
+        peak = tracemalloc.get_traced_memory()[1]
+    finally:
+        tracemalloc.stop()
+    assert dataset.nchunks == 18 and dataset.gray.shape == (36, 2048, 2048)
+    assert peak < 144 * 2**20 / 4, f"peak {peak / 2**20:.1f} MiB"
+    assert str(verify_dataset(dataset.path)).endswith("OK")
+
+
+def write_csv(folder: Path, rows: list[list[str]]) -> list[str]:
+    """``--positions`` of a CSV of ``rows`` beside ``folder``."""
+    path = folder.parent / "positions.csv"
+    with open(path, "w", newline="") as stream:
+        csv.writer(stream).writerows(rows)
+    return ["--positions", str(path)]
+
+
+def named_rows(folder: Path) -> list[list[str]]:
+    """file,x,y rows for the photos of ``folder`` (x{XXX}_y{YYY}.png), sorted by name."""
+    return [[p.name, p.name[1:4], p.name[6:9]] for p in sorted(folder.iterdir())]
+
+
+def a_csv_row_naming_a_missing_file(folder: Path) -> list[str]:
+    return write_csv(folder, [*named_rows(folder), ["gone.png", "40", "0"]])
+
+
+def two_files_at_one_position(folder: Path) -> list[str]:
+    shutil.copy(folder / "x260_y280.png", folder / "x260_y280.jpeg")
+    return []
+
+
+def two_csv_rows_at_one_position(folder: Path) -> list[str]:
+    rows = named_rows(folder)
+    return write_csv(folder, [["file", "x", "y"], *rows[:-1], [rows[-1][0], "240", "240"]])
+
+
+def a_corrupt_image(folder: Path) -> list[str]:
+    (folder / "x280_y300.png").write_bytes(b"not an image")
+    return []
+
+
+def a_truncated_image_in_the_last_chunk(folder: Path) -> list[str]:
+    path = folder / "x340_y340.png"
+    path.write_bytes(path.read_bytes()[: path.stat().st_size // 2])
+    return ["--gray-size", "1024"]  # chunks of 8 photos: four chunks are written before it
+
+
+def a_file_named_in_no_convention(folder: Path) -> list[str]:
+    (folder / "notes.txt").write_text("taken on a sunny day")
+    return []
+
+
+def a_photo_off_the_grid(folder: Path) -> list[str]:
+    shutil.copy(folder / "x260_y280.png", folder / "x270_y280.png")
+    return []
+
+
+def a_grid_point_without_a_photo(folder: Path) -> list[str]:
+    (folder / "x300_y240.png").unlink()
+    return []
+
+
+def a_rectangle_not_a_square(folder: Path) -> list[str]:
+    for path in folder.glob("*_y340.png"):
+        path.unlink()
+    return []
+
+
+def a_gray_photo_after_a_colour_one(folder: Path) -> list[str]:
+    first = folder / "x240_y240.png"
+    assert cv2.imwrite(str(first), cv2.imread(str(first), cv2.IMREAD_COLOR))  # gray levels, in colour
+    return []
+
+
+def a_csv_position_that_is_not_a_number(folder: Path) -> list[str]:
+    return write_csv(folder, [["x240_y240.png", "24O", "240"]])
+
+
+# what breaks the input -> what the one line must name, and the fix it must give
+BAD_INPUTS = {
+    a_csv_row_naming_a_missing_file: (["positions.csv row 37", "gone.png"], "fix the file name in the CSV"),
+    two_files_at_one_position: (["x260_y280.jpeg", "x260_y280.png"], "keep one of them"),
+    two_csv_rows_at_one_position: (
+        ["positions.csv row 2 (", "x240_y240.png", "positions.csv row 37 (", "x340_y340.png"],
+        "keep one of them",
+    ),
+    a_corrupt_image: (["x280_y300.png", "not a readable image"], "replace it with an intact copy"),
+    a_truncated_image_in_the_last_chunk: (["x340_y340.png", "not a readable image"], "intact copy"),
+    a_file_named_in_no_convention: (["notes.txt", "matches no photo convention"], "--positions"),
+    a_photo_off_the_grid: (["x270_y280.png", "off the 20 mm grid"], "fix its position or remove it"),
+    a_grid_point_without_a_photo: (["no photo at (300, 240) mm"], "add the photos taken there"),
+    a_rectangle_not_a_square: (["x 240..340 mm (6 columns) and y 240..320 mm (5 rows)"], "square part"),
+    a_gray_photo_after_a_colour_one: (["x260_y240.png is a gray photo"], "--channels gray"),
+    a_csv_position_that_is_not_a_number: (["positions.csv row 1: x = '24O'"], "fix the row"),
+}
+
+
+@pytest.mark.parametrize("break_input", BAD_INPUTS, ids=lambda f: f.__name__)
+def test_bad_input_is_one_line_naming_the_file_exit_2_and_no_store(store, tmp_path, cli, break_input):
+    photos = png_folder(store, tmp_path / "photos")
+    named, fix = BAD_INPUTS[break_input]
+    extra = break_input(photos)
+    output = tmp_path / "out.zarr"
+    before = sorted(p.name for p in tmp_path.iterdir())
+    status, out, err = cli("scan", "import", photos, "-o", output, "--no-progress", *extra)
+    assert status == 2 and len(err.strip().splitlines()) == 1 and "Traceback" not in err, err
+    assert all(name in err for name in named) and fix in err, err
+    assert sorted(p.name for p in tmp_path.iterdir() if p.name != ".out.zarr.lock") == before
+
+
+def test_an_existing_output_is_kept_without_overwrite_and_replaced_with_it(store, tmp_path):
+    photos = png_folder(store, tmp_path / "photos")
+    output = shutil.copytree(store, tmp_path / "out.zarr")
+    before = {p: p.read_bytes() for p in output.rglob("*") if p.is_file()}
+    result = subprocess.run(
+        [*LETTUCE_MJ, "scan", "import", str(photos), "-o", str(output)], capture_output=True, text=True
+    )
+    assert result.returncode == 2 and len(result.stderr.strip().splitlines()) == 1, result.stderr
+    assert f"output {output} exists; pass --overwrite" in result.stderr
+    assert {p: p.read_bytes() for p in output.rglob("*") if p.is_file()} == before
+    good = (photos / "x300_y300.png").read_bytes()
+    (photos / "x300_y300.png").write_bytes(good[:100])
+    with pytest.raises(ValueError, match="x300_y300.png is not a readable image"):
+        import_photos(photos, output, overwrite=True, progress=False)
+    assert {p: p.read_bytes() for p in output.rglob("*") if p.is_file()} == before  # the old store stays
+    (photos / "x300_y300.png").write_bytes(good)
+    (tmp_path / "other").mkdir()
+    (tmp_path / "other" / "notes.txt").write_text("mine")
+    with pytest.raises(ValueError, match="refusing to overwrite .*other: it is not a scan store"):
+        import_photos(photos, tmp_path / "other", overwrite=True, progress=False)
+    replaced = import_photos(photos, output, gray_size=(32, 32), overwrite=True, progress=False)
+    assert replaced.gray.shape == (36, 32, 32) and "photos" in open_dataset(output).metadata
+    assert sorted(p.name for p in tmp_path.iterdir()) == [
+        ".other.lock",
+        ".out.zarr.lock",
+        "other",
+        "out.zarr",
+        "photos",
+    ]
