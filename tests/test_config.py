@@ -14,7 +14,7 @@ from agent.runs.config import (
 
 
 def test_paper_config_is_the_default_but_for_its_in_sample_test_and_round_trips(tmp_path):
-    assert RunConfig().data.test_from == "off-grid"
+    assert RunConfig().data.test_from == "auto"
     assert load_config("paper") == with_overrides(RunConfig(), {"data.test_from": "all"})
     authors = load_config("authors")
     assert (authors.interest.gain, authors.interest.decay, authors.interest.floor) == (2.0, 0.9, 0.01)

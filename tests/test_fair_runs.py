@@ -102,6 +102,7 @@ def test_the_default_test_set_is_rendered_off_the_grid_and_cached(assets, tmp_pa
     grid = {tuple(p) for p in images.positions_mm}
     assert not grid & {tuple(p) for p in test}  # no test image is an image of the set
     assert np.all(setup["test_index"] == -1) and setup["test_learnable"].all()
+    assert str(setup["test_from"]) == "off-grid"
     assert np.all(MotorSpace(0.0, 750.0).reaches(setup["goal_position_mm"]))
     cached = list((tmp_path / "cache").rglob("test-sets/*.npz"))
     assert len(cached) == 1
@@ -155,7 +156,9 @@ def test_bad_budgets_are_refused_naming_the_field(monkeypatch, capsys, tmp_path,
 def test_a_recorded_store_cannot_give_an_off_grid_test_set(tmp_path):
     from agent.runs.run_inputs import off_grid_test_images
 
-    config = with_overrides(RunConfig(), {"simulator.dataset": str(tmp_path / "photos.zarr")})
+    replay = with_overrides(RunConfig(), {"simulator.dataset": str(tmp_path / "photos.zarr")})
+    assert replay.data.test_source(replay.simulator) == "all"  # auto: what a recorded store allows
+    config = with_overrides(replay, {"data.test_from": "off-grid"})
     with pytest.raises(ValueError, match="set data.test_from = 'all' or 'cae-held-out'"):
         off_grid_test_images(config, np.zeros((1, 2)))
 

@@ -58,7 +58,7 @@ class SimulatorConfig:
             )
 
 
-TEST_SOURCES = ("off-grid", "all", "cae-held-out")
+TEST_SOURCES = ("auto", "off-grid", "all", "cae-held-out")
 
 
 @dataclass(frozen=True)
@@ -71,14 +71,22 @@ class DataConfig:
     """Rendered grid: spacing in mm (15 mm gives 51 x 51 = 2601 images)."""
     test_size: int = 50
     """Test images with known positions for the forward/inverse MSE."""
-    test_from: str = "off-grid"
+    test_from: str = "auto"
     """``off-grid``: images rendered at the centres of the image set's grid cells inside the
     reachable workspace, never a sample the agent sees (agent.runs.test_images); ``all``: any
     image of the set (the paper: in-sample on a replay); ``cae-held-out``: only images the CAE
-    was not trained on (needs a CAE trained by lettuce-agent on this image set)."""
+    was not trained on (needs a CAE trained by lettuce-agent on this image set); ``auto``:
+    ``off-grid`` where the bed can be rendered, ``all`` on the replay of a recorded
+    ``simulator.dataset`` (setup.npz's ``test_from`` says which a run used)."""
     test_seed: int = -1
     """-1: each seed draws its own test set; a seed >= 0: one test set for every run (the
     paper's "same test dataset")."""
+
+    def test_source(self, simulator: SimulatorConfig) -> str:
+        """``test_from`` with ``auto`` resolved for runs on ``simulator``."""
+        if self.test_from != "auto":
+            return self.test_from
+        return "all" if simulator.kind == "replay" and simulator.dataset else "off-grid"
 
     def __post_init__(self) -> None:
         _check_choice("data", "test_from", self.test_from, TEST_SOURCES)

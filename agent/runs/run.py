@@ -93,12 +93,11 @@ def make_targets(
     per_modality = modality_codes(config.modality.names, caes, images)
     codes = np.concatenate(per_modality, axis=1)
     reachable = np.flatnonzero(motor.reaches(images.positions_mm))
+    source = config.data.test_source(config.simulator)
     if test_images is None:
-        pool = (
-            reachable
-            if config.data.test_from == "all"
-            else np.intersect1d(reachable, held_out_of(cae, len(images)))
-        )
+        if source == "off-grid":
+            raise ValueError("data.test_from = 'off-grid': give the rendered test images (test_images)")
+        pool = reachable if source == "all" else np.intersect1d(reachable, held_out_of(cae, len(images)))
         if len(pool) < config.data.test_size:
             raise ValueError(
                 f"data.test_size = {config.data.test_size} exceeds the {len(pool)} images to test on "
@@ -143,6 +142,7 @@ def make_targets(
         "test_position_mm": test_positions,
         "test_code": test_per_modality[0],
         "test_learnable": np.ones(len(test), bool),
+        "test_from": np.array(source),
         "workspace_mm": np.array([motor.low_mm, motor.high_mm]),
     }
     return targets, saved | modality_setup(config.modality, images, per_modality, test_per_modality, goals)
@@ -302,7 +302,7 @@ def _prepare(
     state = new_state(config)
     motor = MotorSpace(*sim.workspace_mm)
     test_images = None
-    if config.data.test_from == "off-grid":
+    if config.data.test_source(config.simulator) == "off-grid":
         positions = test_positions(
             config, sim.workspace_mm, grid_spacing(images.positions_mm), state.rngs["setup"]
         )
