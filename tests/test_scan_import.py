@@ -292,3 +292,19 @@ def test_an_existing_output_is_kept_without_overwrite_and_replaced_with_it(store
         "out.zarr",
         "photos",
     ]
+
+
+def test_an_imported_store_opens_in_the_viewer_on_the_bare_gantry(store, tmp_path):
+    from rrd_reading import read_recording
+    from typer.testing import CliRunner
+
+    from lettuce_mj.cli.main import app
+
+    imported = import_photos(
+        png_folder(store, tmp_path / "photos"), tmp_path / "imported.zarr", progress=False
+    )
+    path = tmp_path / "imported.rrd"
+    result = CliRunner().invoke(app, ["view", imported.path.as_posix(), "--rerun", f"save:{path}"])
+    assert result.exit_code == 0, result.output
+    entities = read_recording(path)
+    assert entities["world/camera"].rows["Transform3D"] == len(imported) == 36

@@ -32,7 +32,7 @@ from lettuce_mj.sim._gl import import_mujoco
 from lettuce_mj.sim.camera import CameraIntrinsics
 from lettuce_mj.sim.gantry import Gantry
 from lettuce_mj.sim.sampling import CHANNELS, GantryConfig, MoveSamples
-from lettuce_mj.sim.scene import Scene
+from lettuce_mj.sim.scene import DEFAULT_CAMERA_HEIGHT_M, Scene, marker_scene
 from lettuce_mj.viewing.rerun_entities import (
     CAMERA,
     CHANNEL_ENTITIES,
@@ -347,7 +347,13 @@ def record_scan(
     the gantry's pose and the stored images of ``channels``."""
     check_scan_channels(dataset, channels)
     metadata = dataset.metadata
-    scene = build_scene(layout_from_dict(metadata["layout"]["json"]), metadata["camera"]["height_m"])
+    camera_height_m = metadata["camera"]["height_m"] or DEFAULT_CAMERA_HEIGHT_M
+    layout = (metadata.get("layout") or {}).get("json")
+    scene = (  # imported photos have no layout: the bare gantry, as their replay draws it
+        marker_scene([], camera_height_m)
+        if layout is None
+        else build_scene(layout_from_dict(layout), camera_height_m)
+    )
     sizes = {name: tuple(info["size"]) for name, info in metadata["channels"].items()}
     logger = SceneLogger(recording, scene, sizes.get("gray", (64, 64)), sizes.get("rgb"))
     logger.log_static()
