@@ -42,7 +42,7 @@ def test_run_iterations_names_no_option():
 
 
 def test_the_table_names_each_part_by_its_key_and_the_config_picks_them():
-    assert list(part_table.PARTS) == ["online_cae", "moving_goals", "modalities"]
+    assert list(part_table.PARTS) == ["online_cae", "moving_goals", "modalities", "growth"]
     assert all(part.key == key for key, part in part_table.PARTS.items())
     options = {
         "cae.online": True,

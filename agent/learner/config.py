@@ -10,6 +10,7 @@ from agent.config_checks import check_choice as _check_choice
 from agent.config_checks import check_range as _check_range
 from agent.learner.budget import BUDGETS
 from agent.learner.goals import GOAL_STRATEGIES
+from agent.learner.growth_config import GrowthConfig
 from agent.learner.lp_rules import LP_RULES
 from agent.networks.config import CAEConfig, ModelsConfig
 
@@ -215,3 +216,5 @@ class LearnerConfig(Protocol):
     def cae(self) -> CAEConfig: ...
     @property
     def modality(self) -> ModalityConfig: ...
+    @property
+    def growth(self) -> GrowthConfig: ...

@@ -1,12 +1,13 @@
 """The loop's parts by name (agent.learner.parts), in the order the loop calls them.
 
 Order matters where hooks chain: an online CAE's goal codes come before self-organising
-goals, which replace them.
+goals, which replace them; a growing bed comes last, its encoder wrapping every other's.
 """
 
 from __future__ import annotations
 
 from agent.learner.config import LearnerConfig
+from agent.learner.growth import Growth
 from agent.learner.modalities import Modalities
 from agent.learner.moving_goals import OnlineGoals
 from agent.learner.online_cae import OnlineCAE
@@ -16,6 +17,7 @@ PARTS: dict[str, type[LoopPart]] = {
     OnlineCAE.key: OnlineCAE,
     OnlineGoals.key: OnlineGoals,
     Modalities.key: Modalities,
+    Growth.key: Growth,
 }
 
 

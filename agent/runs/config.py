@@ -21,6 +21,7 @@ from typing import Any
 from agent.config_checks import check_choice as _check_choice
 from agent.config_checks import check_range as _check_range
 from agent.learner.config import GoalsConfig, InterestConfig, LoopConfig, MemoryConfig, ModalityConfig
+from agent.learner.growth_config import GrowthConfig
 from agent.networks.config import CAEConfig, ModelsConfig
 
 CONFIG_DIR = Path(__file__).resolve().parents[1] / "configs"
@@ -112,6 +113,7 @@ class RunConfig:
     memory: MemoryConfig = field(default_factory=MemoryConfig)
     loop: LoopConfig = field(default_factory=LoopConfig)
     modality: ModalityConfig = field(default_factory=ModalityConfig)
+    growth: GrowthConfig = field(default_factory=GrowthConfig)
 
     def __post_init__(self) -> None:
         _check_range("run", "seed", self.seed, 0)
@@ -130,6 +132,16 @@ class RunConfig:
             raise ValueError(
                 f"cae.online and cae.start = 'random' apply to the gray CAE; modality.use = "
                 f"{self.modality.use!r}: set modality.use = 'gray' or leave the CAE pretrained and frozen"
+            )
+        if self.growth.at and self.cae.online:
+            raise ValueError(
+                "growth.at with cae.online = true: the online CAE re-encodes the goal images of the "
+                "first bed; leave growth.at empty or set cae.online = false"
+            )
+        if self.growth.at and self.simulator.kind == "replay" and self.simulator.dataset:
+            raise ValueError(
+                f"growth.at on the replay of simulator.dataset = {self.simulator.dataset!r}: a growing "
+                "bed replays a scan of each stage of simulator.layout; leave simulator.dataset empty"
             )
 
 

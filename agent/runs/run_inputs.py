@@ -18,6 +18,7 @@ import numpy as np
 
 from agent.cache import cache_dir
 from agent.learner.camera_images import modality_images
+from agent.learner.growth_config import GrowthConfig
 from agent.learner.simulator import Simulator
 from agent.networks.cae import CAE, default_preset, load_cae
 from agent.networks.cae_train import CAETrainConfig, train_cae
@@ -72,9 +73,14 @@ def make_simulator(
 
 
 def replay_dataset(
-    config: SimulatorConfig, progress: bool = True, channels: tuple[str, ...] = ("gray",)
+    config: SimulatorConfig,
+    progress: bool = True,
+    channels: tuple[str, ...] = ("gray",),
+    growth: GrowthConfig | None = None,
+    stage: int = 0,
 ) -> Path:
-    """The replayed grid: ``simulator.dataset``, or the cached scan of the bed (made on first use).
+    """The replayed grid: ``simulator.dataset``, or the cached scan of the bed (made on first use),
+    or of its growth ``stage`` (see :func:`with_growth`).
 
     The cached scan covers 0..785 mm every ``scan_spacing_mm`` (the paper's recorded grid at
     5 mm) and is keyed by the compiled scene's fingerprint and, beyond gray, its ``channels``
@@ -88,9 +94,12 @@ def replay_dataset(
     from lettuce_mj.datasets.scan import ScanConfig, SceneSource, scan
     from lettuce_mj.files import LockedError
 
-    path = cache_dir() / "scans" / f"{_scan_key(config)}{_channels_key(channels)}.zarr"
+    grown = growth is not None and stage > 0
+    scene = _scene(config.layout) if growth is None else _stage_scene(config.layout, growth, stage)
+    key = f"scene-{scene.fingerprint()}-scan{config.scan_spacing_mm:g}mm"
+    path = cache_dir() / "scans" / f"{key}{_channels_key(channels)}.zarr"
     path.parent.mkdir(parents=True, exist_ok=True)
-    source = SceneSource.from_file(config.layout or None)
+    source = SceneSource(scene.metadata["layout"]) if grown else SceneSource.from_file(config.layout or None)
     grid = ScanConfig(grid=Grid(spacing_mm=config.scan_spacing_mm), channels=channels)
     announced = False
     while True:
@@ -100,7 +109,8 @@ def replay_dataset(
         except ValueError:
             pass  # not there yet, unfinished, or half-created
         if not announced:
-            _announce_scan(config, grid.grid.positions_mm(), channels, path)
+            what = f"the bed at growth stage {stage}" if grown else "the bed"
+            _announce_scan(config, grid.grid.positions_mm(), channels, path, what)
             announced = True
         try:
             resumable = _opens(path)
@@ -119,7 +129,7 @@ def replay_dataset(
 
 
 def _announce_scan(
-    config: SimulatorConfig, positions: np.ndarray, channels: tuple[str, ...], path: Path
+    config: SimulatorConfig, positions: np.ndarray, channels: tuple[str, ...], path: Path, what: str
 ) -> None:
     from lettuce_mj.sim.gantry import Gantry, GantryConfig
 
@@ -131,7 +141,7 @@ def _announce_scan(
 
         seconds = rendering_seconds(render, positions, os.cpu_count() or 1)
     announce(
-        f"scanning the bed for the replay ({len(positions)} images every {config.scan_spacing_mm:g} mm, "
+        f"scanning {what} for the replay ({len(positions)} images every {config.scan_spacing_mm:g} mm, "
         f"cached in {path})",
         seconds,
         "skip it with a scan of your own (simulator.dataset, e.g. --set simulator.dataset=STORE.zarr), "
@@ -155,16 +165,16 @@ def _channels_key(channels: tuple[str, ...]) -> str:
     return "" if tuple(channels) == ("gray",) else "-" + "-".join(channels)
 
 
-def _scan_key(config: SimulatorConfig) -> str:
-    return f"scene-{_scene(config.layout).fingerprint()}-scan{config.scan_spacing_mm:g}mm"
-
-
 def _scene(layout: str) -> Scene:
     """The compiled scene of ``layout`` (empty: the default bed), compiled once per process
     and layout file version: a run start asks for it up to three times (simulator, scan key,
     grid key)."""
-    stamp = Path(layout).stat().st_mtime_ns if layout and Path(layout).is_file() else None
-    return _compiled_scene(layout, stamp)
+    return _compiled_scene(layout, _stamp(layout))
+
+
+def _stamp(layout: str) -> int | None:
+    """The layout file's version (its modification time), None for the default bed."""
+    return Path(layout).stat().st_mtime_ns if layout and Path(layout).is_file() else None
 
 
 @functools.lru_cache(maxsize=2)
@@ -172,6 +182,54 @@ def _compiled_scene(layout: str, stamp: int | None) -> Scene:
     from lettuce_mj.beds.bed import load_scene
 
     return load_scene(layout or None)
+
+
+def _stage_scene(layout: str, growth: GrowthConfig, stage: int) -> Scene:
+    """The scene of ``layout`` at ``stage`` of ``growth`` (0: as laid out), compiled once per
+    process."""
+    if stage == 0:
+        return _scene(layout)
+    center = (growth.center_x_mm, growth.center_y_mm)
+    return _grown_scene(layout, _stamp(layout), center, growth.side_mm, stage * growth.days)
+
+
+@functools.lru_cache(maxsize=8)
+def _grown_scene(
+    layout: str, stamp: int | None, center_mm: tuple[float, float], side_mm: float, days: float
+) -> Scene:
+    from lettuce_mj.beds.bed import build_scene
+    from lettuce_mj.beds.growth import GrowthRegion, grown_layout
+    from lettuce_mj.beds.layout import layout_from_dict
+
+    first = layout_from_dict(_compiled_scene(layout, stamp).metadata["layout"])
+    return build_scene(grown_layout(first, GrowthRegion(center_mm, side_mm), days))
+
+
+def with_growth(
+    sim: Simulator,
+    config: SimulatorConfig,
+    growth: GrowthConfig,
+    progress: bool = True,
+    channels: tuple[str, ...] = ("gray",),
+) -> Simulator:
+    """``sim`` with the stages of ``growth`` (as it is when ``growth.at`` is empty): the live
+    gantry compiles a stage's scene when it first changes to it, the replay answers from a scan
+    of each stage, cached as the first bed's is (made here, on first use)."""
+    if not growth.at:
+        return sim
+    if config.kind == "live":
+        from lettuce_mj.sim.gantry import Gantry
+
+        assert isinstance(sim, Gantry)
+        sim.set_stages(lambda stage: _stage_scene(config.layout, growth, stage))
+    else:
+        from lettuce_mj.datasets.replay import ReplaySimulator
+
+        assert isinstance(sim, ReplaySimulator)
+        stages = range(len(growth.at) + 1)
+        scans = [replay_dataset(config, progress, channels, growth, stage) for stage in stages]
+        sim.set_stages(scans.__getitem__)
+    return sim
 
 
 def scene_key(config: SimulatorConfig) -> str:

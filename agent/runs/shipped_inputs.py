@@ -31,6 +31,7 @@ from agent.runs.run_inputs import (
     other_bed_images,
     replay_dataset,
     replay_simulator,
+    with_growth,
 )
 from lettuce_mj.files import atomic_write_bytes
 
@@ -39,7 +40,9 @@ class LocalInputs:
     """A run's inputs from this machine's files and caches (made on first use)."""
 
     def simulator(self, config: RunConfig, progress: bool) -> Simulator:
-        return make_simulator(config.simulator, progress, channels=config.modality.channels)
+        channels = config.modality.channels
+        sim = make_simulator(config.simulator, progress, channels=channels)
+        return with_growth(sim, config.simulator, config.growth, progress, channels)
 
     def images(self, config: RunConfig, sim: Simulator, progress: bool) -> ImageSet:
         return image_set(config, sim, progress)
@@ -96,8 +99,11 @@ class ShippedInputs:
     def simulator(self, config: RunConfig, progress: bool) -> Simulator:
         channels = config.modality.channels
         if self.replay_file is None:
-            return make_simulator(config.simulator, progress, channels=channels)
-        return replay_simulator(self.replay_file.local_path, config.simulator, channels)
+            sim = make_simulator(config.simulator, progress, channels=channels)
+        else:
+            sim = replay_simulator(self.replay_file.local_path, config.simulator, channels)
+        # the stages' scans are not shipped: a node scans them once into its own cache
+        return with_growth(sim, config.simulator, config.growth, progress, channels)
 
     def images(self, config: RunConfig, sim: Simulator, progress: bool) -> ImageSet:
         return load_image_set(self.image_file.local_path, config.modality.channels)

@@ -17,7 +17,9 @@ counts them and gives the mean and worst distance, for a run's summary.
 
 from __future__ import annotations
 
+import math
 import warnings
+from collections.abc import Callable
 from dataclasses import replace
 from pathlib import Path
 from typing import TYPE_CHECKING
@@ -58,10 +60,12 @@ class ReplaySimulator:
     ) -> None:
         camera_height_m = None  # the scene's default
         self.layout: dict | None = None  # the layout a scan store records, for the world view
+        self.camera: dict = {}  # the camera a scan store records (height, intrinsics)
         if isinstance(source, str | Path):
             source = open_dataset(source)
         if isinstance(source, Dataset):
-            camera_height_m = source.metadata["camera"]["height_m"]
+            self.camera = source.metadata["camera"]
+            camera_height_m = self.camera["height_m"]
             self.layout = source.metadata.get("layout", {}).get("json")
             source = source.load(channels)
         missing = set(channels) - set(source.images)
@@ -90,6 +94,8 @@ class ReplaySimulator:
         self.camera_height_m = camera_height_m
         self._position_mm = np.zeros(2)
         self._physics = self._bare_gantry() if mode == "physics" else None
+        self._source_of_stage: Callable[[int], Dataset | GridImages | str | Path] | None = None
+        self.stage = 0
 
     def _bare_gantry(self) -> Gantry:
         """The gantry without plants: physics moves need its joints and actuators, never its pixels."""
@@ -203,6 +209,41 @@ class ReplaySimulator:
             images={c: self.recorded.images[c][index] for c in self.config.channels},
             grid_index=index,
         )
+
+    @property
+    def view_half_extent_mm(self) -> tuple[float, float]:
+        """Half the width (along x) and height (along y) of the recorded gray images' view of
+        the bed, mm, from the camera the scan store records."""
+        if not self.camera:
+            raise ValueError(
+                "this replay's images record no camera (an image set or folder), so their view of "
+                "the bed is unknown; replay a scan store (`lettuce-mj scan run`)"
+            )
+        fovy_deg = next(iter(self.camera["intrinsics"].values()))["fovy_deg"]
+        half_height = self.camera["height_m"] * 1000.0 * math.tan(math.radians(fovy_deg) / 2)
+        height, width = self.config.gray_size
+        return half_height * width / height, half_height
+
+    def set_stages(self, source_of_stage: Callable[[int], Dataset | GridImages | str | Path]) -> None:
+        """Give the bed stages (a growing bed): ``source_of_stage(k)`` is the recording of stage
+        ``k`` (a scan of the same grid and camera), 0 the one it replays now."""
+        self._source_of_stage = source_of_stage
+
+    def set_stage(self, stage: int) -> None:
+        """Answer from the recording of stage ``stage`` from now on (see :meth:`set_stages`), the
+        gantry where it is."""
+        if self._source_of_stage is None:
+            raise ValueError("this replay's bed has no stages; give them with set_stages first")
+        other = ReplaySimulator(self._source_of_stage(stage), channels=self.config.channels)
+        if other.camera != self.camera or not np.array_equal(
+            other.recorded.positions_mm, self.recorded.positions_mm
+        ):
+            raise ValueError(
+                f"the recording of stage {stage} has another grid or camera than this replay's; "
+                "scan every stage on the same grid with the same camera"
+            )
+        self.recorded, self.layout, self.camera = other.recorded, other.layout, other.camera
+        self.stage = stage
 
     def world_scene(self) -> object:
         """The scene a recording draws: the store's layout's plants under the gantry, or the

@@ -31,6 +31,12 @@ from lettuce_mj.sim.workspace import WORKSPACE_MM, check_target, kinematic_path,
 mujoco = import_mujoco()
 
 
+def view_half_height_mm(scene: Scene, z_mm: float = 0.0) -> float:
+    """Half the height (along y) of the camera's view of the bed, mm, with the z carriage at ``z_mm``."""
+    fovy = np.radians(scene.model.cam_fovy[scene.camera_id])
+    return float((scene.camera_height_m * 1000.0 + z_mm) * np.tan(fovy / 2))
+
+
 class ViewCuller:
     """Hides, for one render, the objects whose footprint cannot reach the camera's view.
 
@@ -48,8 +54,7 @@ class ViewCuller:
         self._geoms = np.flatnonzero(scene.object_of_geom >= 0)
         self._groups = model.geom_group[self._geoms].copy()
         self._xy_mm = data.geom_xpos[self._geoms, :2] * 1000.0  # objects are static
-        fovy = np.radians(model.cam_fovy[scene.camera_id])
-        half_height_mm = scene.camera_height_m * 1000.0 * np.tan(fovy / 2)
+        half_height_mm = view_half_height_mm(scene)
         half_view_mm = np.array([half_height_mm * aspect, half_height_mm])
         self._reach_mm = half_view_mm + model.geom_rbound[self._geoms, None] * 1000.0 + self.MARGIN_MM
 
@@ -88,9 +93,14 @@ class Gantry:
         )
         self.z_travel_mm = z_travel_mm(self.model)
         self.reset()
+        self._cull()
+        self._scene_of_stage: Callable[[int], Scene] | None = None
+        self.stage = 0
+
+    def _cull(self) -> None:
         if self.config.cull:
             sizes = [self.config.gray_size, self.config.rgb_size]
-            self._culler = ViewCuller(scene, self.data, max(w / h for h, w in sizes))
+            self._culler = ViewCuller(self.scene, self.data, max(w / h for h, w in sizes))
 
     def reset(self) -> None:
         """Back to the ``home`` keyframe (0, 0) at time 0, the z carriage at ``config.z_mm``."""
@@ -226,6 +236,40 @@ class Gantry:
             clipped=clipped,
             images=images,
         )
+
+    @property
+    def view_half_extent_mm(self) -> tuple[float, float]:
+        """Half the width (along x) and height (along y) of the gray images' view of the bed, mm."""
+        height, width = self.config.gray_size
+        half_height = view_half_height_mm(self.scene, self.z_mm)
+        return half_height * width / height, half_height
+
+    def switch_scene(self, scene: Scene) -> None:
+        """Render ``scene`` from now on: another bed under the same gantry (a grown one, say),
+        with the carriages, their motion and the time as they are."""
+        if scene.model.nq != self.model.nq or scene.model.nu != self.model.nu:
+            raise ValueError("switch_scene takes a scene of the same gantry (other joints or actuators)")
+        data = mujoco.MjData(scene.model)
+        data.qpos[:], data.qvel[:], data.ctrl[:] = self.data.qpos, self.data.qvel, self.data.ctrl
+        data.time = self.data.time
+        mujoco.mj_forward(scene.model, data)
+        self.camera.close()
+        self.scene, self.model, self.data = scene, scene.model, data
+        self.camera = CameraRenderer(scene)
+        self._cull()
+
+    def set_stages(self, scene_of_stage: Callable[[int], Scene]) -> None:
+        """Give the bed stages (a growing bed): ``scene_of_stage(k)`` is the scene of stage ``k``,
+        0 the one it renders now."""
+        self._scene_of_stage = scene_of_stage
+
+    def set_stage(self, stage: int) -> None:
+        """Render the scene of stage ``stage`` from now on (see :meth:`set_stages`), the camera
+        where it is."""
+        if self._scene_of_stage is None:
+            raise ValueError("this gantry's bed has no stages; give them with set_stages first")
+        self.switch_scene(self._scene_of_stage(stage))
+        self.stage = stage
 
     def world_scene(self) -> Scene:
         """The scene this gantry renders, for recordings (lettuce_mj.viewing.recording.SceneLogger)."""
