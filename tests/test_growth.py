@@ -167,6 +167,7 @@ def test_the_replay_of_a_grown_stage_s_scan_equals_live_rendering_of_that_stage(
             sim.set_stage(1)
         replayed, live_images = rendered(replay, points), rendered(live, points)
         assert replay.stage == live.stage == 1
+        assert replay.view_half_extent_mm == pytest.approx(live.view_half_extent_mm)
     finally:
         replay.close()
         live.close()
