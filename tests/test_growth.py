@@ -24,7 +24,7 @@ from agent.results.recovery import goal_error_mm_of, recovery_time, recovery_tim
 from agent.runs import run_inputs
 from agent.runs.config import RunConfig, load_config, to_toml, with_overrides
 from agent.runs.data import load_images
-from agent.runs.run import configure_torch, make_targets, start_run
+from agent.runs.run import configure_torch, load_run_checkpoint, make_targets, start_run
 from agent.runs.run_inputs import make_simulator, with_growth
 from lettuce_mj.beds.bed import build_scene
 from lettuce_mj.beds.growth import GrowthRegion, grown_layout
@@ -86,7 +86,7 @@ def part_seeing(config: RunConfig, sim, points) -> Growth:
     """A growth part over goals (and tests) at ``points``, given ``sim`` as the loop gives it."""
     codes = np.zeros((len(points), 32), np.float32)
     targets = Targets(codes, MOTOR.to_motor(points), codes, MOTOR.to_motor(points), MOTOR)
-    part = Growth(config.growth, targets, [], (), aims=True)
+    part = Growth(config.growth, targets, [], (), aims=True, bed_goals=len(points))
     part.encoder(lambda samples: np.zeros((len(samples), 32)), sim, None)
     return part
 
@@ -193,7 +193,7 @@ def default_bed_run(assets, **overrides) -> RunConfig:
 
 
 def test_goals_and_test_images_are_imaged_again_on_the_grown_bed(assets):
-    config = default_bed_run(assets)
+    config = default_bed_run(assets, **{"data.test_from": "all"})
     configure_torch(config)
     sim = growing(config, ("gray",))
     cae = load_cae(assets / "cae" / "cae.pt")
@@ -231,12 +231,18 @@ def test_goals_and_test_images_are_imaged_again_on_the_grown_bed(assets):
 
 def test_a_run_killed_and_resumed_across_the_changes_gives_the_uninterrupted_metrics(assets, tmp_path):
     """Checkpoints every 20 iterations: the resume restores the first change's bed and crosses
-    the second (unless the kill came after the checkpoint at 40)."""
-    overrides = {"growth.at": [15, 35], "iterations": 45, "loop.checkpoint_every": 20}
+    the second (unless the kill came after the checkpoint at 40). Off-grid test images, and
+    two goals of another bed, which stay as they are."""
+    overrides = {"growth.at": [15, 35], "iterations": 45, "loop.checkpoint_every": 20, "goals.unreachable": 2}
     config = default_bed_run(assets, **overrides)
     start_run(config, tmp_path / "reference", progress=False)
     reference = run_arrays(tmp_path / "reference" / "metrics.npz")
     assert reference["growth_iteration"].tolist() == [15, 35]
+    assert reference["growth_goal_changed"][:, :9].any() and not reference["growth_goal_changed"][:, 9:].any()
+    setup = run_arrays(tmp_path / "reference" / "setup.npz")
+    grown = load_run_checkpoint(tmp_path / "reference" / "checkpoint.pt")["state"]["growth"]
+    np.testing.assert_array_equal(grown["goal_codes"][9:], setup["goal_code"][9:])
+    assert (grown["test_codes"] != setup["test_code"]).any()
     config_path = tmp_path / "config.toml"
     config_path.write_text(to_toml(config))
     assert_a_killed_run_resumes_identically(tmp_path / "killed", reference, "--config", str(config_path))

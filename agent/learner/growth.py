@@ -4,7 +4,8 @@ At each iteration of ``growth.at`` (before that iteration runs) the simulator ch
 bed's next growth stage, where the plants of one square region are ``growth.days`` older, and
 the goals and the test set are imaged again at their positions on the new bed (rendered
 there, then encoded), so the goals aimed at and the evaluations are those of the current bed
-from then on. A goal or test image whose pixels did not change keeps its code. Samples are
+from then on. A goal or test image whose pixels did not change keeps its code, and so do the
+goals of another bed (``goals.unreachable``). Samples are
 encoded as the loop encodes them, on the current stage: a replay's table of codes is made
 again for each stage's scan.
 
@@ -64,15 +65,22 @@ class Growth(LoopPart):
         # self-organising goals are the map's nodes, not images at positions: they follow the
         # new bed through the samples they learn from, and only the evaluation's goals are re-imaged
         aims = config.goals.strategy != "som-online"
-        return cls(config.growth, targets, inputs.caes, config.modality.names, aims)
+        return cls(config.growth, targets, inputs.caes, config.modality.names, aims, config.goals.count)
 
     def __init__(
-        self, growth: GrowthConfig, targets: Targets, caes: Sequence[CAE], names: Sequence[str], aims: bool
+        self,
+        growth: GrowthConfig,
+        targets: Targets,
+        caes: Sequence[CAE],
+        names: Sequence[str],
+        aims: bool,
+        bed_goals: int,
     ) -> None:
         self.growth = growth
         self.goal_positions_mm = targets.motor.to_mm(targets.goal_motor)
         self.test_positions_mm = targets.motor.to_mm(targets.test_motor)
         self.caes, self.names, self.aims = list(caes), tuple(names), aims
+        self.bed_goals = bed_goals  # the first goals; those after are images of another bed (kept)
         self.stage = 0
         self.goal_codes, self.test_codes = targets.goal_codes.copy(), targets.test_codes.copy()
         self.iterations: list[int] = []
@@ -131,20 +139,23 @@ class Growth(LoopPart):
         sim = self._sim
         assert sim is not None, "the loop gives the simulator (encoder) before any iteration"
         camera_mm = sim.position()
-        positions = np.concatenate([self.goal_positions_mm, self.test_positions_mm])
+        bed_goals = self.bed_goals
+        positions = np.concatenate([self.goal_positions_mm[:bed_goals], self.test_positions_mm])
         before = [sim.render_at(*position) for position in positions]
         self._enter(self.stage + 1)
         after = [sim.render_at(*position) for position in positions]
         sim.render_at(*camera_mm)  # the camera back where the last move left it
-        codes = np.concatenate([self.goal_codes, self.test_codes])
+        codes = np.concatenate([self.goal_codes[:bed_goals], self.test_codes])
         for index, (old, new) in enumerate(zip(before, after, strict=True)):
             if not _same_images(old, new):
                 codes[index] = self._codes(new)[0]
-        goals = len(self.goal_positions_mm)
-        self.goal_codes, self.test_codes = codes[:goals], codes[goals:]
+        self.goal_codes = np.concatenate([codes[:bed_goals], self.goal_codes[bed_goals:]])
+        self.test_codes = codes[bed_goals:]
         self.stage += 1
         self.iterations.append(iteration)
-        self.goal_changed.append(self.changed(self.goal_positions_mm))
+        goal_changed = self.changed(self.goal_positions_mm)
+        goal_changed[bed_goals:] = False
+        self.goal_changed.append(goal_changed)
         self.test_changed.append(self.changed(self.test_positions_mm))
 
     def changed(self, positions_mm: np.ndarray) -> np.ndarray:
