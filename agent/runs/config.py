@@ -22,6 +22,7 @@ from agent.config_checks import check_choice as _check_choice
 from agent.config_checks import check_range as _check_range
 from agent.learner.config import GoalsConfig, InterestConfig, LoopConfig, MemoryConfig, ModalityConfig
 from agent.networks.config import CAEConfig, ModelsConfig
+from lettuce_mj.gantry_driver.config import Calibration, DriverConfig, parse_crop
 
 CONFIG_DIR = Path(__file__).resolve().parents[1] / "configs"
 
@@ -32,7 +33,8 @@ class SimulatorConfig:
 
     kind: str = "replay"
     """``replay``: a recorded grid answers every sample with its nearest image (the paper's
-    simulator; lettuce_mj.datasets.replay); ``live``: MuJoCo renders every sample."""
+    simulator; lettuce_mj.datasets.replay); ``live``: MuJoCo renders every sample; ``grbl``: a
+    real Grbl gantry and its camera (lettuce_mj.gantry_driver), from ``port`` and ``camera``."""
     layout: str = ""
     """The bed layout JSON; empty for the default bed."""
     mode: str = "kinematic"
@@ -46,9 +48,34 @@ class SimulatorConfig:
     scan_spacing_mm: float = 5.0
     """Replay without a dataset: spacing of the cached scan of ``layout`` (paper: 5 mm over
     0..785 mm, 24,964 images)."""
+    port: str = ""
+    """``grbl``: the controller's serial device (``/dev/ttyACM0``) or a pyserial URL
+    (``socket://HOST:PORT``)."""
+    camera: str = ""
+    """``grbl``: a camera device index (``0``), a video file or a stream URL
+    (``http://HOST:PORT/stream.mjpg``)."""
+    sampling: str = "stop-and-shoot"
+    """``grbl``: ``stop-and-shoot`` (one frame after each move settles) or ``along-move`` (also
+    the frames taken while moving, ``spacing_mm`` apart, at positions interpolated from status
+    reports)."""
+    machine_space: str = "negative"
+    """``grbl``: Grbl's machine coordinates after homing: ``negative`` (stock Grbl 1.1, MPos in
+    [-$130, 0]) or ``positive`` (HOMING_FORCE_SET_ORIGIN builds and ``lettuce-mj grbl``)."""
+    feed_mm_min: float = 0.0
+    """``grbl``: the moves' feed (G1) in mm/min; 0 moves at the machine's rapid rates (G0)."""
+    camera_crop: str = ""
+    """``grbl``: ``X,Y,WIDTH,HEIGHT`` of the camera frame to keep (pixels); empty: the whole
+    frame. The crop is resized to the CAE's 64x64 input."""
+    camera_gray: str = "luma"
+    """``grbl``: gray from ``luma`` (BT.601, as the simulator's images) or one of ``red``,
+    ``green``, ``blue``."""
+    camera_pixel_mm: float = 0.0
+    """``grbl``: the bed's extent of one pixel of the 64x64 image, mm (0: not measured)."""
+    camera_latency_s: float = 0.0
+    """``grbl``: the camera's delay from exposure to a frame's arrival, in seconds."""
 
     def __post_init__(self) -> None:
-        _check_choice("simulator", "kind", self.kind, ("live", "replay"))
+        _check_choice("simulator", "kind", self.kind, ("live", "replay", "grbl"))
         _check_choice("simulator", "mode", self.mode, ("kinematic", "physics", "endpoint"))
         _check_range("simulator", "spacing_mm", self.spacing_mm, 1.0)
         _check_range("simulator", "scan_spacing_mm", self.scan_spacing_mm, 1.0)
@@ -56,6 +83,29 @@ class SimulatorConfig:
             raise ValueError(
                 "simulator.mode = 'physics' needs simulator.kind = 'live' (a replay has no dynamics)"
             )
+        if self.kind == "grbl":
+            try:
+                self.driver_config()
+            except ValueError as error:
+                raise ValueError(f"simulator.{error}") from None
+
+    def driver_config(self) -> DriverConfig:
+        """What ``kind = 'grbl'`` connects to, its sampling and the camera's calibration."""
+        calibration = Calibration(
+            crop=parse_crop(self.camera_crop),
+            gray=self.camera_gray,
+            pixel_mm=self.camera_pixel_mm,
+            latency_s=self.camera_latency_s,
+        )
+        return DriverConfig(
+            port=self.port,
+            camera=self.camera,
+            sampling=self.sampling,
+            spacing_mm=self.spacing_mm,
+            feed_mm_min=self.feed_mm_min,
+            machine_space=self.machine_space,
+            calibration=calibration,
+        )
 
 
 @dataclass(frozen=True)
@@ -103,6 +153,16 @@ class RunConfig:
             raise ValueError(
                 f"goals.strategy = 'som-online' maps the codes of one modality; modality.use = "
                 f"{self.modality.use!r} has {len(self.modality.names)}: choose gray or depth"
+            )
+        if self.simulator.kind == "grbl" and not self.data.images:
+            raise ValueError(
+                "simulator.kind = 'grbl' needs data.images: an image set of the bed with positions, e.g. "
+                "a scan through the driver (`lettuce-mj scan run BED.zarr --grbl PORT --camera URL`)"
+            )
+        if self.simulator.kind == "grbl" and self.modality.use != "gray":
+            raise ValueError(
+                f"simulator.kind = 'grbl' gives gray camera images; modality.use = {self.modality.use!r}: "
+                "set modality.use = 'gray'"
             )
         if (self.cae.online or self.cae.start == "random") and self.modality.use != "gray":
             raise ValueError(

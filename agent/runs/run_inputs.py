@@ -53,18 +53,26 @@ def _live(config: SimulatorConfig, progress: bool, channels: tuple[str, ...]) ->
     return Gantry(_scene(config.layout), gantry)
 
 
+def _grbl(config: SimulatorConfig, progress: bool, channels: tuple[str, ...]) -> Simulator:
+    from lettuce_mj.gantry_driver.gantry import GrblGantry
+
+    return GrblGantry(config.driver_config(), channels)
+
+
 SIMULATORS: dict[str, Callable[[SimulatorConfig, bool, tuple[str, ...]], Simulator]] = {
     "replay": _replay,
     "live": _live,
+    "grbl": _grbl,
 }
-"""``simulator.kind`` -> the factory of that simulator (a real robot's driver would go here)."""
+"""``simulator.kind`` -> the factory of that simulator."""
 
 
 def make_simulator(
     config: SimulatorConfig, progress: bool = True, channels: tuple[str, ...] = ("gray",)
 ) -> Simulator:
     """The simulator ``simulator.kind`` names: the live MuJoCo gantry over the configured bed,
-    or the replay of a recorded grid (by default the bed's cached scan, made on first use);
+    the replay of a recorded grid (by default the bed's cached scan, made on first use), or a
+    real Grbl gantry and its camera;
     its samples carry ``channels`` (``modality.channels``: gray, and depth when it is used)."""
     return SIMULATORS[config.kind](config, progress, channels)
 

@@ -61,12 +61,55 @@ def run(
         typer.Option(help="Positions per chunk (unit of work and resume); default: ~8 MiB chunks."),
     ] = None,
     progress: Annotated[bool, typer.Option(help="Show a progress bar with rate and ETA.")] = True,
+    grbl: Annotated[
+        str | None,
+        typer.Option(
+            "--grbl",
+            help="Scan the real bed instead: the Grbl gantry at this serial device or socket://HOST:PORT.",
+        ),
+    ] = None,
+    camera: Annotated[
+        str | None,
+        typer.Option(help="With --grbl: the camera, a device index, video file or stream URL (MJPEG)."),
+    ] = None,
+    machine_space: Annotated[
+        str,
+        typer.Option(
+            help="With --grbl: MPos after homing, negative (stock Grbl) or positive (the emulator)."
+        ),
+    ] = "negative",
+    camera_crop: Annotated[
+        str, typer.Option(help="With --grbl: X,Y,WIDTH,HEIGHT of the frame to keep, in pixels.")
+    ] = "",
 ) -> None:
     """Render the camera at every grid point of a layout and store the images with their positions.
 
     Default: gray 64x64 every 5 mm over 0..785 mm (158 x 158 = 24,964 images). Stop it
-    at any time (Ctrl-C, or a killed process) and rerun it with --resume.
+    at any time (Ctrl-C, or a killed process) and rerun it with --resume. With --grbl and
+    --camera, the real gantry visits the grid and its camera's gray images are stored.
     """
+    if grbl is not None or camera is not None:
+        if layout is not None or z_mm != 0 or ray or ray_address is not None:
+            raise ValueError("--grbl scans the real bed: --layout, --z and --ray are for rendered scans")
+        from lettuce_mj.datasets.grid import Grid
+        from lettuce_mj.gantry_driver.scan import scan_with_options
+
+        scanned = scan_with_options(
+            output,
+            Grid(spacing_mm, low_mm, high_mm),
+            port=grbl,
+            camera=camera,
+            machine_space=machine_space,
+            crop=camera_crop,
+            channels=channels,
+            gray_size=image_size(gray_size),
+            chunk_len=chunk_len,
+            resume=resume,
+            overwrite=overwrite,
+            progress=progress,
+        )
+        typer.echo(f"wrote {len(scanned)} positions (gray, shot through {grbl}) to {output}")
+        return
     camera_height_m = deprecated_alias(
         camera_height_m, camera_height_alias, 0.4, "--camera-height", "--camera-height-m"
     )

@@ -1,13 +1,21 @@
 """The camera side channel: the robot's camera is not on Grbl's serial line, so the current
-image is served over HTTP, rendered at the gantry's position at the moment of the request.
+image is served over HTTP, rendered at the gantry's position at the moment it is drawn.
 
-``GET /image.png`` is the camera's RGB image (PNG); ``GET /state.json`` is the machine state,
-its position in mm, the simulated time and the bytes lost to a full receive buffer. Requests
-never wait on the simulation's thread: one render thread of its own draws the images (its
-OpenGL context stays on it), one frame for all the requests waiting when it starts, and none
-for clients that have already gone. At most :data:`MAX_CLIENTS` connections are served at
-once (more are closed at once), and a client silent for :data:`REQUEST_TIMEOUT_S` mid-request
-is dropped.
+``GET /image.png`` is the camera's RGB image (PNG); ``GET /stream.mjpg`` is the camera as an
+MJPEG stream (``multipart/x-mixed-replace``, as webcam servers such as mjpg-streamer send
+it: OpenCV's ``VideoCapture`` and browsers read it), :data:`STREAM_FPS` frames a second of the
+view at that moment; ``GET /state.json`` is the machine state, its position in mm, the
+simulated time and the bytes lost to a full receive buffer.
+
+Requests never wait on the simulation's thread: one render thread of its own draws the images
+(its OpenGL context stays on it), one frame for all the requests waiting when it starts, and
+none for clients that have already gone. Stream frames are drawn while someone watches and
+every stream client gets the same frames (a slow one skips to the newest); each part carries,
+besides its JPEG, ``X-Timestamp`` (the wall-clock time it was drawn, as mjpg-streamer's) and
+``X-MPos`` (the joints it shows, in mm: the truth a driver's positions can be measured
+against). At most :data:`MAX_CLIENTS` connections are served at once (more are closed at
+once), and a client silent for :data:`REQUEST_TIMEOUT_S` mid-request is dropped, as is a
+stream client that stops reading for as long.
 """
 
 from __future__ import annotations
@@ -18,6 +26,7 @@ import select
 import socket
 import sys
 import threading
+import time
 from collections.abc import Callable
 from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
 from typing import Protocol
@@ -28,6 +37,9 @@ import numpy as np
 MAX_CLIENTS = 8
 REQUEST_TIMEOUT_S = 2.0
 RENDER_TIMEOUT_S = 10.0
+STREAM_FPS = 30.0
+JPEG_QUALITY = 90
+BOUNDARY = "frame"
 
 
 class Renderer(Protocol):
@@ -54,6 +66,37 @@ class _ImageRequest:
             return self.connection.recv(1, socket.MSG_PEEK) == b""
         except OSError:
             return True
+
+
+class _Stream:
+    """The newest stream part (headers and JPEG) for every watcher to take."""
+
+    def __init__(self) -> None:
+        self._changed = threading.Condition()
+        self.watchers = 0
+        self.number = 0  # parts published so far
+        self.part = b""
+        self.closed = False
+
+    def watch(self, joined: bool) -> None:
+        with self._changed:
+            self.watchers += 1 if joined else -1
+
+    def publish(self, part: bytes) -> None:
+        with self._changed:
+            self.number, self.part = self.number + 1, part
+            self._changed.notify_all()
+
+    def close(self) -> None:
+        with self._changed:
+            self.closed = True
+            self._changed.notify_all()
+
+    def after(self, number: int) -> tuple[int, bytes] | None:
+        """The newest part after part ``number``; None once closed or when none comes in time."""
+        with self._changed:
+            self._changed.wait_for(lambda: self.closed or self.number > number, RENDER_TIMEOUT_S)
+            return None if self.closed or self.number <= number else (self.number, self.part)
 
 
 class _BoundedServer(ThreadingHTTPServer):
@@ -87,13 +130,24 @@ class _BoundedServer(ThreadingHTTPServer):
 
 
 class CameraChannel:
-    """An HTTP server of ``renderer``'s images and ``state()`` (called on the server's threads)."""
+    """An HTTP server of ``renderer``'s images and ``state()`` (called on the server's threads,
+    and on the render thread just before each stream frame is drawn: its ``mpos_mm``)."""
 
-    def __init__(self, host: str, port: int, renderer: Renderer, state: Callable[[], dict]) -> None:
+    def __init__(
+        self,
+        host: str,
+        port: int,
+        renderer: Renderer,
+        state: Callable[[], dict],
+        stream_fps: float = STREAM_FPS,
+    ) -> None:
         self.rendered = 0  # frames drawn so far
         self._renderer = renderer
-        self._images: queue.Queue[_ImageRequest | None] = queue.Queue()
-        images = self._images
+        self._state = state
+        self._period_s = 1.0 / stream_fps
+        self._images: queue.Queue[_ImageRequest | str | None] = queue.Queue()
+        self._stream = _Stream()
+        images, stream = self._images, self._stream
 
         class Handler(BaseHTTPRequestHandler):
             timeout = REQUEST_TIMEOUT_S
@@ -108,8 +162,10 @@ class CameraChannel:
                         self.send_error(503, "the renderer did not answer")
                     elif request.png is not None:
                         self._answer("image/png", request.png)
+                elif self.path == "/stream.mjpg":
+                    self._stream_parts()
                 else:
-                    self.send_error(404, "use /image.png or /state.json")
+                    self.send_error(404, "use /image.png, /stream.mjpg or /state.json")
 
             def _answer(self, content_type: str, body: bytes) -> None:
                 self.send_response(200)
@@ -117,6 +173,21 @@ class CameraChannel:
                 self.send_header("Content-Length", str(len(body)))
                 self.end_headers()
                 self.wfile.write(body)
+
+            def _stream_parts(self) -> None:
+                self.send_response(200)
+                self.send_header("Content-Type", f"multipart/x-mixed-replace; boundary={BOUNDARY}")
+                self.send_header("Cache-Control", "no-cache")
+                self.end_headers()
+                stream.watch(True)
+                images.put("stream")  # wakes the render thread, idle while nobody watched
+                try:
+                    number = stream.number
+                    while (newest := stream.after(number)) is not None:
+                        number, part = newest
+                        self.wfile.write(part)
+                finally:
+                    stream.watch(False)
 
             def log_message(self, *args: object) -> None:
                 pass
@@ -132,24 +203,41 @@ class CameraChannel:
 
     def _render_loop(self) -> None:
         try:
+            frame_due = time.monotonic()
             while True:
-                waiting = [self._images.get()]
+                wait_s = max(0.0, frame_due - time.monotonic()) if self._stream.watchers else None
+                try:
+                    waiting = [self._images.get(timeout=wait_s)]
+                except queue.Empty:
+                    waiting = []
                 while not self._images.empty():
                     waiting.append(self._images.get_nowait())
-                self._draw([request for request in waiting if request is not None])
                 if None in waiting:
                     return
+                started = time.monotonic()
+                stream_due = self._stream.watchers > 0 and started >= frame_due
+                self._draw([request for request in waiting if isinstance(request, _ImageRequest)], stream_due)
+                if stream_due:  # a period later; after a pause, a period from now
+                    following = frame_due + self._period_s
+                    frame_due = following if following > started else started + self._period_s
         finally:
+            self._stream.close()
             self._renderer.close()
 
-    def _draw(self, requests: list[_ImageRequest]) -> None:
-        """One frame for the requests whose clients are still there."""
+    def _draw(self, requests: list[_ImageRequest], stream_due: bool) -> None:
+        """One frame for the requests whose clients are still there, and the stream when due."""
         wanted = [request for request in requests if not request.client_left()]
-        if wanted:
-            _, png = cv2.imencode(".png", cv2.cvtColor(self._renderer.render(), cv2.COLOR_RGB2BGR))
+        if wanted or stream_due:
+            position_mm = self._state()["mpos_mm"] if stream_due else None  # what the frame shows
+            drawn_at = time.time()
+            bgr = cv2.cvtColor(self._renderer.render(), cv2.COLOR_RGB2BGR)
             self.rendered += 1
-            for request in wanted:
-                request.png = png.tobytes()
+            if wanted:
+                png = cv2.imencode(".png", bgr)[1].tobytes()
+                for request in wanted:
+                    request.png = png
+            if position_mm is not None:
+                self._stream.publish(_part(bgr, drawn_at, position_mm))
         for request in requests:
             request.done.set()
 
@@ -159,3 +247,13 @@ class CameraChannel:
         self.server.server_close()
         for thread in self._threads:
             thread.join(RENDER_TIMEOUT_S)
+
+
+def _part(bgr: np.ndarray, drawn_at: float, position_mm: list[float]) -> bytes:
+    """One part of the MJPEG stream: its boundary, headers and JPEG."""
+    jpeg = cv2.imencode(".jpg", bgr, [cv2.IMWRITE_JPEG_QUALITY, JPEG_QUALITY])[1].tobytes()
+    headers = (
+        f"--{BOUNDARY}\r\nContent-Type: image/jpeg\r\nContent-Length: {len(jpeg)}\r\n"
+        f"X-Timestamp: {drawn_at:.6f}\r\nX-MPos: {','.join(f'{v:.3f}' for v in position_mm)}\r\n\r\n"
+    )
+    return headers.encode("ascii") + jpeg + b"\r\n"

@@ -1,0 +1,240 @@
+"""The agent's simulator on a real Grbl gantry: moves streamed to the controller, the camera's
+frames as samples.
+
+:class:`GrblGantry` has the interface of ``lettuce_mj.sim.gantry.Gantry`` that the agent uses
+(``agent.learner.simulator.Simulator``). Positions are Grbl's work coordinates (WPos: MPos
+less the work offset WCO), in mm. Targets must lie in the controller's own travel ($130 and
+$131, on the side of zero that ``machine_space`` names, less the work offset); ``clip=True``
+clamps them into it. Each move is a G0 (or a G1 at ``feed_mm_min``) followed by ``G4 P0``,
+whose ``ok`` comes once the machine has stopped; the move's end is the Idle report after it.
+
+Sampling (``DriverConfig.sampling``): ``stop-and-shoot`` takes one frame after the move has
+settled (the second to arrive after the Idle report: the first may have been exposed before);
+``along-move`` also takes the frames that arrived during the move, at least ``spacing_mm``
+apart, each at the position interpolated in time between the status reports around it (the
+previous position until the first report). For each such frame the distance between those two
+reports bounds the interpolation's error (the motion is a straight line between them); its
+mean and worst are in :meth:`GrblGantry.sampling_report`.
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from lettuce_mj.gantry_driver.config import DriverConfig, DriverError
+from lettuce_mj.gantry_driver.frames import Frame, FrameSource, calibrated, check_crop
+from lettuce_mj.gantry_driver.link import STATUS_HZ, GrblLink
+from lettuce_mj.gantry_driver.reports import StatusReport
+from lettuce_mj.sim.sampling import MoveSamples
+from lettuce_mj.sim.workspace import parse_target
+
+START_TOLERANCE_MM = 2.0  # beyond the travel by more than this (with the pull-off): a wrong machine_space
+
+
+class GrblGantry:
+    """A Grbl v1.1 gantry on ``config.port`` with its camera ``config.camera``, connected,
+    checked (Idle, position inside its travel) and ready to move."""
+
+    def __init__(self, config: DriverConfig, channels: tuple[str, ...] = ("gray",)) -> None:
+        if tuple(channels) != ("gray",):
+            raise DriverError(
+                f"channels {', '.join(channels)}: a camera gives gray images only; use modality.use = 'gray'"
+            )
+        self.config = config
+        self._origin_s = time.monotonic()
+        self.link = GrblLink(config.port)
+        try:
+            self.camera = FrameSource(config.camera, config.calibration.latency_s)
+            check_crop(config.calibration, self.camera.shape, config.camera)
+            self._limits_mm = self._work_limits()
+            self.workspace_mm = (float(self._limits_mm[:, 0].max()), float(self._limits_mm[:, 1].min()))
+            self._position_mm = self._wpos(self.link.reports[-1])
+            self._check_start()
+        except BaseException:
+            self.close()
+            raise
+        self._counts = {"moves": 0, "samples": 0, "along_move_samples": 0}
+        self._settle_mm: list[float] = []
+        self._frame_wait_s: list[float] = []
+        self._bracket_mm: list[float] = []
+        self._report_gap_s: list[float] = []
+
+    # -- limits ------------------------------------------------------------------------
+    def _work_limits(self) -> np.ndarray:
+        """(2, 2) low and high of x and y in work coordinates: the travel less the offset."""
+        travel = np.array([self.link.settings[130], self.link.settings[131]])
+        machine = np.stack([np.zeros(2), travel], axis=1)
+        if self.config.machine_space == "negative":
+            machine = np.stack([-travel, np.zeros(2)], axis=1)
+        return machine - self.link.wco_mm[:2, None]
+
+    def _travel_text(self) -> str:
+        (xl, xh), (yl, yh) = self._limits_mm
+        settings = self.link.settings
+        return (
+            f"x {xl:g}..{xh:g} mm, y {yl:g}..{yh:g} mm in work coordinates ($130={settings[130]:g}, "
+            f"$131={settings[131]:g}, machine_space = {self.config.machine_space!r}, work offset "
+            f"{self.link.wco_mm[0]:g},{self.link.wco_mm[1]:g})"
+        )
+
+    def _check_start(self) -> None:
+        slack = START_TOLERANCE_MM + self.link.settings.get(27, 0.0)  # homing pulls off the switches
+        low, high = self._limits_mm[:, 0] - slack, self._limits_mm[:, 1] + slack
+        if np.any(self._position_mm < low) or np.any(self._position_mm > high):
+            other = "positive" if self.config.machine_space == "negative" else "negative"
+            x, y = self._position_mm
+            raise DriverError(
+                f"Grbl on {self.config.port} stands at {x:g},{y:g} mm, outside its travel "
+                f"{self._travel_text()}: is machine_space wrong (try {other!r}), or is it not homed ($H)?"
+            )
+
+    def checked_target(self, *target: float, clip: bool = False) -> tuple[np.ndarray, bool]:
+        """``target`` as (x, y) mm inside the travel: refused (DriverError naming it) or, with
+        ``clip``, clamped; and whether it was clamped."""
+        target_mm = parse_target(target)
+        if not np.all(np.isfinite(target_mm)):
+            raise ValueError(f"target {target_mm.tolist()} mm is not finite; give finite x and y in mm")
+        low, high = self.workspace_mm
+        if np.all((target_mm >= low) & (target_mm <= high)):
+            return target_mm, False
+        if not clip:
+            x, y = target_mm
+            raise DriverError(
+                f"target {x:g},{y:g} mm is outside the controller's travel ({low:g}..{high:g} mm on x and "
+                f"y: {self._travel_text()}); move inside it"
+            )
+        return np.clip(target_mm, low, high), True
+
+    # -- moves -------------------------------------------------------------------------
+    @property
+    def gray_shape(self) -> tuple[int, int]:
+        return self.config.calibration.size
+
+    def position(self) -> np.ndarray:
+        """The (x, y) WPos of the last report, mm."""
+        return self._position_mm.copy()
+
+    def move_to(self, *target: float, clip: bool = False) -> MoveSamples:
+        """Move to (x, y) mm; the frames of the move as ``config.sampling`` takes them."""
+        target_mm, clipped = self.checked_target(*target, clip=clip)
+        if self.config.sampling == "stop-and-shoot":
+            return self._stop_and_shoot(target_mm, clipped)
+        start_mm = self._position_mm
+        started, settled = self._move(target_mm)
+        moving = self._frames_along(started, settled, start_mm)
+        last = self._stop_and_shoot_after(settled, target_mm)
+        self._counts["along_move_samples"] += len(moving)
+        frames = [*moving, last]
+        return self._samples(frames, target_mm, clipped)
+
+    def render_at(self, *target: float, clip: bool = False) -> MoveSamples:
+        """Move to (x, y) mm and take one frame there once settled (whatever the sampling)."""
+        return self._stop_and_shoot(*self.checked_target(*target, clip=clip))
+
+    def _stop_and_shoot(self, target_mm: np.ndarray, clipped: bool) -> MoveSamples:
+        _, settled = self._move(target_mm)
+        return self._samples([self._stop_and_shoot_after(settled, target_mm)], target_mm, clipped)
+
+    def _move(self, target_mm: np.ndarray) -> tuple[float, StatusReport]:
+        """Send the move and wait until it has stopped; (when it was sent, the Idle report)."""
+        x, y = target_mm
+        feed = self.config.feed_mm_min
+        started = time.monotonic()
+        self.link.send(f"G1 X{x:.3f} Y{y:.3f} F{feed:g}" if feed else f"G0 X{x:.3f} Y{y:.3f}")
+        self.link.send("G4 P0")  # its ok comes once the motion before it has ended
+        self.link.wait_answered()
+        while not (settled := self.link.status()).idle:  # e.g. a feed hold at the machine
+            time.sleep(1.0 / STATUS_HZ)
+        self._position_mm = self._wpos(settled)
+        self._counts["moves"] += 1
+        self._settle_mm.append(float(np.hypot(*(self._position_mm - target_mm))))
+        return started, settled
+
+    def _stop_and_shoot_after(self, settled: StatusReport, target_mm: np.ndarray) -> tuple[Frame, np.ndarray]:
+        first = self.camera.frame_after(settled.time_s)  # may have been exposed before
+        frame = self.camera.frame_after(first.time_s)
+        self._frame_wait_s.append(frame.time_s - settled.time_s)
+        return frame, self._position_mm.copy()
+
+    def _frames_along(
+        self, started: float, settled: StatusReport, start_mm: np.ndarray
+    ) -> list[tuple[Frame, np.ndarray]]:
+        """The frames exposed during the move, at least ``spacing_mm`` apart, with positions
+        interpolated between the status reports around each."""
+        reports = [report for report in self.link.reports if started < report.time_s <= settled.time_s]
+        times = np.array([started] + [report.time_s for report in reports])
+        positions = np.array([start_mm] + [self._wpos(report) for report in reports])
+        self._report_gap_s.extend(np.diff(times[1:]).tolist())
+        kept: list[tuple[Frame, np.ndarray]] = []
+        for frame in self.camera.frames_between(started, settled.time_s):
+            where = np.array([np.interp(frame.time_s, times, positions[:, axis]) for axis in (0, 1)])
+            if kept and np.hypot(*(where - kept[-1][1])) < self.config.spacing_mm:
+                continue
+            after = min(int(np.searchsorted(times, frame.time_s)), len(times) - 1)
+            self._bracket_mm.append(float(np.hypot(*(positions[after] - positions[max(after - 1, 0)]))))
+            kept.append((frame, where))
+        return kept
+
+    def _samples(
+        self, frames: list[tuple[Frame, np.ndarray]], target_mm: np.ndarray, clipped: bool
+    ) -> MoveSamples:
+        sizes = {"gray": self.config.calibration.size}
+        gray = [calibrated(frame.image, self.config.calibration, sizes)["gray"] for frame, _ in frames]
+        self._counts["samples"] += len(frames)
+        return MoveSamples(
+            positions_mm=np.array([where for _, where in frames], dtype=np.float64),
+            times_s=np.array([frame.time_s - self._origin_s for frame, _ in frames]),
+            target_mm=target_mm,
+            clipped=clipped,
+            images={"gray": np.stack(gray)},
+        )
+
+    def _wpos(self, report: StatusReport) -> np.ndarray:
+        return report.mpos_mm[:2] - self.link.wco_mm[:2]
+
+    # -- the rest of the simulator interface -------------------------------------------
+    def world_scene(self) -> None:
+        """None: the real bed has no model to draw."""
+        return None
+
+    def sampling_report(self) -> dict[str, float | int | None]:
+        """Moves and samples so far; how far each move stopped from its target and how long
+        the frame after it took; along-move: the frames taken while moving and the distance
+        between the status reports around them (it bounds the interpolation error), in mm and,
+        with ``camera_pixel_mm``, in pixels of the agent's image."""
+        report: dict[str, float | int | None] = {
+            **self._counts,
+            "settle_error_mean_mm": _mean(self._settle_mm),
+            "settle_error_max_mm": max(self._settle_mm, default=None),
+            "frame_wait_mean_s": _mean(self._frame_wait_s),
+        }
+        if self.config.sampling == "along-move":
+            pixel_mm = self.config.calibration.pixel_mm
+            bracket = _mean(self._bracket_mm)
+            report |= {
+                "status_interval_mean_s": _mean(self._report_gap_s),
+                "along_move_bracket_mean_mm": bracket,
+                "along_move_bracket_max_mm": max(self._bracket_mm, default=None),
+                "along_move_bracket_mean_px": bracket / pixel_mm
+                if bracket is not None and pixel_mm
+                else None,
+            }
+        return report
+
+    def close(self) -> None:
+        camera = getattr(self, "camera", None)
+        if camera is not None:
+            camera.close()
+        self.link.close()
+
+    def __enter__(self) -> GrblGantry:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+
+def _mean(values: list[float]) -> float | None:
+    return float(np.mean(values)) if values else None
