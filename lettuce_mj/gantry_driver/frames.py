@@ -9,6 +9,7 @@ that arrived during it (:meth:`FrameSource.frames_between`). A camera is an Open
 
 from __future__ import annotations
 
+import os
 import threading
 import time
 from collections import deque
@@ -18,6 +19,10 @@ import cv2
 import numpy as np
 
 from lettuce_mj.gantry_driver.config import Calibration, DriverError
+
+# FFmpeg (OpenCV's stream reader) prints its own complaints on stderr, e.g. when a stream
+# ends; the driver says what went wrong in one line. Read once, before the first capture.
+os.environ.setdefault("OPENCV_FFMPEG_LOGLEVEL", "-8")
 
 OPEN_TIMEOUT_S = 5.0
 FRAME_TIMEOUT_S = 5.0  # no new frame this long: the camera is gone
@@ -52,7 +57,7 @@ class FrameSource:
             self.close()
             raise DriverError(
                 f"camera {source!r} gives no frames (it opened, but none came in {FRAME_TIMEOUT_S:g} s); "
-                "give a camera that streams (a device index, a video file, or an MJPEG URL)"
+                "give a device index (0), a video file or a stream URL (e.g. http://HOST:PORT/stream.mjpg)"
             ) from None
 
     def _read_frames(self) -> None:
@@ -118,8 +123,8 @@ def _open(source: str) -> cv2.VideoCapture:
     if not capture.isOpened():
         kind = "device" if source.isdigit() else "file or stream"
         raise DriverError(
-            f"camera {source!r} does not open (no such {kind}, or not a video it can read); give a "
-            "device index (0), a video file or a stream URL (e.g. http://HOST:PORT/stream.mjpg)"
+            f"camera {source!r} gives no frames (it does not open: no such {kind}, or no video there); "
+            "give a device index (0), a video file or a stream URL (e.g. http://HOST:PORT/stream.mjpg)"
         )
     return capture
 

@@ -181,15 +181,17 @@ class GrblLink:
                 f"lost the Grbl port {self.port} ({self._lost}); reconnect the controller, home it ($H) "
                 "and start again (`lettuce-agent resume RUN` continues a run from its last checkpoint)"
             )
+        # the oldest line not answered is the one running (a soft-limit alarm answers it never)
+        line = self._pending[0][0] if self._pending else self.last_line
         if self._alarm is not None:
             self.feed_hold()
             raise DriverError(
-                f"Grbl raised ALARM:{self._alarm} ({alarm_meaning(self._alarm)}) after {self.last_line!r} "
+                f"Grbl raised ALARM:{self._alarm} ({alarm_meaning(self._alarm)}) after {line!r} "
                 f"on {self.port}; the machine was held (!): reset it (Ctrl-X), home it ($H) and start again"
             )
         if self._reset_seen:
             raise DriverError(
-                f"Grbl on {self.port} reset itself (its banner came) after {self.last_line!r}: the "
+                f"Grbl on {self.port} reset itself (its banner came) after {line!r}: the "
                 "position may be lost; home it ($H) and start again"
             )
 
