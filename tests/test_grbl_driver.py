@@ -7,7 +7,6 @@ inputs, errors and alarms it stops on."""
 from __future__ import annotations
 
 import json
-import os
 import signal
 import socket
 import subprocess
@@ -26,8 +25,9 @@ from mjpeg_reader import PartReader
 from agent.learner.motor import MotorSpace
 from agent.runs.config import RunConfig, SimulatorConfig, to_toml, with_overrides
 from agent.runs.data import render_grid, save_images
-from agent.runs.run import load_run_checkpoint, resume_run, start_run
+from agent.runs.run import load_run_checkpoint, start_run
 from agent.runs.run_inputs import make_simulator
+from lettuce_mj.datasets.replay import ReplaySimulator
 from lettuce_mj.gantry_driver.config import DriverConfig, DriverError
 from lettuce_mj.gantry_driver.gantry import GrblGantry
 from lettuce_mj.gantry_driver.link import GrblLink
@@ -190,9 +190,8 @@ def test_an_agent_run_over_the_pseudo_terminal_stops_and_shoots(image_set, emula
     config = run_config(image_set, emulator.pty, emulator.stream)
     started = time.monotonic()
     summary = start_run(config, tmp_path / "run", progress=False)
-    print(
-        f"200 stop-and-shoot iterations in {time.monotonic() - started:.1f} s: {summary['sampling_this_session']}"
-    )
+    seconds = time.monotonic() - started
+    print(f"200 stop-and-shoot iterations in {seconds:.1f} s: {summary['sampling_this_session']}")
     check_stop_and_shoot_run(tmp_path / "run", summary, config, emulator)
     assert len(run_arrays(tmp_path / "run" / "metrics.npz")["sample_iteration"]) == 200  # one frame a move
 
@@ -217,7 +216,7 @@ def test_along_move_positions_against_the_emulators_joints():
     try:
         with GrblGantry(config) as gantry:
             moves = [gantry.move_to(*target) for target in [(300, 200), (100, 400), (450, 450)]]
-            origin, reports = gantry._origin_s, list(gantry.link.reports)
+            reports = list(gantry.link.reports)
     finally:
         parts = truth.stop()
         emulator.stop()
@@ -226,21 +225,23 @@ def test_along_move_positions_against_the_emulators_joints():
     errors, unrefined, latencies = [], [], []
     report_times = np.array([report.time_s for report in reports])
     for samples in moves:
-        for where, gray, at in zip(samples.positions_mm[:-1], samples.gray[:-1], samples.times_s[:-1]):
-            arrived = at + origin + wall
+        moving = zip(samples.positions_mm[:-1], samples.gray[:-1], samples.times_s[:-1], strict=True)
+        for where, gray, at in moving:
+            arrived = at + wall
             window = np.flatnonzero((drawn <= arrived) & (drawn > arrived - 0.1))
             difference = np.abs(part_gray[window] - gray).mean(axis=(1, 2))
             assert difference.min() < 2.0, "a frame the stream did not send"
             shown = parts[window[np.argmin(difference)]]
             errors.append(np.hypot(*(where - shown.mpos_mm[:2])))
-            before = reports[max(0, int(np.searchsorted(report_times, at + origin)) - 1)]
+            before = reports[max(0, int(np.searchsorted(report_times, at)) - 1)]
             unrefined.append(np.hypot(*(before.mpos_mm[:2] - shown.mpos_mm[:2])))
             latencies.append(arrived - float(shown.headers["x-timestamp"]))
     errors = np.array(errors)
     print(
-        f"along-move at real speed: {len(errors)} frames, error mean {errors.mean():.2f} mm, 95th percentile "
-        f"{np.percentile(errors, 95):.2f} mm, worst {errors.max():.2f} mm (the last report before each frame: "
-        f"mean {np.mean(unrefined):.2f} mm); frames arrived {1000 * np.mean(latencies):.1f} ms after drawing"
+        f"along-move at real speed: {len(errors)} frames, error mean {errors.mean():.2f} mm, 95th "
+        f"percentile {np.percentile(errors, 95):.2f} mm, worst {errors.max():.2f} mm (the last report "
+        f"before each frame: mean {np.mean(unrefined):.2f} mm); frames arrived "
+        f"{1000 * np.mean(latencies):.1f} ms after drawing"
     )
     assert len(errors) >= 100
     assert errors.mean() < 0.5 * np.mean(unrefined) and errors.mean() < 3.0
@@ -268,10 +269,11 @@ def test_killing_the_emulator_ends_the_run_in_one_line_and_resume_finishes_it(im
     assert not (run_dir / "summary.json").exists()
     emulator = Emulator(RUN_RTF, emulator.tcp, emulator.camera, FAST)  # back on the same ports, homed
     try:
-        summary = resume_run(run_dir, progress=False)
+        resumed = lettuce_agent("resume", str(run_dir), "--quiet")
+        assert resumed.wait(300) == 0, resumed.stderr.read().decode()
     finally:
         emulator.stop()
-    assert summary["iterations"] == 200
+    assert json.loads((run_dir / "summary.json").read_text())["iterations"] == 200
     assert len(run_arrays(run_dir / "metrics.npz")["it_command"]) == 200
 
 
@@ -307,12 +309,15 @@ def test_a_scan_through_the_driver_equals_the_rendered_scan(emulator, tmp_path):
     assert images[0].shape == images[1].shape == (25, 64, 64)
     per_image = np.abs(images[0] - images[1]).mean(axis=(1, 2))
     print(
-        f"5x5 scan through the driver vs rendered: mean |difference| {per_image.mean():.2f} gray levels, worst image {per_image.max():.2f}"
+        f"5x5 scan through the driver vs rendered: mean |difference| {per_image.mean():.2f} gray levels, "
+        f"worst image {per_image.max():.2f}"
     )
     neighbours = np.abs(images[0][1:] - images[1][:-1]).mean(axis=(1, 2))  # each against the next point's
     print(f"(a shot against the next point's render: at least {neighbours.min():.1f} gray levels)")
     assert per_image.max() < 3.0  # the stream's JPEG (quality 90) is all that differs
     assert neighbours.min() > 2 * per_image.max()
+    replay = ReplaySimulator(tmp_path / "shot.zarr", mode="endpoint")  # the recorded bed, for the agent
+    np.testing.assert_array_equal(replay.move_to(400, 300).gray[0], images[0][7])
 
 
 def test_bad_port_camera_and_target_are_one_line_each_with_exit_2(emulator, tmp_path):
@@ -376,3 +381,58 @@ def test_an_alarm_holds_the_machine_and_names_the_alarm_and_line(small_emulator)
             gantry.move_to(-100, -50)
         with pytest.raises(DriverError, match="target 10,0 mm is outside the controller's travel"):
             gantry.move_to(10, 0)
+
+
+def test_lines_stream_by_character_counting_without_overflowing_grbls_buffer(small_emulator):
+    _, server = small_emulator
+    link = GrblLink("socket://{}:{}".format(*server.tcp.address))
+    try:
+        lines = [f"G1 X{x / 4:.3f} Y{x / 8:.3f} F6000" for x in range(1, 81)]  # 80 lines, 2 kB
+        for line in lines:
+            link.send(line)
+        link.send("G4 P0")
+        link.wait_answered()
+        np.testing.assert_allclose(link.status().mpos_mm, [20.0, 10.0, 0.0], atol=1e-3)
+    finally:
+        link.close()
+    assert server.protocol.lost_bytes == 0  # never more than the receive buffer holds
+
+
+def test_work_offsets_and_wpos_reports_move_the_workspace_and_clip_clamps_into_it(small_emulator):
+    client, server = small_emulator
+    client.send("G0 X50 Y20")
+    client.wait_idle()
+    client.send("G10 L20 P1 X0 Y0")  # work zero here: WCO = (50, 20)
+    client.send("$10=0")  # report WPos instead of MPos
+    host, port = server.camera.address
+    config = DriverConfig(
+        "socket://{}:{}".format(*server.tcp.address),
+        f"http://{host}:{port}/stream.mjpg",
+        machine_space="positive",
+    )
+    with GrblGantry(config) as gantry:
+        assert gantry.workspace_mm == (-20.0, 700.0)  # in both x (-50..700) and y (-20..730)
+        np.testing.assert_allclose(gantry.position(), [0.0, 0.0])
+        samples = gantry.move_to(300, 100)
+        np.testing.assert_allclose(samples.positions_mm, [[300.0, 100.0]], atol=1e-3)
+        np.testing.assert_allclose(server.machine.axes.position_mm()[:2], [350.0, 120.0], atol=0.01)
+        clipped = gantry.move_to(900, -100, clip=True)
+        assert clipped.clipped and clipped.target_mm.tolist() == [700.0, -20.0]
+        np.testing.assert_allclose(server.machine.axes.position_mm()[:2], [750.0, 0.0], atol=0.01)
+
+
+def test_a_machine_outside_its_travel_or_locked_is_refused_at_connect(small_emulator):
+    client, server = small_emulator
+    host, port = server.camera.address
+    url, stream = "socket://{}:{}".format(*server.tcp.address), f"http://{host}:{port}/stream.mjpg"
+    client.send("G0 X300 Y300")
+    client.wait_idle()
+    with pytest.raises(DriverError, match=r"stands at 300,300 mm, outside its travel .*try 'positive'"):
+        GrblGantry(DriverConfig(url, stream, machine_space="negative"))
+    time.sleep(0.1)
+    client.port.reset_input_buffer()  # the driver's answers, which every link gets
+    client.send("G0 X0 Y0")
+    client.port.write(b"\x18")  # a reset while moving: ALARM:3, locked
+    time.sleep(0.2)
+    with pytest.raises(DriverError, match=r"is in Alarm, not Idle; home it with \$H"):
+        GrblGantry(DriverConfig(url, stream, machine_space="positive"))

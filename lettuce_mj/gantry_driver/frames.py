@@ -77,9 +77,9 @@ class FrameSource:
         deadline = time.monotonic() + FRAME_TIMEOUT_S
         with self._arrived:
             while True:
-                fresh = [frame for frame in reversed(self._frames) if frame.time_s > time_s]
-                if fresh:
-                    return fresh[-1]
+                fresh = next((frame for frame in self._frames if frame.time_s > time_s), None)
+                if fresh is not None:
+                    return fresh
                 self._check_lost()
                 remaining = deadline - time.monotonic()
                 if remaining <= 0:

@@ -43,7 +43,6 @@ class GrblGantry:
                 f"channels {', '.join(channels)}: a camera gives gray images only; use modality.use = 'gray'"
             )
         self.config = config
-        self._origin_s = time.monotonic()
         self.link = GrblLink(config.port)
         try:
             self.camera = FrameSource(config.camera, config.calibration.latency_s)
@@ -185,7 +184,7 @@ class GrblGantry:
         self._counts["samples"] += len(frames)
         return MoveSamples(
             positions_mm=np.array([where for _, where in frames], dtype=np.float64),
-            times_s=np.array([frame.time_s - self._origin_s for frame, _ in frames]),
+            times_s=np.array([frame.time_s for frame, _ in frames]),  # time.monotonic()'s clock
             target_mm=target_mm,
             clipped=clipped,
             images={"gray": np.stack(gray)},

@@ -31,15 +31,16 @@ CONNECT_TIMEOUT_S = 6.0  # an Arduino's Grbl boots in about 2 s after the port o
 READ_TIMEOUT_S = 0.05
 BAUD = 115200
 KEPT_REPORTS = 100_000
+WCO_REPORTS = 40
 
 
 class GrblLink:
     """A Grbl controller on ``port`` (a device path or a pyserial URL), connected and checked:
     Idle, its settings read (:attr:`settings`) and the work offset known (:attr:`wco_mm`)."""
 
-    def __init__(self, port: str, status_hz: float = STATUS_HZ) -> None:
+    def __init__(self, port: str) -> None:
         self.port = port
-        self._poll_every_s = 1.0 / status_hz
+        self._poll_every_s = 1.0 / STATUS_HZ
         try:
             self._serial = serial.serial_for_url(port, baudrate=BAUD, timeout=READ_TIMEOUT_S)
         except (serial.SerialException, OSError, ValueError) as error:
@@ -60,7 +61,7 @@ class GrblLink:
         self._reset_seen = False
         self._poll_sent: float | None = None  # when the '?' not answered yet went out
         self._last_poll = 0.0
-        self.last_line = "(nothing sent yet)"
+        self._last_line = "(nothing sent yet)"
         self._stop = threading.Event()
         self._reader = threading.Thread(target=self._read_lines, name="grbl-reader", daemon=True)
         self._reader.start()
@@ -92,8 +93,15 @@ class GrblLink:
                 "is it Grbl v1.1?"
             )
         self._inches = bool(self.settings.get(13, 0))
-        while not self._wco_seen:  # Grbl adds WCO to one report in 10 to 30
+        for _ in range(WCO_REPORTS):  # Grbl adds WCO to one report in 10 to 30
+            if self._wco_seen:
+                break
             self.status()
+        else:
+            raise DriverError(
+                f"Grbl on {self.port} sent no work offset (WCO) in {WCO_REPORTS} status reports; "
+                "is it Grbl v1.1, built with WCO in its reports?"
+            )
         self.send("G21 G90")  # millimetres, absolute targets
         self.wait_answered()
 
@@ -118,8 +126,9 @@ class GrblLink:
         self._wait(
             lambda: sum(n for _, n in self._pending) + len(data) <= RX_BUFFER_BYTES, f"room for {line!r}"
         )
-        self._pending.append((line, len(data)))
-        self.last_line = line
+        with self._changed:  # before the write: its answer may come at once
+            self._pending.append((line, len(data)))
+        self._last_line = line
         self._write(data)
 
     def wait_answered(self) -> None:
@@ -166,10 +175,12 @@ class GrblLink:
     def _match_answers(self) -> None:
         while self._answers:
             answer = self._answers.popleft()
+            if not self._pending:
+                continue  # a line of no one's here (another sender on a shared bridge)
             line, _ = self._pending.popleft()
             if answer.startswith("error:"):
                 self.feed_hold()
-                code = int(answer.partition(":")[2])
+                code = int(answer[6:]) if answer[6:].isdigit() else -1
                 raise DriverError(
                     f"Grbl answered error:{code} ({error_meaning(code)}) to {line!r} on {self.port}; "
                     "the machine was held (!): fix the cause, reset it and start again"
@@ -182,7 +193,7 @@ class GrblLink:
                 "and start again (`lettuce-agent resume RUN` continues a run from its last checkpoint)"
             )
         # the oldest line not answered is the one running (a soft-limit alarm answers it never)
-        line = self._pending[0][0] if self._pending else self.last_line
+        line = self._pending[0][0] if self._pending else self._last_line
         if self._alarm is not None:
             self.feed_hold()
             raise DriverError(
@@ -225,23 +236,27 @@ class GrblLink:
                 self._changed.notify_all()
 
     def _take(self, line: str, arrived: float) -> None:
+        """One line from Grbl; a garbled one (noise on the wire) is passed over."""
         if line.startswith("<"):
             asked = self._poll_sent if self._poll_sent is not None else arrived
-            self._poll_sent = None
-            report = parse_status(line, (asked + arrived) / 2, self.wco_mm, self._inches)
+            self._poll_sent = None  # answered, even if garbled: the next poll asks again
+            try:
+                report = parse_status(line, (asked + arrived) / 2, self.wco_mm, self._inches)
+            except ValueError:
+                return
             if report.wco_mm is not None:
                 self.wco_mm, self._wco_seen = report.wco_mm, True
             self.reports.append(report)
         elif line == "ok" or line.startswith("error:"):
             self._answers.append(line)
-        elif line.startswith("ALARM:"):
-            self._alarm = int(line.partition(":")[2])
+        elif line.startswith("ALARM:") and line[6:].isdigit():
+            self._alarm = int(line[6:])
         elif line.startswith("Grbl "):
             self._reset_seen = True
         elif line.startswith("$") and "=" in line:
             number, _, value = line[1:].partition("=")
-            if number.isdigit():
-                self.settings[int(number)] = float(value)
+            with contextlib.suppress(ValueError, IndexError):  # "$0=10 (step pulse, usec)" in 0.9
+                self.settings[int(number)] = float(value.split()[0])
 
     def close(self) -> None:
         self._stop.set()
