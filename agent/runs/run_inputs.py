@@ -56,18 +56,26 @@ def _live(config: SimulatorConfig, progress: bool, channels: tuple[str, ...]) ->
     return Gantry(_scene(config.layout), gantry)
 
 
+def _grbl(config: SimulatorConfig, progress: bool, channels: tuple[str, ...]) -> Simulator:
+    from lettuce_mj.gantry_driver.gantry import GrblGantry
+
+    return GrblGantry(config.driver_config(), channels)
+
+
 SIMULATORS: dict[str, Callable[[SimulatorConfig, bool, tuple[str, ...]], Simulator]] = {
     "replay": _replay,
     "live": _live,
+    "grbl": _grbl,
 }
-"""``simulator.kind`` -> the factory of that simulator (a real robot's driver would go here)."""
+"""``simulator.kind`` -> the factory of that simulator."""
 
 
 def make_simulator(
     config: SimulatorConfig, progress: bool = True, channels: tuple[str, ...] = ("gray",)
 ) -> Simulator:
     """The simulator ``simulator.kind`` names: the live MuJoCo gantry over the configured bed,
-    or the replay of a recorded grid (by default the bed's cached scan, made on first use);
+    the replay of a recorded grid (by default the bed's cached scan, made on first use), or a
+    real Grbl gantry and its camera;
     its samples carry ``channels`` (``modality.channels``: gray, and depth when it is used)."""
     return SIMULATORS[config.kind](config, progress, channels)
 
@@ -256,11 +264,11 @@ def image_set_path(config: RunConfig, progress: bool = True) -> Path:
 def off_grid_test_images(config: RunConfig, positions_mm: np.ndarray) -> ImageSet:
     """The held-out test images at ``positions_mm``, rendered on the configured bed by a
     gantry of their own (cached; agent.runs.test_images)."""
-    if config.simulator.kind == "replay" and config.simulator.dataset:
+    if config.simulator.kind == "grbl" or (config.simulator.kind == "replay" and config.simulator.dataset):
+        shown = "a real gantry shows" if config.simulator.kind == "grbl" else "a recorded store may show"
         raise ValueError(
             "data.test_from = 'off-grid' renders test images of simulator.layout's bed, but "
-            f"simulator.dataset = {config.simulator.dataset!r} replays a recorded store that may show "
-            "another: set data.test_from = 'all' or 'cae-held-out'"
+            f"{shown} another: set data.test_from = 'all' or 'cae-held-out'"
         )
     from lettuce_mj.sim.gantry import Gantry, GantryConfig
 
