@@ -176,7 +176,8 @@ class RunConfig:
             )
         if self.goals.unreachable and self.simulator.kind == "grbl":
             raise ValueError(
-                "goals.unreachable renders another bed, which a real gantry cannot show: set goals.unreachable = 0"
+                "goals.unreachable renders another bed, which a real gantry cannot show: "
+                "set goals.unreachable = 0"
             )
         if self.goals.unreachable and self.modality.use != "gray":
             raise ValueError(
@@ -200,7 +201,8 @@ class RunConfig:
             )
         if self.growth.at and self.simulator.kind == "grbl":
             raise ValueError(
-                "growth.at changes a simulated bed; a real gantry's bed grows by itself: leave growth.at empty"
+                "growth.at changes a simulated bed; a real gantry's bed grows by itself: "
+                "leave growth.at empty"
             )
         if self.growth.at and self.cae.online:
             raise ValueError(
