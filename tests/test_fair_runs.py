@@ -183,3 +183,20 @@ def test_unreachable_goals_are_images_of_another_bed_at_reachable_positions(asse
     base = arrays(tmp_path / "without" / "setup.npz")
     assert np.array_equal(base["goal_position_mm"], setup["goal_position_mm"][:9])
     assert np.array_equal(base["test_position_mm"], setup["test_position_mm"])
+
+
+def test_a_real_gantry_tests_on_its_own_images_and_refuses_simulated_goals_and_growth():
+    grbl = with_overrides(
+        RunConfig(),
+        {
+            "simulator.kind": "grbl",
+            "simulator.port": "socket://127.0.0.1:1",
+            "simulator.camera": "0",
+            "data.images": "bed.npz",
+        },
+    )
+    assert grbl.data.test_source(grbl.simulator) == "all"
+    with pytest.raises(ValueError, match="a real gantry cannot show: set goals.unreachable = 0"):
+        with_overrides(grbl, {"goals.unreachable": 2})
+    with pytest.raises(ValueError, match="leave growth.at empty"):
+        with_overrides(grbl, {"growth.at": [10]})
