@@ -9,29 +9,25 @@ from __future__ import annotations
 
 import numpy as np
 
-from agent.checkpoint import load_npz
 from agent.results.table_cells import cell, mean_sd_ci
-from agent.runs import run_files
 
 SCORES = ("forward_r2", "inverse_r2", "goal_error_mm")
 
 
 def modality_rows(results: list) -> list[dict]:
     """One row per (configuration, modality) of the configurations whose runs kept per-modality
-    scores (``results``: the report's ConfigResults)."""
+    scores (``results``: the report's ConfigResults, with their compact records)."""
     rows = []
     for result in results:
-        remedy = "resume or rerun that run"
-        keys = ("it_modality", *(f"eval_modality_{score}" for score in SCORES))
-        metrics = [load_npz(run_dir / run_files.METRICS, remedy, (), keys) for run_dir in result.run_dirs]
-        if any(len(m) < len(keys) for m in metrics):
+        keys = ("it_modality", "modality_names", *(f"eval_modality_{score}" for score in SCORES))
+        records = result.records
+        if not all(key in record for record in records for key in keys):
             continue  # a gray-only configuration: its scores are the main table's
-        names = load_npz(result.run_dirs[0] / run_files.SETUP, remedy, ("modality_names",))["modality_names"]
-        for index, name in enumerate(names):
-            row = {"config": result.name, "modality": str(name), "seeds": len(metrics)}
+        for index, name in enumerate(records[0]["modality_names"]):
+            row = {"config": result.name, "modality": str(name), "seeds": len(records)}
             for score in SCORES:
-                row[score] = mean_sd_ci(np.array([m[f"eval_modality_{score}"][-1, index] for m in metrics]))
-            row["chosen_share"] = mean_sd_ci(np.array([np.mean(m["it_modality"] == index) for m in metrics]))
+                row[score] = mean_sd_ci(np.array([r[f"eval_modality_{score}"][-1, index] for r in records]))
+            row["chosen_share"] = mean_sd_ci(np.array([np.mean(r["it_modality"] == index) for r in records]))
             rows.append(row)
     return rows
 

@@ -1,12 +1,19 @@
-"""A sweep's report: MSE and R² curves mean +- sd across seeds, per-run figures, tables.
+"""A sweep's report: learning curves mean +- sd across seeds against iterations and fits,
+per-run figures, where each configuration spent its goal choices, tables.
 
 R² is measured against predicting the test set's mean (each seed against its own test
-set); the comparison table tests every configuration against its reference (no memory,
-the LP interest model, p_em 0.1) with Welch's t-test, Benjamini-Hochberg q values over
-the whole table, and bootstrap 95 % intervals.
+set). The comparison table tests every configuration against its reference on each grid key
+(no memory, the LP interest model, p_em 0.1, ...): paired t-tests over the seeds both have
+(Welch's where they share none), t intervals below 10 seeds and BCa bootstrap ones from 10
+up, a TOST equivalence p within :data:`MARGINS`, and Benjamini-Hochberg q values within one
+family per question, named in each row: ``memory`` (memory.* keys), ``interest``
+(interest.*) and ``options`` (the rest), or as the sweep's ``[analysis]`` names them. A sweep
+with an ``[analysis]`` table also gets the "When curiosity helps" section
+(agent.results.curiosity_section).
 
-Everything is recomputed from the run directories' files (``config.toml``,
-``metrics.npz``, ``setup.npz``), so a report can be redrawn at any time.
+Everything is recomputed from the runs' compact records (agent.runs.archive.load_record), read
+from the run directories or from an archive folder, so a report can be redrawn at any time
+and gives the same numbers from either.
 """
 
 from __future__ import annotations
@@ -20,18 +27,22 @@ from pathlib import Path
 import numpy as np
 from matplotlib.axes import Axes
 
-from agent.checkpoint import atomic_write, load_npz
-from agent.learner.metrics import mean_predictor_mse, r_squared, sample_spread
+from agent.checkpoint import atomic_write
+from agent.learner.metrics import mean_predictor_mse, r_squared
 from agent.learner.motor import MotorSpace
 from agent.results import figures
+from agent.results.comparisons import add_family_q, compare
+from agent.results.curiosity_section import curiosity_markdown, curiosity_rows
+from agent.results.curve_axes import shared_axis
+from agent.results.goal_choices import goal_choice_figure
 from agent.results.modality_report import modality_markdown, modality_rows
-from agent.results.stats import benjamini_hochberg, bootstrap_ci, welch_p
-from agent.results.table_cells import cell, interval, mean_sd_ci, number
+from agent.results.run_metrics import goal_errors_mm
+from agent.results.table_cells import cell, difference_cell, mean_sd_ci, number, tost_cell
 from agent.runs import run_files
+from agent.runs.analysis_plan import family_of
+from agent.runs.archive import load_record
 from agent.runs.config import RunConfig
-from agent.runs.planned_runs import PlannedRun
-from agent.runs.run_files import run_status
-from agent.runs.sweep import config_name, grid_points, load_sweep_record, plan
+from agent.runs.sweep import SweepSpec, config_name, grid_points, load_sweep_record, plan
 
 MODELS = ("forward", "inverse")
 UNITS = {"forward": "latent units²", "inverse": "normalised motor units²"}
@@ -46,6 +57,9 @@ REFERENCES = (
     ("modality.use", "gray"),
 )
 TESTED = ("final_r2", "mean_r2", "roughness")
+MARGINS = {"final_r2": 0.05, "mean_r2": 0.05, "roughness": 0.02, "final_goal_error_mm": 10.0}
+"""The equivalence margins of the comparison table's TOST: differences smaller than these do
+not matter (R² in R² units, goal error in mm)."""
 
 
 @dataclass
@@ -55,14 +69,16 @@ class ConfigResult:
     name: str
     point: dict
     seeds: list[int]
-    iterations: np.ndarray  # (E,) evaluation iterations, shared by the seeds
+    iterations: np.ndarray  # (E,) evaluation iterations (the seeds' mean where they differ)
+    fits: np.ndarray  # (E,) cumulative fits at each evaluation (the nominal grid under a fits budget)
+    curve_axis: str  # "iteration" or "fits": the axis the seeds share, that mean R² is taken over
     mse: dict[str, np.ndarray]  # model -> (seeds, E) test MSE
     baseline: dict[str, np.ndarray]  # model -> (seeds, E) MSE of predicting the test-set mean
     goal_error_mm: np.ndarray  # (seeds, E) mean distance of the goal predictions to the goals
     run_dirs: list[Path]
-    loop_seconds: np.ndarray  # (seeds,) each run's own loop time over all its sessions
+    records: list[dict[str, np.ndarray]]  # each seed's compact record (agent.runs.archive)
+    summaries: list[dict]  # each seed's summary.json
     config: RunConfig  # of the first seed (the others differ only in their seed)
-    spread: np.ndarray  # (seeds,) how evenly the run's samples cover the workspace (0..1)
     cae_test_loss: np.ndarray | None  # (seeds, 2) an online CAE's test reconstruction MSE, first and last
 
     def r2(self, model: str) -> np.ndarray:
@@ -70,17 +86,29 @@ class ConfigResult:
         return r_squared(self.mse[model], self.baseline[model])
 
     def per_seed(self, model: str, statistic: str) -> np.ndarray:
-        """(seeds,) one number per run: ``final_r2``, ``mean_r2`` (over the run) or ``roughness``."""
+        """(seeds,) one number per run: ``final_r2``, ``mean_r2`` (over the run's curve axis),
+        ``roughness`` or (inverse) ``final_goal_error_mm``."""
+        if statistic == "final_goal_error_mm":
+            return self.goal_error_mm[:, -1]
         r2 = self.r2(model)
         if statistic == "final_r2":
             return r2[:, -1]
         if statistic == "mean_r2":
-            return area_under_curve(self.iterations, r2)
+            return area_under_curve(self.fits if self.curve_axis == "fits" else self.iterations, r2)
         return roughness(r2)
+
+    def totals(self, what: str) -> np.ndarray:
+        """(seeds,) each run's total ``samples`` or ``fits`` (its summary.json)."""
+        return np.array([summary[what] for summary in self.summaries], np.float64)
+
+
+def statistics_of(model: str) -> tuple[str, ...]:
+    """The per-run statistics compared for a model (goal error belongs to the inverse model)."""
+    return (*TESTED, "final_goal_error_mm") if model == "inverse" else TESTED
 
 
 def area_under_curve(iterations: np.ndarray, values: np.ndarray) -> np.ndarray:
-    """Mean value over the run: the trapezoid area divided by the iteration span (last axis)."""
+    """Mean value over the run: the trapezoid area divided by the axis' span (last axis)."""
     span = iterations[-1] - iterations[0]
     if span <= 0:
         return values[..., -1]
@@ -93,105 +121,98 @@ def roughness(values: np.ndarray) -> np.ndarray:
 
 
 def collect(out_dir: Path) -> list[ConfigResult]:
-    """The finished runs of the sweep in ``out_dir``, grouped by grid point in grid order."""
+    """The finished runs of the sweep (or archive folder) ``out_dir``, grouped by grid point
+    in grid order."""
     spec = load_sweep_record(out_dir)
     runs = plan(spec, out_dir)
     results = []
     for point in grid_points(spec):
         name = config_name(point)
-        mine = [run for run in runs if run.config_name == name and run_status(run.run_dir) == "done"]
-        if not mine:
-            continue
-        loaded = [_load_run(run) for run in mine]
-        iterations = loaded[0]["eval_iteration"]
-        for run, values in zip(mine, loaded, strict=True):
-            if not np.array_equal(values["eval_iteration"], iterations):
-                raise ValueError(f"{run.run_dir} was evaluated at other iterations than {mine[0].run_dir}")
-        results.append(
-            ConfigResult(
-                name,
-                point,
-                [r.seed for r in mine],
-                iterations,
-                {m: np.stack([v[f"eval_{m}_mse"] for v in loaded]) for m in MODELS},
-                {m: np.stack([v[f"{m}_baseline"] for v in loaded]) for m in MODELS},
-                np.stack([v["goal_error_mm"] for v in loaded]),
-                [r.run_dir for r in mine],
-                np.array([_loop_seconds(r.run_dir) for r in mine]),
-                mine[0].config,
-                np.array([v["spread"] for v in loaded]),
-                np.array([v["eval_cae_test_loss"][[0, -1]] for v in loaded])
-                if mine[0].config.cae.online
-                else None,
-            )
-        )
+        found = [(run, load_record(run.run_dir)) for run in runs if run.config_name == name]
+        mine = [(run, record) for run, record in found if record is not None]
+        if mine:
+            results.append(_config_result(name, point, [run for run, _ in mine], [r for _, r in mine]))
     if not results:
         raise ValueError(f"{out_dir} holds no finished runs yet; run `lettuce-agent sweep` first")
     return results
 
 
-def _loop_seconds(run_dir: Path) -> float:
-    """A finished run's loop time (its summary.json's time by part, summed over sessions)."""
-    summary = json.loads((run_dir / run_files.SUMMARY).read_text())
-    return float(sum(summary["seconds_by_part_all_sessions"].values()))
+def _config_result(name: str, point: dict, runs: list, records: list[dict]) -> ConfigResult:
+    for run, record in zip(runs, records, strict=True):
+        if len(record["eval_iteration"]) != len(records[0]["eval_iteration"]):
+            raise ValueError(f"{run.run_dir} was evaluated another number of times than {runs[0].run_dir}")
+    config = runs[0].config
+    budget = getattr(config.loop, "budget", "iterations")
+    try:
+        iterations, same_iterations = shared_axis([r["eval_iteration"] for r in records])
+        step = config.loop.metrics_every if budget == "fits" else None
+        fits, same_fits = shared_axis([r["eval_fits"] for r in records], step)
+    except ValueError as error:
+        raise ValueError(f"{runs[0].run_dir.parent}: {error}") from error
+    if not (same_iterations or same_fits):
+        raise ValueError(
+            f"the seeds of {runs[0].run_dir.parent} share neither evaluation iterations nor fits"
+        )
+    baselines = [_baselines(record) for record in records]
+    return ConfigResult(
+        name,
+        point,
+        [run.seed for run in runs],
+        iterations,
+        fits,
+        "iteration" if same_iterations else "fits",
+        {m: np.stack([r[f"eval_{m}_mse"] for r in records]) for m in MODELS},
+        {m: np.stack([b[m] for b in baselines]) for m in MODELS},
+        np.stack([goal_errors_mm(r).mean(axis=1) for r in records]),
+        [run.run_dir for run in runs],
+        records,
+        [json.loads((run.run_dir / run_files.SUMMARY).read_text()) for run in runs],
+        config,
+        np.array([r["eval_cae_test_loss"][[0, -1]] for r in records]) if config.cae.online else None,
+    )
 
 
-def _load_run(run: PlannedRun) -> dict[str, np.ndarray]:
-    """The evaluation series of a run and its mean-predictor baselines (from its test set)."""
-    values = {}
-    for name, *keys in (
-        (
-            run_files.METRICS,
-            (
-                "eval_iteration",
-                "eval_forward_mse",
-                "eval_inverse_mse",
-                "eval_goal_prediction",
-                "sample_position_mm",
-            ),
-            ("eval_forward_mean_predictor_mse", "eval_cae_test_loss"),
-        ),
-        (run_files.SETUP, ("test_code", "test_position_mm", "goal_position_mm"), ("workspace_mm",)),
-    ):
-        values |= load_npz(run.run_dir / name, "resume or rerun that run", *keys)
-    motor = MotorSpace.of_setup(values)
-    evaluations = len(values["eval_iteration"])
-    # an online CAE's test codes change during the run, and with them the forward baseline
-    values["forward_baseline"] = values.pop(
-        "eval_forward_mean_predictor_mse", np.full(evaluations, mean_predictor_mse(values["test_code"]))
-    )
-    values["inverse_baseline"] = np.full(
-        evaluations, mean_predictor_mse(motor.to_motor(values["test_position_mm"]))
-    )
-    offset = motor.to_mm(values["eval_goal_prediction"]) - values["goal_position_mm"]
-    values["goal_error_mm"] = np.linalg.norm(offset, axis=2).mean(axis=1)
-    values["spread"] = sample_spread(values.pop("sample_position_mm"), motor.low_mm, motor.high_mm)
-    return values
+def _baselines(record: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+    """Each model's mean-predictor MSE at each evaluation, from the run's test set (an online
+    CAE's test codes change during the run, and with them the forward baseline)."""
+    evaluations = len(record["eval_iteration"])
+    forward = record.get("eval_forward_mean_predictor_mse")
+    inverse = mean_predictor_mse(MotorSpace.of_setup(record).to_motor(record["test_position_mm"]))
+    return {
+        "forward": np.full(evaluations, mean_predictor_mse(record["test_code"]))
+        if forward is None
+        else forward,
+        "inverse": np.full(evaluations, inverse),
+    }
 
 
 def summary_rows(results: list[ConfigResult]) -> list[dict]:
-    """Per configuration and model: final MSE and its mean-predictor baseline, final and
-    mean-over-run R², roughness, (inverse) the final mean goal error in mm, and how evenly the
-    samples cover the workspace (:func:`agent.learner.metrics.sample_spread`); each as
-    mean, sd (ddof 1) and a bootstrap 95 % interval over the seeds."""
+    """Per configuration and model: the runs' samples and fits, final MSE and its
+    mean-predictor baseline, final and mean-over-run R², roughness, (inverse) the final mean
+    goal error in mm, and how evenly the samples cover the workspace
+    (:func:`agent.learner.metrics.sample_spread`); each as mean, sd (ddof 1) and a 95 %
+    interval of the mean over the seeds (agent.results.stats.mean_interval)."""
     rows = []
     for result in results:
+        loop_seconds = [sum(s["seconds_by_part_all_sessions"].values()) for s in result.summaries]
         for model in MODELS:
             row = {
                 "config": result.name,
                 "model": model,
                 "seeds": len(result.seeds),
+                "samples": mean_sd_ci(result.totals("samples")),
+                "fits": mean_sd_ci(result.totals("fits")),
                 "final_mse": mean_sd_ci(result.mse[model][:, -1]),
                 "mean_predictor_mse": mean_sd_ci(result.baseline[model][:, -1]),
             }
             row |= {statistic: mean_sd_ci(result.per_seed(model, statistic)) for statistic in TESTED}
             row["goal_error_mm"] = mean_sd_ci(result.goal_error_mm[:, -1]) if model == "inverse" else None
-            row["spread"] = mean_sd_ci(result.spread)
+            row["spread"] = mean_sd_ci(np.array([float(r["spread"]) for r in result.records]))
             online = result.cae_test_loss is not None and model == "forward"
             row["cae_test_loss_first"] = mean_sd_ci(result.cae_test_loss[:, 0]) if online else None
             row["cae_test_loss"] = mean_sd_ci(result.cae_test_loss[:, 1]) if online else None
-            row["loop_seconds_min"] = float(result.loop_seconds.min())
-            row["loop_seconds_max"] = float(result.loop_seconds.max())
+            row["loop_seconds_min"] = float(min(loop_seconds))
+            row["loop_seconds_max"] = float(max(loop_seconds))
             rows.append(row)
     return rows
 
@@ -212,11 +233,13 @@ def _reference(
     return None
 
 
-def comparison_rows(results: list[ConfigResult]) -> list[dict]:
+def comparison_rows(results: list[ConfigResult], families: dict[str, str] | None = None) -> list[dict]:
     """Each configuration against its reference on every grid key of :data:`REFERENCES`
-    (no memory, the LP interest model, p_em 0.1, the dataset goals): per model and statistic, the difference
-    of means with its bootstrap 95 % interval, Welch's p and the Benjamini-Hochberg q over
-    every test of the table."""
+    (no memory, the LP interest model, p_em 0.1, the dataset goals, ...): per model and
+    statistic, the difference with its 95 % interval, the p of a paired t-test over shared
+    seeds (Welch's without), the TOST p within :data:`MARGINS` and the Benjamini-Hochberg q
+    within the row's family: the family of the grid key that differs
+    (agent.runs.analysis_plan.family_of, with the sweep's ``families``)."""
     rows = []
     for result in results:
         for key, value in REFERENCES:
@@ -224,21 +247,22 @@ def comparison_rows(results: list[ConfigResult]) -> list[dict]:
             if reference is None:
                 continue
             for model in MODELS:
-                for statistic in TESTED:
-                    mine, theirs = result.per_seed(model, statistic), reference.per_seed(model, statistic)
+                for statistic in statistics_of(model):
+                    mine = dict(zip(result.seeds, result.per_seed(model, statistic).tolist(), strict=True))
+                    theirs = dict(
+                        zip(reference.seeds, reference.per_seed(model, statistic).tolist(), strict=True)
+                    )
                     rows.append(
                         {
                             "config": result.name,
                             "versus": reference.name,
+                            "family": family_of(key, families or {}),
                             "model": model,
                             "statistic": statistic,
-                            "difference": float(mine.mean() - theirs.mean()),
-                            "difference_ci95": bootstrap_ci(mine, theirs),
-                            "p": welch_p(mine, theirs),
                         }
+                        | compare(mine, theirs, MARGINS[statistic])
                     )
-    for row, q in zip(rows, benjamini_hochberg([row["p"] for row in rows]), strict=True):
-        row["q"] = q
+    add_family_q(rows)
     return rows
 
 
@@ -248,15 +272,16 @@ def _first_to_last(first: dict | None, last: dict | None) -> str:
 
 def _markdown(rows: list[dict], tests: list[dict]) -> str:
     lines = [
-        "| config | model | seeds | final MSE | mean predictor MSE | final R² | mean R² over run "
-        "| roughness of R² | final goal error (mm) | spread of samples "
+        "| config | model | seeds | samples | fits | final MSE | mean predictor MSE | final R² "
+        "| mean R² over run | roughness of R² | final goal error (mm) | spread of samples "
         "| online CAE test reconstruction MSE, first → final "
         "| loop time per run (s) |",
-        "|---|---|---|---|---|---|---|---|---|---|---|---|",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for row in rows:
         lines.append(
-            f"| {row['config']} | {row['model']} | {row['seeds']} | {cell(row['final_mse'], 4)} "
+            f"| {row['config']} | {row['model']} | {row['seeds']} | {cell(row['samples'], 4)} "
+            f"| {cell(row['fits'], 4)} | {cell(row['final_mse'], 4)} "
             f"| {cell(row['mean_predictor_mse'], 4)} | {cell(row['final_r2'], 2)} "
             f"| {cell(row['mean_r2'], 2)} | {cell(row['roughness'], 2)} | {cell(row['goal_error_mm'])} "
             f"| {cell(row['spread'], 2)} "
@@ -266,15 +291,15 @@ def _markdown(rows: list[dict], tests: list[dict]) -> str:
     if tests:
         lines += [
             "",
-            "| config | versus | model | statistic | difference [95 % CI] | p (Welch) | q (BH) |",
-            "|---|---|---|---|---|---|---|",
+            "| config | versus | family | model | statistic | test | difference [95 % CI] | p "
+            "| q (BH in family) | TOST p (± margin) |",
+            "|---|---|---|---|---|---|---|---|---|---|",
         ]
-        for t in tests:
-            lines.append(
-                f"| {t['config']} | {t['versus']} | {t['model']} | {t['statistic']} "
-                f"| {t['difference']:.3g} {interval(t['difference_ci95'])} | {number(t['p'])} "
-                f"| {number(t['q'])} |"
-            )
+        lines += [
+            f"| {t['config']} | {t['versus']} | {t['family']} | {t['model']} | {t['statistic']} "
+            f"| {t['test']} | {difference_cell(t)} | {number(t['p'])} | {number(t['q'])} | {tost_cell(t)} |"
+            for t in tests
+        ]
     return "\n".join(lines) + "\n"
 
 
@@ -323,33 +348,36 @@ def pivot_figures(results: list[ConfigResult], report_dir: Path) -> list[Path]:
     return written
 
 
-def _band(axis: Axes, iterations: np.ndarray, curves: np.ndarray, label: str) -> str:
+def _band(axis: Axes, x: np.ndarray, curves: np.ndarray, label: str) -> str:
     """Mean ± sd (ddof 1) over seeds on a linear axis; returns the line's colour."""
     mean = curves.mean(axis=0)
     sd = curves.std(axis=0, ddof=1) if len(curves) > 1 else np.zeros_like(mean)
-    line = axis.plot(iterations, mean, label=label)[0]
-    axis.fill_between(iterations, mean - sd, mean + sd, color=line.get_color(), alpha=0.2)
+    line = axis.plot(x, mean, label=label)[0]
+    axis.fill_between(x, mean - sd, mean + sd, color=line.get_color(), alpha=0.2)
     return line.get_color()
 
 
 def _mse_figure(group: list[ConfigResult], varied: str, label: str, path: Path) -> None:
-    figure, axes = figures.new_figure(2, 2, (11, 7.2))
+    """Test MSE and R² against iterations, and R² against fits (the fits a seed had made at each
+    evaluation: the nominal grid under a fits budget, else the seeds' mean)."""
+    figure, axes = figures.new_figure(3, 2, (11, 10.4))
     short = varied.rsplit(".", 1)[-1]
     for column, model in enumerate(MODELS):
-        mse_axis, r2_axis = axes[0, column], axes[1, column]
+        mse_axis, r2_axis, fits_axis = axes[0, column], axes[1, column], axes[2, column]
         for result in group:
-            colour = _band(
-                mse_axis, result.iterations, result.mse[model], f"{short} = {result.point[varied]}"
-            )
+            legend = f"{short} = {result.point[varied]}"
+            colour = _band(mse_axis, result.iterations, result.mse[model], legend)
             mse_axis.plot(result.iterations, result.baseline[model].mean(0), color=colour, ls=":", lw=1)
-            _band(r2_axis, result.iterations, result.r2(model), f"{short} = {result.point[varied]}")
+            _band(r2_axis, result.iterations, result.r2(model), legend)
+            _band(fits_axis, result.fits, result.r2(model), legend)
         mse_axis.set(
             xlabel="iteration",
             ylabel=f"test MSE ({UNITS[model]})",
             title=f"{model} model (dotted: test-mean predictor)",
         )
-        r2_axis.axhline(0.0, color="k", ls="--", lw=1)
-        r2_axis.set(xlabel="iteration", ylabel="R² (0 = test-mean predictor)", ylim=(-0.5, 1.0))
+        for axis, x in ((r2_axis, "iteration"), (fits_axis, "fits (model updates)")):
+            axis.axhline(0.0, color="k", ls="--", lw=1)
+            axis.set(xlabel=x, ylabel="R² (0 = test-mean predictor)", ylim=(-0.5, 1.0))
         mse_axis.legend(fontsize=8)
     counts = sorted({len(result.seeds) for result in group})
     seeds = f"{counts[0]}" if len(counts) == 1 else f"{counts[0]}-{counts[-1]}"
@@ -357,31 +385,54 @@ def _mse_figure(group: list[ConfigResult], varied: str, label: str, path: Path) 
     figures.save_figure(figure, path)
 
 
+def _run_figures(results: list[ConfigResult], report_dir: Path) -> list[Path]:
+    """The per-run figures of one run with and one without memory (and of the som-online and
+    online-CAE runs), where the run's directory is here (an archive holds no samples)."""
+    written = []
+    for tag, wanted in (
+        ("with_memory", lambda r: r.config.memory.mem_size > 0),
+        ("without_memory", lambda r: r.config.memory.mem_size == 0),
+        ("som_online", lambda r: r.config.goals.strategy == "som-online"),
+        ("online_cae", lambda r: r.config.cae.online),
+    ):
+        run_dirs = [d for r in results if wanted(r) for d in r.run_dirs if (d / run_files.METRICS).is_file()]
+        if run_dirs:
+            written += figures.run_figures(run_dirs[0], report_dir, f"{tag}_")
+    return written
+
+
 def write_report(out_dir: Path, report_dir: Path) -> dict:
-    """Every figure and the summary table of the sweep in ``out_dir``; returns what was written."""
+    """Every figure and table of the sweep (or archive folder) in ``out_dir``; returns what was
+    written."""
+    spec: SweepSpec = load_sweep_record(out_dir)
     results = collect(Path(out_dir))
     report_dir = Path(report_dir)
     report_dir.mkdir(parents=True, exist_ok=True)
-    rows, tests, per_modality = summary_rows(results), comparison_rows(results), modality_rows(results)
-    table = {"configurations": rows, "comparisons": tests, "modalities": per_modality}
+    families = spec.analysis.families if spec.analysis else {}
+    rows, tests, per_modality = (
+        summary_rows(results),
+        comparison_rows(results, families),
+        modality_rows(results),
+    )
+    curiosity = curiosity_rows(results, spec.analysis) if spec.analysis else None
+    table = {"configurations": rows, "comparisons": tests, "modalities": per_modality, "curiosity": curiosity}
     markdown = _markdown(rows, tests) + modality_markdown(per_modality)
+    if curiosity is not None:
+        markdown += curiosity_markdown(curiosity)
     atomic_write(report_dir / "summary.md", lambda f: f.write(markdown.encode()))
     atomic_write(report_dir / "summary.csv", lambda f: f.write(_csv(rows).encode()))
     if tests:
         atomic_write(report_dir / "comparisons.csv", lambda f: f.write(_csv(tests).encode()))
     atomic_write(report_dir / "summary.json", lambda f: f.write(json.dumps(table, indent=2).encode()))
     written = pivot_figures(results, report_dir)
-    with_memory = [r for r in results if r.config.memory.mem_size > 0]
-    without = [r for r in results if r.config.memory.mem_size == 0]
-    moving_goals = [r for r in results if r.config.goals.strategy == "som-online"]
-    online_cae = [r for r in results if r.config.cae.online]
-    for tag, chosen in (
-        ("with_memory", with_memory),
-        ("without_memory", without),
-        ("som_online", moving_goals),
-        ("online_cae", online_cae),
-    ):
-        if chosen:
-            written += figures.run_figures(chosen[0].run_dirs[0], report_dir, f"{tag}_")
-    figures_written = [str(p) for p in written]
-    return {"rows": rows, "comparisons": tests, "modalities": per_modality, "figures": figures_written}
+    for result in results:
+        written.append(report_dir / f"goal_choices_{result.name}.png")
+        goal_choice_figure(result.name, result.records, written[-1])
+    written += _run_figures(results, report_dir)
+    return {
+        "rows": rows,
+        "comparisons": tests,
+        "modalities": per_modality,
+        "curiosity": curiosity,
+        "figures": [str(p) for p in written],
+    }

@@ -13,10 +13,14 @@ A sweep file (TOML) names a base config, the seeds, the grid and fixed overrides
     ]
     [set]                                # dotted config keys -> one value for every run
     iterations = 5000
+    [analysis]                           # optional: the pre-registered analysis
+    ...                                  # (agent.runs.analysis_plan)
 
 The output folder holds ``sweep.json`` (the sweep and the layout version) and one run
 directory per configuration and seed: ``<out>/<config name>/seed-<n>/``. Running a sweep
-again skips finished runs and resumes interrupted ones.
+again skips finished runs and resumes interrupted ones; with an archive folder
+(agent.runs.archive) it copies each finished run's compact record there and skips the runs
+already archived, run directory or not.
 """
 
 from __future__ import annotations
@@ -36,6 +40,8 @@ from typing import Any
 from tqdm import tqdm
 
 from agent.checkpoint import save_json
+from agent.runs.analysis_plan import AnalysisPlan, parse_analysis
+from agent.runs.archive import archive_run, is_archived, record_dir
 from agent.runs.config import RunConfig, load_config, resolve_config_path, to_dict, with_overrides
 from agent.runs.config_diff import config_differences
 from agent.runs.planned_runs import PlannedRun, execute, input_key
@@ -44,7 +50,7 @@ from agent.runs.run_files import run_status
 from lettuce_mj.workers import process_map, ray_session  # stdlib only (Ray imported when used)
 
 SWEEP_FORMAT = "lettuce-agent-sweep/1"
-SWEEP_KEYS = {"base", "seeds", "grid", "set"}
+SWEEP_KEYS = {"base", "seeds", "grid", "set", "analysis"}
 DEFAULT_SWEEP = Path(__file__).resolve().parents[1] / "sweeps" / "paper.toml"
 
 
@@ -60,6 +66,8 @@ class SweepSpec:
     """Dotted config key -> the values to cross."""
     overrides: dict[str, Any] = field(default_factory=dict)
     """Dotted config key -> one value for every run (the file's ``[set]`` table)."""
+    analysis: AnalysisPlan | None = None
+    """The pre-registered analysis (the file's ``[analysis]`` table), if it has one."""
 
     def to_json(self) -> dict:
         return {
@@ -67,6 +75,7 @@ class SweepSpec:
             "seeds": list(self.seeds),
             "grid": {k: list(v) for k, v in self.grid.items()},
             "set": self.overrides,
+            "analysis": None if self.analysis is None else self.analysis.to_json(),
         }
 
 
@@ -100,11 +109,17 @@ def load_sweep(path: str | Path) -> SweepSpec:
                 f"sweep file {path}: grid.{key} mixes values and tables, or tables of different keys; "
                 "a grid entry of tables (an arm each) gives every table the same dotted keys"
             )
+    grid = {key: tuple(options) for key, options in grid.items()}
+    try:
+        analysis = parse_analysis(values["analysis"], grid) if "analysis" in values else None
+    except ValueError as error:
+        raise ValueError(f"sweep file {path}: {error}") from error
     spec = SweepSpec(
         base=str(values.get("base", "paper")),
         seeds=tuple(seeds),
-        grid={key: tuple(options) for key, options in grid.items()},
+        grid=grid,
         overrides=dict(values.get("set", {})),
+        analysis=analysis,
     )
     try:
         plan(spec, Path("."))  # resolves every config: unknown keys and bad values surface now
@@ -220,6 +235,7 @@ def load_sweep_record(out_dir: Path) -> SweepSpec:
         seeds=tuple(sweep["seeds"]),
         grid={key: tuple(values) for key, values in sweep["grid"].items()},
         overrides=sweep["set"],
+        analysis=None if sweep.get("analysis") is None else AnalysisPlan.from_json(sweep["analysis"]),
     )
 
 
@@ -248,14 +264,22 @@ def run_sweep(
     ray_address: str | None = None,
     use_ray: bool = False,
     progress: bool = True,
+    archive: Path | None = None,
 ) -> dict[str, str]:
-    """Run every planned run not yet done; returns run directory -> what was done.
+    """Run every planned run not yet done; returns run directory -> what was done
+    (``archived``: its record is in ``archive``, so it was not run here).
 
     On Ray (reached before any input is prepared) the runs need no file system shared with
-    the driver: see :mod:`agent.runs.ray_runs`."""
+    the driver: see :mod:`agent.runs.ray_runs`. With ``archive``, each finished run's compact
+    record is copied there as it finishes (agent.runs.archive)."""
     out_dir = Path(out_dir)
-    runs = plan(spec, out_dir)
+    planned = plan(spec, out_dir)
     prepare_sweep_dir(spec, out_dir)
+    outcomes: dict[str, str] = {}
+    if archive is not None:
+        prepare_sweep_dir(spec, Path(archive))
+        outcomes = {str(r.run_dir): "archived" for r in planned if is_archived(record_dir(archive, r))}
+    runs = [run for run in planned if str(run.run_dir) not in outcomes]
     workers = workers or os.cpu_count() or 1
     if workers < 1:
         raise ValueError(f"--workers {workers}: use at least 1 worker")
@@ -267,12 +291,13 @@ def run_sweep(
             done = ray_runs(runs, ray_address)
         else:
             done = process_map(execute, runs, workers)
-        bar = tqdm(total=len(runs), unit="run", desc="sweep", disable=not progress)
-        outcomes: dict[str, str] = {}
+        bar = tqdm(total=len(planned), initial=len(outcomes), unit="run", desc="sweep", disable=not progress)
         for run, outcome in done:
+            if archive is not None and not outcome.startswith("failed"):
+                archive_run(run.run_dir, record_dir(archive, run))
             outcomes[str(run.run_dir)] = outcome
             bar.update(1)
-            running = min(len(runs) - len(outcomes), workers)
-            bar.set_postfix(done=len(outcomes), running=running, left=len(runs) - len(outcomes) - running)
+            left = len(planned) - len(outcomes)
+            bar.set_postfix(done=len(outcomes), running=min(left, workers), left=left - min(left, workers))
         bar.close()
     return outcomes

@@ -1,0 +1,161 @@
+"""The report's "When curiosity helps" section, for a sweep with a pre-registered analysis
+(the sweep file's ``[analysis]`` table, agent.runs.analysis_plan).
+
+Each grid point is an arm (its values of the analysis's arm keys, e.g. ``interest.mode`` x
+``interest.lp_rule``) under a condition (its values of the other grid keys, e.g.
+``world.distractor``). Per condition and arm: the primary and secondary metrics
+(agent.results.run_metrics) with their 95 % intervals over seeds. Per condition, each arm
+against the reference arm and the baseline arm: the paired comparison of every metric
+(agent.results.comparisons), its Benjamini-Hochberg q within the family of the question
+(the arm keys' family, primary and secondary metrics apart), the TOST p within the declared
+margin, a verdict at the analysis's alpha, and the seeds a paired test would need for 80 %
+power against a difference of one margin, from the measured sd of the paired differences, at
+the Bonferroni level alpha / m of the family's m tests (conservative for BH).
+"""
+
+from __future__ import annotations
+
+from typing import Any, Protocol
+
+import numpy as np
+
+from agent.results.comparisons import add_family_q, compare
+from agent.results.run_metrics import RUN_METRICS, random_goal_share
+from agent.results.stats import planning_alpha, seeds_for_power
+from agent.results.table_cells import cell, difference_cell, mean_sd_ci, number, tost_cell
+from agent.runs.analysis_plan import METRICS, AnalysisPlan, family_of
+
+
+class Configuration(Protocol):
+    """What the section reads of a configuration's results (the report's ConfigResult)."""
+
+    name: str
+    point: dict
+    seeds: list[int]
+    records: list[dict[str, np.ndarray]]
+
+
+def _label(values: dict[str, Any]) -> str:
+    return ", ".join(f"{key} = {value}" for key, value in values.items()) or "all runs"
+
+
+def _metric_values(result: Configuration, name: str) -> dict[int, float | None]:
+    compute = RUN_METRICS[name].compute
+    return {seed: compute(record) for seed, record in zip(result.seeds, result.records, strict=True)}
+
+
+def curiosity_rows(results: list[Configuration], analysis: AnalysisPlan) -> dict:
+    """The section's numbers: ``arms`` (one row per condition and arm), ``tests`` (one row per
+    condition, arm, compared arm and metric) and the plan they follow."""
+    metrics = (*analysis.primary, *analysis.secondary)
+    arm_family = " + ".join(dict.fromkeys(family_of(key, analysis.families) for key in analysis.arms))
+    by_condition: dict[str, dict[str, Configuration]] = {}
+    for result in results:
+        condition = _label({k: v for k, v in result.point.items() if k not in analysis.arms})
+        by_condition.setdefault(condition, {})[_label({k: result.point[k] for k in analysis.arms})] = result
+    versus = [analysis.reference] + ([analysis.baseline] if analysis.baseline else [])
+    arm_rows, tests = [], []
+    for condition, arms in by_condition.items():
+        values = {label: {m: _metric_values(result, m) for m in metrics} for label, result in arms.items()}
+        for label, result in arms.items():
+            row: dict[str, Any] = {"condition": condition, "arm": label, "seeds": len(result.seeds)}
+            for name in metrics:
+                defined = [v for v in values[label][name].values() if v is not None]
+                row[name] = mean_sd_ci(np.array(defined)) if defined else None
+            row["random_goal_share"] = float(np.mean([random_goal_share(r) for r in result.records]))
+            arm_rows.append(row)
+        for other in map(_label, versus):
+            if other not in arms:
+                continue
+            for label in arms:
+                if label == other:
+                    continue
+                for name in metrics:
+                    tier = "primary" if name in analysis.primary else "secondary"
+                    tests.append(
+                        {
+                            "condition": condition,
+                            "arm": label,
+                            "versus": other,
+                            "metric": name,
+                            "family": f"{arm_family}, {tier}",
+                        }
+                        | compare(values[label][name], values[other][name], analysis.margins.get(name))
+                    )
+    add_family_q(tests)
+    for test in tests:
+        _plan_and_verdict(test, tests, analysis.alpha)
+    return {"plan": analysis.to_json(), "arms": arm_rows, "tests": tests}
+
+
+def _plan_and_verdict(test: dict, tests: list[dict], alpha: float) -> None:
+    """The seed count for 80 % power against one margin, and the verdict at ``alpha``."""
+    family_size = sum(t["family"] == test["family"] for t in tests)
+    if test["margin"] is not None and test["sd_difference"] is not None:
+        test["seeds_for_power"] = seeds_for_power(
+            test["sd_difference"], test["margin"], planning_alpha(alpha, family_size)
+        ).seeds
+    else:
+        test["seeds_for_power"] = None
+    test["planning_alpha"] = planning_alpha(alpha, family_size)
+    better_if_higher = RUN_METRICS[test["metric"]].higher_is_better
+    if test["q"] is not None and test["q"] < alpha:
+        test["verdict"] = "better" if (test["difference"] > 0) == better_if_higher else "worse"
+    elif test["tost_p"] is not None and test["tost_p"] < alpha:
+        test["verdict"] = f"as good (within ± {test['margin']:g})"
+    else:
+        test["verdict"] = "inconclusive"
+
+
+def curiosity_markdown(section: dict) -> str:
+    """The section as markdown: the plan, then per condition the arms' metrics and the tests."""
+    plan = section["plan"]
+    metrics = [*plan["primary"], *plan["secondary"]]
+    lines = [
+        "",
+        "## When curiosity helps",
+        "",
+        f"Pre-registered in the sweep file's [analysis]: arms {', '.join(plan['arms'])}; reference "
+        f"{_label(plan['reference'])}"
+        + (f"; baseline {_label(plan['baseline'])}" if plan["baseline"] else "")
+        + f"; alpha {plan['alpha']:g}; primary {', '.join(plan['primary'])}"
+        + (f"; secondary {', '.join(plan['secondary'])}" if plan["secondary"] else "")
+        + "; TOST margins "
+        + ", ".join(f"{name} ± {margin:g}" for name, margin in plan["margins"].items())
+        + ".",
+        "",
+        "Metrics: " + "; ".join(f"{name}: {METRICS[name]}" for name in metrics) + ".",
+    ]
+    for condition in dict.fromkeys(row["condition"] for row in section["arms"]):
+        arms = [row for row in section["arms"] if row["condition"] == condition]
+        chance = np.mean([row["random_goal_share"] for row in arms])
+        lines += [
+            "",
+            f"### {condition}",
+            "",
+            f"A random goal puts {chance:.3g} of its choices off the learnable goals (k/G, by construction).",
+            "",
+            "| arm | seeds | " + " | ".join(metrics) + " |",
+            "|---|---|" + "---|" * len(metrics),
+        ]
+        lines += [
+            f"| {row['arm']} | {row['seeds']} | " + " | ".join(cell(row[name]) for name in metrics) + " |"
+            for row in arms
+        ]
+        tests = [test for test in section["tests"] if test["condition"] == condition]
+        if tests:
+            lines += [
+                "",
+                "| arm | versus | metric | family | test | difference [95 % CI] | p | q (BH in family) "
+                "| TOST p (± margin) | verdict | seeds for 80 % power (at alpha) |",
+                "|---|---|---|---|---|---|---|---|---|---|---|",
+            ]
+            lines += [
+                f"| {t['arm']} | {t['versus']} | {t['metric']} | {t['family']} | {t['test']} "
+                f"| {difference_cell(t)} | {number(t['p'])} | {number(t['q'])} | {tost_cell(t)} "
+                f"| {t['verdict']} "
+                f"| {'–' if t['seeds_for_power'] is None else t['seeds_for_power']} "
+                f"({t['planning_alpha']:.2g}) |"
+                for t in tests
+            ]
+    return "\n".join(lines) + "\n"

@@ -1,0 +1,139 @@
+"""One number per run for a pre-registered analysis (agent.runs.analysis_plan.METRICS),
+computed from a run's compact record (agent.runs.archive.load_record).
+
+Runs that predate goal classes and learnable test images count every goal as learnable
+(``goal_class`` 0) and every test image as learnable.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+
+from agent.learner.metrics import mean_predictor_mse, r_squared
+from agent.learner.motor import MotorSpace
+
+Record = dict[str, np.ndarray]
+LAST_SHARE = 0.2
+LEARNABLE, DISTRACTOR, UNREACHABLE, GROWN = 0, 1, 2, 3
+GOAL_CLASS_NAMES = {
+    LEARNABLE: "learnable",
+    DISTRACTOR: "distractor",
+    UNREACHABLE: "unreachable",
+    GROWN: "grown",
+}
+
+
+def goal_classes(record: Record) -> np.ndarray:
+    """(G,) each goal's class: 0 learnable, 1 in a distractor region, 2 unreachable, 3 changed by growth."""
+    return record.get("goal_class", np.zeros(len(record["goal_position_mm"]), np.int64))
+
+
+def test_learnable(record: Record) -> np.ndarray:
+    """(T,) which test images show something the models can learn."""
+    return record.get("test_learnable", np.ones(len(record["test_position_mm"]), bool))
+
+
+def last_evaluations(count: int) -> slice:
+    """The last 20 % of ``count`` evaluations (at least one)."""
+    return slice(count - max(1, math.ceil(LAST_SHARE * count)), count)
+
+
+def goal_errors_mm(record: Record) -> np.ndarray:
+    """(E, G) distance of each goal's predicted position to the goal's, at every evaluation."""
+    predicted = MotorSpace.of_setup(record).to_mm(record["eval_goal_prediction"])
+    return np.linalg.norm(predicted - record["goal_position_mm"], axis=2)
+
+
+def off_learnable_goal_share(record: Record) -> float:
+    """The share of the run's goal choices that fell on goals of class != 0."""
+    return float(np.mean(goal_classes(record)[record["it_goal"]] != LEARNABLE))
+
+
+def random_goal_share(record: Record) -> float:
+    """What a uniformly random goal gives for :func:`off_learnable_goal_share`: k / G."""
+    return float(np.mean(goal_classes(record) != LEARNABLE))
+
+
+def learnable_goal_error_mm(record: Record) -> float | None:
+    """Mean goal error on the learnable goals over the last 20 % of evaluations."""
+    learnable = goal_classes(record) == LEARNABLE
+    if not learnable.any():
+        return None
+    errors = goal_errors_mm(record)
+    return float(errors[last_evaluations(len(errors)), :][:, learnable].mean())
+
+
+def learnable_r2(record: Record, model: str) -> float | None:
+    """R² on the learnable test images over the last 20 % of evaluations, against predicting
+    the mean of those images (from ``eval_<model>_sq_error``; runs without it give the logged
+    whole-set R² when every test image is learnable). None where that cannot be known: some
+    images unlearnable without per-image errors, or an online CAE's moving forward codes."""
+    learnable = test_learnable(record)
+    per_image = record.get(f"eval_{model}_sq_error")
+    if per_image is not None:
+        mse = per_image[:, learnable].mean(axis=1)
+    elif learnable.all():
+        mse = record[f"eval_{model}_mse"]
+    else:
+        return None
+    baseline: float | np.ndarray
+    if model == "inverse":
+        baseline = mean_predictor_mse(
+            MotorSpace.of_setup(record).to_motor(record["test_position_mm"][learnable])
+        )
+    elif "eval_forward_mean_predictor_mse" in record:  # an online CAE: the codes change
+        if not learnable.all():
+            return None
+        baseline = record["eval_forward_mean_predictor_mse"]
+    else:
+        baseline = mean_predictor_mse(record["test_code"][learnable])
+    return float(np.mean(r_squared(mse, baseline)[last_evaluations(len(mse))]))
+
+
+def travel_mm(record: Record) -> float | None:
+    """Mean distance between consecutive commands (the first move's start is not logged)."""
+    commands = record["it_command"]
+    if len(commands) < 2:
+        return None
+    return float(
+        np.linalg.norm(np.diff(commands, axis=0), axis=1).mean() * MotorSpace.of_setup(record).span_mm
+    )
+
+
+def recovery_iterations(record: Record) -> float | None:
+    """Iterations from the growth (setup ``growth_iteration``) until the mean error of the
+    goals it changed (class 3) is back at or below its last value before; None for runs
+    without growth, or that never recovered."""
+    if "growth_iteration" not in record:
+        return None
+    grown = goal_classes(record) == GROWN
+    iterations, growth = record["eval_iteration"], int(record["growth_iteration"])
+    before = iterations < growth
+    if not grown.any() or not before.any():
+        return None
+    errors = goal_errors_mm(record)[:, grown].mean(axis=1)
+    recovered = ~before & (errors <= errors[before][-1])
+    return float(iterations[recovered][0] - growth) if recovered.any() else None
+
+
+@dataclass(frozen=True)
+class RunMetric:
+    """How to compute one metric of a run, and which way is better."""
+
+    compute: Callable[[Record], float | None]
+    higher_is_better: bool
+    unit: str
+
+
+RUN_METRICS = {
+    "off_learnable_goal_share": RunMetric(off_learnable_goal_share, False, "share"),
+    "learnable_goal_error_mm": RunMetric(learnable_goal_error_mm, False, "mm"),
+    "learnable_forward_r2": RunMetric(lambda record: learnable_r2(record, "forward"), True, "R²"),
+    "learnable_inverse_r2": RunMetric(lambda record: learnable_r2(record, "inverse"), True, "R²"),
+    "travel_mm": RunMetric(travel_mm, False, "mm"),
+    "recovery_iterations": RunMetric(recovery_iterations, False, "iterations"),
+}
