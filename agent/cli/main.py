@@ -11,7 +11,7 @@ from typing import TYPE_CHECKING, Annotated, Any
 
 import typer
 
-from agent.cli.sweep import report_command, sweep_command
+from agent.cli.sweep import archive_command, report_command, sweep_command
 from agent.networks.cae_train import CAETrainConfig
 from agent.runs import run_files
 from agent.runs.config import DataConfig, shipped_presets
@@ -91,6 +91,7 @@ def _root_options(
 
 
 app.command("sweep")(sweep_command)
+app.command("archive")(archive_command)
 app.command("report")(report_command)
 
 

@@ -1,4 +1,4 @@
-"""The ``sweep`` and ``report`` commands of ``lettuce-agent``."""
+"""The ``sweep``, ``archive`` and ``report`` commands of ``lettuce-agent``."""
 
 from __future__ import annotations
 
@@ -63,6 +63,13 @@ def sweep_command(
     iterations: Annotated[
         int | None, typer.Option(min=1, help="Iterations of every run, instead of the file's.")
     ] = None,
+    archive: Annotated[
+        Path | None,
+        typer.Option(
+            help="Also copy each finished run's compact record (summary, config, evaluation.npz) to "
+            "this folder, and skip the runs already recorded there."
+        ),
+    ] = None,
     quiet: Annotated[bool, typer.Option("--quiet", "-q", help="No progress bar.")] = False,
 ) -> None:
     """Run a grid of configurations x seeds; finished runs are skipped, interrupted ones resumed.
@@ -81,12 +88,13 @@ def sweep_command(
         ray_address=ray_address,
         use_ray=ray or ray_address is not None,
         progress=not quiet,
+        archive=archive,
     )
-    counts = {what: list(outcomes.values()).count(what) for what in ("ran", "resumed", "skipped")}
+    counts = {what: list(outcomes.values()).count(what) for what in ("ran", "resumed", "skipped", "archived")}
     failed = {run: outcome for run, outcome in outcomes.items() if outcome.startswith("failed")}
     typer.echo(
         f"{out}: {counts['ran']} ran, {counts['resumed']} resumed, {counts['skipped']} already done, "
-        f"{len(failed)} failed"
+        f"{len(failed)} failed" + (f", {counts['archived']} in the archive" if archive else "")
     )
     for run, outcome in failed.items():
         typer.echo(f"  {run}: {outcome}", err=True)
@@ -94,16 +102,43 @@ def sweep_command(
         raise typer.Exit(2)
 
 
-def report_command(
+def archive_command(
     sweep_dir: Annotated[Path, typer.Argument(help="The -o folder of `lettuce-agent sweep`.")],
+    archive: Annotated[Path, typer.Argument(help="The archive folder (made if new).")],
+    quiet: Annotated[bool, typer.Option("--quiet", "-q", help="No progress bar.")] = False,
+) -> None:
+    """Copy the compact record of every finished run of a sweep folder to an archive folder
+    (DIR/<config name>/seed-<n>/: summary.json, config.toml, evaluation.npz), small enough to
+    commit; `report` reads the archive as it reads the sweep folder."""
+    from agent.runs.archive import archive_runs
+    from agent.runs.sweep import load_sweep_record, plan, prepare_sweep_dir
+
+    spec = load_sweep_record(sweep_dir)
+    prepare_sweep_dir(spec, archive)
+    counts = archive_runs(plan(spec, sweep_dir), archive, progress=not quiet)
+    typer.echo(
+        f"{archive}: {counts['archived']} archived, {counts['already']} already there, "
+        f"{counts['unfinished']} not finished"
+    )
+
+
+def report_command(
+    sweep_dir: Annotated[
+        Path, typer.Argument(help="The -o folder of `lettuce-agent sweep`, or its --archive folder.")
+    ],
     out: Annotated[Path, typer.Option("--out", "-o", help="Folder for the figures and tables.")] = Path(
         "report"
     ),
+    tables_only: Annotated[
+        bool, typer.Option("--tables-only", help="Write the tables, draw no figures.")
+    ] = False,
 ) -> None:
-    """Figures (MSE mean +- std per pivot, per-run figures) and the summary table of a sweep."""
+    """Figures (MSE and R² mean +- sd per pivot against iterations and fits, goal choices, per-run
+    figures) and the tables of a sweep: summary, paired comparisons and, for a sweep file with an
+    [analysis] table, the When-curiosity-helps section."""
     from agent.results.report import write_report
 
-    written = write_report(sweep_dir, out)
+    written = write_report(sweep_dir, out, with_figures=not tables_only)
     for path in written["figures"]:
         typer.echo(path)
     typer.echo(out / "summary.md")

@@ -401,9 +401,9 @@ def _run_figures(results: list[ConfigResult], report_dir: Path) -> list[Path]:
     return written
 
 
-def write_report(out_dir: Path, report_dir: Path) -> dict:
-    """Every figure and table of the sweep (or archive folder) in ``out_dir``; returns what was
-    written."""
+def write_report(out_dir: Path, report_dir: Path, with_figures: bool = True) -> dict:
+    """Every table and (unless ``with_figures`` is False) figure of the sweep (or archive folder) in
+    ``out_dir``; returns what was written."""
     spec: SweepSpec = load_sweep_record(out_dir)
     results = collect(Path(out_dir))
     report_dir = Path(report_dir)
@@ -424,11 +424,11 @@ def write_report(out_dir: Path, report_dir: Path) -> dict:
     if tests:
         atomic_write(report_dir / "comparisons.csv", lambda f: f.write(_csv(tests).encode()))
     atomic_write(report_dir / "summary.json", lambda f: f.write(json.dumps(table, indent=2).encode()))
-    written = pivot_figures(results, report_dir)
-    for result in results:
+    written = pivot_figures(results, report_dir) if with_figures else []
+    for result in results if with_figures else []:
         written.append(report_dir / f"goal_choices_{result.name}.png")
         goal_choice_figure(result.name, result.records, written[-1])
-    written += _run_figures(results, report_dir)
+    written += _run_figures(results, report_dir) if with_figures else []
     return {
         "rows": rows,
         "comparisons": tests,

@@ -1,0 +1,394 @@
+"""The sweep report on synthetic runs whose numbers are known by construction: per-run metrics
+of a pre-registered analysis, paired comparisons and their families, Welch's test where seeds
+are not shared, the archive's records and their round trip, and bad [analysis] tables."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+from scipy import stats
+
+from agent.results.curve_axes import shared_axis
+from agent.results.report import write_report
+from agent.results.run_metrics import RUN_METRICS
+from agent.results.stats import benjamini_hochberg, seeds_for_power
+from agent.runs.analysis_plan import METRICS
+from agent.runs.archive import EVALUATION, archive_runs, compact_record
+from agent.runs.sweep import load_sweep, plan, prepare_sweep_dir
+
+ANALYSIS = """
+[analysis]
+primary = [
+  "off_learnable_goal_share", "learnable_goal_error_mm", "learnable_inverse_r2", "learnable_forward_r2"
+]
+secondary = ["travel_mm"]
+arms = ["interest.mode", "interest.lp_rule"]
+reference = { "interest.mode" = "lp", "interest.lp_rule" = "paper" }
+baseline = { "interest.mode" = "random-goal", "interest.lp_rule" = "paper" }
+alpha = 0.05
+[analysis.margins]
+off_learnable_goal_share = 0.05
+learnable_goal_error_mm = 10.0
+learnable_inverse_r2 = 0.05
+learnable_forward_r2 = 0.05
+travel_mm = 5.0
+"""
+GRID = """
+[grid]
+"memory.mem_size" = [0, 2]
+"interest.mode" = ["lp", "random-goal"]
+"interest.lp_rule" = ["paper", "windowed"]
+"""
+# the goals' classes: two learnable, one in a distractor region, one unreachable
+GOAL_CLASS = np.array([0, 0, 1, 2])
+# the test images: four learnable at the workspace's corners (normalised motor (0, 0) ... (1, 1):
+# mean-predictor MSE 0.5) with codes at (0, 0, 0) ... (2, 2, 0) (mean-predictor MSE 2), and two not
+TEST_POSITION_MM = np.array([[0, 0], [750, 0], [0, 750], [750, 750], [300, 300], [400, 400]], float)
+TEST_CODE = np.array([[0, 0, 0], [2, 0, 0], [0, 2, 0], [2, 2, 0], [9, 9, 9], [5, 5, 5]], float)
+TEST_LEARNABLE = np.array([True, True, True, True, False, False])
+ITERATIONS, EVALUATIONS = 100, 11  # evaluations every 10 iterations; the last 20 %: the last 3
+
+
+def truth(point: dict, seed: int) -> dict[str, float]:
+    """The metrics a synthetic run is built to have."""
+    rng = np.random.default_rng([seed, point["memory.mem_size"], len(point.get("interest.mode", "lp"))])
+    curious = point.get("interest.mode", "lp") == "lp"
+    return {
+        "off_learnable_goal_share": (0.2 if curious else 0.5) + 0.01 * rng.integers(0, 5),
+        "learnable_goal_error_mm": (40.0 if curious else 60.0) + rng.normal(0, 3),
+        "inverse_sq_error": 0.1 + 0.02 * rng.random(),  # learnable R² = 1 - error / 0.5
+        "forward_sq_error": 0.4 + 0.1 * rng.random(),  # learnable R² = 1 - error / 2
+        "travel_mm": 75.0,
+        "fits_per_iteration": 1 + point["memory.mem_size"] + seed,
+    }
+
+
+def write_run(run_dir: Path, point: dict, seed: int) -> None:
+    """A finished run's files, as a run writes them, with the numbers of :func:`truth`."""
+    known = truth(point, seed)
+    off = round(known["off_learnable_goal_share"] * ITERATIONS)
+    goal_position = np.array([[100, 100], [600, 200], [200, 600], [700, 700]], float) + seed
+    span = 750.0
+    offset = np.zeros((EVALUATIONS, 4, 2))
+    offset[:, :2, 0] = known["learnable_goal_error_mm"] / span  # learnable goals: error along x
+    offset[:, 2:, 1] = 0.5  # the others far off: no part of the learnable goals' error
+    sq = {m: np.full((EVALUATIONS, 6), 3.0) for m in ("forward", "inverse")}
+    for model in sq:
+        sq[model][-3:, :4] = known[f"{model}_sq_error"]
+        sq[model][:-3, :4] = 1.0  # the earlier evaluations count for nothing
+    fits = np.full(ITERATIONS, known["fits_per_iteration"])
+    eval_iteration = np.arange(EVALUATIONS) * 10
+    commands = np.zeros((ITERATIONS, 2))
+    commands[1::2, 0] = 0.1  # back and forth 75 mm
+    metrics = {
+        "it_goal": np.array([2] * off + [0] * (ITERATIONS - off)),
+        "it_goal_random": np.zeros(ITERATIONS, bool),
+        "it_command": commands,
+        "it_command_random": np.zeros(ITERATIONS, bool),
+        "it_fits": fits,
+        "it_pe": np.ones(ITERATIONS),
+        "it_lp": np.zeros((ITERATIONS, 4)),
+        "sample_iteration": np.repeat(np.arange(ITERATIONS), 3),
+        "sample_position_mm": np.repeat(commands * span, 3, axis=0),
+        "eval_iteration": eval_iteration,
+        "eval_forward_mse": sq["forward"].mean(axis=1),
+        "eval_inverse_mse": sq["inverse"].mean(axis=1),
+        "eval_forward_sq_error": sq["forward"],
+        "eval_inverse_sq_error": sq["inverse"],
+        "eval_goal_prediction": goal_position / span + offset,
+        "eval_memory_fill": np.zeros(EVALUATIONS, int),
+    }
+    setup = {
+        "goal_position_mm": goal_position,
+        "goal_class": GOAL_CLASS,
+        "test_position_mm": TEST_POSITION_MM,
+        "test_code": TEST_CODE,
+        "test_learnable": TEST_LEARNABLE,
+        "workspace_mm": np.array([0.0, span]),
+    }
+    run_dir.mkdir(parents=True)
+    np.savez(run_dir / "metrics.npz", **metrics)
+    np.savez(run_dir / "setup.npz", **setup)
+    (run_dir / "config.toml").write_text(f"seed = {seed}\n")
+    summary = {
+        "samples": 3 * ITERATIONS,
+        "fits": int(fits.sum()),
+        "seconds_by_part_all_sessions": {"render": 1.0, "fit": 2.0 + seed},
+    }
+    (run_dir / "summary.json").write_text(json.dumps(summary))
+
+
+def synthetic_sweep(root: Path, grid: str = GRID, analysis: str = ANALYSIS, seeds=(0, 1, 2), skip=()) -> Path:
+    """A sweep folder of synthetic finished runs (``skip``: (config, seed) pairs left unrun)."""
+    sweep = root / "sweep.toml"
+    sweep.write_text(f'base = "paper"\nseeds = {list(seeds)}\n{grid}\n[set]\niterations = 100\n{analysis}')
+    spec = load_sweep(sweep)
+    out = root / "runs"
+    prepare_sweep_dir(spec, out)
+    for run in plan(spec, out):
+        if (run.config_name, run.seed) not in skip:
+            write_run(run.run_dir, run.point, run.seed)
+    return out
+
+
+@pytest.fixture(scope="module")
+def report(tmp_path_factory):
+    root = tmp_path_factory.mktemp("synthetic")
+    out = synthetic_sweep(root)
+    return out, write_report(out, root / "report", with_figures=False), root / "report"
+
+
+def test_the_report_s_metrics_are_those_the_runs_were_built_with(report):
+    out, written, _ = report
+    arms = {(row["condition"], row["arm"]): row for row in written["curiosity"]["arms"]}
+    assert len(arms) == 8
+    for (condition, arm), row in arms.items():
+        mem_size = int(condition.rsplit("= ", 1)[1])
+        mode, rule = (part.split(" = ")[1] for part in arm.split(", "))
+        point = {"memory.mem_size": mem_size, "interest.mode": mode, "interest.lp_rule": rule}
+        known = [truth(point, seed) for seed in (0, 1, 2)]
+        assert row["seeds"] == 3
+        assert row["off_learnable_goal_share"]["mean"] == pytest.approx(
+            np.mean([k["off_learnable_goal_share"] for k in known])
+        )
+        assert row["learnable_goal_error_mm"]["mean"] == pytest.approx(
+            np.mean([k["learnable_goal_error_mm"] for k in known])
+        )
+        assert row["learnable_inverse_r2"]["mean"] == pytest.approx(
+            np.mean([1 - k["inverse_sq_error"] / 0.5 for k in known])
+        )
+        assert row["learnable_forward_r2"]["mean"] == pytest.approx(
+            np.mean([1 - k["forward_sq_error"] / 2.0 for k in known])
+        )
+        assert row["travel_mm"]["mean"] == pytest.approx(75.0)
+        assert row["random_goal_share"] == pytest.approx(0.5)  # k / G = 2 / 4
+        values = [k["learnable_goal_error_mm"] for k in known]  # 3 seeds: a t interval
+        half = stats.t.ppf(0.975, 2) * np.std(values, ddof=1) / np.sqrt(3)
+        assert row["learnable_goal_error_mm"]["ci95"] == pytest.approx(
+            (np.mean(values) - half, np.mean(values) + half)
+        )
+
+
+def test_every_arm_is_compared_paired_with_the_lp_and_the_random_goal_arm(report):
+    _, written, report_dir = report
+    tests = written["curiosity"]["tests"]
+    # per condition: 3 arms against lp/paper and 3 against random-goal/paper, 5 metrics each
+    assert len(tests) == 2 * (3 + 3) * 5
+    test = next(
+        t
+        for t in tests
+        if t["condition"] == "memory.mem_size = 0"
+        and t["arm"] == "interest.mode = random-goal, interest.lp_rule = paper"
+        and t["versus"] == "interest.mode = lp, interest.lp_rule = paper"
+        and t["metric"] == "learnable_goal_error_mm"
+    )
+    mine = [
+        truth({"memory.mem_size": 0, "interest.mode": "random-goal"}, s)["learnable_goal_error_mm"]
+        for s in range(3)
+    ]
+    lp = [
+        truth({"memory.mem_size": 0, "interest.mode": "lp"}, s)["learnable_goal_error_mm"] for s in range(3)
+    ]
+    assert test["test"].startswith("paired t, 3 seeds")
+    assert test["difference"] == pytest.approx(np.mean(mine) - np.mean(lp))
+    assert test["p"] == pytest.approx(stats.ttest_rel(mine, lp).pvalue)
+    assert test["sd_difference"] == pytest.approx(np.std(np.subtract(mine, lp), ddof=1))
+    assert test["family"] == "interest, primary"
+    primary = [t for t in tests if t["family"] == "interest, primary"]
+    assert len(primary) == 2 * 6 * 4
+    assert [t["q"] for t in primary] == pytest.approx(benjamini_hochberg([t["p"] for t in primary]))
+    assert {t["family"] for t in tests if t["metric"] == "travel_mm"} == {"interest, secondary"}
+    plan = seeds_for_power(test["sd_difference"], 10.0, 0.05 / len(primary))
+    assert test["seeds_for_power"] == plan.seeds and test["planning_alpha"] == pytest.approx(0.05 / 48)
+    # the same mode under another LP rule: the same runs here, so equal within every margin
+    same = [
+        t
+        for t in tests
+        if t["arm"] == "interest.mode = lp, interest.lp_rule = windowed"
+        and t["versus"].startswith("interest.mode = lp")
+    ]
+    assert all(t["difference"] == pytest.approx(0) for t in same)
+    assert all(t["tost_p"] is None or t["tost_p"] < 0.05 for t in same)
+    markdown = (report_dir / "summary.md").read_text()
+    assert "## When curiosity helps" in markdown and "### memory.mem_size = 2" in markdown
+    assert "A random goal puts 0.5 of its choices off the learnable goals" in markdown
+    assert "| interest, primary |" in markdown and "(± 10)" in markdown
+
+
+def test_the_main_table_pairs_seeds_names_its_families_and_tests_goal_error(report):
+    out, written, report_dir = report
+    tests = written["comparisons"]
+    memory = [
+        t for t in tests if t["config"].startswith("mem_size-2") and t["versus"].startswith("mem_size-0")
+    ]
+    interest = [t for t in tests if "mode-random-goal" in t["config"] and "mode-lp" in t["versus"]]
+    assert len(memory) == len(interest) == 4 * 7 and len(tests) == 8 * 7  # 7 statistics a comparison
+    assert {t["family"] for t in memory} == {"memory"} and {t["family"] for t in interest} == {"interest"}
+    assert all(t["test"].startswith("paired t, 3 seeds") for t in tests)
+    for family in ("memory", "interest"):
+        members = [t for t in tests if t["family"] == family]
+        assert [t["q"] for t in members] == pytest.approx(
+            benjamini_hochberg([t["p"] for t in members]), nan_ok=True
+        )
+    goal = [t for t in tests if t["statistic"] == "final_goal_error_mm"]
+    assert goal and all(t["model"] == "inverse" and t["margin"] == 10.0 for t in goal)
+    rows = {(row["config"], row["model"]): row for row in written["rows"]}
+    row = rows[("mem_size-2_mode-lp_lp_rule-paper", "inverse")]
+    fits = [ITERATIONS * (3 + seed) for seed in (0, 1, 2)]
+    assert row["fits"]["mean"] == pytest.approx(np.mean(fits)) and row["samples"]["mean"] == 300
+    markdown = (report_dir / "summary.md").read_text()
+    assert "| samples | fits |" in markdown and "TOST p (± margin)" in markdown
+
+
+def test_configurations_that_share_no_seeds_are_compared_with_welch(tmp_path):
+    grid = '[grid]\n"memory.mem_size" = [0, 2]\n'
+    skip = {("mem_size-0", 2), ("mem_size-0", 3), ("mem_size-2", 0), ("mem_size-2", 1)}
+    out = synthetic_sweep(tmp_path, grid, analysis="", seeds=(0, 1, 2, 3), skip=skip)
+    written = write_report(out, tmp_path / "report")
+    tests = written["comparisons"]
+    assert tests and all(t["test"] == "Welch, 2 and 2 seeds (no shared seeds)" for t in tests)
+    test = next(t for t in tests if t["statistic"] == "final_goal_error_mm")
+    mine = [
+        truth({"memory.mem_size": 2, "interest.mode": "lp"}, s)["learnable_goal_error_mm"] for s in (2, 3)
+    ]
+    theirs = [
+        truth({"memory.mem_size": 0, "interest.mode": "lp"}, s)["learnable_goal_error_mm"] for s in (0, 1)
+    ]
+    # the main table's goal error is over all four goals: two at the learnable error, two 375 mm off
+    assert test["difference"] == pytest.approx((np.mean(mine) - np.mean(theirs)) / 2)
+    assert test["sd_difference"] is None and test["p"] is not None
+    names = {Path(p).name for p in written["figures"]}
+    assert {"mse_by_mem_size.png", "goal_choices_mem_size-0.png", "with_memory_explored.png"} <= names
+    assert (tmp_path / "report" / "goal_choices_mem_size-2.png").stat().st_size > 10_000
+
+
+def test_an_archive_gives_the_same_report_and_its_records_are_small(report, tmp_path):
+    out, written, _ = report
+    spec = load_sweep(out.parent / "sweep.toml")
+    archive = tmp_path / "archive"
+    prepare_sweep_dir(spec, archive)
+    assert archive_runs(plan(spec, out), archive, progress=False) == {
+        "archived": 24,
+        "already": 0,
+        "unfinished": 0,
+    }
+    assert archive_runs(plan(spec, out), archive, progress=False)["already"] == 24
+    record = archive / "mem_size-0_mode-lp_lp_rule-paper" / "seed-1"
+    assert sorted(p.name for p in record.iterdir()) == ["config.toml", "evaluation.npz", "summary.json"]
+    with np.load(record / EVALUATION) as arrays:
+        assert not any(key.startswith("sample_") for key in arrays.files)
+        assert {"eval_fits", "eval_samples", "goal_class", "test_learnable", "it_command"} <= set(
+            arrays.files
+        )
+        np.testing.assert_array_equal(
+            arrays["eval_fits"], np.arange(EVALUATIONS) * 10 * 2
+        )  # 2 fits an iteration
+    from_archive = write_report(archive, tmp_path / "report", with_figures=False)
+    for key in ("rows", "comparisons", "modalities", "curiosity"):
+        assert json.dumps(from_archive[key]) == json.dumps(written[key]), key
+    assert from_archive["figures"] == []
+
+
+def test_a_long_run_s_record_stays_small(tmp_path):
+    """A 5000-iteration run with 101 evaluations, 9 goals and 50 test images: under 300 kB."""
+    rng = np.random.default_rng(0)
+    run_dir = tmp_path / "run"
+    run_dir.mkdir()
+    n, e, g, t = 5000, 101, 9, 50
+    np.savez(
+        run_dir / "metrics.npz",
+        it_goal=rng.integers(0, g, n),
+        it_goal_random=rng.random(n) < 0.1,
+        it_command=rng.random((n, 2)),
+        it_command_random=rng.random(n) < 0.1,
+        it_fits=rng.integers(0, 5, n),
+        it_lp=rng.random((n, g)),
+        sample_iteration=np.repeat(np.arange(n), 50),
+        sample_position_mm=rng.random((n * 50, 2)) * 750,
+        eval_iteration=np.arange(e) * 50,
+        eval_forward_mse=rng.random(e),
+        eval_inverse_mse=rng.random(e),
+        eval_forward_sq_error=rng.random((e, t)),
+        eval_inverse_sq_error=rng.random((e, t)),
+        eval_goal_prediction=rng.random((e, g, 2)),
+        eval_som_code=rng.random((e, g, 32)),
+    )
+    np.savez(
+        run_dir / "setup.npz",
+        goal_position_mm=rng.random((g, 2)) * 750,
+        goal_gray=rng.integers(0, 255, (g, 64, 64), np.uint8),
+        test_position_mm=rng.random((t, 2)) * 750,
+        test_code=rng.random((t, 32)),
+        workspace_mm=np.array([0.0, 750.0]),
+    )
+    (run_dir / "config.toml").write_text("")
+    (run_dir / "summary.json").write_text("{}")
+    from agent.runs.archive import archive_run
+
+    archive_run(run_dir, tmp_path / "record")
+    size = (tmp_path / "record" / EVALUATION).stat().st_size
+    assert size < 300_000, size
+    assert "eval_som_code" not in compact_record(run_dir) and "goal_gray" not in compact_record(run_dir)
+
+
+def test_a_fits_budget_shares_the_nominal_grid_and_refuses_seeds_off_it():
+    first, second = np.array([0, 52, 101, 150]), np.array([0, 50, 103, 151])
+    axis, exact = shared_axis([first, second], step=50)
+    assert exact and axis.tolist() == [0, 50, 100, 150]
+    with pytest.raises(ValueError, match="other nominal points"):
+        shared_axis([first, np.array([0, 50, 160, 200])], step=50)
+    mean, exact = shared_axis([first, second])
+    assert not exact and mean.tolist() == [0, 51, 102, 150.5]
+
+
+def test_the_report_computes_every_metric_an_analysis_can_name():
+    assert set(RUN_METRICS) == set(METRICS)
+
+
+@pytest.mark.parametrize(
+    "change, message",
+    [
+        (("alpha = 0.05", "alpha = 1.5"), r"analysis\.alpha = 1\.5"),
+        (("alpha = 0.05", "alpah = 0.05"), r"unknown key\(s\) analysis\.alpah"),
+        (
+            ('secondary = ["travel_mm"]', 'secondary = ["speed"]'),
+            "analysis.secondary: unknown metric 'speed'",
+        ),
+        (
+            ('arms = ["interest.mode", "interest.lp_rule"]', 'arms = ["interest.gain"]'),
+            "analysis.arms: 'interest.gain'",
+        ),
+        (
+            ('"interest.mode" = "lp", "interest.lp_rule"', '"interest.mode" = "lq", "interest.lp_rule"'),
+            "analysis.reference: interest.mode = 'lq'",
+        ),
+        (("travel_mm = 5.0", "travel_mm = -1"), r"analysis\.margins\.travel_mm = -1"),
+        (("learnable_forward_r2 = 0.05\n", ""), "analysis.margins lacks learnable_forward_r2"),
+        (
+            ("[analysis.margins]", '[analysis.families]\n"world.dose" = "options"\n[analysis.margins]'),
+            r"analysis\.families\.world\.dose: not a grid key",
+        ),
+    ],
+)
+def test_a_bad_analysis_table_is_refused_naming_its_key(tmp_path, change, message):
+    old, new = change
+    assert old in ANALYSIS
+    sweep = tmp_path / "sweep.toml"
+    sweep.write_text(f'base = "paper"\nseeds = [0]\n{GRID}\n{ANALYSIS.replace(old, new)}')
+    with pytest.raises(ValueError, match=message) as error:
+        load_sweep(sweep)
+    assert str(sweep) in str(error.value)
+
+
+def test_the_analysis_is_recorded_in_sweep_json_and_a_changed_one_is_a_different_sweep(tmp_path):
+    out = synthetic_sweep(tmp_path, seeds=(0,))
+    record = json.loads((out / "sweep.json").read_text())["sweep"]["analysis"]
+    assert record["reference"] == {"interest.mode": "lp", "interest.lp_rule": "paper"}
+    assert record["margins"]["learnable_goal_error_mm"] == 10.0
+    changed = tmp_path / "changed.toml"
+    changed.write_text((tmp_path / "sweep.toml").read_text().replace("travel_mm = 5.0", "travel_mm = 6.0"))
+    with pytest.raises(ValueError, match="different sweep"):
+        prepare_sweep_dir(load_sweep(changed), out)
