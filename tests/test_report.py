@@ -5,6 +5,8 @@ are not shared, the archive's records and their round trip, and bad [analysis] t
 from __future__ import annotations
 
 import json
+import subprocess
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -392,3 +394,25 @@ def test_the_analysis_is_recorded_in_sweep_json_and_a_changed_one_is_a_different
     changed.write_text((tmp_path / "sweep.toml").read_text().replace("travel_mm = 5.0", "travel_mm = 6.0"))
     with pytest.raises(ValueError, match="different sweep"):
         prepare_sweep_dir(load_sweep(changed), out)
+
+
+def lettuce_agent(*args: str) -> subprocess.CompletedProcess:
+    command = [sys.executable, "-c", "from agent.cli.main import main; main()", *args]
+    return subprocess.run(command, capture_output=True, text=True, timeout=300)
+
+
+def test_the_archive_command_and_a_report_of_the_archive(report, tmp_path):
+    out, _, report_dir = report
+    archive = tmp_path / "archive"
+    done = lettuce_agent("archive", str(out), str(archive), "-q")
+    assert done.returncode == 0, done.stderr
+    assert done.stdout.strip() == f"{archive}: 24 archived, 0 already there, 0 not finished"
+    shown = lettuce_agent("report", str(archive), "-o", str(tmp_path / "report"), "--tables-only")
+    assert shown.returncode == 0, shown.stderr
+    assert (tmp_path / "report" / "summary.md").read_text() == (report_dir / "summary.md").read_text()
+
+
+def test_archiving_a_folder_that_is_no_sweep_is_one_line_and_writes_nothing(tmp_path):
+    done = lettuce_agent("archive", str(tmp_path), str(tmp_path / "archive"))
+    assert done.returncode == 2 and len(done.stderr.strip().splitlines()) == 1, done.stderr
+    assert "holds no sweep.json" in done.stderr and not (tmp_path / "archive").exists()

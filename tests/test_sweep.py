@@ -104,8 +104,15 @@ def test_report_writes_figures_and_a_table_equal_to_the_metrics(pool_sweep, tmp_
         mean_r2 = [area_under_curve(m["eval_iteration"], c) for m, c in zip(runs, r2, strict=True)]
         assert row["mean_r2"]["mean"] == pytest.approx(np.mean(mean_r2))
         assert row["roughness"]["mean"] == pytest.approx(np.mean([np.abs(np.diff(c)).mean() for c in r2]))
-        low, high = row["final_r2"]["ci95"]
-        assert min(c[-1] for c in r2) <= low <= high <= max(c[-1] for c in r2)
+        finals = [c[-1] for c in r2]  # 2 seeds: the t interval, mean +- t(0.975, 1) * sd / sqrt(2)
+        half = 12.7062047 * np.std(finals, ddof=1) / np.sqrt(2)
+        assert row["final_r2"]["ci95"] == pytest.approx((np.mean(finals) - half, np.mean(finals) + half))
+        summaries = [
+            json.loads((pool_sweep / "pool" / row["config"] / f"seed-{s}" / "summary.json").read_text())
+            for s in (0, 1)
+        ]
+        assert row["samples"]["mean"] == pytest.approx(np.mean([s["samples"] for s in summaries]))
+        assert row["fits"]["mean"] == pytest.approx(np.mean([s["fits"] for s in summaries]))
         assert (row["goal_error_mm"] is None) == (row["model"] == "forward")
         loop = [
             sum(
@@ -122,12 +129,51 @@ def test_report_writes_figures_and_a_table_equal_to_the_metrics(pool_sweep, tmp_
             shares = np.array([cells.count(c) for c in set(cells)]) / len(cells)
             spreads.append(-(shares * np.log(shares)).sum() / np.log(225))
         assert row["spread"]["mean"] == pytest.approx(np.mean(spreads)) and 0 < min(spreads) < 1
-    # mem_size 2 against mem_size 0: 2 models x 3 statistics, each with p and BH q >= p.
-    assert len(tests) == 6
-    assert {(t["config"], t["versus"]) for t in tests} == {("mem_size-2", "mem_size-0")}
+    # mem_size 2 against mem_size 0: 2 models x 3 statistics and the goal error, paired over
+    # the seeds both ran, each with p and BH q >= p in the memory family.
+    assert len(tests) == 7
+    assert {(t["config"], t["versus"], t["family"]) for t in tests} == {
+        ("mem_size-2", "mem_size-0", "memory")
+    }
     for t in tests:
-        assert 0.0 <= t["p"] <= t["q"] <= 1.0
+        assert t["test"] == "paired t, 2 seeds, t interval"
+        assert 0.0 <= t["p"] <= t["q"] <= 1.0 and t["margin"] > 0 and 0.0 <= t["tost_p"] <= 1.0
+    goal = next(t for t in tests if t["statistic"] == "final_goal_error_mm")
+    errors = {
+        c: [metrics(pool_sweep / "pool" / c / f"seed-{s}")["eval_goal_error_mm"][-1] for s in (0, 1)]
+        for c in ("mem_size-0", "mem_size-2")
+    }
+    from scipy import stats
+
+    assert goal["p"] == pytest.approx(stats.ttest_rel(errors["mem_size-2"], errors["mem_size-0"]).pvalue)
+    assert (tmp_path / "report" / "goal_choices_mem_size-2.png").stat().st_size > 5000
     assert "mem_size-2 | forward" in (tmp_path / "report" / "summary.md").read_text()
+
+
+def test_a_sweep_archives_its_runs_and_skips_them_where_their_folders_are_gone(
+    pool_sweep, tmp_path, monkeypatch
+):
+    import shutil
+
+    spec = load_sweep(pool_sweep / "tiny.toml")
+    out, archive = tmp_path / "runs", tmp_path / "archive"
+    shutil.copytree(pool_sweep / "pool", out)
+    outcomes = run_sweep(spec, out, workers=1, progress=False, archive=archive)
+    assert sorted(outcomes.values()) == ["skipped"] * 4  # finished: archived as they are
+    records = sorted(p.parent for p in archive.glob("*/seed-*/evaluation.npz"))
+    assert [p.relative_to(archive) for p in records] == [p.relative_to(out) for p in run_dirs(out)]
+    for record in records:
+        assert sum(f.stat().st_size for f in record.iterdir()) < 300_000
+    prepared = []
+    monkeypatch.setattr("agent.runs.sweep.prepare_shared_inputs", prepared.append)
+    elsewhere = tmp_path / "new-machine"
+    outcomes = run_sweep(spec, elsewhere, workers=1, progress=False, archive=archive)
+    assert sorted(outcomes.values()) == ["archived"] * 4 and prepared == [[]]
+    assert not list(elsewhere.glob("*/seed-*"))  # nothing was run again
+    from_runs = write_report(out, tmp_path / "report-runs", with_figures=False)
+    from_archive = write_report(archive, tmp_path / "report-archive", with_figures=False)
+    for key in ("rows", "comparisons", "modalities"):
+        assert json.dumps(from_archive[key]) == json.dumps(from_runs[key]), key
 
 
 def test_killed_sweep_resumes_without_redoing_finished_runs(assets, pool_sweep, tmp_path):
