@@ -71,7 +71,8 @@ class ConfigResult:
     seeds: list[int]
     iterations: np.ndarray  # (E,) evaluation iterations (the seeds' mean where they differ)
     fits: np.ndarray  # (E,) cumulative fits at each evaluation (the nominal grid under a fits budget)
-    curve_axis: str  # "iteration" or "fits": the axis the seeds share, that mean R² is taken over
+    samples: np.ndarray  # (E,) cumulative samples at each evaluation (nominal under a samples budget)
+    curve_axis: str  # "iteration", "fits" or "samples": the axis the seeds share, mean R²'s
     mse: dict[str, np.ndarray]  # model -> (seeds, E) test MSE
     baseline: dict[str, np.ndarray]  # model -> (seeds, E) MSE of predicting the test-set mean
     goal_error_mm: np.ndarray  # (seeds, E) mean distance of the goal predictions to the goals
@@ -94,7 +95,8 @@ class ConfigResult:
         if statistic == "final_r2":
             return r2[:, -1]
         if statistic == "mean_r2":
-            return area_under_curve(self.fits if self.curve_axis == "fits" else self.iterations, r2)
+            axes = {"iteration": self.iterations, "fits": self.fits, "samples": self.samples}
+            return area_under_curve(axes[self.curve_axis], r2)
         return roughness(r2)
 
     def totals(self, what: str) -> np.ndarray:
@@ -142,25 +144,32 @@ def _config_result(name: str, point: dict, runs: list, records: list[dict]) -> C
         if len(record["eval_iteration"]) != len(records[0]["eval_iteration"]):
             raise ValueError(f"{run.run_dir} was evaluated another number of times than {runs[0].run_dir}")
     config = runs[0].config
-    budget = getattr(config.loop, "budget", "iterations")
+    budget = getattr(config.loop, "budget", "iterations")  # iterations, samples or fits
+    axes, shared = {}, {}
     try:
-        iterations, same_iterations = shared_axis([r["eval_iteration"] for r in records])
-        step = config.loop.metrics_every if budget == "fits" else None
-        fits, same_fits = shared_axis([r["eval_fits"] for r in records], step)
+        for axis, key in (
+            ("iteration", "eval_iteration"),
+            ("fits", "eval_fits"),
+            ("samples", "eval_samples"),
+        ):
+            step = config.loop.metrics_every if budget == axis else None
+            axes[axis], shared[axis] = shared_axis([r[key] for r in records], step)
     except ValueError as error:
         raise ValueError(f"{runs[0].run_dir.parent}: {error}") from error
-    if not (same_iterations or same_fits):
+    curve_axis = next((axis for axis in ("iteration", budget) if shared.get(axis)), None)
+    if curve_axis is None:
         raise ValueError(
-            f"the seeds of {runs[0].run_dir.parent} share neither evaluation iterations nor fits"
+            f"the seeds of {runs[0].run_dir.parent} share neither evaluation iterations nor {budget}"
         )
     baselines = [_baselines(record) for record in records]
     return ConfigResult(
         name,
         point,
         [run.seed for run in runs],
-        iterations,
-        fits,
-        "iteration" if same_iterations else "fits",
+        axes["iteration"],
+        axes["fits"],
+        axes["samples"],
+        curve_axis,
         {m: np.stack([r[f"eval_{m}_mse"] for r in records]) for m in MODELS},
         {m: np.stack([b[m] for b in baselines]) for m in MODELS},
         np.stack([goal_errors_mm(r).mean(axis=1) for r in records]),
