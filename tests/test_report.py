@@ -213,7 +213,7 @@ def test_every_arm_is_compared_paired_with_the_lp_and_the_random_goal_arm(report
         and t["versus"].startswith("interest.mode = lp")
     ]
     assert all(t["difference"] == pytest.approx(0) for t in same)
-    assert all(t["tost_p"] is None or t["tost_p"] < 0.05 for t in same)
+    assert all(t["tost_p"] == 0.0 and t["verdict"].startswith("as good") for t in same)
     markdown = (report_dir / "summary.md").read_text()
     assert "## When curiosity helps" in markdown and "### memory.mem_size = 2" in markdown
     assert "A random goal puts 0.5 of its choices off the learnable goals" in markdown

@@ -81,6 +81,8 @@ def test_tost_is_half_at_the_mean_and_alpha_at_the_90_percent_bound():
     # the same margins unpaired: Welch's standard error is larger, so equivalence is weaker
     assert tost_p(DRUG_2, DRUG_1, upper_90, paired=False) > 0.05
     assert tost_p(difference, np.zeros(10), 1.58, paired=True) == pytest.approx(0.5, abs=1e-9)
+    same = np.array([1.0, 2.0, 3.0])
+    assert tost_p(same, same, 0.1, paired=True) == 0.0 and tost_p(same + 1, same, 0.1, paired=True) == 1.0
     with pytest.raises(ValueError, match="margin must be > 0"):
         tost_p(DRUG_2, DRUG_1, 0.0, paired=True)
 

@@ -118,7 +118,8 @@ def tost_p(a: np.ndarray, b: np.ndarray, margin: float, paired: bool) -> float |
     """Two one-sided tests of equivalence: p of rejecting |mean difference| >= ``margin``
     (the larger of the two one-sided p values; below alpha, a and b are equivalent within
     the margin at level alpha). Paired on the differences, or Welch's for unpaired groups.
-    None when undefined (fewer than 2 values, no spread)."""
+    None below 2 values a group; without spread, 0 inside the margin and 1 outside (the
+    t statistics' limits)."""
     if margin <= 0:
         raise ValueError(f"an equivalence margin must be > 0, not {margin}")
     a, b = _values(a), _values(b)
@@ -126,7 +127,7 @@ def tost_p(a: np.ndarray, b: np.ndarray, margin: float, paired: bool) -> float |
         return None
     difference, error, df = _difference_and_error(a, b, paired)
     if not error > 0:
-        return None
+        return 0.0 if abs(difference) < margin else 1.0
     above_lower = stats.t.sf((difference + margin) / error, df)  # H0: difference <= -margin
     below_upper = stats.t.cdf((difference - margin) / error, df)  # H0: difference >= +margin
     return float(max(above_lower, below_upper))
