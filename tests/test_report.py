@@ -386,9 +386,16 @@ def test_a_bad_analysis_table_is_refused_naming_its_key(tmp_path, change, messag
 
 
 def test_the_analysis_is_recorded_in_sweep_json_and_a_changed_one_is_a_different_sweep(tmp_path):
-    out = synthetic_sweep(tmp_path, seeds=(0,))
+    reordered = ANALYSIS.replace(
+        'baseline = { "interest.mode" = "random-goal", "interest.lp_rule" = "paper" }',
+        'baseline = { "interest.lp_rule" = "paper", "interest.mode" = "random-goal" }',
+    )
+    assert reordered != ANALYSIS
+    out = synthetic_sweep(tmp_path, analysis=reordered, seeds=(0,))
+    baseline = json.loads((out / "sweep.json").read_text())["sweep"]["analysis"]["baseline"]
+    assert list(baseline) == ["interest.mode", "interest.lp_rule"]  # in the arms' order, as labelled
     record = json.loads((out / "sweep.json").read_text())["sweep"]["analysis"]
-    assert record["reference"] == {"interest.mode": "lp", "interest.lp_rule": "paper"}
+    assert list(record["reference"].items()) == [("interest.mode", "lp"), ("interest.lp_rule", "paper")]
     assert record["margins"]["learnable_goal_error_mm"] == 10.0
     changed = tmp_path / "changed.toml"
     changed.write_text((tmp_path / "sweep.toml").read_text().replace("travel_mm = 5.0", "travel_mm = 6.0"))

@@ -146,7 +146,7 @@ def _arm(table: dict, key: str, arms: list[str], grid: dict[str, tuple[Any, ...]
     for name, value in arm.items():
         if value not in grid[name]:
             raise ValueError(f"analysis.{key}: {name} = {value!r} is not in grid.{name} {list(grid[name])}")
-    return dict(arm)
+    return {name: arm[name] for name in arms}  # in the arms' order, as the report labels arms
 
 
 def _margins(margins: object, primary: tuple[str, ...], secondary: tuple[str, ...]) -> dict[str, float]:
