@@ -423,3 +423,16 @@ def test_archiving_a_folder_that_is_no_sweep_is_one_line_and_writes_nothing(tmp_
     done = lettuce_agent("archive", str(tmp_path), str(tmp_path / "archive"))
     assert done.returncode == 2 and len(done.stderr.strip().splitlines()) == 1, done.stderr
     assert "holds no sweep.json" in done.stderr and not (tmp_path / "archive").exists()
+
+
+def test_an_archive_folder_that_holds_something_else_is_refused_before_anything_is_written(tmp_path):
+    from agent.runs.sweep import run_sweep
+
+    sweep = tmp_path / "sweep.toml"
+    sweep.write_text(f'base = "paper"\nseeds = [0]\n{GRID}\n{ANALYSIS}')
+    archive = tmp_path / "archive"
+    archive.mkdir()
+    (archive / "notes.txt").write_text("mine")
+    with pytest.raises(FileExistsError, match=f"{archive} is not empty and holds no sweep.json"):
+        run_sweep(load_sweep(sweep), tmp_path / "runs", progress=False, archive=archive)
+    assert not (tmp_path / "runs").exists() and sorted(archive.iterdir()) == [archive / "notes.txt"]

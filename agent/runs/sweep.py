@@ -184,20 +184,28 @@ def plan(spec: SweepSpec, out_dir: Path) -> list[PlannedRun]:
     return runs
 
 
-def prepare_sweep_dir(spec: SweepSpec, out_dir: Path) -> None:
-    """Write ``sweep.json`` (the sweep and its resolved base config), or check that an existing
-    one describes this same sweep on the same base config."""
-    record = out_dir / "sweep.json"
+def prepare_sweep_dir(spec: SweepSpec, *folders: Path) -> None:
+    """Write ``sweep.json`` (the sweep and its resolved base config) in each folder (the -o
+    folder, an archive), or check that an existing one describes this same sweep on the same
+    base config; every folder is checked before any is written."""
     base = base_config(spec)
-    if record.exists():
-        if load_sweep_record(out_dir) != spec:
-            raise ValueError(
-                f"{out_dir} holds a different sweep ({record}); use the same sweep file or another -o"
+    for folder in map(Path, folders):
+        record = folder / "sweep.json"
+        if record.exists():
+            if load_sweep_record(folder) != spec:
+                raise ValueError(
+                    f"{folder} holds a different sweep ({record}); use the same sweep file or another folder"
+                )
+            _check_same_base(json.loads(record.read_text()).get("base_config"), base, spec, folder)
+        elif folder.exists() and any(folder.iterdir()):
+            raise FileExistsError(
+                f"{folder} is not empty and holds no sweep.json; choose an empty or new folder"
             )
-        _check_same_base(json.loads(record.read_text()).get("base_config"), base, spec, out_dir)
-    elif out_dir.exists() and any(out_dir.iterdir()):
-        raise FileExistsError(f"{out_dir} is not empty and holds no sweep.json; choose an empty or new -o")
-    save_json(record, {"format": SWEEP_FORMAT, "sweep": spec.to_json(), "base_config": to_dict(base)})
+    for folder in folders:
+        save_json(
+            Path(folder) / "sweep.json",
+            {"format": SWEEP_FORMAT, "sweep": spec.to_json(), "base_config": to_dict(base)},
+        )
 
 
 def _check_same_base(recorded: dict | None, base: RunConfig, spec: SweepSpec, out_dir: Path) -> None:
@@ -274,10 +282,9 @@ def run_sweep(
     record is copied there as it finishes (agent.runs.archive)."""
     out_dir = Path(out_dir)
     planned = plan(spec, out_dir)
-    prepare_sweep_dir(spec, out_dir)
+    prepare_sweep_dir(spec, out_dir, *([] if archive is None else [Path(archive)]))
     outcomes: dict[str, str] = {}
     if archive is not None:
-        prepare_sweep_dir(spec, Path(archive))
         outcomes = {str(r.run_dir): "archived" for r in planned if is_archived(record_dir(archive, r))}
     runs = [run for run in planned if str(run.run_dir) not in outcomes]
     workers = workers or os.cpu_count() or 1
