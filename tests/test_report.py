@@ -177,8 +177,12 @@ def test_the_report_s_metrics_are_those_the_runs_were_built_with(report):
 def test_every_arm_is_compared_paired_with_the_lp_and_the_random_goal_arm(report):
     _, written, report_dir = report
     tests = written["curiosity"]["tests"]
-    # per condition: 3 arms against lp/paper and 3 against random-goal/paper, 5 metrics each
-    assert len(tests) == 2 * (3 + 3) * 5
+    # per condition: 3 arms against lp/paper and lp/paper against random-goal/paper, 5 metrics each
+    assert len(tests) == 2 * (3 + 1) * 5
+    lp = "interest.mode = lp, interest.lp_rule = paper"
+    assert {t["versus"] for t in tests if t["arm"] == lp} == {
+        "interest.mode = random-goal, interest.lp_rule = paper"
+    }
     test = next(
         t
         for t in tests
@@ -200,11 +204,11 @@ def test_every_arm_is_compared_paired_with_the_lp_and_the_random_goal_arm(report
     assert test["sd_difference"] == pytest.approx(np.std(np.subtract(mine, lp), ddof=1))
     assert test["family"] == "interest, primary"
     primary = [t for t in tests if t["family"] == "interest, primary"]
-    assert len(primary) == 2 * 6 * 4
+    assert len(primary) == 2 * 4 * 4
     assert [t["q"] for t in primary] == pytest.approx(benjamini_hochberg([t["p"] for t in primary]))
     assert {t["family"] for t in tests if t["metric"] == "travel_mm"} == {"interest, secondary"}
     plan = seeds_for_power(test["sd_difference"], 10.0, 0.05 / len(primary))
-    assert test["seeds_for_power"] == plan.seeds and test["planning_alpha"] == pytest.approx(0.05 / 48)
+    assert test["seeds_for_power"] == plan.seeds and test["planning_alpha"] == pytest.approx(0.05 / 32)
     # the same mode under another LP rule: the same runs here, so equal within every margin
     same = [
         t
@@ -385,7 +389,7 @@ def test_a_bad_analysis_table_is_refused_naming_its_key(tmp_path, change, messag
     assert str(sweep) in str(error.value)
 
 
-def test_the_analysis_is_recorded_in_sweep_json_and_a_changed_one_is_a_different_sweep(tmp_path):
+def test_the_analysis_is_recorded_in_sweep_json_and_a_changed_one_is_refused(tmp_path):
     reordered = ANALYSIS.replace(
         'baseline = { "interest.mode" = "random-goal", "interest.lp_rule" = "paper" }',
         'baseline = { "interest.lp_rule" = "paper", "interest.mode" = "random-goal" }',
@@ -399,6 +403,9 @@ def test_the_analysis_is_recorded_in_sweep_json_and_a_changed_one_is_a_different
     assert record["margins"]["learnable_goal_error_mm"] == 10.0
     changed = tmp_path / "changed.toml"
     changed.write_text((tmp_path / "sweep.toml").read_text().replace("travel_mm = 5.0", "travel_mm = 6.0"))
+    with pytest.raises(ValueError, match=r"the \[analysis\] table differs from the one .* pre-registered"):
+        prepare_sweep_dir(load_sweep(changed), out)
+    changed.write_text((tmp_path / "sweep.toml").read_text().replace("iterations = 100", "iterations = 90"))
     with pytest.raises(ValueError, match="different sweep"):
         prepare_sweep_dir(load_sweep(changed), out)
 
@@ -436,3 +443,31 @@ def test_an_archive_folder_that_holds_something_else_is_refused_before_anything_
     with pytest.raises(FileExistsError, match=f"{archive} is not empty and holds no sweep.json"):
         run_sweep(load_sweep(sweep), tmp_path / "runs", progress=False, archive=archive)
     assert not (tmp_path / "runs").exists() and sorted(archive.iterdir()) == [archive / "notes.txt"]
+
+
+def test_the_shipped_curiosity_sweep_takes_an_analysis_of_its_arm_tables(tmp_path):
+    shipped = Path(__file__).parents[1] / "agent" / "sweeps" / "curiosity-default-bed.toml"
+    analysis = """
+[analysis]
+primary = ["learnable_goal_error_mm", "learnable_forward_r2", "learnable_inverse_r2"]
+secondary = ["travel_mm", "same_goal_share"]
+arms = ["interest.mode", "interest.lp_rule"]
+reference = { "interest.mode" = "lp", "interest.lp_rule" = "paper" }
+baseline = { "interest.mode" = "random-goal", "interest.lp_rule" = "paper" }
+[analysis.margins]
+learnable_goal_error_mm = 20.0
+learnable_forward_r2 = 0.05
+learnable_inverse_r2 = 0.05
+"""
+    sweep = tmp_path / "sweep.toml"
+    sweep.write_text(shipped.read_text() + analysis)
+    spec = load_sweep(sweep)
+    assert spec.analysis.arms == ("interest.mode", "interest.lp_rule") and "arm" in spec.grid
+    sweep.write_text(
+        shipped.read_text()
+        + analysis.replace(
+            '"random-goal", "interest.lp_rule" = "paper"', '"random-goal", "interest.lp_rule" = "sgd"'
+        )
+    )
+    with pytest.raises(ValueError, match=r"analysis\.baseline: interest\.lp_rule = 'sgd' is not in grid"):
+        load_sweep(sweep)

@@ -5,9 +5,9 @@ Each grid point is an arm (its values of the analysis's arm keys, e.g. ``interes
 ``interest.lp_rule``) under a condition (its values of the other grid keys, e.g.
 ``world.distractor``). Per condition and arm: the primary and secondary metrics
 (agent.results.run_metrics) with their 95 % intervals over seeds. Per condition, each arm
-against the reference arm and the baseline arm: the paired comparison of every metric
-(agent.results.comparisons), its Benjamini-Hochberg q within the family of the question
-(the arm keys' family, primary and secondary metrics apart), the TOST p within the declared
+against the reference arm, and the reference against the baseline arm: the paired comparison
+of every metric (agent.results.comparisons), its Benjamini-Hochberg q within the family of
+the question (the arm keys' family, primary and secondary metrics apart), the TOST p within the declared
 margin, a verdict at the analysis's alpha, and the seeds a paired test would need for 80 %
 power against a difference of one margin, from the measured sd of the paired differences, at
 the Bonferroni level alpha / m of the family's m tests (conservative for BH).
@@ -53,7 +53,8 @@ def curiosity_rows(results: list[Configuration], analysis: AnalysisPlan) -> dict
     for result in results:
         condition = _label({k: v for k, v in result.point.items() if k not in analysis.arms})
         by_condition.setdefault(condition, {})[_label({k: result.point[k] for k in analysis.arms})] = result
-    versus = [analysis.reference] + ([analysis.baseline] if analysis.baseline else [])
+    reference = _label(analysis.reference)
+    baseline = None if analysis.baseline is None else _label(analysis.baseline)
     arm_rows, tests = [], []
     for condition, arms in by_condition.items():
         values = {label: {m: _metric_values(result, m) for m in metrics} for label, result in arms.items()}
@@ -64,24 +65,19 @@ def curiosity_rows(results: list[Configuration], analysis: AnalysisPlan) -> dict
                 row[name] = mean_sd_ci(np.array(defined)) if defined else None
             row["random_goal_share"] = float(np.mean([random_goal_share(r) for r in result.records]))
             arm_rows.append(row)
-        for other in map(_label, versus):
-            if other not in arms:
+        # the questions: every arm against the reference, and the reference against the baseline
+        pairs = [(label, reference) for label in arms if label != reference]
+        pairs += [(reference, baseline)] if baseline is not None and baseline != reference else []
+        for label, other in pairs:
+            if label not in arms or other not in arms:
                 continue
-            for label in arms:
-                if label == other:
-                    continue
-                for name in metrics:
-                    tier = "primary" if name in analysis.primary else "secondary"
-                    tests.append(
-                        {
-                            "condition": condition,
-                            "arm": label,
-                            "versus": other,
-                            "metric": name,
-                            "family": f"{arm_family}, {tier}",
-                        }
-                        | compare(values[label][name], values[other][name], analysis.margins.get(name))
-                    )
+            for name in metrics:
+                tier = "primary" if name in analysis.primary else "secondary"
+                tests.append(
+                    {"condition": condition, "arm": label, "versus": other, "metric": name}
+                    | {"family": f"{arm_family}, {tier}"}
+                    | compare(values[label][name], values[other][name], analysis.margins.get(name))
+                )
     add_family_q(tests)
     for test in tests:
         _plan_and_verdict(test, tests, analysis.alpha)

@@ -144,7 +144,7 @@ def _config_result(name: str, point: dict, runs: list, records: list[dict]) -> C
         if len(record["eval_iteration"]) != len(records[0]["eval_iteration"]):
             raise ValueError(f"{run.run_dir} was evaluated another number of times than {runs[0].run_dir}")
     config = runs[0].config
-    budget = getattr(config.loop, "budget", "iterations")  # iterations, samples or fits
+    budget = config.loop.budget  # iterations, samples or fits
     axes, shared = {}, {}
     try:
         for axis, key in (

@@ -13,17 +13,18 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from agent.learner.goals import GOAL_LEARNABLE, GOAL_UNREACHABLE
 from agent.learner.metrics import mean_predictor_mse, r_squared
 from agent.learner.motor import MotorSpace
 
 Record = dict[str, np.ndarray]
 LAST_SHARE = 0.2
-LEARNABLE, DISTRACTOR, UNREACHABLE, GROWN = 0, 1, 2, 3
+GOAL_DISTRACTOR, GOAL_GROWN = 1, 3  # in a distractor region; changed by growth (the worlds to come)
 GOAL_CLASS_NAMES = {
-    LEARNABLE: "learnable",
-    DISTRACTOR: "distractor",
-    UNREACHABLE: "unreachable",
-    GROWN: "grown",
+    GOAL_LEARNABLE: "learnable",
+    GOAL_DISTRACTOR: "distractor",
+    GOAL_UNREACHABLE: "unreachable",
+    GOAL_GROWN: "grown",
 }
 
 
@@ -50,17 +51,17 @@ def goal_errors_mm(record: Record) -> np.ndarray:
 
 def off_learnable_goal_share(record: Record) -> float:
     """The share of the run's goal choices that fell on goals of class != 0."""
-    return float(np.mean(goal_classes(record)[record["it_goal"]] != LEARNABLE))
+    return float(np.mean(goal_classes(record)[record["it_goal"]] != GOAL_LEARNABLE))
 
 
 def random_goal_share(record: Record) -> float:
     """What a uniformly random goal gives for :func:`off_learnable_goal_share`: k / G."""
-    return float(np.mean(goal_classes(record) != LEARNABLE))
+    return float(np.mean(goal_classes(record) != GOAL_LEARNABLE))
 
 
 def learnable_goal_error_mm(record: Record) -> float | None:
     """Mean goal error on the learnable goals over the last 20 % of evaluations."""
-    learnable = goal_classes(record) == LEARNABLE
+    learnable = goal_classes(record) == GOAL_LEARNABLE
     if not learnable.any():
         return None
     errors = goal_errors_mm(record)
@@ -104,13 +105,19 @@ def travel_mm(record: Record) -> float | None:
     )
 
 
+def same_goal_share(record: Record) -> float | None:
+    """The share of iterations that chose the goal of the iteration before."""
+    goals = record["it_goal"]
+    return float(np.mean(goals[1:] == goals[:-1])) if len(goals) > 1 else None
+
+
 def recovery_iterations(record: Record) -> float | None:
     """Iterations from the growth (setup ``growth_iteration``) until the mean error of the
     goals it changed (class 3) is back at or below its last value before; None for runs
     without growth, or that never recovered."""
     if "growth_iteration" not in record:
         return None
-    grown = goal_classes(record) == GROWN
+    grown = goal_classes(record) == GOAL_GROWN
     iterations, growth = record["eval_iteration"], int(record["growth_iteration"])
     before = iterations < growth
     if not grown.any() or not before.any():
@@ -135,5 +142,6 @@ RUN_METRICS = {
     "learnable_forward_r2": RunMetric(lambda record: learnable_r2(record, "forward"), True, "R²"),
     "learnable_inverse_r2": RunMetric(lambda record: learnable_r2(record, "inverse"), True, "R²"),
     "travel_mm": RunMetric(travel_mm, False, "mm"),
+    "same_goal_share": RunMetric(same_goal_share, False, "share"),
     "recovery_iterations": RunMetric(recovery_iterations, False, "iterations"),
 }

@@ -14,8 +14,9 @@ Written down before the runs, so the report tests what was planned::
     [analysis.families]                                 # BH family of a grid key (default:
     "world.dose" = "options"                            # memory.*, interest.*, else options)
 
-The grid keys that are not arms are the conditions: each arm is compared with the reference
-(and the baseline) at every combination of their values. The metric names are
+The grid keys that are not arms are the conditions: at every combination of their values,
+each arm is compared with the reference arm, and the reference with the baseline arm. The
+arm keys may come from a grid entry of tables (``arm = [{...}, ...]``). The metric names are
 :data:`METRICS`; agent.results computes them.
 """
 
@@ -30,6 +31,7 @@ METRICS = {
     "learnable_forward_r2": "forward R² on the learnable test images, last 20 % of evaluations",
     "learnable_inverse_r2": "inverse R² on the learnable test images, last 20 % of evaluations",
     "travel_mm": "mean length of a move between consecutive commands",
+    "same_goal_share": "share of iterations on the same goal as the one before",
     "recovery_iterations": "iterations after growth until the changed goals' error is back",
 }
 """The metrics an analysis can name, with what each measures."""
@@ -87,8 +89,9 @@ def family_of(key: str, families: dict[str, str]) -> str:
 
 
 def parse_analysis(table: object, grid: dict[str, tuple[Any, ...]]) -> AnalysisPlan:
-    """Check an ``[analysis]`` table against the sweep's grid; a ValueError names the bad key
-    (``analysis.KEY``) and what it must be."""
+    """Check an ``[analysis]`` table against ``grid``, the values each dotted key takes over the
+    sweep's grid (agent.runs.sweep.key_values: an arm table's keys are grid keys here); a
+    ValueError names the bad key (``analysis.KEY``) and what it must be."""
     if not isinstance(table, dict):
         raise ValueError("analysis must be a table ([analysis])")
     unknown = set(table) - ANALYSIS_KEYS

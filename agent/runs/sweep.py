@@ -25,6 +25,7 @@ already archived, run directory or not.
 
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 import itertools
 import json
@@ -111,7 +112,7 @@ def load_sweep(path: str | Path) -> SweepSpec:
             )
     grid = {key: tuple(options) for key, options in grid.items()}
     try:
-        analysis = parse_analysis(values["analysis"], grid) if "analysis" in values else None
+        analysis = parse_analysis(values["analysis"], key_values(grid)) if "analysis" in values else None
     except ValueError as error:
         raise ValueError(f"sweep file {path}: {error}") from error
     spec = SweepSpec(
@@ -158,6 +159,16 @@ def grid_points(spec: SweepSpec) -> Iterator[dict[str, Any]]:
         yield point
 
 
+def key_values(grid: dict[str, tuple[Any, ...]]) -> dict[str, tuple[Any, ...]]:
+    """The values each dotted config key takes over the grid (an arm table's keys included)."""
+    values: dict[str, tuple[Any, ...]] = {}
+    for key, options in grid.items():
+        for option in options:
+            for name, value in (option if isinstance(option, dict) else {key: option}).items():
+                values[name] = (*values.get(name, ()), value)
+    return values
+
+
 def base_config(spec: SweepSpec) -> RunConfig:
     """The sweep's base config with its ``[set]`` overrides: what every run starts from."""
     return load_config(resolve_config_path(spec.base), spec.overrides)
@@ -192,7 +203,15 @@ def prepare_sweep_dir(spec: SweepSpec, *folders: Path) -> None:
     for folder in map(Path, folders):
         record = folder / "sweep.json"
         if record.exists():
-            if load_sweep_record(folder) != spec:
+            recorded = load_sweep_record(folder)
+            if recorded.analysis != spec.analysis and dataclasses.replace(recorded, analysis=None) == (
+                dataclasses.replace(spec, analysis=None)
+            ):
+                raise ValueError(
+                    f"the [analysis] table differs from the one {record} recorded when the sweep began "
+                    "(it is pre-registered); restore it, or run the sweep into another folder"
+                )
+            if recorded != spec:
                 raise ValueError(
                     f"{folder} holds a different sweep ({record}); use the same sweep file or another folder"
                 )
