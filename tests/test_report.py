@@ -346,6 +346,8 @@ def test_a_fits_budget_shares_the_nominal_grid_and_refuses_seeds_off_it():
     assert exact and axis.tolist() == [0, 50, 100, 150]
     with pytest.raises(ValueError, match="other nominal points"):
         shared_axis([first, np.array([0, 50, 160, 200])], step=50)
+    ended, exact = shared_axis([np.array([0, 52, 101, 163]), np.array([0, 50, 103, 161])], step=50, end=160)
+    assert exact and ended.tolist() == [0, 50, 100, 160]  # the last at the budget's end, 160
     mean, exact = shared_axis([first, second])
     assert not exact and mean.tolist() == [0, 51, 102, 150.5]
 

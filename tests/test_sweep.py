@@ -176,6 +176,45 @@ def test_a_sweep_archives_its_runs_and_skips_them_where_their_folders_are_gone(
         assert json.dumps(from_archive[key]) == json.dumps(from_runs[key]), key
 
 
+def test_a_fits_budget_sweep_with_an_analysis_reports_on_the_nominal_fits_grid(assets, tmp_path):
+    path = write_sweep(tmp_path / "fair.toml", assets, iterations=400)
+    text = path.read_text().replace('"memory.mem_size" = [0, 2]', '"interest.mode" = ["lp", "random-goal"]')
+    path.write_text(
+        text.replace('"loop.metrics_every" = 25', '"loop.metrics_every" = 20\n"memory.mem_size" = 2')
+        + """
+"loop.budget" = "fits"
+"loop.budget_amount" = 50
+[analysis]
+primary = ["learnable_goal_error_mm", "learnable_inverse_r2"]
+secondary = ["travel_mm"]
+arms = ["interest.mode"]
+reference = { "interest.mode" = "lp" }
+baseline = { "interest.mode" = "random-goal" }
+[analysis.margins]
+learnable_goal_error_mm = 20.0
+learnable_inverse_r2 = 0.05
+"""
+    )
+    out = tmp_path / "runs"
+    assert sorted(run_sweep(load_sweep(path), out, workers=2, progress=False).values()) == ["ran"] * 4
+    from agent.results.report import collect
+
+    for result in collect(out):
+        assert result.fits.tolist() == [0, 20, 40, 50] and result.curve_axis in ("iteration", "fits")
+        finals = [m["eval_fits"][-1] for m in map(metrics, result.run_dirs)]
+        assert min(finals) >= 50
+    written = write_report(out, tmp_path / "report", with_figures=False)
+    tests = written["curiosity"]["tests"]
+    assert {(t["arm"], t["versus"]) for t in tests} == {("interest.mode = random-goal", "interest.mode = lp")}
+    assert all(t["test"].startswith("paired t, 2 seeds") for t in tests)
+    inverse = next(t for t in tests if t["metric"] == "learnable_inverse_r2")
+    r2 = {  # every test image is learnable here: the logged R² over the last 20 % (the last) evaluation
+        mode: [metrics(out / f"mode-{mode}" / f"seed-{s}")["eval_inverse_r2"][-1] for s in (0, 1)]
+        for mode in ("lp", "random-goal")
+    }
+    assert inverse["difference"] == pytest.approx(np.mean(r2["random-goal"]) - np.mean(r2["lp"]), abs=1e-9)
+
+
 def test_killed_sweep_resumes_without_redoing_finished_runs(assets, pool_sweep, tmp_path):
     sweep_file = write_sweep(tmp_path / "tiny.toml", assets)
     out = tmp_path / "out"

@@ -152,8 +152,9 @@ def _config_result(name: str, point: dict, runs: list, records: list[dict]) -> C
             ("fits", "eval_fits"),
             ("samples", "eval_samples"),
         ):
-            step = config.loop.metrics_every if budget == axis else None
-            axes[axis], shared[axis] = shared_axis([r[key] for r in records], step)
+            nominal = budget == axis  # the budget's own axis: evaluations on its nominal grid
+            step, end = (config.loop.metrics_every, config.loop.budget_amount) if nominal else (None, None)
+            axes[axis], shared[axis] = shared_axis([r[key] for r in records], step, end)
     except ValueError as error:
         raise ValueError(f"{runs[0].run_dir.parent}: {error}") from error
     curve_axis = next((axis for axis in ("iteration", budget) if shared.get(axis)), None)
