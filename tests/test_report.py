@@ -177,12 +177,17 @@ def test_the_report_s_metrics_are_those_the_runs_were_built_with(report):
 def test_every_arm_is_compared_paired_with_the_lp_and_the_random_goal_arm(report):
     _, written, report_dir = report
     tests = written["curiosity"]["tests"]
-    # per condition: 3 arms against lp/paper and lp/paper against random-goal/paper, 5 metrics each
-    assert len(tests) == 2 * (3 + 1) * 5
-    lp = "interest.mode = lp, interest.lp_rule = paper"
-    assert {t["versus"] for t in tests if t["arm"] == lp} == {
-        "interest.mode = random-goal, interest.lp_rule = paper"
-    }
+    # per condition: 3 arms against lp/paper, the 2 others against random-goal/paper, 5 metrics each
+    assert len(tests) == 2 * (3 + 2) * 5
+    baseline = "interest.mode = random-goal, interest.lp_rule = paper"
+    assert (
+        {t["arm"] for t in tests if t["versus"] == baseline}
+        == {
+            "interest.mode = lp, interest.lp_rule = windowed",
+            "interest.mode = random-goal, interest.lp_rule = windowed",
+        }
+        == {"interest.mode = random-goal, interest.lp_rule = paper"}
+    )
     test = next(
         t
         for t in tests
@@ -204,11 +209,11 @@ def test_every_arm_is_compared_paired_with_the_lp_and_the_random_goal_arm(report
     assert test["sd_difference"] == pytest.approx(np.std(np.subtract(mine, lp), ddof=1))
     assert test["family"] == "interest, primary"
     primary = [t for t in tests if t["family"] == "interest, primary"]
-    assert len(primary) == 2 * 4 * 4
+    assert len(primary) == 2 * 5 * 4
     assert [t["q"] for t in primary] == pytest.approx(benjamini_hochberg([t["p"] for t in primary]))
     assert {t["family"] for t in tests if t["metric"] == "travel_mm"} == {"interest, secondary"}
     plan = seeds_for_power(test["sd_difference"], 10.0, 0.05 / len(primary))
-    assert test["seeds_for_power"] == plan.seeds and test["planning_alpha"] == pytest.approx(0.05 / 32)
+    assert test["seeds_for_power"] == plan.seeds and test["planning_alpha"] == pytest.approx(0.05 / 40)
     # the same mode under another LP rule: the same runs here, so equal within every margin
     same = [
         t

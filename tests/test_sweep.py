@@ -205,6 +205,7 @@ learnable_inverse_r2 = 0.05
         assert min(finals) >= 50
     written = write_report(out, tmp_path / "report", with_figures=False)
     tests = written["curiosity"]["tests"]
+    # two arms: the baseline against the reference is the only question
     assert {(t["arm"], t["versus"]) for t in tests} == {("interest.mode = random-goal", "interest.mode = lp")}
     assert all(t["test"].startswith("paired t, 2 seeds") for t in tests)
     inverse = next(t for t in tests if t["metric"] == "learnable_inverse_r2")

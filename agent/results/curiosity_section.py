@@ -5,12 +5,13 @@ Each grid point is an arm (its values of the analysis's arm keys, e.g. ``interes
 ``interest.lp_rule``) under a condition (its values of the other grid keys, e.g.
 ``world.distractor``). Per condition and arm: the primary and secondary metrics
 (agent.results.run_metrics) with their 95 % intervals over seeds. Per condition, each arm
-against the reference arm, and the reference against the baseline arm: the paired comparison
-of every metric (agent.results.comparisons), its Benjamini-Hochberg q within the family of
-the question (the arm keys' family, primary and secondary metrics apart), the TOST p within the declared
-margin, a verdict at the analysis's alpha, and the seeds a paired test would need for 80 %
-power against a difference of one margin, from the measured sd of the paired differences, at
-the Bonferroni level alpha / m of the family's m tests (conservative for BH).
+against the reference arm and, those two aside, against the baseline arm: the paired
+comparison of every metric (agent.results.comparisons), its Benjamini-Hochberg q within the
+family of the question (the arm keys' family, primary and secondary metrics apart), the TOST
+p within the declared margin, a verdict at the analysis's alpha, and the seeds a paired test
+would need for 80 % power against a difference of one margin, from the measured sd of the
+paired differences, at the Bonferroni level alpha / m of the family's m tests (conservative
+for BH).
 """
 
 from __future__ import annotations
@@ -65,9 +66,11 @@ def curiosity_rows(results: list[Configuration], analysis: AnalysisPlan) -> dict
                 row[name] = mean_sd_ci(np.array(defined)) if defined else None
             row["random_goal_share"] = float(np.mean([random_goal_share(r) for r in result.records]))
             arm_rows.append(row)
-        # the questions: every arm against the reference, and the reference against the baseline
+        # the questions: every arm against the reference, and every other arm against the baseline
         pairs = [(label, reference) for label in arms if label != reference]
-        pairs += [(reference, baseline)] if baseline is not None and baseline != reference else []
+        pairs += [
+            (label, baseline) for label in arms if baseline is not None and label not in (reference, baseline)
+        ]
         for label, other in pairs:
             if label not in arms or other not in arms:
                 continue

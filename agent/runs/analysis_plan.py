@@ -15,7 +15,7 @@ Written down before the runs, so the report tests what was planned::
     "world.dose" = "options"                            # memory.*, interest.*, else options)
 
 The grid keys that are not arms are the conditions: at every combination of their values,
-each arm is compared with the reference arm, and the reference with the baseline arm. The
+each arm is compared with the reference arm and each arm but those two with the baseline. The
 arm keys may come from a grid entry of tables (``arm = [{...}, ...]``). The metric names are
 :data:`METRICS`; agent.results computes them.
 """
