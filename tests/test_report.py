@@ -180,14 +180,10 @@ def test_every_arm_is_compared_paired_with_the_lp_and_the_random_goal_arm(report
     # per condition: 3 arms against lp/paper, the 2 others against random-goal/paper, 5 metrics each
     assert len(tests) == 2 * (3 + 2) * 5
     baseline = "interest.mode = random-goal, interest.lp_rule = paper"
-    assert (
-        {t["arm"] for t in tests if t["versus"] == baseline}
-        == {
-            "interest.mode = lp, interest.lp_rule = windowed",
-            "interest.mode = random-goal, interest.lp_rule = windowed",
-        }
-        == {"interest.mode = random-goal, interest.lp_rule = paper"}
-    )
+    assert {t["arm"] for t in tests if t["versus"] == baseline} == {
+        "interest.mode = lp, interest.lp_rule = windowed",
+        "interest.mode = random-goal, interest.lp_rule = windowed",
+    }
     test = next(
         t
         for t in tests
