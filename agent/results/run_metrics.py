@@ -16,10 +16,11 @@ import numpy as np
 from agent.learner.goals import GOAL_LEARNABLE, GOAL_UNREACHABLE
 from agent.learner.metrics import mean_predictor_mse, r_squared
 from agent.learner.motor import MotorSpace
+from agent.results.recovery import recovery_times
 
 Record = dict[str, np.ndarray]
 LAST_SHARE = 0.2
-GOAL_DISTRACTOR, GOAL_GROWN = 1, 3  # in a distractor region; changed by growth (the worlds to come)
+GOAL_DISTRACTOR, GOAL_GROWN = 1, 3  # in a distractor region; changed by growth
 GOAL_CLASS_NAMES = {
     GOAL_LEARNABLE: "learnable",
     GOAL_DISTRACTOR: "distractor",
@@ -112,19 +113,13 @@ def same_goal_share(record: Record) -> float | None:
 
 
 def recovery_iterations(record: Record) -> float | None:
-    """Iterations from the growth (setup ``growth_iteration``) until the mean error of the
-    goals it changed (class 3) is back at or below its last value before; None for runs
-    without growth, or that never recovered."""
-    if "growth_iteration" not in record:
+    """Mean iterations the changed goals' error took to come back after each change of the bed
+    (agent.results.recovery.recovery_times); None for runs without growth, or where a change
+    was never recovered from."""
+    if "growth_iteration" not in record or not len(record["growth_iteration"]):
         return None
-    grown = goal_classes(record) == GOAL_GROWN
-    iterations, growth = record["eval_iteration"], int(record["growth_iteration"])
-    before = iterations < growth
-    if not grown.any() or not before.any():
-        return None
-    errors = goal_errors_mm(record)[:, grown].mean(axis=1)
-    recovered = ~before & (errors <= errors[before][-1])
-    return float(iterations[recovered][0] - growth) if recovered.any() else None
+    times = recovery_times(record, record)
+    return None if None in times else float(np.mean(times))
 
 
 @dataclass(frozen=True)

@@ -32,7 +32,7 @@ METRICS = {
     "learnable_inverse_r2": "inverse R² on the learnable test images, last 20 % of evaluations",
     "travel_mm": "mean length of a move between consecutive commands",
     "same_goal_share": "share of iterations on the same goal as the one before",
-    "recovery_iterations": "iterations after growth until the changed goals' error is back",
+    "recovery_iterations": "iterations after each change of the bed until the changed goals' error is back",
 }
 """The metrics an analysis can name, with what each measures."""
 

@@ -2,11 +2,12 @@
 
 ``lettuce-agent sweep ... --archive DIR`` (or ``lettuce-agent archive RUNS_DIR DIR``) copies
 each finished run's record to ``DIR/<config name>/seed-<n>/``: its ``summary.json``,
-``config.toml`` and one ``evaluation.npz`` with the ``eval_*`` arrays, the per-iteration
-goal and command columns and the setup's goal and test positions and classes (no camera
-samples, images or checkpoints); ``DIR/sweep.json`` records the sweep. A sweep skips the runs
-whose record is archived even where their run directories are gone, and ``lettuce-agent
-report`` reads an archive as it reads a sweep folder (:func:`load_record` gives both).
+``config.toml`` and one ``evaluation.npz`` with the ``eval_*`` arrays, the bed's changes
+(``growth_*``), the per-iteration goal and command columns and the setup's goal and test
+positions and classes (no camera samples, images or checkpoints); ``DIR/sweep.json`` records
+the sweep. A sweep skips the runs whose record is archived even where their run directories
+are gone, and ``lettuce-agent report`` reads an archive as it reads a sweep folder
+(:func:`load_record` gives both).
 """
 
 from __future__ import annotations
@@ -35,7 +36,6 @@ SETUP_KEYS = (
     "test_code",  # the forward model's mean-predictor baseline on a subset of the test images
     "workspace_mm",
     "modality_names",
-    "growth_iteration",
 )
 REMEDY = "resume or rerun that run"
 
@@ -57,7 +57,7 @@ def compact_record(run_dir: Path) -> dict[str, np.ndarray]:
     record = {
         key: value
         for key, value in metrics.items()
-        if (key.startswith("eval_") and not key.endswith("_code")) or key in ITERATION_KEYS
+        if (key.startswith(("eval_", "growth_")) and not key.endswith("_code")) or key in ITERATION_KEYS
     }
     iterations = metrics["eval_iteration"]
     if "eval_fits" not in record:
