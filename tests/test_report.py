@@ -474,3 +474,26 @@ learnable_inverse_r2 = 0.05
     )
     with pytest.raises(ValueError, match=r"analysis\.baseline: interest\.lp_rule = 'sgd' is not in grid"):
         load_sweep(sweep)
+
+
+def test_recovery_after_growth_counts_from_the_change_to_the_error_before_it():
+    from agent.results.run_metrics import recovery_iterations
+
+    iterations = np.arange(11) * 10
+    error_mm = np.where(iterations < 50, 40.0, 100.0)
+    error_mm[iterations >= 70] = 42.0  # within 10 % of 40 from iteration 70: 20 after the change
+    prediction = np.zeros((11, 2, 2))
+    prediction[:, 0, 0] = error_mm / 750.0  # goal 0 (changed) at (0, 0); goal 1 (unchanged) exact
+    prediction[:, 1] = 0.5
+    record = {
+        "eval_iteration": iterations,
+        "eval_goal_prediction": prediction,
+        "goal_position_mm": np.array([[0.0, 0.0], [375.0, 375.0]]),
+        "workspace_mm": np.array([0.0, 750.0]),
+        "growth_iteration": np.array([50]),
+        "growth_goal_changed": np.array([[True, False]]),
+    }
+    assert recovery_iterations(record) == 20.0
+    assert recovery_iterations({k: v for k, v in record.items() if not k.startswith("growth_")}) is None
+    record["eval_goal_prediction"] = np.where(iterations[:, None, None] >= 50, prediction * 3, prediction)
+    assert recovery_iterations(record) is None  # never back within 10 %
