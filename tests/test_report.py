@@ -450,26 +450,13 @@ def test_an_archive_folder_that_holds_something_else_is_refused_before_anything_
 
 def test_the_shipped_curiosity_sweep_takes_an_analysis_of_its_arm_tables(tmp_path):
     shipped = Path(__file__).parents[1] / "agent" / "sweeps" / "curiosity-default-bed.toml"
-    analysis = """
-[analysis]
-primary = ["learnable_goal_error_mm", "learnable_forward_r2", "learnable_inverse_r2"]
-secondary = ["travel_mm", "same_goal_share"]
-arms = ["interest.mode", "interest.lp_rule"]
-reference = { "interest.mode" = "lp", "interest.lp_rule" = "paper" }
-baseline = { "interest.mode" = "random-goal", "interest.lp_rule" = "paper" }
-[analysis.margins]
-learnable_goal_error_mm = 20.0
-learnable_forward_r2 = 0.05
-learnable_inverse_r2 = 0.05
-"""
-    sweep = tmp_path / "sweep.toml"
-    sweep.write_text(shipped.read_text() + analysis)
-    spec = load_sweep(sweep)
+    spec = load_sweep(shipped)
     assert spec.analysis.arms == ("interest.mode", "interest.lp_rule") and "arm" in spec.grid
+    sweep = tmp_path / "sweep.toml"
     sweep.write_text(
-        shipped.read_text()
-        + analysis.replace(
-            '"random-goal", "interest.lp_rule" = "paper"', '"random-goal", "interest.lp_rule" = "sgd"'
+        shipped.read_text().replace(
+            'baseline = { "interest.mode" = "random-goal", "interest.lp_rule" = "paper" }',
+            'baseline = { "interest.mode" = "random-goal", "interest.lp_rule" = "sgd" }',
         )
     )
     with pytest.raises(ValueError, match=r"analysis\.baseline: interest\.lp_rule = 'sgd' is not in grid"):
