@@ -7,7 +7,8 @@ by the content hash of their parameters under ``$LETTUCE_MJ_CACHE`` (default
 
 ``Scene.metadata`` holds ``plants`` (per plant: index, species, x_mm, y_mm,
 bounding_radius_mm, height_mm, leaf_count, triangles), ``bed`` (centre and size in mm),
-``triangles`` (all plants) and ``layout`` (the layout as a dict).
+``triangles`` (all plants), ``layout`` (the layout as a dict) and ``distractors`` (what
+lettuce_mj.beds.distractors built for the layout's distractors).
 """
 
 from __future__ import annotations
@@ -21,6 +22,7 @@ from typing import Any
 import cv2
 import numpy as np
 
+from lettuce_mj.beds.distractors import add_distractors
 from lettuce_mj.beds.layout import Layout, Plant, Soil, load_layout
 from lettuce_mj.beds.plants import DEFAULT_LOD, PlantMesh, PlantParams, generate_plant, params_key
 from lettuce_mj.files import arrays_sha256, atomic_write, cache_root
@@ -183,14 +185,15 @@ def build_scene(
                 "triangles": len(mesh.faces),
             }
         )
+    names = [f"{PLANT_PREFIX}{i}" for i in range(len(layout.plants))]
     metadata = {
         "plants": plants_meta,
         "bed": {"center_mm": list(layout.bed.center_mm), "size_mm": list(layout.bed.size_mm)},
         "triangles": sum(p["triangles"] for p in plants_meta),
         "layout": layout.to_dict(),
         "lod": lod,
+        "distractors": add_distractors(spec, layout, names),
     }
-    names = [f"{PLANT_PREFIX}{i}" for i in range(len(layout.plants))]
     return compile_scene(spec, names, camera_height_m, metadata)
 
 

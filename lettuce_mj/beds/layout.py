@@ -1,7 +1,9 @@
 """Plant-bed layouts: a versioned JSON schema and strict validation (generators: layout_generators).
 
-A layout lists the bed, its soil and lighting, and the plants (species, growth
-parameters, seed, position in mm on the bed, rotation). The schema is documented in
+A layout lists the bed, its soil and lighting, the plants (species, growth parameters,
+seed, position in mm on the bed, rotation) and, optionally, distractors: parts of the bed
+that change before every camera sample (a noisy TV, wind, a flickering light; built by
+lettuce_mj.beds.distractors, drawn by lettuce_mj.sim.distractor_draws). The schema is documented in
 ``docs/layouts.md``; :data:`SCHEMA_VERSION` is written into every file. Loading checks
 every field and raises :class:`LayoutError` naming the offending plant index and field.
 
@@ -105,6 +107,40 @@ class Plant:
         return canopy_radius_mm(self.params)
 
 
+DISTRACTOR_KINDS = ("noisy-tv", "wind", "flicker")
+DISTRACTOR_PARAMS = {
+    "noisy-tv": ("tiles",),
+    "wind": ("shift_mm", "turn_deg"),
+    "flicker": ("intensity", "height_mm"),
+}
+"""The parameters each kind of distractor takes besides ``kind`` and ``region_mm``."""
+MAX_FLICKER_LIGHTS = 6  # OpenGL's fixed-function lighting has 8, the sun and the headlight use 2
+
+
+@dataclass(frozen=True)
+class Distractor:
+    """Part of the bed redrawn before every camera sample, inside ``region_mm`` = (x0, y0, x1, y1).
+
+    ``noisy-tv``: ``tiles`` x ``tiles`` coloured tiles on the soil, each a new colour every
+    sample. ``wind``: the plants standing in the region shift by up to ``shift_mm`` on x and y
+    and turn by up to ``turn_deg``. ``flicker``: a spotlight ``height_mm`` over the region's
+    centre lights the largest circle inside it with an intensity drawn from ``intensity``
+    (negative values take light away: the sun and headlight already saturate the soil).
+    """
+
+    kind: str
+    region_mm: tuple[float, float, float, float]
+    tiles: int = 8
+    shift_mm: float = 4.0
+    turn_deg: float = 5.0
+    intensity: tuple[float, float] = (-1.0, 0.5)
+    height_mm: float = 600.0
+
+    def to_dict(self) -> dict[str, Any]:
+        own = {name: getattr(self, name) for name in DISTRACTOR_PARAMS[self.kind]}
+        return _as_json({"kind": self.kind, "region_mm": self.region_mm} | own)
+
+
 @dataclass(frozen=True)
 class Layout:
     """A whole bed. ``allow_overlap`` lets plant canopies intersect."""
@@ -115,9 +151,10 @@ class Layout:
     lighting: Lighting = field(default_factory=Lighting)
     allow_overlap: bool = False
     name: str = ""
+    distractors: tuple[Distractor, ...] = ()
 
     def to_dict(self) -> dict[str, Any]:
-        return {
+        document = {
             "schema": SCHEMA_NAME,
             "version": SCHEMA_VERSION,
             "name": self.name,
@@ -127,6 +164,9 @@ class Layout:
             "lighting": _as_json(asdict(self.lighting)),
             "plants": [_as_json(asdict(p)) for p in self.plants],
         }
+        if self.distractors:  # a bed without them writes the same file as before they existed
+            document["distractors"] = [d.to_dict() for d in self.distractors]
+        return document
 
 
 def _as_json(value: Any) -> Any:
@@ -221,6 +261,57 @@ def _parse_plant(index: int, data: Any, bed: Bed) -> Plant:
     return plant
 
 
+def _interval(where: str, value: Any) -> tuple[float, float]:
+    low, high = _vector(where, value, 2, -2.0, 2.0)
+    if low > high:
+        raise LayoutError(f"{where}: {list(value)!r} is not [low, high] with low <= high")
+    return low, high
+
+
+_DISTRACTOR_CHECKS: dict[str, Callable[[str, Any], Any]] = {
+    "tiles": lambda w, v: _integer(w, v, 1, 32),
+    "shift_mm": lambda w, v: _number(w, v, 0.0, 5.0),  # within the view culler's margin
+    "turn_deg": lambda w, v: _number(w, v, 0.0, 5.0),
+    "intensity": _interval,
+    "height_mm": lambda w, v: _number(w, v, 200.0, 5000.0),
+}
+
+
+def _parse_distractor(index: int, data: Any, bed: Bed) -> Distractor:
+    where = f"distractors[{index}]"
+    _check_keys(where, data, set(data) if isinstance(data, dict) else set(), {"kind", "region_mm"})
+    kind = data["kind"]
+    if not isinstance(kind, str) or kind not in DISTRACTOR_KINDS:
+        raise LayoutError(f"{where}.kind: unknown kind {kind!r}; known: {', '.join(DISTRACTOR_KINDS)}")
+    own = DISTRACTOR_PARAMS[kind]  # the keys this kind takes; another kind's are unknown here
+    _check_keys(where, data, {"kind", "region_mm", *own}, set())
+    x0, y0, x1, y1 = region = _vector(f"{where}.region_mm", data["region_mm"], 4)
+    if not (x0 < x1 and y0 < y1):
+        raise LayoutError(
+            f"{where}.region_mm: {list(region)} is an empty region; give [x0, y0, x1, y1] with "
+            "x0 < x1 and y0 < y1"
+        )
+    if not (bed.contains(x0, y0) and bed.contains(x1, y1)):
+        raise LayoutError(
+            f"{where}.region_mm: {list(region)} mm leaves the bed (centre {bed.center_mm}, size "
+            f"{bed.size_mm} mm); keep the region on the soil"
+        )
+    values = {k: _DISTRACTOR_CHECKS[k](f"{where}.{k}", data[k]) for k in own if k in data}
+    return Distractor(kind, region, **values)
+
+
+def _parse_distractors(data: Any, bed: Bed) -> tuple[Distractor, ...]:
+    if not isinstance(data, list):
+        raise LayoutError(f"layout.distractors: expected a list, got {type(data).__name__}")
+    distractors = tuple(_parse_distractor(i, d, bed) for i, d in enumerate(data))
+    if sum(d.kind == "flicker" for d in distractors) > MAX_FLICKER_LIGHTS:
+        raise LayoutError(
+            f"layout.distractors: more than {MAX_FLICKER_LIGHTS} flicker lights; the renderer "
+            "lights a scene with at most 8 (the sun and the headlight among them)"
+        )
+    return distractors
+
+
 def check_overlaps(plants: tuple[Plant, ...]) -> None:
     """Raise LayoutError for the first pair of plants whose canopy circles intersect.
 
@@ -249,7 +340,7 @@ def check_overlaps(plants: tuple[Plant, ...]) -> None:
 
 def layout_from_dict(data: Any) -> Layout:
     """Validate a parsed JSON document and return the :class:`Layout` it describes."""
-    top = {"schema", "version", "name", "allow_overlap", "bed", "soil", "lighting", "plants"}
+    top = {"schema", "version", "name", "allow_overlap", "bed", "soil", "lighting", "plants", "distractors"}
     _check_keys("layout", data, top, {"schema", "version", "plants"})
     if data["schema"] != SCHEMA_NAME:
         raise LayoutError(f"layout.schema: expected {SCHEMA_NAME!r}, got {data['schema']!r}")
@@ -301,7 +392,8 @@ def layout_from_dict(data: Any) -> Layout:
     plants = tuple(_parse_plant(i, p, bed) for i, p in enumerate(data["plants"]))
     if not allow_overlap:
         check_overlaps(plants)
-    return Layout(plants, bed, soil, lighting, allow_overlap, name)
+    distractors = _parse_distractors(data.get("distractors", []), bed)
+    return Layout(plants, bed, soil, lighting, allow_overlap, name, distractors)
 
 
 def validate(layout: Layout) -> Layout:

@@ -10,6 +10,13 @@ to a temporary name and renames it, so a killed writer never leaves a half-writt
 Positions run y-major: index ``iy * nx + ix`` is the point ``(x[ix], y[iy])`` in mm.
 The root group's ``lettuce_mj_scan`` attribute holds the metadata (grid, layout,
 camera intrinsics, render settings, versions, format version).
+
+A scan of a bed with distractors (parts redrawn before every sample) also records
+``distractors`` in the metadata (their regions, the variant count K and seed), a
+``sees_distractor`` array (whether each position's view meets one) and, for K > 1, one
+``<channel>_variants`` array per channel: (positions, K - 1, ...) holding variants 1..K-1 of
+the positions that see a distractor (fill values elsewhere; the channel's own array holds
+variant 0). Stores without distractors are exactly those of earlier releases.
 """
 
 from __future__ import annotations
@@ -32,6 +39,8 @@ METADATA_KEY = "lettuce_mj_scan"
 POSITIONS = "positions_mm"
 DONE = "done"
 COORDINATES = ("x", "y", "row", "rgb_row")  # arrays that only give xarray its coordinates
+SEES_DISTRACTOR = "sees_distractor"
+VARIANTS_SUFFIX = "_variants"
 CHUNK_BYTES = 8 * 2**20  # target size of the largest channel's raw chunk
 MAX_CHUNK_LEN = 256
 
@@ -64,7 +73,16 @@ ARRAY_ATTRIBUTES: dict[str, dict[str, str]] = {
         "coordinates": "y x",
     },
     DONE: {"long_name": "chunk completely written (1) or not (0)"},
+    SEES_DISTRACTOR: {
+        "long_name": "the view meets a distractor (1): its variants are stored",
+        "coordinates": "y x",
+    },
 }
+
+
+def variants_name(channel: str) -> str:
+    """The array holding variants 1..K-1 of ``channel``'s images."""
+    return channel + VARIANTS_SUFFIX
 
 
 class DatasetError(ValueError):
@@ -96,12 +114,23 @@ class Dataset:
         self.grid = Grid(grid["spacing_mm"], *grid["extent_mm"])
         self.chunk_len: int = self.metadata["chunk_len"]
         self.channels: tuple[str, ...] = tuple(self.metadata["channels"])
-        names = (POSITIONS, DONE, *self.channels)
+        distractors = self.metadata.get("distractors")
+        self.variant_count: int = int(distractors["variants"]) if distractors else 1
+        """K: renders of each position whose view meets a distractor (1: one render per position)."""
+        variant_arrays = tuple(variants_name(c) for c in self.channels) if self.variant_count > 1 else ()
+        names = (
+            POSITIONS,
+            DONE,
+            *self.channels,
+            *variant_arrays,
+            *((SEES_DISTRACTOR,) if distractors else ()),
+        )
         # Zarr skips writing a chunk that holds only the fill value (a segmentation chunk of
         # bare soil) unless told otherwise at open time; every done chunk must have its file.
         with zarr.config.set({"array.write_empty_chunks": True}):
             self._arrays = {name: _open_array(path, name, writable) for name in names}
         self.images: dict[str, zarr.Array] = {name: self._arrays[name] for name in self.channels}
+        self._chunked = (POSITIONS, *self.channels, *variant_arrays)  # one file per chunk each
         self._check_shapes()
         self.positions_mm: np.ndarray = _read(self._arrays[POSITIONS], slice(None), path, POSITIONS)
 
@@ -111,6 +140,11 @@ class Dataset:
         for name, info in self.metadata["channels"].items():
             dtype, trailing, _ = CHANNEL_FORMATS[name]
             expected[name] = ((count, *info["size"], *trailing), dtype)
+            if self.variant_count > 1:
+                shape = (count, self.variant_count - 1, *info["size"], *trailing)
+                expected[variants_name(name)] = (shape, dtype)
+        if SEES_DISTRACTOR in self._arrays:
+            expected[SEES_DISTRACTOR] = ((count,), "uint8")
         for name, (shape, dtype) in expected.items():
             array = self._arrays[name]
             if array.shape != shape or str(array.dtype) != dtype:
@@ -145,7 +179,7 @@ class Dataset:
         """Chunks marked done whose file is missing in some array -> the names of those arrays."""
         missing: dict[int, list[str]] = {}
         for chunk in np.flatnonzero(self.done_chunks()):
-            for name in (POSITIONS, *self.channels):
+            for name in self._chunked:
                 array = self._arrays[name]
                 key = array.metadata.encode_chunk_key((int(chunk),) + (0,) * (array.ndim - 1))
                 if not (self.path / name / key).is_file():
@@ -161,7 +195,7 @@ class Dataset:
         """Store one chunk's positions and images, then its completion marker."""
         where = self.chunk_slice(chunk)
         self._arrays[POSITIONS][where] = positions_mm
-        for name in self.channels:
+        for name in self._chunked[1:]:
             self._arrays[name][where] = images[name]
         self._arrays[DONE][chunk] = 1
 
@@ -181,6 +215,27 @@ class Dataset:
                 f"{', '.join(self.channels)}); rescan with those channels"
             )
         return GridImages(self.positions_mm.copy(), {c: self.read(c, slice(None)) for c in channels})
+
+    def sees_distractor(self) -> np.ndarray:
+        """(N,) bool: which positions' views meet a distractor (all False without distractors)."""
+        if SEES_DISTRACTOR not in self._arrays:
+            return np.zeros(len(self), dtype=bool)
+        return _read(self._arrays[SEES_DISTRACTOR], slice(None), self.path, SEES_DISTRACTOR).astype(bool)
+
+    def load_variants(
+        self, channels: tuple[str, ...] = ("gray",)
+    ) -> tuple[np.ndarray, dict[str, np.ndarray]]:
+        """The positions that see a distractor (sorted indices) and variants 1..K-1 of their
+        ``channels``: ``{channel: (M, K - 1, ...)}`` (empty arrays when K is 1)."""
+        rows = np.flatnonzero(self.sees_distractor())
+        if self.variant_count == 1:
+            return rows, {
+                c: np.zeros((len(rows), 0, *self.images[c].shape[1:]), self.images[c].dtype) for c in channels
+            }
+        return rows, {
+            c: _read(self._arrays[variants_name(c)], (rows,), self.path, variants_name(c), True)
+            for c in channels
+        }
 
     def layout_json(self) -> str | None:
         """The scanned layout as JSON text (None for a scene not built from a layout)."""
@@ -297,12 +352,19 @@ def store_attributes(
 
 
 def create_dataset(
-    path: Path, grid: Grid, channels: dict[str, tuple[int, int]], metadata: dict, chunk_len: int
+    path: Path,
+    grid: Grid,
+    channels: dict[str, tuple[int, int]],
+    metadata: dict,
+    chunk_len: int,
+    sees_distractor: np.ndarray | None = None,
 ) -> Dataset:
     """Create an empty scan store at ``path`` (which must not hold one) and return it writable.
 
     ``channels`` maps a channel name to its (height, width); ``metadata`` is stored under
-    the root's ``lettuce_mj_scan`` attribute along with the grid and format version.
+    the root's ``lettuce_mj_scan`` attribute along with the grid and format version. With
+    ``metadata["distractors"]``, ``sees_distractor`` (per position) is stored and, for
+    ``variants`` K > 1, the arrays of variants 1..K-1 are made.
     """
     count, nchunks = len(grid), -(-len(grid) // chunk_len)
     attrs = store_attributes(grid, channels, metadata, chunk_len)
@@ -339,22 +401,37 @@ def create_dataset(
         dimension_names=("chunk",),
         attributes=ARRAY_ATTRIBUTES[DONE],
     )
+    if "distractors" in metadata:
+        sees = group.create_array(
+            SEES_DISTRACTOR,
+            shape=(count,),
+            chunks=(count,),
+            dtype="uint8",
+            compressors=compressor,
+            dimension_names=("position",),
+            attributes=ARRAY_ATTRIBUTES[SEES_DISTRACTOR],
+        )
+        sees[:] = np.asarray(sees_distractor, dtype=np.uint8)
+    extra = metadata["distractors"]["variants"] - 1 if "distractors" in metadata else 0
     rows: dict[str, int] = {}
     for name, (height, width) in channels.items():
         dtype, trailing, fill = CHANNEL_FORMATS[name]
         # RGB has its own image size, so its own row and column dimensions for xarray
         dims = ("position", "rgb_row", "rgb_column", "channel") if trailing else ("position", "row", "column")
         rows[dims[1]] = height
-        group.create_array(
-            name,
-            shape=(count, height, width, *trailing),
-            chunks=(chunk_len, height, width, *trailing),
-            dtype=dtype,
-            fill_value=fill,
-            compressors=compressor,
-            dimension_names=dims,
-            attributes=ARRAY_ATTRIBUTES[name],
-        )
+        arrays = {name: ()} | ({variants_name(name): (extra,)} if extra else {})
+        for array, variants in arrays.items():
+            long_name = ARRAY_ATTRIBUTES[name]["long_name"] + (", variants 1..K-1" if variants else "")
+            group.create_array(
+                array,
+                shape=(count, *variants, height, width, *trailing),
+                chunks=(chunk_len, *variants, height, width, *trailing),
+                dtype=dtype,
+                fill_value=fill,
+                compressors=compressor,
+                dimension_names=(dims[0], *(("variant",) if variants else ()), *dims[1:]),
+                attributes=ARRAY_ATTRIBUTES[name] | {"long_name": long_name},
+            )
     for dim, height in rows.items():  # decreasing, so that xarray plots row 0 at the top
         coordinate = group.create_array(
             dim, shape=(height,), dtype="float64", dimension_names=(dim,), attributes=ARRAY_ATTRIBUTES[dim]
@@ -387,6 +464,11 @@ def verify_dataset(path: str | Path) -> VerifyReport:
         where = dataset.chunk_slice(chunk)
         for name in dataset.channels:
             block = dataset.read(name, where)
+            if dataset.variant_count > 1:
+                variants = _read(
+                    dataset._arrays[variants_name(name)], where, dataset.path, variants_name(name)
+                )
+                block = np.concatenate([block, variants.reshape(-1, *block.shape[1:])])
             if name == "depth" and not np.isfinite(block).all():
                 raise DatasetError(
                     f"{dataset.path}: chunk {chunk} of 'depth' holds non-finite values; rescan it"

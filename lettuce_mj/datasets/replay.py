@@ -13,6 +13,12 @@ The replayed channels are held in memory (a default scan's gray images take 102 
 A sample farther than one grid spacing from every recorded image (a move beyond the scanned
 area) still gets the nearest image, with one warning; :meth:`ReplaySimulator.sampling_report`
 counts them and gives the mean and worst distance, for a run's summary.
+
+A store scanned in K variants (a bed with distractors, lettuce_mj.datasets.scan) answers a
+sample whose grid point sees a distractor with one of its K variants, drawn from a stream
+seeded by ``seed`` (one draw per sample, the simulator's state: :meth:`ReplaySimulator.state_dict`).
+``recorded`` then holds the grid's images followed by every variant 1..K-1, so ``grid_index``
+points at the very image a sample got.
 """
 
 from __future__ import annotations
@@ -54,15 +60,19 @@ class ReplaySimulator:
         mode: SampleMode = "kinematic",
         spacing_mm: float = GantryConfig.spacing_mm,
         channels: tuple[Channel, ...] = ("gray",),
+        seed: int = 0,
         **config: object,
     ) -> None:
         camera_height_m = None  # the scene's default
         self.layout: dict | None = None  # the layout a scan store records, for the world view
+        variants = None
         if isinstance(source, str | Path):
             source = open_dataset(source)
         if isinstance(source, Dataset):
             camera_height_m = source.metadata["camera"]["height_m"]
             self.layout = source.metadata.get("layout", {}).get("json")
+            if source.variant_count > 1 and not set(channels) - set(source.channels):
+                variants = source.load_variants(channels)
             source = source.load(channels)
         missing = set(channels) - set(source.images)
         if missing:
@@ -70,8 +80,9 @@ class ReplaySimulator:
                 f"replay source has no {', '.join(sorted(missing))} images; "
                 f"replay one of {', '.join(source.images)}"
             )
-        self.recorded = source
-        self._tree = cKDTree(source.positions_mm)
+        self._tree = cKDTree(source.positions_mm)  # of the grid points, not of their variants
+        self.recorded, self._first_variant, self.variant_count = _with_variants(source, variants)
+        self._variant_stream = np.random.default_rng(seed)
         self.grid_spacing_mm = _grid_spacing(self._tree)  # of the recording (config: of the sampling)
         self._distances = {"samples": 0, "sum_mm": 0.0, "worst_mm": 0.0, "outside": 0}
         sizes = {c: tuple(source.images[c].shape[1:3]) for c in channels}
@@ -191,10 +202,28 @@ class ReplaySimulator:
         positions = self.position()[None]
         return self._recorded_samples(positions, np.full(1, self.time_s), target_mm, clipped)
 
+    def state_dict(self) -> dict:
+        """What a checkpoint needs beyond the position to continue identically: the stream
+        that picks each sample's variant."""
+        return {"variant_stream": self._variant_stream.bit_generator.state}
+
+    def load_state_dict(self, state: dict) -> None:
+        self._variant_stream.bit_generator.state = state["variant_stream"]
+
+    def _variants_of(self, index: np.ndarray) -> np.ndarray:
+        """``index`` (grid points) with each point that sees a distractor replaced by a drawn
+        variant of it (variant 0 is the point's own image)."""
+        if self.variant_count == 1:
+            return index
+        variant = self._variant_stream.integers(self.variant_count, size=len(index))
+        first = self._first_variant[index]
+        drawn = (first >= 0) & (variant > 0)
+        return np.where(drawn, first + variant - 1, index)
+
     def _recorded_samples(
         self, positions_mm: np.ndarray, times_s: np.ndarray, target_mm: np.ndarray, clipped: bool
     ) -> MoveSamples:
-        index = self._answer(positions_mm)
+        index = self._variants_of(self._answer(positions_mm))
         return MoveSamples(
             positions_mm=positions_mm,
             times_s=times_s,
@@ -224,6 +253,28 @@ class ReplaySimulator:
 
     def __exit__(self, *exc: object) -> None:
         self.close()
+
+
+def _with_variants(
+    grid: GridImages, variants: tuple[np.ndarray, dict[str, np.ndarray]] | None
+) -> tuple[GridImages, np.ndarray, int]:
+    """The grid's images followed by the variants 1..K-1 of each point that has them; the
+    index of each point's variant 1 in it (-1: no variants); K."""
+    count = len(grid)
+    if variants is None:
+        return grid, np.full(count, -1), 1
+    rows, images = variants
+    extra = next(iter(images.values())).shape[1]
+    first = np.full(count, -1)
+    first[rows] = count + np.arange(len(rows)) * extra
+    joined = {
+        channel: np.concatenate(
+            [grid.images[channel], images[channel].reshape(-1, *grid.images[channel].shape[1:])]
+        )
+        for channel in grid.images
+    }
+    positions = np.concatenate([grid.positions_mm, np.repeat(grid.positions_mm[rows], extra, axis=0)])
+    return GridImages(positions, joined), first, extra + 1
 
 
 def _grid_spacing(tree: cKDTree) -> float:

@@ -11,6 +11,11 @@ Grid points beyond the 750 mm soft limits (the default grid reaches 785 mm, as t
 recorded dataset behind the paper did) are rendered by setting the joint positions
 directly: the image is what the camera sees with the carriages there; no limit, clip or
 dynamics is involved.
+
+A layout with distractors (parts of the bed redrawn before every sample) is scanned in
+``ScanConfig.variants`` = K variants where a position's view meets one (its K renders are
+draws 0..K-1 of the stream seeded ``variant_seed``, lettuce_mj.sim.distractor_draws), and once
+elsewhere, so a replay can draw one of K per sample and keep its speed.
 """
 
 from __future__ import annotations
@@ -30,9 +35,11 @@ from tqdm import tqdm
 from lettuce_mj.beds.bed import DEFAULT_BED, build_scene
 from lettuce_mj.beds.layout import layout_from_dict, load_layout
 from lettuce_mj.datasets.dataset import (
+    CHANNEL_FORMATS,
     COORDINATES,
     DONE,
     POSITIONS,
+    SEES_DISTRACTOR,
     Dataset,
     DatasetError,
     Grid,
@@ -42,10 +49,12 @@ from lettuce_mj.datasets.dataset import (
     open_dataset,
     open_scan_root,
     store_attributes,
+    variants_name,
 )
 from lettuce_mj.files import exclusive_lock
 from lettuce_mj.resources import asset_path
 from lettuce_mj.sim.camera import CameraRenderer
+from lettuce_mj.sim.distractor_draws import distractors_in_view
 from lettuce_mj.sim.gantry import Gantry
 from lettuce_mj.sim.sampling import CHANNELS, GantryConfig, check_image_size
 from lettuce_mj.sim.scene import CAMERA_NAME, DEFAULT_CAMERA_HEIGHT_M, Scene
@@ -54,7 +63,8 @@ from lettuce_mj.workers import process_map, ray_map
 # Metadata that must match for a resumed scan to continue the same one: everything that
 # changes pixels (the camera height and intrinsics included) or the store's layout.
 MAX_CHUNK_BYTES = 2**30
-_IDENTITY_KEYS = ("grid", "chunk_len", "channels", "layout", "camera", "render", "versions")
+_IDENTITY_KEYS = ("grid", "chunk_len", "channels", "layout", "camera", "render", "versions", "distractors")
+MAX_VARIANTS = 64
 
 
 class ScanError(ValueError):
@@ -79,6 +89,10 @@ class ScanConfig:
     """The z carriage's height from home during the scan (negative: lowered), in mm."""
     chunk_len: int | None = None
     """Positions per chunk (the unit of work and of resume); None sizes chunks to about 8 MiB."""
+    variants: int = 8
+    """A layout with distractors: renders (K) of each position whose view meets one."""
+    variant_seed: int = 0
+    """A layout with distractors: the seed of the draws its variants are."""
 
     def __post_init__(self) -> None:
         unknown = [c for c in self.channels if c not in CHANNELS]
@@ -95,6 +109,11 @@ class ScanConfig:
             raise ScanError(f"z {self.z_mm} mm: z runs down from home, give 0 or a negative height in mm")
         if self.chunk_len is not None and self.chunk_len < 1:
             raise ScanError(f"chunk_len={self.chunk_len} must be >= 1")
+        if not 1 <= self.variants <= MAX_VARIANTS or self.variant_seed < 0:
+            raise ScanError(
+                f"variants={self.variants}, variant_seed={self.variant_seed}: give 1 to {MAX_VARIANTS} "
+                "variants and a seed >= 0"
+            )
         largest = max(image_nbytes(name, size) for name, size in self.channel_sizes().items())
         if self.resolved_chunk_len * largest > MAX_CHUNK_BYTES:
             raise ScanError(
@@ -102,6 +121,11 @@ class ScanConfig:
                 f"GiB (a chunk is held in memory while it is written); use at most "
                 f"{MAX_CHUNK_BYTES // largest} positions per chunk, or leave it unset (about 8 MiB)"
             )
+
+    @property
+    def aspect(self) -> float:
+        """The widest image's width / height: what its footprint spans beyond a square's."""
+        return max(width / height for height, width in self.channel_sizes().values())
 
     def channel_sizes(self) -> dict[str, tuple[int, int]]:
         sizes = {}
@@ -153,15 +177,33 @@ class _ChunkRenderer:
         gantry_config = GantryConfig(
             channels=config.channels, gray_size=config.gray_size, rgb_size=config.rgb_size, z_mm=config.z_mm
         )
-        self.gantry = Gantry(job.source.build(config.camera_height_m), gantry_config)
+        scene = job.source.build(config.camera_height_m)
+        self.gantry = Gantry(scene, gantry_config, distractor_seed=config.variant_seed)
+        self.variants = config.variants if self.gantry.distractors else 1
+        self.sees = distractors_in_view(scene, self.positions_mm, config.aspect)
 
     def render(self, chunk: int) -> dict[str, np.ndarray]:
-        observations = []
-        for point in self.positions_mm[chunk * self.chunk_len : (chunk + 1) * self.chunk_len]:
+        where = slice(chunk * self.chunk_len, (chunk + 1) * self.chunk_len)
+        observations, variants = [], []
+        for point, sees in zip(self.positions_mm[where], self.sees[where], strict=True):
             # place() skips the workspace check: the grid may reach past the soft limits
             self.gantry.place(point)
-            observations.append(self.gantry.observe())
-        return {c: np.stack([o[c] for o in observations]) for c in self.channels}
+            renders = []
+            for variant in range(self.variants if sees else 1):
+                self.gantry.distractors.seek(variant)
+                renders.append(self.gantry.observe())
+            observations.append(renders[0])
+            variants.append(renders[1:])
+        images = {c: np.stack([o[c] for o in observations]) for c in self.channels}
+        if self.variants > 1:
+            for channel, first in list(images.items()):
+                fill = np.full(
+                    (self.variants - 1, *first.shape[1:]), CHANNEL_FORMATS[channel][2], first.dtype
+                )
+                images[variants_name(channel)] = np.stack(
+                    [np.stack([o[channel] for o in renders]) if renders else fill for renders in variants]
+                )
+        return images
 
     def close(self) -> None:
         self.gantry.close()
@@ -205,8 +247,14 @@ def _versions() -> dict[str, str]:
     return versions
 
 
+def sees_distractor(job: _Job, scene: Scene) -> np.ndarray:
+    """(N,) bool per grid position: whether its view meets one of the scene's distractors."""
+    return distractors_in_view(scene, job.config.grid.positions_mm(), job.config.aspect)
+
+
 def scan_metadata(job: _Job, scene: Scene) -> dict:
-    """The store's record of how it was made: layout, scene, camera, render settings, versions."""
+    """The store's record of how it was made: layout, scene, camera, render settings, versions
+    (and, for a bed with distractors, their regions, the variant count and seed)."""
     camera = CameraRenderer(scene)  # creates no GL context until it renders
     intrinsics = {}
     for channel, (height, width) in job.config.channel_sizes().items():
@@ -240,6 +288,22 @@ def scan_metadata(job: _Job, scene: Scene) -> dict:
             "positions": "joint positions set directly (no dynamics, no soft-limit clip), also beyond 750 mm",
         },
         "versions": _versions(),
+    } | _distractor_metadata(job, scene)
+
+
+def _distractor_metadata(job: _Job, scene: Scene) -> dict:
+    entries = scene.metadata.get("distractors", [])
+    if not entries:
+        return {}  # as stores before distractors
+    record = [{key: entry[key] for key in ("kind", "region_mm", "reach_mm")} for entry in entries]
+    return {
+        "distractors": {
+            "variants": job.config.variants,
+            "seed": job.config.variant_seed,
+            "views": int(sees_distractor(job, scene).sum()),
+            "entries": record,
+            "variant": "draw k of this seed's stream (lettuce_mj.sim.distractor_draws); 0 is in the channel",
+        }
     }
 
 
@@ -268,7 +332,7 @@ def _short(value: object, width: int = 40) -> str:
     return text if len(text) <= width else text[: width - 3] + "..."
 
 
-def _prepare(output: Path, job: _Job, attrs: dict, resume: bool, overwrite: bool) -> Dataset:
+def _prepare(output: Path, job: _Job, scene: Scene, attrs: dict, resume: bool, overwrite: bool) -> Dataset:
     """Create the store, or reopen it for resume; refuse to touch anything else."""
     config = job.config
     if output.exists() and not output.is_dir():
@@ -278,10 +342,10 @@ def _prepare(output: Path, job: _Job, attrs: dict, resume: bool, overwrite: bool
             dataset = open_dataset(output, require_complete=False, writable=True)
             expected = store_attributes(config.grid, config.channel_sizes(), attrs, config.resolved_chunk_len)
             for key in _IDENTITY_KEYS:
-                if dataset.metadata.get(key) != expected[key]:
+                if dataset.metadata.get(key) != expected.get(key):
                     raise ScanError(
                         f"{output} holds a scan with other {key} settings than this one "
-                        f"({_differences(dataset.metadata.get(key), expected[key], key)}); resume with "
+                        f"({_differences(dataset.metadata.get(key), expected.get(key), key)}); resume with "
                         "the same layout and options, or pass --overwrite to replace it"
                     )
             for partial in output.rglob("*.partial"):  # left by a writer killed mid-rename
@@ -297,7 +361,16 @@ def _prepare(output: Path, job: _Job, attrs: dict, resume: bool, overwrite: bool
             metadata = open_scan_root(output)  # a store killed while its arrays were created still counts
         except DatasetError as error:
             raise ScanError(f"refusing to overwrite {output}: it is not a scan store ({error})") from error
-        own = {"zarr.json", POSITIONS, DONE, *COORDINATES, *metadata.get("channels", {})}
+        channels = metadata.get("channels", {})
+        own = {
+            "zarr.json",
+            POSITIONS,
+            DONE,
+            SEES_DISTRACTOR,
+            *COORDINATES,
+            *channels,
+            *map(variants_name, channels),
+        }
         foreign = sorted(entry.name for entry in output.iterdir() if entry.name not in own)
         if foreign:
             raise ScanError(
@@ -305,7 +378,8 @@ def _prepare(output: Path, job: _Job, attrs: dict, resume: bool, overwrite: bool
                 f"({', '.join(foreign[:5])}); move them out first"
             )
         shutil.rmtree(output)
-    return create_dataset(output, config.grid, config.channel_sizes(), attrs, config.resolved_chunk_len)
+    sees = np.asarray(sees_distractor(job, scene)) if "distractors" in attrs else None
+    return create_dataset(output, config.grid, config.channel_sizes(), attrs, config.resolved_chunk_len, sees)
 
 
 def scan(
@@ -336,7 +410,7 @@ def scan(
     job = _Job(source, config)
     scene = source.build(config.camera_height_m)  # fails here, before any file is touched
     with exclusive_lock(output, "scan store"):
-        dataset = _prepare(output, job, scan_metadata(job, scene), resume, overwrite)
+        dataset = _prepare(output, job, scene, scan_metadata(job, scene), resume, overwrite)
         _render_missing_chunks(dataset, job, workers, ray_address, use_ray, progress)
     return open_dataset(output)
 

@@ -13,6 +13,9 @@ a 2-core CPU), so a move's cost grows with its length / ``spacing_mm``; in physi
 stepping adds about 0.5 ms per simulated 0.1 s. Software rendering pays for every
 triangle it is sent, so before each sample the objects whose bounding sphere cannot
 reach the view are hidden (``GantryConfig.cull``); the pixels are those of the full scene.
+A scene with distractors (a noisy TV, wind, a flickering light) has them redrawn before every
+sample from a stream seeded by ``distractor_seed`` (lettuce_mj.sim.distractor_draws); the
+stream is the gantry's state (:meth:`Gantry.state_dict`), so a run checkpoints it.
 """
 
 from __future__ import annotations
@@ -24,6 +27,7 @@ import numpy as np
 
 from lettuce_mj.sim._gl import import_mujoco
 from lettuce_mj.sim.camera import CameraRenderer
+from lettuce_mj.sim.distractor_draws import DistractorDraws, footprint_half_mm
 from lettuce_mj.sim.sampling import GantryConfig, MoveSamples
 from lettuce_mj.sim.scene import Scene, z_travel_mm
 from lettuce_mj.sim.workspace import WORKSPACE_MM, check_target, kinematic_path, parse_target
@@ -47,10 +51,9 @@ class ViewCuller:
         self._model = model
         self._geoms = np.flatnonzero(scene.object_of_geom >= 0)
         self._groups = model.geom_group[self._geoms].copy()
-        self._xy_mm = data.geom_xpos[self._geoms, :2] * 1000.0  # objects are static
-        fovy = np.radians(model.cam_fovy[scene.camera_id])
-        half_height_mm = scene.camera_height_m * 1000.0 * np.tan(fovy / 2)
-        half_view_mm = np.array([half_height_mm * aspect, half_height_mm])
+        # objects are static (wind moves plants by less than the margin)
+        self._xy_mm = data.geom_xpos[self._geoms, :2] * 1000.0
+        half_view_mm = footprint_half_mm(scene, aspect)
         self._reach_mm = half_view_mm + model.geom_rbound[self._geoms, None] * 1000.0 + self.MARGIN_MM
 
     @contextmanager
@@ -68,12 +71,13 @@ class Gantry:
 
     workspace_mm = WORKSPACE_MM
 
-    def __init__(self, scene: Scene, config: GantryConfig | None = None) -> None:
+    def __init__(self, scene: Scene, config: GantryConfig | None = None, distractor_seed: int = 0) -> None:
         self.scene = scene
         self.config = config or GantryConfig()
         self.model = scene.model
         self.data = mujoco.MjData(self.model)
         self.camera = CameraRenderer(scene)
+        self.distractors = DistractorDraws(scene, distractor_seed)
         self._culler: ViewCuller | None = None
         joint = mujoco.mjtObj.mjOBJ_JOINT
         actuator = mujoco.mjtObj.mjOBJ_ACTUATOR
@@ -199,7 +203,8 @@ class Gantry:
         """One sample at the current state: position, time and the configured channels."""
         position_mm = self.position()
         observation = {"position_mm": position_mm, "time_s": self.time_s}
-        with self._culler.only_near(position_mm) if self._culler else nullcontext():
+        culled = self._culler.only_near(position_mm) if self._culler else nullcontext()
+        with culled, self.distractors.drawn(self.data):
             observation |= self._render_channels()
         return observation
 
@@ -226,6 +231,14 @@ class Gantry:
             clipped=clipped,
             images=images,
         )
+
+    def state_dict(self) -> dict:
+        """What a checkpoint needs beyond the position to continue identically: the
+        distractors' stream."""
+        return {"distractors": self.distractors.state_dict()}
+
+    def load_state_dict(self, state: dict) -> None:
+        self.distractors.load_state_dict(state["distractors"])
 
     def world_scene(self) -> Scene:
         """The scene this gantry renders, for recordings (lettuce_mj.viewing.recording.SceneLogger)."""
