@@ -22,6 +22,7 @@ from agent.config_checks import check_choice as _check_choice
 from agent.config_checks import check_range as _check_range
 from agent.learner.config import GoalsConfig, InterestConfig, LoopConfig, MemoryConfig, ModalityConfig
 from agent.networks.config import CAEConfig, ModelsConfig
+from agent.runs.world_config import WorldConfig
 
 CONFIG_DIR = Path(__file__).resolve().parents[1] / "configs"
 
@@ -95,6 +96,7 @@ class RunConfig:
     memory: MemoryConfig = field(default_factory=MemoryConfig)
     loop: LoopConfig = field(default_factory=LoopConfig)
     modality: ModalityConfig = field(default_factory=ModalityConfig)
+    world: WorldConfig = field(default_factory=WorldConfig)
 
     def __post_init__(self) -> None:
         _check_range("run", "seed", self.seed, 0)

@@ -16,7 +16,7 @@ import time
 from collections.abc import Sequence
 from contextlib import AbstractContextManager, nullcontext
 from pathlib import Path
-from typing import Protocol
+from typing import Protocol, runtime_checkable
 
 import numpy as np
 import torch
@@ -59,6 +59,16 @@ class Recorder(Protocol):
     def __call__(
         self, out_dir: Path, sim: Simulator, cae: CAE
     ) -> AbstractContextManager[IterationObserver]: ...
+
+
+@runtime_checkable
+class StatefulSimulator(Protocol):
+    """A simulator with a state of its own beyond its position (the streams a world's
+    distractors are drawn from): the checkpoint holds it, so a resume draws on as before."""
+
+    def state_dict(self) -> dict: ...
+
+    def load_state_dict(self, state: dict) -> None: ...
 
 
 CHECKPOINT_FORMAT = "lettuce-agent-run"
@@ -215,6 +225,8 @@ def _resume_run(out_dir: Path, progress: bool, recorder: Recorder | None, inputs
         if saved is not None:
             _restore(state, saved, checkpoint)
             sim.render_at(*saved["position_mm"])  # put the camera back where the run left it
+            if isinstance(sim, StatefulSimulator) and saved.get("simulator") is not None:
+                sim.load_state_dict(saved["simulator"])  # after that render: the draws go on as before
         return _continue(config, out_dir, sim, cae, targets, state, origin, progress, recorder)
     finally:
         sim.close()
@@ -286,6 +298,7 @@ def save_checkpoint(out_dir: Path, config: RunConfig, state: LoopState, sim: Sim
             "config": to_dict(config),
             "state": state.state_dict(),
             "position_mm": sim.position().tolist(),
+            "simulator": sim.state_dict() if isinstance(sim, StatefulSimulator) else None,
         },
     )
 

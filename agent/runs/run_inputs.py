@@ -1,7 +1,9 @@
 """Build what a run needs from its config: the simulator, the image set and the CAE (cached).
 
 The agent's door to ``lettuce_mj``'s simulators, imported lazily here so that the learner's
-modules load without MuJoCo.
+modules load without MuJoCo. The run's ``[world]`` (agent.runs.world_config) is applied here:
+its distractor joins the bed's layout, the simulators redraw it from a stream seeded by the
+run's seed, and :func:`contaminated` says which camera positions see it.
 """
 
 from __future__ import annotations
@@ -23,18 +25,34 @@ from agent.networks.cae_train import CAETrainConfig, train_cae
 from agent.runs.config import RunConfig, SimulatorConfig
 from agent.runs.data import ImageSet, grid_points, load_images, render_grid, save_images
 from agent.runs.first_use import announce, cae_training_seconds, rendering_seconds
+from agent.runs.world_config import WorldConfig
 from lettuce_mj.files import arrays_sha256, exclusive_lock
 
 if TYPE_CHECKING:
+    from lettuce_mj.beds.layout import Layout
     from lettuce_mj.sim.scene import Scene
 
+NO_WORLD = WorldConfig()
+IMAGE_SET_SEED = 0  # a world's image set is rendered with this stream, whatever the run's seed
 
-def _replay(config: SimulatorConfig, progress: bool, channels: tuple[str, ...]) -> Simulator:
-    return replay_simulator(replay_dataset(config, progress, channels), config, channels)
+
+def _replay(
+    config: SimulatorConfig, progress: bool, channels: tuple[str, ...], world: WorldConfig, seed: int
+) -> Simulator:
+    if config.dataset and world.active:
+        raise ValueError(
+            f"world.distractor = {world.distractor!r} is added to the bed the run scans; "
+            f"simulator.dataset = {config.dataset!r} is replayed as recorded: leave simulator.dataset "
+            "empty, or give a store scanned from a layout with the distractor and world.distractor = 'none'"
+        )
+    return replay_simulator(replay_dataset(config, progress, channels, world), config, channels, seed)
 
 
-def replay_simulator(path: Path, config: SimulatorConfig, channels: tuple[str, ...]) -> Simulator:
-    """The replay of the grid recorded at ``path`` (a scan store or an image set file)."""
+def replay_simulator(
+    path: Path, config: SimulatorConfig, channels: tuple[str, ...], seed: int = 0
+) -> Simulator:
+    """The replay of the grid recorded at ``path`` (a scan store or an image set file); a store
+    scanned in variants draws them from a stream seeded by ``seed``."""
     from lettuce_mj.datasets.grid import GridImages
     from lettuce_mj.datasets.replay import ReplaySimulator
 
@@ -43,17 +61,21 @@ def replay_simulator(path: Path, config: SimulatorConfig, channels: tuple[str, .
         source: GridImages | Path = GridImages(images.positions_mm, images.channels())
     else:
         source = path
-    return ReplaySimulator(source, mode=config.mode, spacing_mm=config.spacing_mm, channels=channels)
+    return ReplaySimulator(
+        source, mode=config.mode, spacing_mm=config.spacing_mm, channels=channels, seed=seed
+    )
 
 
-def _live(config: SimulatorConfig, progress: bool, channels: tuple[str, ...]) -> Simulator:
+def _live(
+    config: SimulatorConfig, progress: bool, channels: tuple[str, ...], world: WorldConfig, seed: int
+) -> Simulator:
     from lettuce_mj.sim.gantry import Gantry, GantryConfig
 
     gantry = GantryConfig(mode=config.mode, spacing_mm=config.spacing_mm, channels=channels)
-    return Gantry(_scene(config.layout), gantry)
+    return Gantry(_scene(config.layout, world), gantry, distractor_seed=seed)
 
 
-SIMULATORS: dict[str, Callable[[SimulatorConfig, bool, tuple[str, ...]], Simulator]] = {
+SIMULATORS: dict[str, Callable[[SimulatorConfig, bool, tuple[str, ...], WorldConfig, int], Simulator]] = {
     "replay": _replay,
     "live": _live,
 }
@@ -61,23 +83,38 @@ SIMULATORS: dict[str, Callable[[SimulatorConfig, bool, tuple[str, ...]], Simulat
 
 
 def make_simulator(
-    config: SimulatorConfig, progress: bool = True, channels: tuple[str, ...] = ("gray",)
+    config: SimulatorConfig,
+    progress: bool = True,
+    channels: tuple[str, ...] = ("gray",),
+    world: WorldConfig = NO_WORLD,
+    seed: int = 0,
 ) -> Simulator:
     """The simulator ``simulator.kind`` names: the live MuJoCo gantry over the configured bed,
     or the replay of a recorded grid (by default the bed's cached scan, made on first use);
-    its samples carry ``channels`` (``modality.channels``: gray, and depth when it is used)."""
-    return SIMULATORS[config.kind](config, progress, channels)
+    its samples carry ``channels`` (``modality.channels``: gray, and depth when it is used).
+    ``world``'s distractor joins the bed, redrawn from a stream seeded by ``seed``."""
+    return SIMULATORS[config.kind](config, progress, channels, world, seed)
+
+
+def run_simulator(config: RunConfig, progress: bool = True) -> Simulator:
+    """The simulator of a run: its bed, channels, world and seed."""
+    return make_simulator(config.simulator, progress, config.modality.channels, config.world, config.seed)
 
 
 def replay_dataset(
-    config: SimulatorConfig, progress: bool = True, channels: tuple[str, ...] = ("gray",)
+    config: SimulatorConfig,
+    progress: bool = True,
+    channels: tuple[str, ...] = ("gray",),
+    world: WorldConfig = NO_WORLD,
 ) -> Path:
     """The replayed grid: ``simulator.dataset``, or the cached scan of the bed (made on first use).
 
     The cached scan covers 0..785 mm every ``scan_spacing_mm`` (the paper's recorded grid at
     5 mm) and is keyed by the compiled scene's fingerprint and, beyond gray, its ``channels``
-    (``...-scan5mm-gray-depth.zarr``); an interrupted scan resumes, one killed while its store
-    was created is made again, and while another process is making it, this one waits for it.
+    (``...-scan5mm-gray-depth.zarr``) and ``world`` (its distractor joins the bed, scanned in
+    ``world.variants`` variants where a view meets it); an interrupted scan resumes, one killed
+    while its store was created is made again, and while another process is making it, this
+    one waits for it.
     """
     if config.dataset:
         return Path(config.dataset)
@@ -86,10 +123,14 @@ def replay_dataset(
     from lettuce_mj.datasets.scan import ScanConfig, SceneSource, scan
     from lettuce_mj.files import LockedError
 
-    path = cache_dir() / "scans" / f"{_scan_key(config)}{_channels_key(channels)}.zarr"
+    path = cache_dir() / "scans" / f"{_scan_key(config, world)}{_channels_key(channels)}.zarr"
     path.parent.mkdir(parents=True, exist_ok=True)
     source = SceneSource.from_file(config.layout or None)
-    grid = ScanConfig(grid=Grid(spacing_mm=config.scan_spacing_mm), channels=channels)
+    if world.active:
+        source = SceneSource(world_layout(config.layout, world).to_dict(), source.path)
+    grid = ScanConfig(
+        grid=Grid(spacing_mm=config.scan_spacing_mm), channels=channels, variants=world.variants
+    )
     announced = False
     while True:
         try:
@@ -98,7 +139,7 @@ def replay_dataset(
         except ValueError:
             pass  # not there yet, unfinished, or half-created
         if not announced:
-            _announce_scan(config, grid.grid.positions_mm(), channels, path)
+            _announce_scan(config, world, grid.grid.positions_mm(), channels, path)
             announced = True
         try:
             resumable = _opens(path)
@@ -117,11 +158,11 @@ def replay_dataset(
 
 
 def _announce_scan(
-    config: SimulatorConfig, positions: np.ndarray, channels: tuple[str, ...], path: Path
+    config: SimulatorConfig, world: WorldConfig, positions: np.ndarray, channels: tuple[str, ...], path: Path
 ) -> None:
     from lettuce_mj.sim.gantry import Gantry, GantryConfig
 
-    with Gantry(_scene(config.layout), GantryConfig(channels=channels)) as gantry:
+    with Gantry(_scene(config.layout, world), GantryConfig(channels=channels)) as gantry:
 
         def render(x: float, y: float) -> dict:
             gantry.place(np.array([x, y]))
@@ -153,32 +194,71 @@ def _channels_key(channels: tuple[str, ...]) -> str:
     return "" if tuple(channels) == ("gray",) else "-" + "-".join(channels)
 
 
-def _scan_key(config: SimulatorConfig) -> str:
-    return f"scene-{_scene(config.layout).fingerprint()}-scan{config.scan_spacing_mm:g}mm"
+def _scan_key(config: SimulatorConfig, world: WorldConfig = NO_WORLD) -> str:
+    """The compiled scene's hash, the spacing and, for a world, its distractor and variants
+    (wind leaves the compiled model as it is: it moves plants at each sample)."""
+    variants = f"-k{world.variants}" if world.active else ""
+    return f"{scene_key(config, world)}-scan{config.scan_spacing_mm:g}mm{variants}"
 
 
-def _scene(layout: str) -> Scene:
-    """The compiled scene of ``layout`` (empty: the default bed), compiled once per process
-    and layout file version: a run start asks for it up to three times (simulator, scan key,
-    grid key)."""
+def world_layout(layout: str, world: WorldConfig) -> Layout:
+    """The layout of ``layout`` (empty: the default bed) with ``world``'s distractor added."""
+    from dataclasses import replace
+
+    from lettuce_mj.beds.bed import DEFAULT_BED
+    from lettuce_mj.beds.layout import Distractor, load_layout, validate
+    from lettuce_mj.resources import asset_path
+    from lettuce_mj.sim.workspace import WORKSPACE_MM
+
+    bed = load_layout(layout or asset_path(DEFAULT_BED))
+    if not world.active:
+        return bed
+    x0, y0, x1, y1 = region = world.region_mm(WORKSPACE_MM)
+    if not (bed.bed.contains(x0, y0) and bed.bed.contains(x1, y1)):
+        raise ValueError(
+            f"world.center_x_mm, world.center_y_mm = ({world.center_x_mm:g}, {world.center_y_mm:g}) with "
+            f"world.dose = {world.dose:g} put the distractor's square [{x0:g}, {y0:g}, {x1:g}, {y1:g}] mm "
+            f"outside the bed (centre {bed.bed.center_mm}, size {bed.bed.size_mm} mm); move the centre "
+            "or lower the dose"
+        )
+    return validate(replace(bed, distractors=(*bed.distractors, Distractor(world.distractor, region))))
+
+
+def contaminated(config: RunConfig, positions_mm: np.ndarray) -> np.ndarray:
+    """(N,) bool: whether the camera at each (x, y) mm sees what the run's distractors change
+    (the noisy TV's square; wind's square and the plants it moves; flicker's lit circle and
+    the light it spills over the soil around): the positions of goals and test images whose
+    pixels no model can learn."""
+    from lettuce_mj.sim.distractor_draws import distractors_in_view
+
+    return distractors_in_view(_scene(config.simulator.layout, config.world), positions_mm)
+
+
+def _scene(layout: str, world: WorldConfig = NO_WORLD) -> Scene:
+    """The compiled scene of ``layout`` (empty: the default bed) in ``world``, compiled once
+    per process and layout file version: a run start asks for it up to three times
+    (simulator, scan key, grid key)."""
     stamp = Path(layout).stat().st_mtime_ns if layout and Path(layout).is_file() else None
-    return _compiled_scene(layout, stamp)
+    return _compiled_scene(layout, stamp, world)
 
 
 @functools.lru_cache(maxsize=2)
-def _compiled_scene(layout: str, stamp: int | None) -> Scene:
-    from lettuce_mj.beds.bed import load_scene
+def _compiled_scene(layout: str, stamp: int | None, world: WorldConfig) -> Scene:
+    from lettuce_mj.beds.bed import build_scene, load_scene
 
-    return load_scene(layout or None)
+    if not world.active:
+        return load_scene(layout or None)
+    return build_scene(world_layout(layout, world))
 
 
-def scene_key(config: SimulatorConfig) -> str:
-    """A short name of the live scene for cache file names: the compiled model's hash.
+def scene_key(config: SimulatorConfig, world: WorldConfig = NO_WORLD) -> str:
+    """A short name of the live scene for cache file names: the compiled model's hash, and
+    the world's distractor.
 
     Hashing the compiled model (not the layout file) also renews caches when the plant
     generator, the gantry model or the camera change.
     """
-    return f"scene-{_scene(config.layout).fingerprint()}"
+    return f"scene-{_scene(config.layout, world).fingerprint()}{world.key()}"
 
 
 def image_set_path(config: RunConfig, progress: bool = True) -> Path:
@@ -188,8 +268,9 @@ def image_set_path(config: RunConfig, progress: bool = True) -> Path:
     if config.data.images:
         return Path(config.data.images)
     if config.simulator.kind == "replay":
-        return replay_dataset(config.simulator, progress, channels)
-    name = f"{scene_key(config.simulator)}-{config.data.grid_spacing_mm:g}mm{_channels_key(channels)}.npz"
+        return replay_dataset(config.simulator, progress, channels, config.world)
+    scene = scene_key(config.simulator, config.world)
+    name = f"{scene}-{config.data.grid_spacing_mm:g}mm{_channels_key(channels)}.npz"
     return cache_dir() / "grids" / name
 
 
@@ -199,20 +280,33 @@ def load_image_set(path: Path, channels: tuple[str, ...]) -> ImageSet:
 
 
 def image_set(config: RunConfig, sim: Simulator | None, progress: bool = True) -> ImageSet:
-    """The configured image set, the replayed scan, or a grid rendered from ``sim`` once and cached."""
+    """The configured image set, the replayed scan, or a grid rendered from ``sim`` once and cached.
+
+    A world's grid is rendered by a simulator of its own, its distractors drawn from the
+    stream of :data:`IMAGE_SET_SEED`: the cached set is the one any run's seed would render,
+    and the run's stream is left where it was."""
     path = image_set_path(config, progress)
     if path.exists() or config.data.images or config.simulator.kind == "replay":
         return load_image_set(path, config.modality.channels)
     if sim is None:
         raise ValueError("no image set given (data.images) and no simulator to render one")
-    points = grid_points(sim.workspace_mm, config.data.grid_spacing_mm)
-    announce(
-        f"rendering the image set ({len(points)} images every {config.data.grid_spacing_mm:g} mm, "
-        f"cached in {path})",
-        rendering_seconds(sim.render_at, points),
-        "skip it with an image set of your own (data.images, e.g. --images SET.npz)",
-    )
-    images = render_grid(sim, config.data.grid_spacing_mm, progress)
+    own = config.world.active
+    if own:
+        sim = make_simulator(
+            config.simulator, progress, config.modality.channels, config.world, IMAGE_SET_SEED
+        )
+    try:
+        points = grid_points(sim.workspace_mm, config.data.grid_spacing_mm)
+        announce(
+            f"rendering the image set ({len(points)} images every {config.data.grid_spacing_mm:g} mm, "
+            f"cached in {path})",
+            rendering_seconds(sim.render_at, points),
+            "skip it with an image set of your own (data.images, e.g. --images SET.npz)",
+        )
+        images = render_grid(sim, config.data.grid_spacing_mm, progress)
+    finally:
+        if own:
+            sim.close()
     save_images(path, images)
     return images
 

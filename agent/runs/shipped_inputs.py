@@ -23,10 +23,10 @@ from agent.runs.run_inputs import (
     image_set,
     image_set_path,
     load_image_set,
-    make_simulator,
     modality_caes,
     replay_dataset,
     replay_simulator,
+    run_simulator,
 )
 from lettuce_mj.files import atomic_write_bytes
 
@@ -35,7 +35,7 @@ class LocalInputs:
     """A run's inputs from this machine's files and caches (made on first use)."""
 
     def simulator(self, config: RunConfig, progress: bool) -> Simulator:
-        return make_simulator(config.simulator, progress, channels=config.modality.channels)
+        return run_simulator(config, progress)
 
     def images(self, config: RunConfig, sim: Simulator, progress: bool) -> ImageSet:
         return image_set(config, sim, progress)
@@ -86,8 +86,8 @@ class ShippedInputs:
     def simulator(self, config: RunConfig, progress: bool) -> Simulator:
         channels = config.modality.channels
         if self.replay_file is None:
-            return make_simulator(config.simulator, progress, channels=channels)
-        return replay_simulator(self.replay_file.local_path, config.simulator, channels)
+            return run_simulator(config, progress)
+        return replay_simulator(self.replay_file.local_path, config.simulator, channels, config.seed)
 
     def images(self, config: RunConfig, sim: Simulator, progress: bool) -> ImageSet:
         return load_image_set(self.image_file.local_path, config.modality.channels)
@@ -105,7 +105,9 @@ def gather_inputs(config: RunConfig) -> ShippedInputs:
     channels = config.modality.channels
     images_path = image_set_path(config, progress=False)
     replay_path = (
-        replay_dataset(config.simulator, False, channels) if config.simulator.kind == "replay" else None
+        replay_dataset(config.simulator, False, channels, config.world)
+        if config.simulator.kind == "replay"
+        else None
     )
     replay = None if replay_path is None else ShippedFile.read(replay_path)
     images = replay if replay is not None and replay_path == images_path else ShippedFile.read(images_path)

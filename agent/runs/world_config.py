@@ -1,0 +1,66 @@
+"""The ``[world]`` section: a distractor the run adds to its bed, a part that no model can learn.
+
+The distractor covers a square of ``dose`` times the reachable workspace's area around
+(``center_x_mm``, ``center_y_mm``) and is redrawn before every camera sample: a noisy TV's
+tiles, wind in the plants standing there, or a flickering light (lettuce_mj's layouts,
+docs/layouts.md). agent.runs.run_inputs adds it to the run's bed, refusing a square that
+leaves the bed, and says which camera positions see it (``contaminated``).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from agent.config_checks import check_choice, check_range
+
+DISTRACTORS = ("none", "noisy-tv", "wind", "flicker")
+MAX_CENTER_MM = 100_000.0  # the largest bed a layout may have
+MAX_VARIANTS = 64  # a scan's limit (lettuce_mj.datasets.scan.MAX_VARIANTS)
+
+
+@dataclass(frozen=True)
+class WorldConfig:
+    """A distractor in the run's bed (none by default: the paper's bed)."""
+
+    distractor: str = "none"
+    """``none``, ``noisy-tv`` (tiles whose colours are redrawn every sample), ``wind`` (the
+    plants in the square shift and turn a little every sample) or ``flicker`` (a light over
+    the square whose intensity is drawn every sample)."""
+    dose: float = 0.1
+    """The square's area as a fraction of the reachable workspace's, in (0, 1]."""
+    center_x_mm: float = 375.0
+    """The square's centre on x, mm (it must stay on the bed)."""
+    center_y_mm: float = 375.0
+    """The square's centre on y, mm."""
+    variants: int = 8
+    """Replay: renders (K) of each recorded position whose view meets the distractor; a
+    sample there gets one of the K, drawn from a stream seeded by the run's seed."""
+
+    def __post_init__(self) -> None:
+        check_choice("world", "distractor", self.distractor, DISTRACTORS)
+        if not (math.isfinite(self.dose) and 0 < self.dose <= 1):
+            raise ValueError(
+                f"world.dose = {self.dose!r} is out of range; it must be in (0, 1], the fraction of "
+                "the workspace's area the distractor covers"
+            )
+        check_range("world", "center_x_mm", self.center_x_mm, -MAX_CENTER_MM, MAX_CENTER_MM)
+        check_range("world", "center_y_mm", self.center_y_mm, -MAX_CENTER_MM, MAX_CENTER_MM)
+        check_range("world", "variants", self.variants, 1, MAX_VARIANTS)
+
+    @property
+    def active(self) -> bool:
+        return self.distractor != "none"
+
+    def region_mm(self, workspace_mm: tuple[float, float]) -> tuple[float, float, float, float]:
+        """The square (x0, y0, x1, y1) in mm, for a workspace spanning ``workspace_mm`` on x and y."""
+        low, high = workspace_mm
+        half = math.sqrt(self.dose) * (high - low) / 2
+        cx, cy = self.center_x_mm, self.center_y_mm
+        return cx - half, cy - half, cx + half, cy + half
+
+    def key(self) -> str:
+        """A short name for cache files: empty without a distractor."""
+        if not self.active:
+            return ""
+        return f"-{self.distractor}-dose{self.dose:g}-at{self.center_x_mm:g}x{self.center_y_mm:g}"
