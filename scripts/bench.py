@@ -14,6 +14,7 @@ import platform
 
 import bench_agent
 import bench_datasets
+import bench_distractors
 import bench_fit
 import bench_gantry
 import bench_grbl
@@ -33,6 +34,7 @@ SECTIONS = {
     "sweep": bench_sweep,
     "grbl": bench_grbl,
     "options": bench_options,
+    "distractors": bench_distractors,
 }
 
 

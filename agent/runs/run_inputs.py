@@ -160,18 +160,22 @@ def replay_dataset(
 def _announce_scan(
     config: SimulatorConfig, world: WorldConfig, positions: np.ndarray, channels: tuple[str, ...], path: Path
 ) -> None:
+    from lettuce_mj.sim.distractor_draws import distractors_in_view
     from lettuce_mj.sim.gantry import Gantry, GantryConfig
 
-    with Gantry(_scene(config.layout, world), GantryConfig(channels=channels)) as gantry:
+    scene = _scene(config.layout, world)
+    variants = (world.variants - 1) * int(distractors_in_view(scene, positions).sum()) if world.active else 0
+    with Gantry(scene, GantryConfig(channels=channels)) as gantry:
 
         def render(x: float, y: float) -> dict:
             gantry.place(np.array([x, y]))
             return gantry.observe()
 
-        seconds = rendering_seconds(render, positions, os.cpu_count() or 1)
+        seconds = rendering_seconds(render, positions, os.cpu_count() or 1) * (1 + variants / len(positions))
+    extra = f" and {variants} variants of the views that see its {world.distractor}" if variants else ""
     announce(
-        f"scanning the bed for the replay ({len(positions)} images every {config.scan_spacing_mm:g} mm, "
-        f"cached in {path})",
+        f"scanning the bed for the replay ({len(positions)} images every {config.scan_spacing_mm:g} mm"
+        f"{extra}, cached in {path})",
         seconds,
         "skip it with a scan of your own (simulator.dataset, e.g. --set simulator.dataset=STORE.zarr), "
         "a coarser one (simulator.scan_spacing_mm) or live rendering (simulator.kind = 'live')",
