@@ -203,14 +203,14 @@ def record_run_dir(
 
     from agent.runs.config import load_config
     from agent.runs.run import online_cae_of
-    from agent.runs.run_inputs import image_set, make_simulator, modality_caes
+    from agent.runs.run_inputs import image_set, modality_caes, run_simulator
 
     run_dir = Path(run_dir)
     check_run_dir(run_dir)
     config = load_config(run_dir / run_files.CONFIG)
     setup = load_npz(run_dir / run_files.SETUP, RUN_FILE_REMEDY)
     arrays = load_npz(run_dir / run_files.METRICS, RUN_FILE_REMEDY)
-    sim = make_simulator(config.simulator, channels=config.modality.channels)
+    sim = run_simulator(config)  # its world too
     first = config.modality.names[0]  # its decoding is shown
     try:
         if config.cae.online:  # decoded as the run's CAE ended

@@ -97,7 +97,7 @@ def make_simulator(
 
 
 def run_simulator(config: RunConfig, progress: bool = True) -> Simulator:
-    """The simulator of a run: its bed, channels, world and seed."""
+    """The simulator of a run: its bed, channels, world and seed (what a run's inputs make)."""
     return make_simulator(config.simulator, progress, config.modality.channels, config.world, config.seed)
 
 

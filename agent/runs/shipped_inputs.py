@@ -23,10 +23,10 @@ from agent.runs.run_inputs import (
     image_set,
     image_set_path,
     load_image_set,
+    make_simulator,
     modality_caes,
     replay_dataset,
     replay_simulator,
-    run_simulator,
 )
 from lettuce_mj.files import atomic_write_bytes
 
@@ -35,7 +35,7 @@ class LocalInputs:
     """A run's inputs from this machine's files and caches (made on first use)."""
 
     def simulator(self, config: RunConfig, progress: bool) -> Simulator:
-        return run_simulator(config, progress)
+        return make_simulator(config.simulator, progress, config.modality.channels, config.world, config.seed)
 
     def images(self, config: RunConfig, sim: Simulator, progress: bool) -> ImageSet:
         return image_set(config, sim, progress)
@@ -86,7 +86,7 @@ class ShippedInputs:
     def simulator(self, config: RunConfig, progress: bool) -> Simulator:
         channels = config.modality.channels
         if self.replay_file is None:
-            return run_simulator(config, progress)
+            return make_simulator(config.simulator, progress, channels, config.world, config.seed)
         return replay_simulator(self.replay_file.local_path, config.simulator, channels, config.seed)
 
     def images(self, config: RunConfig, sim: Simulator, progress: bool) -> ImageSet:

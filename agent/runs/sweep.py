@@ -210,7 +210,7 @@ def load_sweep_record(out_dir: Path) -> SweepSpec:
 
 def prepare_shared_inputs(runs: list[PlannedRun]) -> None:
     """Render the image sets and train the CAEs once, here, so parallel runs only read caches."""
-    from agent.runs.run_inputs import image_set, make_simulator, modality_caes
+    from agent.runs.run_inputs import image_set, modality_caes, run_simulator
 
     seen = set()
     for run in runs:
@@ -219,7 +219,7 @@ def prepare_shared_inputs(runs: list[PlannedRun]) -> None:
             continue
         seen.add(key)
         configure_torch(run.config)  # the runs' thread count: more threads only contend on a busy CPU
-        sim = make_simulator(run.config.simulator, channels=run.config.modality.channels)
+        sim = run_simulator(run.config, progress=True)
         try:
             modality_caes(run.config, image_set(run.config, sim, progress=True), progress=True)
         finally:
