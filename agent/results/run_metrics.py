@@ -13,17 +13,16 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from agent.learner.goals import GOAL_LEARNABLE, GOAL_UNREACHABLE
+from agent.learner.goals import GOAL_DISTRACTED, GOAL_GROWN, GOAL_LEARNABLE, GOAL_UNREACHABLE
 from agent.learner.metrics import mean_predictor_mse, r_squared
 from agent.learner.motor import MotorSpace
 from agent.results.recovery import recovery_times
 
 Record = dict[str, np.ndarray]
 LAST_SHARE = 0.2
-GOAL_DISTRACTOR, GOAL_GROWN = 1, 3  # in a distractor region; changed by growth
 GOAL_CLASS_NAMES = {
     GOAL_LEARNABLE: "learnable",
-    GOAL_DISTRACTOR: "distractor",
+    GOAL_DISTRACTED: "distractor",
     GOAL_UNREACHABLE: "unreachable",
     GOAL_GROWN: "grown",
 }

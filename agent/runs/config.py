@@ -23,6 +23,7 @@ from agent.config_checks import check_range as _check_range
 from agent.learner.config import GoalsConfig, InterestConfig, LoopConfig, MemoryConfig, ModalityConfig
 from agent.learner.growth_config import GrowthConfig
 from agent.networks.config import CAEConfig, ModelsConfig
+from agent.runs.world_config import WorldConfig
 from lettuce_mj.gantry_driver.config import Calibration, DriverConfig, parse_crop
 
 CONFIG_DIR = Path(__file__).resolve().parents[1] / "configs"
@@ -165,6 +166,7 @@ class RunConfig:
     loop: LoopConfig = field(default_factory=LoopConfig)
     modality: ModalityConfig = field(default_factory=ModalityConfig)
     growth: GrowthConfig = field(default_factory=GrowthConfig)
+    world: WorldConfig = field(default_factory=WorldConfig)
 
     def __post_init__(self) -> None:
         _check_range("run", "seed", self.seed, 0)
@@ -198,6 +200,11 @@ class RunConfig:
             raise ValueError(
                 f"cae.online and cae.start = 'random' apply to the gray CAE; modality.use = "
                 f"{self.modality.use!r}: set modality.use = 'gray' or leave the CAE pretrained and frozen"
+            )
+        if self.growth.at and self.world.active:
+            raise ValueError(
+                f"growth.at with world.distractor = {self.world.distractor!r}: one change of the bed at a "
+                "time; leave growth.at empty or set world.distractor = 'none'"
             )
         if self.growth.at and self.simulator.kind == "grbl":
             raise ValueError(

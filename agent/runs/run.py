@@ -16,7 +16,7 @@ import time
 from collections.abc import Sequence
 from contextlib import AbstractContextManager, nullcontext
 from pathlib import Path
-from typing import Protocol
+from typing import Protocol, runtime_checkable
 
 import numpy as np
 import torch
@@ -33,7 +33,7 @@ from agent.checkpoint import (
 from agent.learner.budget import Budget
 from agent.learner.codes import code_columns
 from agent.learner.evaluation import Targets
-from agent.learner.goals import GOAL_UNREACHABLE, choose_goals
+from agent.learner.goals import GOAL_DISTRACTED, GOAL_LEARNABLE, GOAL_UNREACHABLE, choose_goals
 from agent.learner.loop import IterationObserver, Log, LoopState, new_state, run_iterations
 from agent.learner.lp_rules import rms_code_norm
 from agent.learner.motor import MotorSpace
@@ -50,7 +50,7 @@ from agent.runs.data import ImageSet
 from agent.runs.input_digests import check_inputs, record_inputs
 from agent.runs.modality_inputs import modality_codes, modality_setup
 from agent.runs.provenance import provenance
-from agent.runs.run_inputs import cae_preset
+from agent.runs.run_inputs import cae_preset, contaminated
 from agent.runs.shipped_inputs import LocalInputs, RunInputs
 from agent.runs.test_images import grid_spacing, test_positions, unreachable_goal_positions
 
@@ -62,6 +62,16 @@ class Recorder(Protocol):
     def __call__(
         self, out_dir: Path, sim: Simulator, cae: CAE
     ) -> AbstractContextManager[IterationObserver]: ...
+
+
+@runtime_checkable
+class StatefulSimulator(Protocol):
+    """A simulator with a state of its own beyond its position (the streams a world's
+    distractors are drawn from): the checkpoint holds it, so a resume draws on as before."""
+
+    def state_dict(self) -> dict: ...
+
+    def load_state_dict(self, state: dict) -> None: ...
 
 
 CHECKPOINT_FORMAT = "lettuce-agent-run"
@@ -247,6 +257,8 @@ def _resume_run(out_dir: Path, progress: bool, recorder: Recorder | None, inputs
         if saved is not None:
             _restore(state, saved, checkpoint)
             sim.render_at(*saved["position_mm"])  # put the camera back where the run left it
+            if isinstance(sim, StatefulSimulator) and saved.get("simulator") is not None:
+                sim.load_state_dict(saved["simulator"])  # after that render: the draws go on as before
         return _continue(config, out_dir, sim, cae, targets, state, origin, progress, recorder)
     finally:
         sim.close()
@@ -314,6 +326,10 @@ def _prepare(
     targets, saved = make_targets(
         config, images, cae, state.rngs["setup"], motor, more_caes, test_images, unreachable
     )
+    if config.world.active:  # what the distractor's view spoils no model can learn
+        seen = contaminated(config, saved["goal_position_mm"]) & (saved["goal_class"] == GOAL_LEARNABLE)
+        saved["goal_class"][seen] = GOAL_DISTRACTED
+        saved["test_learnable"] = ~contaminated(config, saved["test_position_mm"])
     state.interest.code_scale = rms_code_norm(targets.goal_codes, len(config.modality.names))
     test_gray = images.gray[saved["test_index"]] if test_images is None else test_images.gray
     part_inputs = PartInputs(cae, [cae, *more_caes], targets, saved["goal_gray"], test_gray, state.pairs)
@@ -330,6 +346,7 @@ def save_checkpoint(out_dir: Path, config: RunConfig, state: LoopState, sim: Sim
             "config": to_dict(config),
             "state": state.state_dict(),
             "position_mm": sim.position().tolist(),
+            "simulator": sim.state_dict() if isinstance(sim, StatefulSimulator) else None,
         },
     )
 

@@ -1,7 +1,9 @@
 """Build what a run needs from its config: the simulator, the image set and the CAE (cached).
 
 The agent's door to ``lettuce_mj``'s simulators, imported lazily here so that the learner's
-modules load without MuJoCo.
+modules load without MuJoCo. The run's ``[world]`` (agent.runs.world_config) is applied here:
+its distractor joins the bed's layout, the simulators redraw it from a stream seeded by the
+run's seed, and :func:`contaminated` says which camera positions see it.
 """
 
 from __future__ import annotations
@@ -26,18 +28,34 @@ from agent.runs.config import RunConfig, SimulatorConfig
 from agent.runs.data import ImageSet, grid_points, load_images, render_grid, save_images
 from agent.runs.first_use import announce, cae_training_seconds, rendering_seconds
 from agent.runs.test_images import rendered_test_images
+from agent.runs.world_config import WorldConfig
 from lettuce_mj.files import arrays_sha256, exclusive_lock
 
 if TYPE_CHECKING:
+    from lettuce_mj.beds.layout import Layout
     from lettuce_mj.sim.scene import Scene
 
+NO_WORLD = WorldConfig()
+IMAGE_SET_SEED = 0  # a world's image set is rendered with this stream, whatever the run's seed
 
-def _replay(config: SimulatorConfig, progress: bool, channels: tuple[str, ...]) -> Simulator:
-    return replay_simulator(replay_dataset(config, progress, channels), config, channels)
+
+def _replay(
+    config: SimulatorConfig, progress: bool, channels: tuple[str, ...], world: WorldConfig, seed: int
+) -> Simulator:
+    if config.dataset and world.active:
+        raise ValueError(
+            f"world.distractor = {world.distractor!r} is added to the bed the run scans; "
+            f"simulator.dataset = {config.dataset!r} is replayed as recorded: leave simulator.dataset "
+            "empty, or give a store scanned from a layout with the distractor and world.distractor = 'none'"
+        )
+    return replay_simulator(replay_dataset(config, progress, channels, world), config, channels, seed)
 
 
-def replay_simulator(path: Path, config: SimulatorConfig, channels: tuple[str, ...]) -> Simulator:
-    """The replay of the grid recorded at ``path`` (a scan store or an image set file)."""
+def replay_simulator(
+    path: Path, config: SimulatorConfig, channels: tuple[str, ...], seed: int = 0
+) -> Simulator:
+    """The replay of the grid recorded at ``path`` (a scan store or an image set file); a store
+    scanned in variants draws them from a stream seeded by ``seed``."""
     from lettuce_mj.datasets.grid import GridImages
     from lettuce_mj.datasets.replay import ReplaySimulator
 
@@ -46,23 +64,34 @@ def replay_simulator(path: Path, config: SimulatorConfig, channels: tuple[str, .
         source: GridImages | Path = GridImages(images.positions_mm, images.channels())
     else:
         source = path
-    return ReplaySimulator(source, mode=config.mode, spacing_mm=config.spacing_mm, channels=channels)
+    return ReplaySimulator(
+        source, mode=config.mode, spacing_mm=config.spacing_mm, channels=channels, seed=seed
+    )
 
 
-def _live(config: SimulatorConfig, progress: bool, channels: tuple[str, ...]) -> Simulator:
+def _live(
+    config: SimulatorConfig, progress: bool, channels: tuple[str, ...], world: WorldConfig, seed: int
+) -> Simulator:
     from lettuce_mj.sim.gantry import Gantry, GantryConfig
 
     gantry = GantryConfig(mode=config.mode, spacing_mm=config.spacing_mm, channels=channels)
-    return Gantry(_scene(config.layout), gantry)
+    return Gantry(_scene(config.layout, world), gantry, distractor_seed=seed)
 
 
-def _grbl(config: SimulatorConfig, progress: bool, channels: tuple[str, ...]) -> Simulator:
+def _grbl(
+    config: SimulatorConfig, progress: bool, channels: tuple[str, ...], world: WorldConfig, seed: int
+) -> Simulator:
     from lettuce_mj.gantry_driver.gantry import GrblGantry
 
+    if world.active:
+        raise ValueError(
+            f"world.distractor = {world.distractor!r} is drawn into a simulated bed; a real gantry "
+            "shows its own: set world.distractor = 'none'"
+        )
     return GrblGantry(config.driver_config(), channels)
 
 
-SIMULATORS: dict[str, Callable[[SimulatorConfig, bool, tuple[str, ...]], Simulator]] = {
+SIMULATORS: dict[str, Callable[[SimulatorConfig, bool, tuple[str, ...], WorldConfig, int], Simulator]] = {
     "replay": _replay,
     "live": _live,
     "grbl": _grbl,
@@ -71,19 +100,30 @@ SIMULATORS: dict[str, Callable[[SimulatorConfig, bool, tuple[str, ...]], Simulat
 
 
 def make_simulator(
-    config: SimulatorConfig, progress: bool = True, channels: tuple[str, ...] = ("gray",)
+    config: SimulatorConfig,
+    progress: bool = True,
+    channels: tuple[str, ...] = ("gray",),
+    world: WorldConfig = NO_WORLD,
+    seed: int = 0,
 ) -> Simulator:
     """The simulator ``simulator.kind`` names: the live MuJoCo gantry over the configured bed,
     the replay of a recorded grid (by default the bed's cached scan, made on first use), or a
-    real Grbl gantry and its camera;
-    its samples carry ``channels`` (``modality.channels``: gray, and depth when it is used)."""
-    return SIMULATORS[config.kind](config, progress, channels)
+    real Grbl gantry and its camera; its samples carry ``channels`` (``modality.channels``:
+    gray, and depth when it is used). ``world``'s distractor joins the bed, redrawn from a
+    stream seeded by ``seed``."""
+    return SIMULATORS[config.kind](config, progress, channels, world, seed)
+
+
+def run_simulator(config: RunConfig, progress: bool = True) -> Simulator:
+    """The simulator of a run: its bed, channels, world and seed (what a run's inputs make)."""
+    return make_simulator(config.simulator, progress, config.modality.channels, config.world, config.seed)
 
 
 def replay_dataset(
     config: SimulatorConfig,
     progress: bool = True,
     channels: tuple[str, ...] = ("gray",),
+    world: WorldConfig = NO_WORLD,
     growth: GrowthConfig | None = None,
     stage: int = 0,
 ) -> Path:
@@ -92,8 +132,10 @@ def replay_dataset(
 
     The cached scan covers 0..785 mm every ``scan_spacing_mm`` (the paper's recorded grid at
     5 mm) and is keyed by the compiled scene's fingerprint and, beyond gray, its ``channels``
-    (``...-scan5mm-gray-depth.zarr``); an interrupted scan resumes, one killed while its store
-    was created is made again, and while another process is making it, this one waits for it.
+    (``...-scan5mm-gray-depth.zarr``) and ``world`` (its distractor joins the bed, scanned in
+    ``world.variants`` variants where a view meets it); an interrupted scan resumes, one killed
+    while its store was created is made again, and while another process is making it, this
+    one waits for it.
     """
     if config.dataset:
         return Path(config.dataset)
@@ -102,13 +144,21 @@ def replay_dataset(
     from lettuce_mj.datasets.scan import ScanConfig, SceneSource, scan
     from lettuce_mj.files import LockedError
 
-    grown = growth is not None and stage > 0
-    scene = _scene(config.layout) if growth is None else _stage_scene(config.layout, growth, stage)
-    key = f"scene-{scene.fingerprint()}-scan{config.scan_spacing_mm:g}mm"
+    if growth is not None and stage > 0:
+        scene = _stage_scene(config.layout, growth, stage)
+        key = f"scene-{scene.fingerprint()}-scan{config.scan_spacing_mm:g}mm"
+        source = SceneSource(scene.metadata["layout"])
+        what = f"the bed at growth stage {stage}"
+    else:
+        key, what = _scan_key(config, world), "the bed"
+        source = SceneSource.from_file(config.layout or None)
+        if world.active:
+            source = SceneSource(world_layout(config.layout, world).to_dict(), source.path)
     path = cache_dir() / "scans" / f"{key}{_channels_key(channels)}.zarr"
     path.parent.mkdir(parents=True, exist_ok=True)
-    source = SceneSource(scene.metadata["layout"]) if grown else SceneSource.from_file(config.layout or None)
-    grid = ScanConfig(grid=Grid(spacing_mm=config.scan_spacing_mm), channels=channels)
+    grid = ScanConfig(
+        grid=Grid(spacing_mm=config.scan_spacing_mm), channels=channels, variants=world.variants
+    )
     announced = False
     while True:
         try:
@@ -117,8 +167,7 @@ def replay_dataset(
         except ValueError:
             pass  # not there yet, unfinished, or half-created
         if not announced:
-            what = f"the bed at growth stage {stage}" if grown else "the bed"
-            _announce_scan(config, grid.grid.positions_mm(), channels, path, what)
+            _announce_scan(config, world, grid.grid.positions_mm(), channels, path, what)
             announced = True
         try:
             resumable = _opens(path)
@@ -137,20 +186,29 @@ def replay_dataset(
 
 
 def _announce_scan(
-    config: SimulatorConfig, positions: np.ndarray, channels: tuple[str, ...], path: Path, what: str
+    config: SimulatorConfig,
+    world: WorldConfig,
+    positions: np.ndarray,
+    channels: tuple[str, ...],
+    path: Path,
+    what: str,
 ) -> None:
+    from lettuce_mj.sim.distractor_draws import distractors_in_view
     from lettuce_mj.sim.gantry import Gantry, GantryConfig
 
-    with Gantry(_scene(config.layout), GantryConfig(channels=channels)) as gantry:
+    scene = _scene(config.layout, world)
+    variants = (world.variants - 1) * int(distractors_in_view(scene, positions).sum()) if world.active else 0
+    with Gantry(scene, GantryConfig(channels=channels)) as gantry:
 
         def render(x: float, y: float) -> dict:
             gantry.place(np.array([x, y]))
             return gantry.observe()
 
-        seconds = rendering_seconds(render, positions, os.cpu_count() or 1)
+        seconds = rendering_seconds(render, positions, os.cpu_count() or 1) * (1 + variants / len(positions))
+    extra = f" and {variants} variants of the views that see its {world.distractor}" if variants else ""
     announce(
-        f"scanning {what} for the replay ({len(positions)} images every {config.scan_spacing_mm:g} mm, "
-        f"cached in {path})",
+        f"scanning {what} for the replay ({len(positions)} images every {config.scan_spacing_mm:g} mm"
+        f"{extra}, cached in {path})",
         seconds,
         "skip it with a scan of your own (simulator.dataset, e.g. --set simulator.dataset=STORE.zarr), "
         "a coarser one (simulator.scan_spacing_mm) or live rendering (simulator.kind = 'live')",
@@ -173,11 +231,51 @@ def _channels_key(channels: tuple[str, ...]) -> str:
     return "" if tuple(channels) == ("gray",) else "-" + "-".join(channels)
 
 
-def _scene(layout: str) -> Scene:
-    """The compiled scene of ``layout`` (empty: the default bed), compiled once per process
-    and layout file version: a run start asks for it up to three times (simulator, scan key,
-    grid key)."""
-    return _compiled_scene(layout, _stamp(layout))
+def _scan_key(config: SimulatorConfig, world: WorldConfig = NO_WORLD) -> str:
+    """The compiled scene's hash, the spacing and, for a world, its distractor and variants
+    (wind leaves the compiled model as it is: it moves plants at each sample)."""
+    variants = f"-k{world.variants}" if world.active else ""
+    return f"{scene_key(config, world)}-scan{config.scan_spacing_mm:g}mm{variants}"
+
+
+def world_layout(layout: str, world: WorldConfig) -> Layout:
+    """The layout of ``layout`` (empty: the default bed) with ``world``'s distractor added."""
+    from dataclasses import replace
+
+    from lettuce_mj.beds.bed import DEFAULT_BED
+    from lettuce_mj.beds.layout import Distractor, load_layout, validate
+    from lettuce_mj.resources import asset_path
+    from lettuce_mj.sim.workspace import WORKSPACE_MM
+
+    bed = load_layout(layout or asset_path(DEFAULT_BED))
+    if not world.active:
+        return bed
+    x0, y0, x1, y1 = region = world.region_mm(WORKSPACE_MM)
+    if not (bed.bed.contains(x0, y0) and bed.bed.contains(x1, y1)):
+        raise ValueError(
+            f"world.center_x_mm, world.center_y_mm = ({world.center_x_mm:g}, {world.center_y_mm:g}) with "
+            f"world.dose = {world.dose:g} put the distractor's square [{x0:g}, {y0:g}, {x1:g}, {y1:g}] mm "
+            f"outside the bed (centre {bed.bed.center_mm}, size {bed.bed.size_mm} mm); move the centre "
+            "or lower the dose"
+        )
+    return validate(replace(bed, distractors=(*bed.distractors, Distractor(world.distractor, region))))
+
+
+def contaminated(config: RunConfig, positions_mm: np.ndarray) -> np.ndarray:
+    """(N,) bool: whether the camera at each (x, y) mm sees what the run's distractors change
+    (the noisy TV's square; wind's square and the plants it moves; flicker's lit circle and
+    the light it spills over the soil around): the positions of goals and test images whose
+    pixels no model can learn."""
+    from lettuce_mj.sim.distractor_draws import distractors_in_view
+
+    return distractors_in_view(_scene(config.simulator.layout, config.world), positions_mm)
+
+
+def _scene(layout: str, world: WorldConfig = NO_WORLD) -> Scene:
+    """The compiled scene of ``layout`` (empty: the default bed) in ``world``, compiled once
+    per process and layout file version: a run start asks for it up to three times
+    (simulator, scan key, grid key)."""
+    return _compiled_scene(layout, _stamp(layout), world)
 
 
 def _stamp(layout: str) -> int | None:
@@ -186,10 +284,12 @@ def _stamp(layout: str) -> int | None:
 
 
 @functools.lru_cache(maxsize=2)
-def _compiled_scene(layout: str, stamp: int | None) -> Scene:
-    from lettuce_mj.beds.bed import load_scene
+def _compiled_scene(layout: str, stamp: int | None, world: WorldConfig) -> Scene:
+    from lettuce_mj.beds.bed import build_scene, load_scene
 
-    return load_scene(layout or None)
+    if not world.active:
+        return load_scene(layout or None)
+    return build_scene(world_layout(layout, world))
 
 
 def _stage_scene(layout: str, growth: GrowthConfig, stage: int) -> Scene:
@@ -209,7 +309,7 @@ def _grown_scene(
     from lettuce_mj.beds.growth import GrowthRegion, grown_layout
     from lettuce_mj.beds.layout import layout_from_dict
 
-    first = layout_from_dict(_compiled_scene(layout, stamp).metadata["layout"])
+    first = layout_from_dict(_compiled_scene(layout, stamp, NO_WORLD).metadata["layout"])
     return build_scene(grown_layout(first, GrowthRegion(center_mm, side_mm), days))
 
 
@@ -235,18 +335,19 @@ def with_growth(
 
         assert isinstance(sim, ReplaySimulator)
         stages = range(len(growth.at) + 1)
-        scans = [replay_dataset(config, progress, channels, growth, stage) for stage in stages]
+        scans = [replay_dataset(config, progress, channels, growth=growth, stage=stage) for stage in stages]
         sim.set_stages(scans.__getitem__)
     return sim
 
 
-def scene_key(config: SimulatorConfig) -> str:
-    """A short name of the live scene for cache file names: the compiled model's hash.
+def scene_key(config: SimulatorConfig, world: WorldConfig = NO_WORLD) -> str:
+    """A short name of the live scene for cache file names: the compiled model's hash, and
+    the world's distractor.
 
     Hashing the compiled model (not the layout file) also renews caches when the plant
     generator, the gantry model or the camera change.
     """
-    return f"scene-{_scene(config.layout).fingerprint()}"
+    return f"scene-{_scene(config.layout, world).fingerprint()}{world.key()}"
 
 
 def image_set_path(config: RunConfig, progress: bool = True) -> Path:
@@ -256,14 +357,15 @@ def image_set_path(config: RunConfig, progress: bool = True) -> Path:
     if config.data.images:
         return Path(config.data.images)
     if config.simulator.kind == "replay":
-        return replay_dataset(config.simulator, progress, channels)
-    name = f"{scene_key(config.simulator)}-{config.data.grid_spacing_mm:g}mm{_channels_key(channels)}.npz"
+        return replay_dataset(config.simulator, progress, channels, config.world)
+    scene = scene_key(config.simulator, config.world)
+    name = f"{scene}-{config.data.grid_spacing_mm:g}mm{_channels_key(channels)}.npz"
     return cache_dir() / "grids" / name
 
 
 def off_grid_test_images(config: RunConfig, positions_mm: np.ndarray) -> ImageSet:
-    """The held-out test images at ``positions_mm``, rendered on the configured bed by a
-    gantry of their own (cached; agent.runs.test_images)."""
+    """The held-out test images at ``positions_mm``, rendered on the configured bed (with the
+    run's distractor) by a gantry of their own (cached; agent.runs.test_images)."""
     if config.simulator.kind == "grbl" or (config.simulator.kind == "replay" and config.simulator.dataset):
         shown = "a real gantry shows" if config.simulator.kind == "grbl" else "a recorded store may show"
         raise ValueError(
@@ -272,12 +374,14 @@ def off_grid_test_images(config: RunConfig, positions_mm: np.ndarray) -> ImageSe
         )
     from lettuce_mj.sim.gantry import Gantry, GantryConfig
 
-    channels = config.modality.channels
-    layout = config.simulator.layout
+    channels, world = config.modality.channels, config.world
+    scene = _scene(config.simulator.layout, world)  # in the run's world: its distractor drawn as it is
     return rendered_test_images(
         positions_mm,
-        lambda: _rendering(Gantry(_scene(layout), GantryConfig(channels=channels))),
-        scene_key(config.simulator),
+        lambda: _rendering(Gantry(scene, GantryConfig(channels=channels), distractor_seed=config.seed)),
+        f"{scene_key(config.simulator, world)}-seed{config.seed}"
+        if world.active
+        else scene_key(config.simulator),
         channels,
     )
 
@@ -309,20 +413,33 @@ def load_image_set(path: Path, channels: tuple[str, ...]) -> ImageSet:
 
 
 def image_set(config: RunConfig, sim: Simulator | None, progress: bool = True) -> ImageSet:
-    """The configured image set, the replayed scan, or a grid rendered from ``sim`` once and cached."""
+    """The configured image set, the replayed scan, or a grid rendered from ``sim`` once and cached.
+
+    A world's grid is rendered by a simulator of its own, its distractors drawn from the
+    stream of :data:`IMAGE_SET_SEED`: the cached set is the one any run's seed would render,
+    and the run's stream is left where it was."""
     path = image_set_path(config, progress)
     if path.exists() or config.data.images or config.simulator.kind == "replay":
         return load_image_set(path, config.modality.channels)
     if sim is None:
         raise ValueError("no image set given (data.images) and no simulator to render one")
-    points = grid_points(sim.workspace_mm, config.data.grid_spacing_mm)
-    announce(
-        f"rendering the image set ({len(points)} images every {config.data.grid_spacing_mm:g} mm, "
-        f"cached in {path})",
-        rendering_seconds(sim.render_at, points),
-        "skip it with an image set of your own (data.images, e.g. --images SET.npz)",
-    )
-    images = render_grid(sim, config.data.grid_spacing_mm, progress)
+    own = config.world.active
+    if own:
+        sim = make_simulator(
+            config.simulator, progress, config.modality.channels, config.world, IMAGE_SET_SEED
+        )
+    try:
+        points = grid_points(sim.workspace_mm, config.data.grid_spacing_mm)
+        announce(
+            f"rendering the image set ({len(points)} images every {config.data.grid_spacing_mm:g} mm, "
+            f"cached in {path})",
+            rendering_seconds(sim.render_at, points),
+            "skip it with an image set of your own (data.images, e.g. --images SET.npz)",
+        )
+        images = render_grid(sim, config.data.grid_spacing_mm, progress)
+    finally:
+        if own:
+            sim.close()
     save_images(path, images)
     return images
 

@@ -31,6 +31,7 @@ from agent.runs.run_inputs import (
     other_bed_images,
     replay_dataset,
     replay_simulator,
+    run_simulator,
     with_growth,
 )
 from lettuce_mj.files import atomic_write_bytes
@@ -40,9 +41,8 @@ class LocalInputs:
     """A run's inputs from this machine's files and caches (made on first use)."""
 
     def simulator(self, config: RunConfig, progress: bool) -> Simulator:
-        channels = config.modality.channels
-        sim = make_simulator(config.simulator, progress, channels=channels)
-        return with_growth(sim, config.simulator, config.growth, progress, channels)
+        sim = run_simulator(config, progress)
+        return with_growth(sim, config.simulator, config.growth, progress, config.modality.channels)
 
     def images(self, config: RunConfig, sim: Simulator, progress: bool) -> ImageSet:
         return image_set(config, sim, progress)
@@ -99,9 +99,9 @@ class ShippedInputs:
     def simulator(self, config: RunConfig, progress: bool) -> Simulator:
         channels = config.modality.channels
         if self.replay_file is None:
-            sim = make_simulator(config.simulator, progress, channels=channels)
+            sim = make_simulator(config.simulator, progress, channels, config.world, config.seed)
         else:
-            sim = replay_simulator(self.replay_file.local_path, config.simulator, channels)
+            sim = replay_simulator(self.replay_file.local_path, config.simulator, channels, config.seed)
         # the stages' scans are not shipped: a node scans them once into its own cache
         return with_growth(sim, config.simulator, config.growth, progress, channels)
 
@@ -129,7 +129,9 @@ def gather_inputs(config: RunConfig) -> ShippedInputs:
     channels = config.modality.channels
     images_path = image_set_path(config, progress=False)
     replay_path = (
-        replay_dataset(config.simulator, False, channels) if config.simulator.kind == "replay" else None
+        replay_dataset(config.simulator, False, channels, config.world)
+        if config.simulator.kind == "replay"
+        else None
     )
     replay = None if replay_path is None else ShippedFile.read(replay_path)
     images = replay if replay is not None and replay_path == images_path else ShippedFile.read(images_path)
