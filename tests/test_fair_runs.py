@@ -200,3 +200,15 @@ def test_a_real_gantry_tests_on_its_own_images_and_refuses_simulated_goals_and_g
         with_overrides(grbl, {"goals.unreachable": 2})
     with pytest.raises(ValueError, match="leave growth.at empty"):
         with_overrides(grbl, {"growth.at": [10]})
+
+
+def test_the_shipped_curiosity_sweeps_match_every_arm_on_fits_and_preregister_their_analysis():
+    from agent.runs.sweep import DEFAULT_SWEEP, load_sweep, plan
+
+    sweeps = DEFAULT_SWEEP.parent
+    for name, runs in (("curiosity-default-bed", 25), ("curiosity-worlds", 150)):
+        spec = load_sweep(sweeps / f"{name}.toml")
+        planned = plan(spec, sweeps)
+        assert len(planned) == runs and spec.analysis is not None
+        assert {(r.config.loop.budget, r.config.loop.budget_amount) for r in planned} == {("fits", 5000)}
+        assert {r.config.data.test_source(r.config.simulator) for r in planned} == {"off-grid"}
