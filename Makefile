@@ -20,12 +20,12 @@ $(STAMP): pyproject.toml
 demo: $(STAMP)
 	$(BIN)/lettuce-agent demo -o runs/demo   # figures in runs/demo/figures, recording runs/demo/recording.rrd
 
-## test: lint, the import layers, the type check, then the whole test suite
+## test: lint, the import layers, the type check, then the whole test suite over two workers
 test: $(STAMP)
 	$(BIN)/ruff check .
 	$(BIN)/lint-imports
 	$(BIN)/mypy
-	$(BIN)/python -m pytest
+	$(BIN)/python -m pytest -n 2
 
 ## bench: every benchmark, one table per section
 bench: $(STAMP)

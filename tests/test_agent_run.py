@@ -228,7 +228,7 @@ def test_a_cold_image_cache_gives_the_same_run_as_a_warm_one(assets, tmp_path, m
     monkeypatch.setenv("LETTUCE_MJ_CACHE", str(tmp_path / "cache"))
     config = with_overrides(
         small_config(assets, iterations=20),
-        {"data.images": "", "data.grid_spacing_mm": 100.0, "loop.checkpoint_every": 20},
+        {"data.images": "", "data.grid_spacing_mm": 100.0, "loop.checkpoint_every": 20, "data.test_size": 20},
     )
     start_run(config, tmp_path / "cold", progress=False)  # renders and caches the grid
     start_run(config, tmp_path / "warm", progress=False)
@@ -428,7 +428,7 @@ def test_a_simulator_whose_images_the_cae_cannot_take_is_refused_before_anything
     grid = np.array([(x, y) for y in (0.0, 750.0) for x in (0.0, 750.0)])
     small = GridImages(grid, {"gray": np.zeros((4, 32, 32), np.uint8)})
     monkeypatch.setattr(
-        "agent.runs.shipped_inputs.make_simulator", lambda _config, *_, **__: ReplaySimulator(small)
+        "agent.runs.shipped_inputs.run_simulator", lambda _config, *_, **__: ReplaySimulator(small)
     )
     with pytest.raises(ValueError, match=r"gray images are 32x32; the CAE takes 64x64: .*--gray-size 64"):
         start_run(small_config(assets), tmp_path / "run", progress=False)
