@@ -11,6 +11,7 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
+from matplotlib.axes import Axes  # noqa: E402
 from scipy.spatial import ConvexHull, QhullError  # noqa: E402
 
 from agent.checkpoint import atomic_write, load_npz  # noqa: E402
@@ -21,6 +22,18 @@ from agent.runs import run_files
 from agent.runs.config import load_config  # noqa: E402
 
 PAPER_SNAPSHOTS = (50, 1000, 2000, 3000, 4000, 5000)
+
+
+def workspace_axes(axis: Axes, motor: MotorSpace, title: str) -> None:
+    """Square axes over the workspace, in mm."""
+    axis.set(
+        xlim=(motor.low_mm, motor.high_mm),
+        ylim=(motor.low_mm, motor.high_mm),
+        aspect="equal",
+        xlabel="x (mm)",
+        ylabel="y (mm)",
+        title=title,
+    )
 
 
 def new_figure(rows: int, columns: int, size: tuple[float, float], **options: object) -> tuple:
@@ -178,14 +191,7 @@ def moving_goals(metrics: dict, setup: dict, decoded: np.ndarray | None, path: P
         plane.plot(places[:, node, 0], places[:, node, 1], "-", lw=0.7, color=colours[node], alpha=0.6)
         plane.plot(*places[-1, node], "o", color=colours[node], ms=6)
         plane.annotate(str(node), places[-1, node], fontsize=7, xytext=(3, 3), textcoords="offset points")
-    plane.set(
-        xlim=(motor.low_mm, motor.high_mm),
-        ylim=(motor.low_mm, motor.high_mm),
-        aspect="equal",
-        xlabel="x (mm)",
-        ylabel="y (mm)",
-        title="goal nodes via the inverse model (dot: last evaluation)",
-    )
+    workspace_axes(plane, motor, "goal nodes via the inverse model (dot: last evaluation)")
     images = figure.add_subplot(1, 2, 2)
     images.axis("off")
     if decoded is None:

@@ -10,7 +10,7 @@ from pathlib import Path
 import numpy as np
 
 from agent.learner.motor import MotorSpace
-from agent.results.figures import new_figure, save_figure
+from agent.results.figures import new_figure, save_figure, workspace_axes
 from agent.results.run_metrics import (
     GOAL_CLASS_NAMES,
     goal_classes,
@@ -56,13 +56,10 @@ def goal_choice_figure(name: str, records: list[dict[str, np.ndarray]], path: Pa
     motor = MotorSpace.of_setup(records[0])
     off = np.mean([off_learnable_goal_share(r) for r in records])
     chance = np.mean([random_goal_share(r) for r in records])
-    axis.set(
-        xlim=(motor.low_mm, motor.high_mm),
-        ylim=(motor.low_mm, motor.high_mm),
-        aspect="equal",
-        xlabel="x (mm)",
-        ylabel="y (mm)",
-        title=f"{name}: goal choices, {len(records)} seed(s)\n"
+    workspace_axes(
+        axis,
+        motor,
+        f"{name}: goal choices, {len(records)} seed(s)\n"
         f"off learnable goals {off:.2f} (a random goal: {chance:.2f})",
     )
     figure.colorbar(drawn, ax=axis, label="share of the run's goal choices")
