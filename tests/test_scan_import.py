@@ -16,7 +16,7 @@ import pytest
 from lettuce_mj.beds.layout_generators import grid_layout
 from lettuce_mj.cli.main import main
 from lettuce_mj.datasets.dataset import open_dataset, verify_dataset
-from lettuce_mj.datasets.export import image_name
+from lettuce_mj.datasets.export import export_folder, image_name
 from lettuce_mj.datasets.grid import Grid
 from lettuce_mj.datasets.import_photos import import_photos
 from lettuce_mj.datasets.scan import ScanConfig, SceneSource, scan
@@ -48,12 +48,8 @@ def cli(capsys, monkeypatch):
 
 
 def png_folder(dataset_path: Path, folder: Path) -> Path:
-    """The store's gray images as lossless PNGs named as `scan export` names its JPEGs."""
-    dataset = open_dataset(dataset_path)
-    folder.mkdir()
-    for (x, y), image in zip(dataset.positions_mm, dataset.read("gray", slice(None)), strict=True):
-        assert cv2.imwrite(str(folder / Path(image_name(x, y)).with_suffix(".png")), image)
-    return folder
+    """The store's gray images as `scan export --image-format png` writes them (lossless)."""
+    return export_folder(dataset_path, folder, image_format="png", progress=False)
 
 
 def test_scan_export_then_import_gives_the_positions_and_the_exported_pixels(store, tmp_path, cli):
@@ -288,6 +284,7 @@ def test_an_existing_output_is_kept_without_overwrite_and_replaced_with_it(store
     assert sorted(p.name for p in tmp_path.iterdir()) == [
         ".other.lock",
         ".out.zarr.lock",
+        ".photos.lock",  # the export's
         "other",
         "out.zarr",
         "photos",

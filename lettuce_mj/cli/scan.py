@@ -156,6 +156,13 @@ def export(
         typer.Option("--format", help="folder: one x{XXX}_y{YYY}.jpeg per position, as the original."),
     ] = ExportFormat.folder,
     quality: Annotated[int, typer.Option(help="JPEG quality, 0..100.")] = 95,
+    image_format: Annotated[
+        str,
+        typer.Option(
+            "--image-format",
+            help="jpeg (the original's files) or png (lossless: import gives the store back).",
+        ),
+    ] = "jpeg",
     overwrite: Annotated[
         bool, typer.Option("--overwrite", help="Replace an earlier export at OUTPUT.")
     ] = False,
@@ -163,7 +170,7 @@ def export(
     """Export a scan's gray images as the original dataset's image folder."""
     from lettuce_mj.datasets.export import export_folder
 
-    export_folder(path, output, quality=quality, overwrite=overwrite)
+    export_folder(path, output, quality=quality, overwrite=overwrite, image_format=image_format)
     typer.echo(f"exported {path} to {output} ({format.value})")
 
 

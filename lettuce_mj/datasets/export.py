@@ -23,16 +23,20 @@ from lettuce_mj.datasets.dataset import Dataset, open_dataset
 from lettuce_mj.datasets.grid import GridImages
 from lettuce_mj.files import exclusive_lock
 
-FILENAME = re.compile(r"^x(\d{3,})_y(\d{3,})\.jpe?g$")
+FILENAME = re.compile(r"^x(\d{3,})_y(\d{3,})\.(jpe?g|png)$")
 
 
 class ExportError(ValueError):
     """An export or image folder that cannot be written or read as asked."""
 
 
-def image_name(x_mm: float, y_mm: float) -> str:
-    """``x{XXX}_y{YYY}.jpeg`` for a position in whole mm."""
-    return f"x{round(x_mm):03d}_y{round(y_mm):03d}.jpeg"
+IMAGE_FORMATS = ("jpeg", "png")
+"""``jpeg``: the original dataset's files (lossy); ``png``: lossless, a store's exact pixels."""
+
+
+def image_name(x_mm: float, y_mm: float, image_format: str = "jpeg") -> str:
+    """``x{XXX}_y{YYY}.jpeg`` (or ``.png``) for a position in whole mm."""
+    return f"x{round(x_mm):03d}_y{round(y_mm):03d}.{image_format}"
 
 
 def export_folder(
@@ -41,8 +45,10 @@ def export_folder(
     quality: int = 95,
     overwrite: bool = False,
     progress: bool = True,
+    image_format: str = "jpeg",
 ) -> Path:
-    """Write every gray image of a finished scan to ``output`` as ``x{XXX}_y{YYY}.jpeg``.
+    """Write every gray image of a finished scan to ``output`` as ``x{XXX}_y{YYY}.jpeg`` (or
+    ``.png``: lossless, so that ``lettuce-mj scan import`` gives the store's pixels back).
 
     The folder appears complete or not at all: files go to a hidden sibling folder that is
     renamed at the end. An existing ``output`` is replaced only with ``overwrite`` and only
@@ -58,6 +64,8 @@ def export_folder(
         )
     if not 0 <= quality <= 100:
         raise ExportError(f"quality={quality}; JPEG quality is 0..100")
+    if image_format not in IMAGE_FORMATS:
+        raise ExportError(f"image format {image_format!r}; choose one of {', '.join(IMAGE_FORMATS)}")
     with exclusive_lock(output, "export folder"):
         if output.exists():
             _check_replaceable(output, overwrite)
@@ -69,10 +77,10 @@ def export_folder(
             old.rename(output)
         elif old.exists():
             shutil.rmtree(old)
-        return _write_folder(dataset, output, quality, progress)
+        return _write_folder(dataset, output, quality, progress, image_format)
 
 
-def _write_folder(dataset: Dataset, output: Path, quality: int, progress: bool) -> Path:
+def _write_folder(dataset: Dataset, output: Path, quality: int, progress: bool, image_format: str) -> Path:
     positions = dataset.positions_mm
     staging = output.parent / f".{output.name}.partial"
     staging.mkdir(parents=True)
@@ -80,11 +88,11 @@ def _write_folder(dataset: Dataset, output: Path, quality: int, progress: bool) 
         with tqdm(total=len(dataset), unit="img", desc=f"export {output.name}", disable=not progress) as bar:
             for chunk in range(dataset.nchunks):
                 where = dataset.chunk_slice(chunk)
+                options = [cv2.IMWRITE_JPEG_QUALITY, quality] if image_format == "jpeg" else []
                 for (x, y), image in zip(positions[where], dataset.read("gray", where), strict=True):
-                    if not cv2.imwrite(
-                        str(staging / image_name(x, y)), image, [cv2.IMWRITE_JPEG_QUALITY, quality]
-                    ):
-                        raise ExportError(f"writing {staging / image_name(x, y)} failed; check the disk")
+                    name = staging / image_name(x, y, image_format)
+                    if not cv2.imwrite(str(name), image, options):
+                        raise ExportError(f"writing {name} failed; check the disk")
                 bar.update(where.stop - where.start)
         old = output.parent / f".{output.name}.replaced"
         if output.exists():  # set aside, not deleted, until the new folder is in place
@@ -136,7 +144,7 @@ def load_image_folder(folder: str | Path, size: tuple[int, int] | None = None) -
     for _, _, path in entries:
         image = cv2.imread(str(path), cv2.IMREAD_GRAYSCALE)
         if image is None:
-            raise ExportError(f"{path} is not a readable JPEG image")
+            raise ExportError(f"{path} is not a readable JPEG or PNG image")
         if size is not None and image.shape != tuple(size):
             image = cv2.resize(image, (size[1], size[0]), interpolation=cv2.INTER_AREA)
         images.append(image)
