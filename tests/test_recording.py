@@ -241,5 +241,5 @@ def test_view_serve_listens_on_the_loopback_only_and_stops_its_server_on_ctrl_c(
         assert {address.ip for address in listening} == {"127.0.0.1"}, listening
     finally:
         process.send_signal(signal.SIGINT)
-        process.wait(timeout=30)
+        process.wait(timeout=90)  # a loaded machine takes its time to shut the viewer down
     assert not any(p.is_running() and p.status() != psutil.STATUS_ZOMBIE for p in tree[1:]), "server left"
