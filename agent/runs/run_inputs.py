@@ -27,7 +27,7 @@ from agent.networks.cae_train import CAETrainConfig, train_cae
 from agent.runs.config import RunConfig, SimulatorConfig
 from agent.runs.data import ImageSet, grid_points, load_images, render_grid, save_images
 from agent.runs.first_use import announce, cae_training_seconds, rendering_seconds
-from agent.runs.test_images import rendered_test_images
+from agent.runs.test_images import rendered_images
 from agent.runs.world_config import WorldConfig
 from lettuce_mj.files import arrays_sha256, exclusive_lock
 
@@ -376,7 +376,7 @@ def off_grid_test_images(config: RunConfig, positions_mm: np.ndarray) -> ImageSe
 
     channels, world = config.modality.channels, config.world
     scene = _scene(config.simulator.layout, world)  # in the run's world: its distractor drawn as it is
-    return rendered_test_images(
+    return rendered_images(
         positions_mm,
         lambda: _rendering(Gantry(scene, GantryConfig(channels=channels), distractor_seed=config.seed)),
         f"{scene_key(config.simulator, world)}-seed{config.seed}"
@@ -394,7 +394,7 @@ def other_bed_images(config: RunConfig, positions_mm: np.ndarray) -> ImageSet:
     from lettuce_mj.sim.gantry import Gantry
 
     scene = build_scene(random_layout(config.goals.unreachable_bed_seed))
-    return rendered_test_images(
+    return rendered_images(
         positions_mm, lambda: _rendering(Gantry(scene)), f"scene-{scene.fingerprint()}", ("gray",)
     )
 

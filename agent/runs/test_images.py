@@ -73,7 +73,7 @@ def grid_spacing(positions_mm: np.ndarray) -> float:
     return spacing
 
 
-def rendered_test_images(
+def rendered_images(
     positions_mm: np.ndarray,
     renderer: Callable[[], AbstractContextManager[Render]],
     scene_key: str,
