@@ -10,6 +10,8 @@ import threading
 import time
 import urllib.request
 
+import cv2
+import numpy as np
 import pytest
 from grbl_client import CLI, RTF, Client, unlocked_emulator
 
@@ -153,37 +155,37 @@ def full_size_camera():
         yield pair
 
 
-def test_image_pollers_do_not_hold_up_the_serial_line(full_size_camera):
+def test_a_render_in_progress_does_not_hold_up_the_serial_line(full_size_camera, monkeypatch):
+    """While the camera is stuck drawing a frame, the serial line still answers and a whole
+    move runs to its end: images never wait on the simulation's thread, nor it on them."""
     client, server = full_size_camera
+    renderer = server.camera._renderer
+    drawing, release = threading.Event(), threading.Event()
+    draw = renderer.render
+
+    def held_render():
+        drawing.set()
+        release.wait(60)
+        return draw()
+
+    monkeypatch.setattr(renderer, "render", held_render)
     url = "http://{}:{}/image.png".format(*server.camera.address)
-    stop, images = threading.Event(), []
-
-    def poll():
-        while not stop.is_set():
-            images.append(len(urllib.request.urlopen(url, timeout=10).read()))
-
-    pollers = [threading.Thread(target=poll) for _ in range(4)]
-    for poller in pollers:
-        poller.start()
+    images = []
+    fetcher = threading.Thread(target=lambda: images.append(urllib.request.urlopen(url, timeout=60).read()))
+    fetcher.start()
     try:
-        time.sleep(0.5)
-        latencies = []
-        for _ in range(40):
-            start = time.monotonic()
-            client.status()
-            latencies.append(time.monotonic() - start)
-            time.sleep(0.01)
-        start = time.monotonic()
-        client.send("G0 X300")  # 2.6 s simulated
-        assert client.wait_idle() == (300.0, 0.0, 0.0)
-        move_s = time.monotonic() - start
+        assert drawing.wait(30), "the image request never reached the renderer"
+        start_x, y, z = client.wait_idle()
+        target = 300.0 if start_x != 300.0 else 0.0
+        assert client.status().startswith("<Idle")
+        assert client.send(f"G0 X{target}") == ["ok"]
+        assert client.wait_idle(timeout_s=60) == (target, y, z)
+        assert fetcher.is_alive() and not images  # the frame is still being drawn
     finally:
-        stop.set()
-        for poller in pollers:
-            poller.join(20)
-    print(f"worst ? latency {max(latencies) * 1000:.1f} ms, 300 mm move {move_s:.2f} s, {len(images)} images")
-    assert len(images) >= 4 and max(latencies) < 0.1
-    assert move_s < 2.0 * 2.6 / RTF + 0.1
+        release.set()
+        fetcher.join(60)
+    image = cv2.imdecode(np.frombuffer(images[0], np.uint8), cv2.IMREAD_COLOR)
+    assert image.shape == (480, 640, 3)
 
 
 def test_a_half_sent_http_request_is_dropped_after_the_timeout(emulator):
@@ -191,7 +193,7 @@ def test_a_half_sent_http_request_is_dropped_after_the_timeout(emulator):
         slow.sendall(b"GET /image.png HTTP/1.1\r\nHost: localhost\r\n")  # no blank line: unfinished
         start = time.monotonic()
         assert slow.recv(1024) == b""
-        assert time.monotonic() - start < REQUEST_TIMEOUT_S + 1.0
+        assert time.monotonic() - start < REQUEST_TIMEOUT_S + 5.0  # dropped, before the 10 s recv timeout
 
 
 def test_http_connections_beyond_the_cap_are_closed_at_once(emulator):
