@@ -12,6 +12,7 @@ import numpy as np
 import pytest
 import torch
 from killed_runs import kill_after_first_checkpoint
+from small_runs import small_run_config
 
 from agent.checkpoint import save_torch
 from agent.learner.loop import new_state, run_iterations
@@ -29,16 +30,8 @@ MOTOR = MotorSpace(*WORKSPACE_MM)
 
 
 def small_config(assets, **overrides) -> RunConfig:
-    """A short run on the ``assets`` fixture's grid and CAE (tests/conftest.py)."""
-    values = {
-        "simulator.kind": "live",
-        "simulator.spacing_mm": 100.0,
-        "data.images": str(assets / "images.npz"),
-        "cae.checkpoint": str(assets / "cae" / "cae.pt"),
-        "loop.checkpoint_every": 40,
-        "iterations": 160,
-    }
-    return with_overrides(RunConfig(), values | overrides)
+    """160 iterations on the ``assets`` fixture's grid and CAE, a checkpoint every 40."""
+    return small_run_config(assets, **({"loop.checkpoint_every": 40, "iterations": 160} | overrides))
 
 
 def metrics(run_dir) -> dict:

@@ -8,6 +8,7 @@ import sys
 
 import numpy as np
 import pytest
+from small_runs import small_run_config
 
 from agent.cli.main import main
 from agent.learner.motor import MotorSpace
@@ -19,16 +20,8 @@ from agent.runs.test_images import grid_spacing, off_grid_positions
 
 
 def small_config(assets, **overrides) -> RunConfig:
-    values = {
-        "simulator.kind": "live",
-        "simulator.spacing_mm": 100.0,
-        "data.images": str(assets / "images.npz"),
-        "data.test_size": 20,
-        "cae.checkpoint": str(assets / "cae" / "cae.pt"),
-        "memory.mem_size": 2,
-        "iterations": 1000,
-    }
-    return with_overrides(RunConfig(), values | overrides)
+    values = {"data.test_size": 20, "memory.mem_size": 2, "iterations": 1000}
+    return small_run_config(assets, **(values | overrides))
 
 
 def arrays(path) -> dict:

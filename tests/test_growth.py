@@ -10,6 +10,7 @@ import sys
 import numpy as np
 import pytest
 from killed_runs import assert_a_killed_run_resumes_identically, run_arrays
+from small_runs import small_run_config
 
 from agent.cli.main import main
 from agent.learner.evaluation import Targets
@@ -179,17 +180,8 @@ def test_the_replay_of_a_grown_stage_s_scan_equals_live_rendering_of_that_stage(
 
 def default_bed_run(assets, **overrides) -> RunConfig:
     """A short live run on the default bed (the ``assets`` grid and CAE), growing at 30."""
-    values = {
-        "simulator.kind": "live",
-        "simulator.spacing_mm": 100.0,
-        "data.images": str(assets / "images.npz"),
-        "cae.checkpoint": str(assets / "cae" / "cae.pt"),
-        "loop.metrics_every": 10,
-        "loop.checkpoint_every": 40,
-        "growth.at": [30],
-        "iterations": 40,
-    }
-    return with_overrides(RunConfig(), values | DEFAULT_BED_GROWTH | overrides)
+    values = {"loop.metrics_every": 10, "loop.checkpoint_every": 40, "growth.at": [30], "iterations": 40}
+    return small_run_config(assets, **(values | DEFAULT_BED_GROWTH | overrides))
 
 
 def test_goals_and_test_images_are_imaged_again_on_the_grown_bed(assets):
