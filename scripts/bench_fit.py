@@ -12,7 +12,10 @@ One minibatch step of both models (batch 16; a mem-20 fit is 2 epochs over 336 s
   batched product with element-wise optimiser steps; the batched step under torch.compile;
 - default: the batched path on the fused optimiser kernel (agent/networks/batched.py);
 - floor: only the matrix products of a step's shapes, forward and backward, one ``mm`` each,
-  into preallocated tensors.
+  into preallocated tensors;
+- the optimiser kernel alone: one fused Adam or SGD update of both models' parameters, which
+  every path that takes the same steps must also run: the floor plus it bounds what any
+  exact path can gain over the reference.
 
 Targets on a 2-core CPU: the default within 1.5x of the floor with SGD, 2x with Adam. The
 lockstep rows time the largest product of 5 runs as one batched ``bmm`` (runs of a sweep
@@ -35,6 +38,7 @@ from agent.networks.fused import FusedMLP
 from agent.networks.models import OnlineModel, forward_model, inverse_model
 
 FIT_ROWS = 336  # a mem-20 fit: 16 new samples + 320 in memory
+OPTIMISER_ALONE = "optimiser kernel alone (both models' parameters)"
 
 
 def _matmul_floor(network: torch.nn.Sequential, rows: int) -> Callable[[], None]:
@@ -130,6 +134,8 @@ def fit_speed(quick: bool) -> list[dict]:
             fits[name] = lambda model=model, shuffle=shuffle: model.fit(motor, code, shuffle)
         floors = [_matmul_floor(make(), 16) for make in (forward_model, inverse_model)]
         fits["matmul floor"] = lambda floors=floors: [f() for f in floors for _ in range(steps)]
+        kernel = BatchedPair(forward_model(), inverse_model(), config, kernels="fused")
+        fits[OPTIMISER_ALONE] = lambda kernel=kernel: [kernel._update() for _ in range(steps)]
         best = dict.fromkeys(fits, float("inf"))
         for _ in range(rounds):  # interleaved rounds, best of each: the same machine state for all
             for name, fit in fits.items():
@@ -139,14 +145,21 @@ def fit_speed(quick: bool) -> list[dict]:
                     fit()
                 best[name] = min(best[name], (time.perf_counter() - started) / (5 * steps) * 1e3)
         floor, default = best.pop("matmul floor"), "default (batched + fused kernel)"
+        optimiser, reference = best.pop(OPTIMISER_ALONE), best["reference (fused, one model at a time)"]
         for name, value in best.items():
             rows.append({"benchmark": f"fit step ({optimizer}): {name}", "value": value, "unit": "ms"})
         rows += [
             {"benchmark": f"fit step ({optimizer}): matmul floor", "value": floor, "unit": "ms"},
+            {"benchmark": f"fit step ({optimizer}): {OPTIMISER_ALONE}", "value": optimiser, "unit": "ms"},
             {"benchmark": f"  default / floor ({optimizer})", "value": best[default] / floor, "unit": "x"},
             {
                 "benchmark": f"  reference / default ({optimizer})",
-                "value": best["reference (fused, one model at a time)"] / best[default],
+                "value": reference / best[default],
+                "unit": "x",
+            },
+            {
+                "benchmark": f"  reference / (floor + optimiser kernel): best exact gain ({optimizer})",
+                "value": reference / (floor + optimiser),
                 "unit": "x",
             },
         ]
