@@ -2,6 +2,7 @@
 parallel and Ray scans byte-identical to serial, and refusals that leave data untouched."""
 
 import dataclasses
+import json
 import os
 import shutil
 import signal
@@ -82,7 +83,34 @@ def test_grid_points_past_the_soft_limit_are_rendered_there(tmp_path, source):
     gray = dataset.read("gray", slice(None))
     assert not np.array_equal(gray[0], gray[3])  # the camera moved on past 750 mm
     np.testing.assert_array_equal(np.asarray(Grid().shape), [158, 158])
-    assert len(Grid()) == 24_964 and Grid().axis_mm[-1] == 785.0
+    assert len(Grid()) == 24_964 and Grid().x_axis_mm[-1] == Grid().y_axis_mm[-1] == 785.0
+
+
+def test_a_rectangular_grid_scans_y_major_and_round_trips_through_the_store(tmp_path, source):
+    grid = Grid(20.0, 260.0, 340.0, 300.0, 345.0)  # 5 on x, 3 on y (the last y point at 340)
+    assert Grid.from_json(grid.to_json()) == grid and grid.to_json()["y_extent_mm"] == [300.0, 345.0]
+    assert Grid(20.0, 260.0, 340.0) == Grid(20.0, 260.0, 340.0, 260.0, 340.0)  # square by default
+    dataset = scan(tmp_path / "rect.zarr", source, ScanConfig(grid=grid, chunk_len=4), progress=False)
+    assert dataset.grid == grid and dataset.grid.shape == (3, 5) and len(dataset) == 15
+    expected = [(x, y) for y in (300.0, 320.0, 340.0) for x in (260.0, 280.0, 300.0, 320.0, 340.0)]
+    np.testing.assert_array_equal(dataset.positions_mm, expected)
+    assert verify_dataset(dataset.path).positions == 15
+    with Gantry(source.build()) as gantry:
+        for index in (0, 4, 10, 14):  # the corners
+            live = gantry.render_at(dataset.positions_mm[index]).gray[0]
+            np.testing.assert_array_equal(dataset.read("gray", slice(index, index + 1))[0], live)
+
+
+def test_a_store_written_before_grids_had_a_y_extent_opens_square_and_resumes(tmp_path, source, serial_store):
+    copy = shutil.copytree(serial_store, tmp_path / "old.zarr")
+    root = json.loads((copy / "zarr.json").read_text())
+    del root["attributes"]["lettuce_mj_scan"]["grid"]["y_extent_mm"]  # the grid metadata as written then
+    (copy / "zarr.json").write_text(json.dumps(root))
+    assert open_dataset(copy).grid == SMALL.grid
+    (copy / "gray" / "c" / "2" / "0" / "0").unlink()
+    scan(copy, source, SMALL, resume=True, progress=False)
+    assert verify_dataset(copy).positions == 36
+    np.testing.assert_array_equal(open_dataset(copy).gray[:], open_dataset(serial_store).gray[:])
 
 
 def test_parallel_and_ray_scans_are_byte_identical_to_serial(tmp_path, source, serial_store, ray_session):

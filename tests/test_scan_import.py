@@ -7,6 +7,7 @@ import shutil
 import subprocess
 import sys
 import tracemalloc
+import warnings
 from pathlib import Path
 
 import cv2
@@ -19,6 +20,7 @@ from lettuce_mj.datasets.dataset import open_dataset, verify_dataset
 from lettuce_mj.datasets.export import export_folder, image_name
 from lettuce_mj.datasets.grid import Grid
 from lettuce_mj.datasets.import_photos import import_photos
+from lettuce_mj.datasets.photo_grid import photo_grid
 from lettuce_mj.datasets.scan import ScanConfig, SceneSource, scan
 
 LETTUCE_MJ = [sys.executable, "-c", "from lettuce_mj.cli.main import main; main()"]
@@ -56,7 +58,8 @@ def test_scan_export_then_import_gives_the_positions_and_the_exported_pixels(sto
     exported, imported = tmp_path / "photos", tmp_path / "imported.zarr"
     assert cli("scan", "export", store, "-o", exported)[0] == 0
     status, out, _ = cli("scan", "import", exported, "-o", imported, "--no-progress")
-    assert status == 0 and "36 photos (gray) on a 20 mm grid, 6 x 6 over 240..340 mm" in out
+    assert status == 0
+    assert "36 photos (gray) on a 20 mm grid, 6 x 6 (x by y) over x 240..340 mm and y 240..340 mm" in out
     original, result = open_dataset(store), open_dataset(imported)
     np.testing.assert_array_equal(result.positions_mm, original.positions_mm)
     assert result.metadata["grid"] == original.metadata["grid"] and result.channels == ("gray",)
@@ -106,6 +109,58 @@ def test_a_replay_run_on_an_imported_store_gives_the_original_s_metrics(tmp_path
     assert first.keys() == second.keys() and len(first["eval_forward_mse"]) >= 2
     for key in first:
         np.testing.assert_array_equal(first[key], second[key], err_msg=key)
+
+
+def rectangular_photos(folder: Path) -> dict[tuple[int, int], np.ndarray]:
+    """Gray 64x64 PNGs named as `scan export` names them, every 100 mm over x 0..600 and y 0..300
+    mm (7 x 4 positions), each its own noise: position -> image."""
+    folder.mkdir()
+    rng = np.random.default_rng(3)
+    photos = {}
+    for x in range(0, 601, 100):
+        for y in range(0, 301, 100):
+            photos[x, y] = rng.integers(0, 256, (64, 64), dtype=np.uint8)
+            assert cv2.imwrite(str(folder / image_name(x, y, "png")), photos[x, y])
+    return photos
+
+
+def test_a_rectangular_photo_grid_imports_and_replays_the_nearest_photo_near_each_corner(tmp_path, cli):
+    from lettuce_mj.datasets.replay import ReplaySimulator
+
+    photos = rectangular_photos(tmp_path / "photos")
+    output = tmp_path / "photos.zarr"
+    status, out, err = cli("scan", "import", tmp_path / "photos", "-o", output, "--no-progress")
+    assert status == 0, err
+    assert "28 photos (gray) on a 100 mm grid, 7 x 4 (x by y) over x 0..600 mm and y 0..300 mm" in out
+    dataset = open_dataset(output)
+    assert dataset.grid == Grid(100.0, 0.0, 600.0, 0.0, 300.0) and dataset.grid.shape == (4, 7)
+    np.testing.assert_array_equal(dataset.positions_mm, dataset.grid.positions_mm())
+    assert str(verify_dataset(output)).endswith("OK")
+    near_corners = {
+        (4.0, 3.0): (0, 0),
+        (596.0, 2.0): (600, 0),
+        (3.0, 297.0): (0, 300),
+        (598.0, 296.0): (600, 300),
+    }
+    with ReplaySimulator(output) as replay, warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        for position, corner in near_corners.items():
+            np.testing.assert_array_equal(replay.render_at(*position).gray[0], photos[corner])
+        np.testing.assert_array_equal(replay.render_at(690.0, 120.0).gray[0], photos[600, 100])
+        assert not caught  # within one spacing of the recording on x: no warning
+        np.testing.assert_array_equal(replay.render_at(290.0, 420.0).gray[0], photos[300, 300])
+        assert replay.sampling_report()["outside_recording"] == 1
+    assert len(caught) == 1 and "the recording covers x 0..600, y 0..300 mm" in str(caught[0].message)
+
+
+def test_a_rectangular_grid_keeps_the_origin_and_count_of_each_axis():
+    x, y = np.meshgrid(100.0 + 20.0 * np.arange(4), 35.0 + 20.0 * np.arange(3))
+    positions = np.stack([x.ravel(), y.ravel()], axis=1)
+    positions[:, 1] += np.random.default_rng(0).uniform(-0.004, 0.004, len(positions))  # logged positions
+    order = np.random.default_rng(1).permutation(len(positions))
+    grid, photo_at = photo_grid(positions[order], [f"photo {i}" for i in order], tolerance_mm=0.01)
+    assert grid == Grid(20.0, 100.0, 160.0, 35.0, 75.0) and grid.shape == (3, 4)
+    np.testing.assert_array_equal(order[photo_at], np.arange(len(positions)))  # y-major, as taken
 
 
 def test_a_csv_places_colour_jpegs_of_several_sizes_resized_with_gray_derived(tmp_path, cli):
@@ -211,9 +266,16 @@ def a_grid_point_without_a_photo(folder: Path) -> list[str]:
     return []
 
 
-def a_rectangle_not_a_square(folder: Path) -> list[str]:
-    for path in folder.glob("*_y340.png"):
+def a_rectangle_without_a_corner(folder: Path) -> list[str]:
+    for path in [*folder.glob("*_y340.png"), folder / "x340_y320.png"]:
         path.unlink()
+    return []
+
+
+def other_spacings_on_x_and_y(folder: Path) -> list[str]:
+    for y in (260, 300, 340):
+        for path in folder.glob(f"*_y{y}.png"):
+            path.unlink()
     return []
 
 
@@ -240,7 +302,11 @@ BAD_INPUTS = {
     a_file_named_in_no_convention: (["notes.txt", "matches no photo convention"], "--positions"),
     a_photo_off_the_grid: (["x270_y280.png", "off the 20 mm grid"], "fix its position or remove it"),
     a_grid_point_without_a_photo: (["no photo at (300, 240) mm"], "add the photos taken there"),
-    a_rectangle_not_a_square: (["x 240..340 mm (6 columns) and y 240..320 mm (5 rows)"], "square part"),
+    a_rectangle_without_a_corner: (
+        ["grid over x 240..340 mm and y 240..320 mm has no photo at (340, 320) mm"],
+        "add the photos taken there",
+    ),
+    other_spacings_on_x_and_y: (["20 mm apart on x and 40 mm on y"], "import every other row or column"),
     a_gray_photo_after_a_colour_one: (["x260_y240.png is a gray photo"], "--channels gray"),
     a_csv_position_that_is_not_a_number: (["positions.csv row 1: x = '24O'"], "fix the row"),
 }

@@ -215,7 +215,8 @@ def import_photos(
 ) -> None:
     """Import photos taken on a grid (e.g. by the robot) into a scan store for replay and the agent.
 
-    The positions must form a complete square grid; its spacing is inferred and recorded.
+    The positions must form a complete grid with one spacing on x and y (its extents on x and
+    y may differ); the spacing and extents are inferred and recorded.
     Photos are resized to the store's sizes; colour photos give gray (BT.601 luma) and rgb.
     """
     from lettuce_mj.datasets.import_photos import import_photos as import_folder
@@ -233,8 +234,8 @@ def import_photos(
         progress=progress,
     )
     grid = dataset.grid
-    side = grid.shape[1]
+    (ny, nx), (x_low, x_high), (y_low, y_high) = grid.shape, grid.x_extent_mm, grid.y_extent_mm
     typer.echo(
         f"imported {len(dataset)} photos ({', '.join(dataset.channels)}) on a {grid.spacing_mm:g} mm grid, "
-        f"{side} x {side} over {grid.low_mm:g}..{grid.high_mm:g} mm on x and y, to {output}"
+        f"{nx} x {ny} (x by y) over x {x_low:g}..{x_high:g} mm and y {y_low:g}..{y_high:g} mm, to {output}"
     )

@@ -7,7 +7,10 @@ every array covers the same positions; a chunk counts only once its marker is wr
 after its data, which is what lets an interrupted scan resume. Zarr writes each chunk file
 to a temporary name and renames it, so a killed writer never leaves a half-written chunk.
 
-Positions run y-major: index ``iy * nx + ix`` is the point ``(x[ix], y[iy])`` in mm.
+Positions run y-major: index ``iy * nx + ix`` is the point ``(x[ix], y[iy])`` in mm. The
+grid metadata gives the extent on x (``extent_mm``) and on y (``y_extent_mm``); a store
+without ``y_extent_mm`` (written before grids could be rectangular) is square, so the
+format version stays 1.
 The root group's ``lettuce_mj_scan`` attribute holds the metadata (grid, layout,
 camera intrinsics, render settings, versions, format version).
 
@@ -110,8 +113,7 @@ class Dataset:
     def __init__(self, path: Path, group: zarr.Group, writable: bool) -> None:
         self.path = path
         self.metadata: dict = dict(group.attrs[METADATA_KEY])
-        grid = self.metadata["grid"]
-        self.grid = Grid(grid["spacing_mm"], *grid["extent_mm"])
+        self.grid = Grid.from_json(self.metadata["grid"])
         self.chunk_len: int = self.metadata["chunk_len"]
         self.channels: tuple[str, ...] = tuple(self.metadata["channels"])
         distractors = self.metadata.get("distractors")

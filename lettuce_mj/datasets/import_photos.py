@@ -3,9 +3,10 @@
 Photos are found by their names, ``x{XXX}_y{YYY}.jpeg`` (``.jpg``, ``.png``: the camera
 position in mm, as :mod:`lettuce_mj.datasets.export` writes and the original dataset was
 named), or by a CSV of ``file,x,y`` rows (mm; files relative to the folder). Their positions
-must form a complete square grid (:mod:`lettuce_mj.datasets.photo_grid`); the store records
-that grid. Colour photos give ``gray`` (BT.601 luma, as the simulated camera's) and ``rgb``;
-gray photos give ``gray``. Every image is resized to the store's size (area interpolation).
+must form a complete grid, one spacing on x and y and an extent on each
+(:mod:`lettuce_mj.datasets.photo_grid`); the store records that grid. Colour photos give
+``gray`` (BT.601 luma, as the simulated camera's) and ``rgb``; gray photos give ``gray``.
+Every image is resized to the store's size (area interpolation).
 
 Everything that can be checked without decoding (names, the CSV, the grid, the output) is
 checked first; the photos are then decoded one store chunk at a time, so a folder of any

@@ -1,10 +1,10 @@
 """The grid that recorded photos' positions form: its spacing and extent, inferred and checked.
 
-A scan store holds a complete square grid (:class:`~lettuce_mj.datasets.grid.Grid`: one
-spacing and one extent for x and y, every point present), which is what the replay and
-the agent assume. :func:`photo_grid` infers that grid from the positions of a set of photos
-and says in one line what keeps them from forming one: two photos at one position, a photo
-off the grid, different spacings or extents on x and y, a grid point without a photo.
+A scan store holds a complete grid (:class:`~lettuce_mj.datasets.grid.Grid`: one spacing
+on x and y, an extent on each, every point present), which is what the replay and the agent
+assume. :func:`photo_grid` infers that grid from the positions of a set of photos and says
+in one line what keeps them from forming one: two photos at one position, a photo off the
+grid, different spacings on x and y, a grid point without a photo.
 Positions count as on the grid within ``tolerance_mm`` (robots log positions rounded or
 slightly off); the store records the grid's exact positions.
 """
@@ -20,7 +20,7 @@ from lettuce_mj.datasets.grid import Grid
 
 
 class PhotoGridError(ValueError):
-    """Photo positions that do not form a complete square grid."""
+    """Photo positions that do not form a complete grid."""
 
 
 def photo_grid(
@@ -35,23 +35,21 @@ def photo_grid(
     if not (math.isfinite(tolerance_mm) and tolerance_mm >= 0):
         raise PhotoGridError(f"tolerance {tolerance_mm} mm: give a distance >= 0 in mm")
     _check_distinct(positions_mm, labels)
-    grid = _square_grid(
-        _axis(positions_mm, 0, tolerance_mm), _axis(positions_mm, 1, tolerance_mm), tolerance_mm
-    )
-    axis = grid.axis_mm
-    steps = (positions_mm - grid.low_mm) / grid.spacing_mm
-    index = np.rint(steps).astype(np.int64)
-    off = np.abs(positions_mm - (grid.low_mm + index * grid.spacing_mm)).max(axis=1) > tolerance_mm
-    off |= ((index < 0) | (index >= len(axis))).any(axis=1)
+    grid = _grid(_axis(positions_mm, 0, tolerance_mm), _axis(positions_mm, 1, tolerance_mm), tolerance_mm)
+    low = np.array([grid.x_extent_mm[0], grid.y_extent_mm[0]])
+    counts = np.array([len(grid.x_axis_mm), len(grid.y_axis_mm)])
+    index = np.rint((positions_mm - low) / grid.spacing_mm).astype(np.int64)
+    off = np.abs(positions_mm - (low + index * grid.spacing_mm)).max(axis=1) > tolerance_mm
+    off |= ((index < 0) | (index >= counts)).any(axis=1)
     if off.any():
         photo = int(np.flatnonzero(off)[0])
-        nearest = axis[np.clip(index[photo], 0, len(axis) - 1)]
+        nearest = low + np.clip(index[photo], 0, counts - 1) * grid.spacing_mm
         raise PhotoGridError(
-            f"{labels[photo]} at {_mm(positions_mm[photo])} mm is off the {grid.spacing_mm:g} mm grid "
-            f"over {grid.low_mm:g}..{grid.high_mm:g} mm that the other photos form (nearest point "
-            f"{_mm(nearest)} mm, more than {tolerance_mm:g} mm away); fix its position or remove it"
+            f"{labels[photo]} at {_mm(positions_mm[photo])} mm is off the {_described(grid)} that the other "
+            f"photos form (nearest point {_mm(nearest)} mm, more than {tolerance_mm:g} mm away); fix its "
+            "position or remove it"
         )
-    flat = index[:, 1] * len(axis) + index[:, 0]
+    flat = index[:, 1] * counts[0] + index[:, 0]
     photo_at = np.full(len(grid), -1, dtype=np.int64)
     for photo, point in enumerate(flat):
         if photo_at[point] >= 0:
@@ -63,9 +61,9 @@ def photo_grid(
     missing = np.flatnonzero(photo_at < 0)
     if len(missing):
         raise PhotoGridError(
-            f"the {grid.spacing_mm:g} mm grid over {grid.low_mm:g}..{grid.high_mm:g} mm on x and y has no "
-            f"photo at {_mm(grid.positions_mm()[missing[0]])} mm ({len(missing)} of the {len(grid)} "
-            "points have none); add the photos taken there: replay needs every grid point"
+            f"the {_described(grid)} has no photo at {_mm(grid.positions_mm()[missing[0]])} mm "
+            f"({len(missing)} of the {len(grid)} points have none); add the photos taken there: replay "
+            "needs every grid point"
         )
     return grid, photo_at
 
@@ -127,23 +125,20 @@ def _clusters(values: np.ndarray, tolerance_mm: float) -> tuple[np.ndarray, np.n
     return coordinates, cluster
 
 
-def _square_grid(
-    x_axis: tuple[float, float, int], y_axis: tuple[float, float, int], tolerance_mm: float
-) -> Grid:
+def _grid(x_axis: tuple[float, float, int], y_axis: tuple[float, float, int], tolerance_mm: float) -> Grid:
     (x_low, x_spacing, nx), (y_low, y_spacing, ny) = x_axis, y_axis
-    x_high, y_high = x_low + x_spacing * (nx - 1), y_low + y_spacing * (ny - 1)
     if abs(x_spacing - y_spacing) > tolerance_mm:
         raise PhotoGridError(
             f"the photos are {x_spacing:g} mm apart on x and {y_spacing:g} mm on y; a scan store's grid "
             "has one spacing on both axes: import every other row or column to make them equal"
         )
-    if abs(x_low - y_low) > tolerance_mm or nx != ny:
-        raise PhotoGridError(
-            f"the photos cover x {x_low:g}..{x_high:g} mm ({nx} columns) and y {y_low:g}..{y_high:g} mm "
-            f"({ny} rows); a scan store's grid is square, with the same positions on x and y: "
-            "import a square part of the grid"
-        )
-    return Grid(x_spacing, x_low, x_high)
+    # both ends from the one spacing, so that each axis keeps its count of points
+    return Grid(x_spacing, x_low, x_low + x_spacing * (nx - 1), y_low, y_low + x_spacing * (ny - 1))
+
+
+def _described(grid: Grid) -> str:
+    (x_low, x_high), (y_low, y_high) = grid.x_extent_mm, grid.y_extent_mm
+    return f"{grid.spacing_mm:g} mm grid over x {x_low:g}..{x_high:g} mm and y {y_low:g}..{y_high:g} mm"
 
 
 def _mm(position: Sequence[float] | np.ndarray) -> str:

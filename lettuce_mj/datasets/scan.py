@@ -341,11 +341,12 @@ def _prepare(output: Path, job: _Job, scene: Scene, attrs: dict, resume: bool, o
         if resume:
             dataset = open_dataset(output, require_complete=False, writable=True)
             expected = store_attributes(config.grid, config.channel_sizes(), attrs, config.resolved_chunk_len)
+            stored = dataset.metadata | {"grid": dataset.grid.to_json()}  # as written now, y extent included
             for key in _IDENTITY_KEYS:
-                if dataset.metadata.get(key) != expected.get(key):
+                if stored.get(key) != expected.get(key):
                     raise ScanError(
                         f"{output} holds a scan with other {key} settings than this one "
-                        f"({_differences(dataset.metadata.get(key), expected.get(key), key)}); resume with "
+                        f"({_differences(stored.get(key), expected.get(key), key)}); resume with "
                         "the same layout and options, or pass --overwrite to replace it"
                     )
             for partial in output.rglob("*.partial"):  # left by a writer killed mid-rename

@@ -144,8 +144,9 @@ def _prepare(
     if resume:
         dataset = open_dataset(output, require_complete=False, writable=True)
         expected = store_attributes(grid, sizes, attrs, chunk_len)
+        stored = dataset.metadata | {"grid": dataset.grid.to_json()}  # as written now, y extent included
         for key in _IDENTITY_KEYS:
-            if dataset.metadata.get(key) != expected[key]:
+            if stored.get(key) != expected[key]:
                 raise ValueError(
                     f"{output} holds a scan with other {key} settings than this one; resume with the "
                     "same grid, camera and calibration, or pass --overwrite to replace it"
