@@ -88,7 +88,9 @@ def test_grid_spacing_is_found_and_a_scatter_of_positions_refused():
     axis = np.arange(0.0, 100.1, 25.0)
     grid = np.array([(x, y) for y in axis for x in axis])
     assert grid_spacing(grid) == 25.0
-    with pytest.raises(ValueError, match="form no square grid: set data.test_from = 'all'"):
+    rectangle = np.array([(x, y) for y in (10.0, 35.0) for x in axis])  # y from its own origin
+    assert grid_spacing(rectangle) == 25.0
+    with pytest.raises(ValueError, match="form no grid of one spacing: set data.test_from = 'all'"):
         grid_spacing(np.random.default_rng(0).uniform(0, 750, (64, 2)))
 
 

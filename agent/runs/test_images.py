@@ -59,16 +59,19 @@ def unreachable_goal_positions(
 
 
 def grid_spacing(positions_mm: np.ndarray) -> float:
-    """The spacing of the square grid an image set was taken on (its smallest step along x,
-    every coordinate a whole number of steps from the lowest)."""
-    coordinates = np.unique(np.round(positions_mm, 6))
-    steps = np.diff(coordinates)
+    """The spacing of the grid an image set was taken on (one spacing on x and y, each axis its
+    own extent): its smallest step along either axis, every coordinate a whole number of steps
+    from the lowest on its axis."""
+    coordinates = [np.unique(np.round(positions_mm[:, axis], 6)) for axis in (0, 1)]
+    steps = np.concatenate([np.diff(values) for values in coordinates])
     spacing = float(steps.min()) if len(steps) else 0.0
-    offsets = (positions_mm - coordinates[0]) / spacing if spacing else np.ones(1) / 2
+    lowest = np.array([values[0] for values in coordinates])
+    offsets = (positions_mm - lowest) / spacing if spacing else np.ones(1) / 2
     if not np.allclose(offsets, np.round(offsets), atol=1e-3):
         raise ValueError(
             "data.test_from = 'off-grid' renders test images between the points of the image set's "
-            "grid, but its positions form no square grid: set data.test_from = 'all' or 'cae-held-out'"
+            "grid, but its positions form no grid of one spacing: set data.test_from = 'all' or "
+            "'cae-held-out'"
         )
     return spacing
 
