@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import csv
+import json
 import shutil
 import subprocess
 import sys
@@ -151,6 +152,33 @@ def test_a_rectangular_photo_grid_imports_and_replays_the_nearest_photo_near_eac
         np.testing.assert_array_equal(replay.render_at(290.0, 420.0).gray[0], photos[300, 300])
         assert replay.sampling_report()["outside_recording"] == 1
     assert len(caught) == 1 and "the recording covers x 0..600, y 0..300 mm" in str(caught[0].message)
+
+
+def test_an_agent_run_replays_a_rectangular_import_and_counts_the_samples_beyond_it(tmp_path):
+    from agent.runs.config import RunConfig, with_overrides
+    from agent.runs.run import start_run
+
+    rectangular_photos(tmp_path / "photos")
+    dataset = import_photos(tmp_path / "photos", tmp_path / "photos.zarr", progress=False)
+    values = {
+        "simulator.kind": "replay",
+        "simulator.dataset": str(dataset.path),
+        "simulator.spacing_mm": 100.0,
+        "cae.start": "random",
+        "goals.count": 9,
+        "data.test_size": 10,
+        "iterations": 30,
+    }
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", UserWarning)  # the moves past y = 300 mm: counted below
+        start_run(with_overrides(RunConfig(), values), tmp_path / "run", progress=False)
+    with np.load(tmp_path / "run" / "metrics.npz") as metrics:
+        samples = metrics["sample_position_mm"]
+    nearest = np.linalg.norm(samples[:, None] - dataset.positions_mm[None], axis=2).min(axis=1)
+    beyond = int(np.count_nonzero(nearest > 100.0 + 1e-6))  # more than a spacing from every photo
+    sampling = json.loads((tmp_path / "run" / "summary.json").read_text())["sampling_this_session"]
+    assert sampling["grid_spacing_mm"] == 100.0 and beyond > 0
+    assert sampling["outside_recording"] == beyond  # the start at home is inside
 
 
 def test_a_rectangular_grid_keeps_the_origin_and_count_of_each_axis():
