@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from lettuce_mj.beds.layout_generators import grid_layout
-from lettuce_mj.datasets.dataset import DatasetError, open_dataset, verify_dataset
+from lettuce_mj.datasets.dataset import DatasetError, create_dataset, open_dataset, verify_dataset
 from lettuce_mj.datasets.export import ExportError, export_folder, load_image_folder
 from lettuce_mj.datasets.grid import Grid
 from lettuce_mj.datasets.scan import ScanConfig, SceneSource, scan
@@ -109,6 +109,15 @@ def test_the_folder_export_round_trips(store, tmp_path):
     error = np.abs(loaded.gray.astype(int) - dataset.read("gray", slice(None)).astype(int))
     assert error.mean() < 2.0 and error.max() <= 16  # JPEG quality 95 on textured soil: about 1.1 and 11
     assert load_image_folder(output, size=(32, 32)).gray.shape == (36, 32, 32)
+
+
+def test_the_export_of_a_grid_off_whole_millimetres_names_its_spacing_and_origin(tmp_path):
+    grid = Grid(12.5, 0.0, 25.0, 10.0, 35.0)  # 3 x 3, y from 10 mm
+    dataset = create_dataset(tmp_path / "fine.zarr", grid, {"gray": (4, 4)}, {}, 9)
+    dataset.write_chunk(0, grid.positions_mm(), {"gray": np.zeros((9, 4, 4), np.uint8)})
+    with pytest.raises(ExportError, match=r"whole, non-negative mm .* spacing 12.5 mm from \(0.0, 10.0\) mm"):
+        export_folder(open_dataset(dataset.path), tmp_path / "images", progress=False)
+    assert not (tmp_path / "images").exists()
 
 
 def test_the_export_refuses_to_replace_other_files(store, tmp_path):

@@ -60,7 +60,7 @@ def export_folder(
     if not (np.array_equal(positions, np.round(positions)) and positions.min() >= 0):
         raise ExportError(
             f"{dataset.path}: folder names need whole, non-negative mm positions; this grid has "
-            f"spacing {dataset.grid.spacing_mm} mm from {dataset.grid.low_mm} mm"
+            f"spacing {dataset.grid.spacing_mm} mm from ({dataset.grid.low_mm}, {dataset.grid.y_low_mm}) mm"
         )
     if not 0 <= quality <= 100:
         raise ExportError(f"quality={quality}; JPEG quality is 0..100")
