@@ -82,7 +82,7 @@ class Grid:
     def to_json(self) -> dict:
         return {
             "spacing_mm": self.spacing_mm,
-            "extent_mm": list(self.x_extent_mm),
+            "extent_mm": list(self.x_extent_mm),  # x; earlier readers take it for y too
             "y_extent_mm": list(self.y_extent_mm),
             "shape": list(self.shape),
             "order": "y-major: index = iy * nx + ix",
