@@ -146,7 +146,8 @@ def curiosity_markdown(section: dict) -> str:
             lines += [
                 "",
                 "| arm | versus | metric | family | test | difference [95 % CI] | p | q (BH in family) "
-                "| TOST p (± margin) | verdict | seeds for 80 % power (at alpha) |",
+                "| TOST p (± margin) | verdict | seeds for 80 % power against one margin (sd of the "
+                "paired differences; alpha) |",
                 "|---|---|---|---|---|---|---|---|---|---|---|",
             ]
             lines += [
@@ -154,7 +155,8 @@ def curiosity_markdown(section: dict) -> str:
                 f"| {difference_cell(t)} | {number(t['p'])} | {number(t['q'])} | {tost_cell(t)} "
                 f"| {t['verdict']} "
                 f"| {'–' if t['seeds_for_power'] is None else t['seeds_for_power']} "
-                f"({t['planning_alpha']:.2g}) |"
+                f"({'–' if t['sd_difference'] is None else number(t['sd_difference'])}; "
+                f"{t['planning_alpha']:.2g}) |"
                 for t in tests
             ]
     return "\n".join(lines) + "\n"
