@@ -13,6 +13,7 @@ import numpy as np
 import pytest
 from scipy import stats
 
+from agent.results.comparisons import compare
 from agent.results.curve_axes import shared_axis
 from agent.results.report import write_report
 from agent.results.run_metrics import RUN_METRICS
@@ -248,6 +249,13 @@ def test_the_main_table_pairs_seeds_names_its_families_and_tests_goal_error(repo
     assert row["fits"]["mean"] == pytest.approx(np.mean(fits)) and row["samples"]["mean"] == 300
     markdown = (report_dir / "summary.md").read_text()
     assert "| samples | fits |" in markdown and "TOST p (± margin)" in markdown
+
+
+def test_one_shared_seed_is_named_as_too_few_to_pair_not_as_none():
+    row = compare({0: 0.8}, {0: 0.7}, margin=0.05)
+    assert row["test"] == "Welch, 1 and 1 seeds (1 shared seed: too few to pair)"
+    assert row["p"] is None or not np.isfinite(row["p"])
+    assert compare({0: 0.8}, {1: 0.7}, margin=0.05)["test"] == "Welch, 1 and 1 seeds (no shared seeds)"
 
 
 def test_configurations_that_share_no_seeds_are_compared_with_welch(tmp_path):

@@ -40,7 +40,7 @@ def compare(mine: dict[int, float | None], theirs: dict[int, float | None], marg
     else:
         a, b = np.array(list(mine.values())), np.array(list(theirs.values()))
         row = {
-            "test": f"Welch, {len(a)} and {len(b)} seeds (no shared seeds)",
+            "test": f"Welch, {len(a)} and {len(b)} seeds ({_shared_words(len(shared))})",
             "difference": float(a.mean() - b.mean()) if len(a) and len(b) else None,
             "difference_ci95": welch_interval(a, b),
             "p": welch_p(a, b),
@@ -49,6 +49,10 @@ def compare(mine: dict[int, float | None], theirs: dict[int, float | None], marg
     row["margin"] = margin
     row["tost_p"] = None if margin is None else tost_p(a, b, margin, paired)
     return row
+
+
+def _shared_words(count: int) -> str:
+    return "no shared seeds" if count == 0 else "1 shared seed: too few to pair"
 
 
 def add_family_q(rows: list[dict]) -> None:
