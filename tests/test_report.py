@@ -492,3 +492,27 @@ def test_recovery_after_growth_counts_from_the_change_to_the_error_before_it():
     assert recovery_iterations({k: v for k, v in record.items() if not k.startswith("growth_")}) is None
     record["eval_goal_prediction"] = np.where(iterations[:, None, None] >= 50, prediction * 3, prediction)
     assert recovery_iterations(record) is None  # never back within 10 %
+
+
+def test_figures_pivot_over_the_grid_s_axes_and_take_list_values(tmp_path):
+    """A grid of two table axes (a condition holding a list value, as a growth schedule does,
+    and an arm): one figure per axis and value of the other, a curve per option."""
+    grid = """
+[grid]
+world = [
+  { "memory.mem_size" = 0, "growth.at" = [] },
+  { "memory.mem_size" = 2, "growth.at" = [30, 60] },
+]
+arm = [
+  { "interest.mode" = "lp", "interest.lp_rule" = "paper" },
+  { "interest.mode" = "random-goal", "interest.lp_rule" = "paper" },
+]
+"""
+    out = synthetic_sweep(tmp_path, grid, analysis="", seeds=(0, 1))
+    written = write_report(out, tmp_path / "report")
+    pivots = sorted(Path(p).name for p in written["figures"] if Path(p).name.startswith("mse_by_"))
+    worlds = [name for name in pivots if name.startswith("mse_by_arm_at_")]
+    arms = [name for name in pivots if name.startswith("mse_by_world_at_")]
+    assert len(worlds) == 2 and len(arms) == 2 and len(pivots) == 4
+    assert "mse_by_world_at_mode-lp_lp_rule-paper.png" in arms
+    assert any(name.startswith("mse_by_arm_at_mem_size-2_at-") for name in worlds)

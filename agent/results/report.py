@@ -42,7 +42,7 @@ from agent.runs import run_files
 from agent.runs.analysis_plan import family_of
 from agent.runs.archive import load_record
 from agent.runs.config import RunConfig
-from agent.runs.sweep import SweepSpec, config_name, grid_points, load_sweep_record, plan
+from agent.runs.sweep import SweepSpec, config_name, grid_choices, load_sweep_record, plan, point_of
 
 MODELS = ("forward", "inverse")
 UNITS = {"forward": "latent units²", "inverse": "normalised motor units²"}
@@ -67,7 +67,8 @@ class ConfigResult:
     """The finished runs of one grid point."""
 
     name: str
-    point: dict
+    point: dict  # dotted config key -> value
+    choices: dict  # grid axis -> the value or table (an arm, a condition) this point takes
     seeds: list[int]
     iterations: np.ndarray  # (E,) evaluation iterations (the seeds' mean where they differ)
     fits: np.ndarray  # (E,) cumulative fits at each evaluation (the nominal grid under a fits budget)
@@ -128,18 +129,18 @@ def collect(out_dir: Path) -> list[ConfigResult]:
     spec = load_sweep_record(out_dir)
     runs = plan(spec, out_dir)
     results = []
-    for point in grid_points(spec):
-        name = config_name(point)
+    for choices in grid_choices(spec):
+        name = config_name(point_of(choices))
         found = [(run, load_record(run.run_dir)) for run in runs if run.config_name == name]
         mine = [(run, record) for run, record in found if record is not None]
         if mine:
-            results.append(_config_result(name, point, [run for run, _ in mine], [r for _, r in mine]))
+            results.append(_config_result(name, choices, [run for run, _ in mine], [r for _, r in mine]))
     if not results:
         raise ValueError(f"{out_dir} holds no finished runs yet; run `lettuce-agent sweep` first")
     return results
 
 
-def _config_result(name: str, point: dict, runs: list, records: list[dict]) -> ConfigResult:
+def _config_result(name: str, choices: dict, runs: list, records: list[dict]) -> ConfigResult:
     for run, record in zip(runs, records, strict=True):
         if len(record["eval_iteration"]) != len(records[0]["eval_iteration"]):
             raise ValueError(f"{run.run_dir} was evaluated another number of times than {runs[0].run_dir}")
@@ -165,7 +166,8 @@ def _config_result(name: str, point: dict, runs: list, records: list[dict]) -> C
     baselines = [_baselines(record) for record in records]
     return ConfigResult(
         name,
-        point,
+        point_of(choices),
+        choices,
         [run.seed for run in runs],
         axes["iteration"],
         axes["fits"],
@@ -341,21 +343,35 @@ def _csv(rows: list[dict]) -> str:
 
 
 def pivot_figures(results: list[ConfigResult], report_dir: Path) -> list[Path]:
-    """For each pair of grid keys (A, B): one figure per value of B with a curve per value of A."""
-    keys = list(results[0].point)
+    """For each grid axis A (a config key, or a list of tables such as the arms): one figure per
+    combination of the other axes' values, with a curve per value of A."""
+    axes = list(results[0].choices)
+    labels = {r.name: {axis: _choice_label(axis, r.choices[axis]) for axis in axes} for r in results}
     written = []
-    for varied in keys:
-        if len({repr(r.point[varied]) for r in results}) < 2:
-            continue  # nothing to compare along this key
-        fixed_keys = [k for k in keys if k != varied]
-        fixed_values = sorted({tuple(r.point[k] for k in fixed_keys) for r in results}, key=repr)
-        for fixed in fixed_values:
-            group = [r for r in results if tuple(r.point[k] for k in fixed_keys) == fixed]
-            label = "_".join(f"{k.rsplit('.', 1)[-1]}-{v}" for k, v in zip(fixed_keys, fixed, strict=True))
-            path = report_dir / f"mse_by_{varied.rsplit('.', 1)[-1]}{'_at_' + label if label else ''}.png"
-            _mse_figure(group, varied, label, path)
+    for varied in axes:
+        if len({labels[r.name][varied] for r in results}) < 2:
+            continue  # nothing to compare along this axis
+        others = [axis for axis in axes if axis != varied]
+        for fixed in sorted({tuple(labels[r.name][axis] for axis in others) for r in results}):
+            group = [r for r in results if tuple(labels[r.name][axis] for axis in others) == fixed]
+            label = "_".join(fixed)
+            short = varied.rsplit(".", 1)[-1]
+            path = report_dir / f"mse_by_{short}{'_at_' + label if label else ''}.png"
+            legends = [_choice_legend(varied, r.choices[varied]) for r in group]
+            _mse_figure(group, legends, label, path)
             written.append(path)
     return written
+
+
+def _choice_label(axis: str, value: object) -> str:
+    """A value of a grid axis as a file-name part: ``mem_size-20``, ``mode-lp_lp_rule-paper``."""
+    return config_name(value if isinstance(value, dict) else {axis: value})
+
+
+def _choice_legend(axis: str, value: object) -> str:
+    """A value of a grid axis as a legend entry: ``mem_size = 20``, ``mode = lp, lp_rule = paper``."""
+    pairs = value.items() if isinstance(value, dict) else [(axis, value)]
+    return ", ".join(f"{key.rsplit('.', 1)[-1]} = {v}" for key, v in pairs)
 
 
 def _band(axis: Axes, x: np.ndarray, curves: np.ndarray, label: str) -> str:
@@ -367,15 +383,13 @@ def _band(axis: Axes, x: np.ndarray, curves: np.ndarray, label: str) -> str:
     return line.get_color()
 
 
-def _mse_figure(group: list[ConfigResult], varied: str, label: str, path: Path) -> None:
+def _mse_figure(group: list[ConfigResult], legends: list[str], label: str, path: Path) -> None:
     """Test MSE and R² against iterations, and R² against fits (the fits a seed had made at each
     evaluation: the nominal grid under a fits budget, else the seeds' mean)."""
     figure, axes = figures.new_figure(3, 2, (11, 10.4))
-    short = varied.rsplit(".", 1)[-1]
     for column, model in enumerate(MODELS):
         mse_axis, r2_axis, fits_axis = axes[0, column], axes[1, column], axes[2, column]
-        for result in group:
-            legend = f"{short} = {result.point[varied]}"
+        for result, legend in zip(group, legends, strict=True):
             colour = _band(mse_axis, result.iterations, result.mse[model], legend)
             mse_axis.plot(result.iterations, result.baseline[model].mean(0), color=colour, ls=":", lw=1)
             _band(r2_axis, result.iterations, result.r2(model), legend)

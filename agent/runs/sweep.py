@@ -148,15 +148,25 @@ def _name_part(value: Any) -> str:
     return f"{safe}.{hashlib.sha256(text.encode()).hexdigest()[:8]}".lstrip(".")
 
 
+def grid_choices(spec: SweepSpec) -> Iterator[dict[str, Any]]:
+    """Every combination of the grid's values, as grid entry (an axis: a dotted config key, or
+    the name of a list of tables such as ``arm``) -> the value or table it takes."""
+    axes = list(spec.grid)
+    for values in itertools.product(*(spec.grid[axis] for axis in axes)):
+        yield dict(zip(axes, values, strict=True))
+
+
+def point_of(choices: dict[str, Any]) -> dict[str, Any]:
+    """A combination's dotted config keys -> values; a table contributes each of its keys."""
+    point: dict[str, Any] = {}
+    for axis, value in choices.items():
+        point |= value if isinstance(value, dict) else {axis: value}
+    return point
+
+
 def grid_points(spec: SweepSpec) -> Iterator[dict[str, Any]]:
-    """Every combination of the grid's values, as dotted config keys -> values; a grid entry
-    whose values are tables (arms: several keys set together) contributes each table's keys."""
-    keys = list(spec.grid)
-    for values in itertools.product(*(spec.grid[key] for key in keys)):
-        point: dict[str, Any] = {}
-        for key, value in zip(keys, values, strict=True):
-            point |= value if isinstance(value, dict) else {key: value}
-        yield point
+    """Every combination of the grid's values, as dotted config keys -> values."""
+    return map(point_of, grid_choices(spec))
 
 
 def key_values(grid: dict[str, tuple[Any, ...]]) -> dict[str, tuple[Any, ...]]:
