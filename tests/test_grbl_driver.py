@@ -29,7 +29,7 @@ from agent.runs.run import load_run_checkpoint, start_run
 from agent.runs.run_inputs import make_simulator
 from lettuce_mj.datasets.replay import ReplaySimulator
 from lettuce_mj.gantry_driver.config import DriverConfig, DriverError
-from lettuce_mj.gantry_driver.gantry import GrblGantry
+from lettuce_mj.gantry_driver.gantry import GrblGantry, machine_spaces
 from lettuce_mj.gantry_driver.link import GrblLink
 from lettuce_mj.gantry_driver.reports import parse_status
 from lettuce_mj.grbl.server import ServerConfig
@@ -429,7 +429,8 @@ def test_a_machine_outside_its_travel_or_locked_is_refused_at_connect(small_emul
     url, stream = "socket://{}:{}".format(*server.tcp.address), f"http://{host}:{port}/stream.mjpg"
     client.send("G0 X300 Y300")
     client.wait_idle()
-    with pytest.raises(DriverError, match=r"stands at 300,300 mm, outside its travel .*try 'positive'"):
+    outside = r"stands at 300,300 mm, outside its travel .*try machine_space = 'positive'"
+    with pytest.raises(DriverError, match=outside):
         GrblGantry(DriverConfig(url, stream, machine_space="negative"))
     time.sleep(0.1)
     client.port.reset_input_buffer()  # the driver's answers, which every link gets
@@ -438,3 +439,34 @@ def test_a_machine_outside_its_travel_or_locked_is_refused_at_connect(small_emul
     time.sleep(0.2)
     with pytest.raises(DriverError, match=r"is in Alarm, not Idle; home it with \$H"):
         GrblGantry(DriverConfig(url, stream, machine_space="positive"))
+
+
+@pytest.mark.parametrize(
+    ("setting", "options", "homing_mask", "spaces"),
+    [
+        ("auto", "VNMHL", 3, ("negative", "negative")),  # stock Grbl 1.1: always [-$130, 0]
+        ("auto", None, 0, ("negative", "negative")),  # no [OPT:] line (older firmware)
+        ("auto", "VNMZL", 3, ("positive", "positive")),  # HOMING_FORCE_SET_ORIGIN, homes low
+        ("auto", "VZ", 1, ("positive", "negative")),  # x homes low, y high
+        ("positive", "VNM", 0, ("positive", "positive")),  # a setting overrides what $I says
+        ("negative", "Z", 3, ("negative", "negative")),
+    ],
+)
+def test_the_machine_space_follows_the_build_options_and_the_homing_directions(
+    setting, options, homing_mask, spaces
+):
+    assert machine_spaces(setting, options, homing_mask) == spaces
+
+
+def test_auto_reads_the_emulator_s_machine_space_from_its_build_options(small_emulator):
+    """The emulator homes to 0 at the low ends ($23=3) and says so in $I (option Z): the
+    default machine_space finds its positive travel without being told."""
+    client, server = small_emulator
+    options = next(line for line in client.send("$I") if line.startswith("[OPT:"))
+    assert "Z" in options[5:].split(",")[0]
+    host, port = server.camera.address
+    config = DriverConfig("socket://{}:{}".format(*server.tcp.address), f"http://{host}:{port}/stream.mjpg")
+    assert config.machine_space == "auto"
+    with GrblGantry(config) as gantry:
+        assert gantry.workspace_mm == (0.0, 750.0)
+        assert gantry.machine_spaces == ("positive", "positive")

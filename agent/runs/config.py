@@ -60,9 +60,11 @@ class SimulatorConfig:
     """``grbl``: ``stop-and-shoot`` (one frame after each move settles) or ``along-move`` (also
     the frames taken while moving, ``spacing_mm`` apart, at positions interpolated from status
     reports)."""
-    machine_space: str = "negative"
-    """``grbl``: Grbl's machine coordinates after homing: ``negative`` (stock Grbl 1.1, MPos in
-    [-$130, 0]) or ``positive`` (HOMING_FORCE_SET_ORIGIN builds and ``lettuce-mj grbl``)."""
+    machine_space: str = "auto"
+    """``grbl``: Grbl's machine coordinates after homing: ``auto`` (per axis, from the build
+    options ``$I`` lists and the homing directions ``$23``), ``negative`` (stock Grbl 1.1, MPos
+    in [-$130, 0]) or ``positive`` ([0, $130]: HOMING_FORCE_SET_ORIGIN builds homing low, and
+    ``lettuce-mj grbl``)."""
     feed_mm_min: float = 0.0
     """``grbl``: the moves' feed (G1) in mm/min; 0 moves at the machine's rapid rates (G0)."""
     camera_crop: str = ""

@@ -75,9 +75,10 @@ def run(
     machine_space: Annotated[
         str,
         typer.Option(
-            help="With --grbl: MPos after homing, negative (stock Grbl) or positive (the emulator)."
+            help="With --grbl: MPos after homing: auto (from $I and $23), negative (stock Grbl) "
+            "or positive (HOMING_FORCE_SET_ORIGIN homing low, and the emulator)."
         ),
-    ] = "negative",
+    ] = "auto",
     camera_crop: Annotated[
         str, typer.Option(help="With --grbl: X,Y,WIDTH,HEIGHT of the frame to keep, in pixels.")
     ] = "",

@@ -9,9 +9,11 @@ SAMPLINGS = ("stop-and-shoot", "along-move")
 """``stop-and-shoot``: one frame after each move has settled; ``along-move``: the frames
 taken while moving, each at the position interpolated from timestamped status reports, and
 the settled one at the end."""
-MACHINE_SPACES = ("negative", "positive")
+MACHINE_SPACES = ("auto", "negative", "positive")
 """Where Grbl's machine coordinates lie after homing: ``negative`` (stock Grbl 1.1: MPos in
-[-$130, 0]) or ``positive`` (built with HOMING_FORCE_SET_ORIGIN, and the emulator: [0, $130])."""
+[-$130, 0]), ``positive`` ([0, $130]: built with HOMING_FORCE_SET_ORIGIN and homing to the low
+end, as the emulator does), or ``auto``: read per axis from the build options that ``$I``
+reports and the homing directions of ``$23`` (:func:`lettuce_mj.gantry_driver.gantry.machine_spaces`)."""
 GRAY_CONVERSIONS = ("luma", "red", "green", "blue")
 """``luma``: ITU-R BT.601 weights, as the simulator's gray images; or one colour channel."""
 
@@ -78,7 +80,7 @@ class DriverConfig:
     """Along-move: the least distance between two frames kept from one move, in mm."""
     feed_mm_min: float = 0.0
     """Feed of the moves (G1), mm/min; 0 moves at the machine's own rapid rates (G0)."""
-    machine_space: str = "negative"
+    machine_space: str = "auto"
     """One of :data:`MACHINE_SPACES`."""
     calibration: Calibration = field(default_factory=Calibration)
 

@@ -4,7 +4,7 @@ frames as samples.
 :class:`GrblGantry` has the interface of ``lettuce_mj.sim.gantry.Gantry`` that the agent uses
 (``agent.learner.simulator.Simulator``). Positions are Grbl's work coordinates (WPos: MPos
 less the work offset WCO), in mm. Targets must lie in the controller's own travel ($130 and
-$131, on the side of zero that ``machine_space`` names, less the work offset); ``clip=True``
+$131, on the side of zero that each axis' machine space takes, less the work offset); ``clip=True``
 clamps them into it. Each move is a G0 (or a G1 at ``feed_mm_min``) followed by ``G4 P0``,
 whose ``ok`` comes once the machine has stopped; the move's end is the Idle report after it.
 
@@ -31,6 +31,20 @@ from lettuce_mj.sim.sampling import MoveSamples
 from lettuce_mj.sim.workspace import parse_target
 
 START_TOLERANCE_MM = 2.0  # beyond the travel by more than this (with the pull-off): a wrong machine_space
+HOMING_ORIGIN_OPTION = "Z"  # $I's option letter for HOMING_FORCE_SET_ORIGIN
+
+
+def machine_spaces(setting: str, build_options: str | None, homing_mask: int) -> tuple[str, str]:
+    """x's and y's machine space: ``setting`` unless it is ``auto``. Stock Grbl 1.1 keeps MPos
+    in [-travel, 0] whichever way it homes; a build with HOMING_FORCE_SET_ORIGIN (option ``Z``
+    in ``$I``) sets 0 where it homes, so an axis homing to its low end ($23 bit set) runs over
+    [0, travel]."""
+    if setting != "auto":
+        return setting, setting
+    if build_options is None or HOMING_ORIGIN_OPTION not in build_options:
+        return "negative", "negative"
+    x, y = ("positive" if homing_mask >> axis & 1 else "negative" for axis in (0, 1))
+    return x, y
 
 
 class GrblGantry:
@@ -44,6 +58,9 @@ class GrblGantry:
             )
         self.config = config
         self.link = GrblLink(config.port)
+        self.machine_spaces = machine_spaces(
+            config.machine_space, self.link.build_options, int(self.link.settings.get(23, 0))
+        )
         try:
             self.camera = FrameSource(config.camera, config.calibration.latency_s)
             check_crop(config.calibration, self.camera.shape, config.camera)
@@ -64,9 +81,8 @@ class GrblGantry:
     def _work_limits(self) -> np.ndarray:
         """(2, 2) low and high of x and y in work coordinates: the travel less the offset."""
         travel = np.array([self.link.settings[130], self.link.settings[131]])
-        machine = np.stack([np.zeros(2), travel], axis=1)
-        if self.config.machine_space == "negative":
-            machine = np.stack([-travel, np.zeros(2)], axis=1)
+        negative = np.array([space == "negative" for space in self.machine_spaces])
+        machine = np.stack([np.where(negative, -travel, 0.0), np.where(negative, 0.0, travel)], axis=1)
         return machine - self.link.wco_mm[:2, None]
 
     def _travel_text(self) -> str:
@@ -74,19 +90,29 @@ class GrblGantry:
         settings = self.link.settings
         return (
             f"x {xl:g}..{xh:g} mm, y {yl:g}..{yh:g} mm in work coordinates ($130={settings[130]:g}, "
-            f"$131={settings[131]:g}, machine_space = {self.config.machine_space!r}, work offset "
+            f"$131={settings[131]:g}, {self._spaces_text()}, work offset "
             f"{self.link.wco_mm[0]:g},{self.link.wco_mm[1]:g})"
         )
+
+    def _spaces_text(self) -> str:
+        if self.config.machine_space != "auto":
+            return f"machine_space = {self.config.machine_space!r}"
+        x, y = self.machine_spaces
+        spaces = f"machine space {x}" if x == y else f"machine spaces x {x}, y {y}"
+        options = self.link.build_options
+        found = "no [OPT:] in $I" if options is None else f"$I options {options or '(none)'}"
+        return f"{spaces} (machine_space = 'auto': {found}, $23={self.link.settings.get(23, 0):g})"
 
     def _check_start(self) -> None:
         slack = START_TOLERANCE_MM + self.link.settings.get(27, 0.0)  # homing pulls off the switches
         low, high = self._limits_mm[:, 0] - slack, self._limits_mm[:, 1] + slack
         if np.any(self._position_mm < low) or np.any(self._position_mm > high):
-            other = "positive" if self.config.machine_space == "negative" else "negative"
+            other = "positive" if self.machine_spaces[0] == "negative" else "negative"
             x, y = self._position_mm
             raise DriverError(
                 f"Grbl on {self.config.port} stands at {x:g},{y:g} mm, outside its travel "
-                f"{self._travel_text()}: is machine_space wrong (try {other!r}), or is it not homed ($H)?"
+                f"{self._travel_text()}: is the machine space wrong (try machine_space = {other!r}), "
+                "or is it not homed ($H)?"
             )
 
     def checked_target(self, *target: float, clip: bool = False) -> tuple[np.ndarray, bool]:

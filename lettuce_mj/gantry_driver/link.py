@@ -53,6 +53,7 @@ class GrblLink:
         self._pending: deque[tuple[str, int]] = deque()  # lines sent and their bytes, unanswered
         self.reports: deque[StatusReport] = deque(maxlen=KEPT_REPORTS)
         self.settings: dict[int, float] = {}
+        self.build_options: str | None = None  # the letters of $I's [OPT:...] line, if it has one
         self.wco_mm = np.zeros(3)
         self._wco_seen = False
         self._inches = False
@@ -93,6 +94,8 @@ class GrblLink:
                 "is it Grbl v1.1?"
             )
         self._inches = bool(self.settings.get(13, 0))
+        self.send("$I")
+        self.wait_answered()
         for _ in range(WCO_REPORTS):  # Grbl adds WCO to one report in 10 to 30
             if self._wco_seen:
                 break
@@ -253,6 +256,8 @@ class GrblLink:
             self._alarm = int(line[6:])
         elif line.startswith("Grbl "):
             self._reset_seen = True
+        elif line.startswith("[OPT:") and line.endswith("]"):
+            self.build_options = line[5:-1].split(",")[0]
         elif line.startswith("$") and "=" in line:
             number, _, value = line[1:].partition("=")
             with contextlib.suppress(ValueError, IndexError):  # "$0=10 (step pulse, usec)" in 0.9

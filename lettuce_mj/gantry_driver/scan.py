@@ -111,6 +111,7 @@ def _metadata(config: DriverConfig, gantry: GrblGantry) -> dict:
             "port": config.port,
             "travel_mm": [settings[130], settings[131]],
             "machine_space": config.machine_space,
+            "machine_spaces": list(gantry.machine_spaces),
             "wco_mm": gantry.link.wco_mm.tolist(),
         },
         "versions": _versions(),

@@ -8,7 +8,8 @@ and then ignores every line until a soft reset (Ctrl-X); after it the machine st
 ``Alarm`` until ``$X`` or ``$H``, as Grbl does. A reset during motion reports ``ALARM:3``.
 
 Machine coordinates are the gantry's joints in mm: x and y home at 0 (their low end) and run
-to $130/$131; z homes at 0 and runs over its joint's range. Work coordinates are machine ones
+to $130/$131 (Grbl built with HOMING_FORCE_SET_ORIGIN, homing low: ``$I`` lists option ``Z``);
+z homes at 0 and runs over its joint's range. Work coordinates are machine ones
 less the work offset (G10 L2/L20, G92), reported as ``WCO`` and by ``$#``.
 """
 
@@ -196,7 +197,7 @@ class Machine:
         elif command == "#":
             self.out.extend(self._parameters())
         elif command == "I":
-            self.out.extend([f"[VER:{VERSION}.lettuce-mj:]", f"[OPT:V,{MotionQueue.CAPACITY},128]"])
+            self.out.extend([f"[VER:{VERSION}.lettuce-mj:]", f"[OPT:VZ,{MotionQueue.CAPACITY},128]"])
         elif command == "H":
             return self._home()
         elif (setting := _SETTING.fullmatch(line)) is not None:
