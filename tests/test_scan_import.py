@@ -399,3 +399,21 @@ def test_an_imported_store_opens_in_the_viewer_on_the_bare_gantry(store, tmp_pat
     assert result.exit_code == 0, result.output
     entities = read_recording(path)
     assert entities["world/camera"].rows["Transform3D"] == len(imported) == 36
+
+
+def test_scan_run_takes_its_own_y_extent_and_the_store_replays_it(tmp_path, cli):
+    """`scan run --y-low/--y-high`: a rendered 3 x 2 grid (x 0..200, y 400..500 mm), the same
+    images as a square scan of those points."""
+    output = tmp_path / "strip.zarr"
+    grid = ("--spacing", 100, "--low", 0, "--high", 200, "--y-low", 400, "--y-high", 500)
+    status, out, err = cli("scan", "run", output, *grid, "-j", "1", "--no-progress")
+    assert status == 0, err
+    dataset = open_dataset(output)
+    assert dataset.grid == Grid(100.0, 0.0, 200.0, 400.0, 500.0) and dataset.grid.shape == (2, 3)
+    np.testing.assert_array_equal(dataset.positions_mm, dataset.grid.positions_mm())
+    square = tmp_path / "square.zarr"
+    status, _, err = cli("scan", "run", square, "--spacing", 100, "--high", 500, "-j", "1", "--no-progress")
+    assert status == 0, err
+    full = open_dataset(square)
+    rows = [int(np.flatnonzero(np.all(full.positions_mm == p, axis=1))[0]) for p in dataset.positions_mm]
+    np.testing.assert_array_equal(dataset.read("gray", np.arange(6)), full.read("gray", np.array(rows)))

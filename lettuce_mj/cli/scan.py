@@ -30,10 +30,16 @@ def run(
         typer.Option("--layout", "-l", help="Layout JSON file; the shipped default bed if omitted."),
     ] = None,
     spacing_mm: Annotated[float, typer.Option("--spacing", help="Grid spacing, mm.")] = 5.0,
-    low_mm: Annotated[float, typer.Option("--low", help="First grid coordinate on x and y, mm.")] = 0.0,
+    low_mm: Annotated[float, typer.Option("--low", help="First grid coordinate on x (and y), mm.")] = 0.0,
     high_mm: Annotated[
-        float, typer.Option("--high", help="Last grid coordinate on x and y, mm (past 750 is allowed).")
+        float, typer.Option("--high", help="Last grid coordinate on x (and y), mm (past 750 is allowed).")
     ] = 785.0,
+    y_low_mm: Annotated[
+        float | None, typer.Option("--y-low", help="First grid coordinate on y, mm. Default: --low.")
+    ] = None,
+    y_high_mm: Annotated[
+        float | None, typer.Option("--y-high", help="Last grid coordinate on y, mm. Default: --high.")
+    ] = None,
     channels: Annotated[
         str, typer.Option("--channels", "-c", help="Comma-separated: gray, rgb, depth, segmentation.")
     ] = "gray",
@@ -85,19 +91,22 @@ def run(
 ) -> None:
     """Render the camera at every grid point of a layout and store the images with their positions.
 
-    Default: gray 64x64 every 5 mm over 0..785 mm (158 x 158 = 24,964 images). Stop it
+    Default: gray 64x64 every 5 mm over 0..785 mm (158 x 158 = 24,964 images); --y-low and
+    --y-high give y an extent of its own (a rectangular grid). Stop it
     at any time (Ctrl-C, or a killed process) and rerun it with --resume. With --grbl and
     --camera, the real gantry visits the grid and its camera's gray images are stored.
     """
+    from lettuce_mj.datasets.grid import Grid
+
+    grid = Grid(spacing_mm, low_mm, high_mm, y_low_mm, y_high_mm)
     if grbl is not None or camera is not None:
         if layout is not None or z_mm != 0 or ray or ray_address is not None:
             raise ValueError("--grbl scans the real bed: --layout, --z and --ray are for rendered scans")
-        from lettuce_mj.datasets.grid import Grid
         from lettuce_mj.gantry_driver.scan import scan_with_options
 
         scanned = scan_with_options(
             output,
-            Grid(spacing_mm, low_mm, high_mm),
+            grid,
             port=grbl,
             camera=camera,
             machine_space=machine_space,
@@ -114,11 +123,10 @@ def run(
     camera_height_m = deprecated_alias(
         camera_height_m, camera_height_alias, 0.4, "--camera-height", "--camera-height-m"
     )
-    from lettuce_mj.datasets.grid import Grid
     from lettuce_mj.datasets.scan import ScanConfig, SceneSource, scan
 
     config = ScanConfig(
-        grid=Grid(spacing_mm, low_mm, high_mm),
+        grid=grid,
         channels=tuple(c.strip() for c in channels.split(",") if c.strip()),
         gray_size=image_size(gray_size),
         rgb_size=image_size(rgb_size),
