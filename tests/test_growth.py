@@ -324,3 +324,24 @@ def test_recovery_times_follow_the_changed_goals_of_each_change():
     # (goal 0): 12 mm before, 60 at 30, 11 at 40
     assert recovery_times(metrics, setup) == [15, 15]
     assert np.isnan(goal_error_mm_of(prediction, MOTOR.to_motor(goal_mm), 750.0, np.zeros(2, bool))).all()
+
+
+def test_a_shipped_run_replays_its_growth_stages_from_the_driver_s_scans(small_bed, tmp_path, monkeypatch):
+    """A Ray node gets every stage's scan from the driver: it scans nothing itself, and its
+    replay of the grown stage is the driver's."""
+    from agent.runs.shipped_inputs import gather_inputs
+
+    config = bed_config(small_bed, "replay", **{"simulator.scan_spacing_mm": 150.0, "cae.start": "random"})
+    driver = growing(config, ("gray",))
+    shipped = gather_inputs(config)  # on the driver, from its cache
+    points = driver.recorded.positions_mm[np.all(driver.recorded.positions_mm <= 750.0, axis=1)]
+    monkeypatch.setenv("LETTUCE_MJ_CACHE", str(tmp_path / "node"))  # a node's own, empty cache
+    node = shipped.simulator(config, progress=False)
+    try:
+        for sim in (driver, node):
+            sim.set_stage(1)
+        assert all(same(a, b) for a, b in zip(rendered(driver, points), rendered(node, points), strict=True))
+    finally:
+        driver.close()
+        node.close()
+    assert not list((tmp_path / "node").rglob("scans"))  # every stage came shipped

@@ -15,6 +15,7 @@ import numpy as np
 import pytest
 
 from agent.results.report import area_under_curve, write_report
+from agent.runs.planned_runs import input_key
 from agent.runs.sweep import load_sweep, plan, run_sweep
 
 
@@ -466,3 +467,15 @@ def test_a_sweep_on_nodes_sharing_no_files_lands_whole_in_the_driver_s_folder(
     assert not list((root / "node").rglob("config.toml"))  # no run stays behind on the node
     written = write_report(out, tmp_path / "report")
     assert (tmp_path / "report" / "summary.md").is_file() and len(written["figures"]) >= 3
+
+
+def test_runs_in_different_worlds_or_growth_schedules_do_not_share_inputs(tmp_path):
+    """The inputs a Ray sweep ships once per key (the replayed scan, the image set, the CAE,
+    the stages' scans) differ with the world and the growth schedule: the curiosity-worlds
+    sweep's six conditions need six sets, its five arms in one condition share one."""
+    spec = load_sweep(Path(__file__).parents[1] / "agent" / "sweeps" / "curiosity-worlds.toml")
+    runs = [run for run in plan(spec, tmp_path) if run.seed == 0]
+    keys = {input_key(run) for run in runs}
+    assert len(runs) == 30 and len(keys) == 6
+    for key in keys:
+        assert sum(input_key(run) == key for run in runs) == 5

@@ -44,6 +44,8 @@ def execute(run: PlannedRun, inputs: RunInputs = LOCAL_INPUTS) -> str:
         return f"failed: {error}"
 
 
-def input_key(run: PlannedRun) -> tuple:
-    """The config sections a run's inputs (simulator, image set, CAEs) depend on."""
-    return (run.config.simulator, run.config.data, run.config.cae, run.config.modality)
+def input_key(run: PlannedRun) -> str:
+    """The config sections a run's inputs (the replayed scan and a growing bed's scan of each
+    stage, the image set, the CAEs) depend on, as text (a growth schedule is a list)."""
+    config = run.config
+    return repr((config.simulator, config.data, config.cae, config.modality, config.world, config.growth))

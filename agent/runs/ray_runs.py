@@ -58,7 +58,7 @@ def execute_shipped(inputs: tuple[ShippedInputs, ...], shipped: ShippedRun) -> t
 def ray_runs(runs: list[PlannedRun], address: str | None) -> Iterator[tuple[PlannedRun, str]]:
     """``(run, what was done)`` for every run, as Ray tasks on the cluster at ``address`` (Ray
     connected already), finished ones skipped; each run's files land in its ``run_dir``."""
-    keys: dict[tuple, int] = {}
+    keys: dict[str, int] = {}
     inputs: list[ShippedInputs] = []
     shipped = []
     for run in runs:

@@ -313,16 +313,29 @@ def _grown_scene(
     return build_scene(grown_layout(first, GrowthRegion(center_mm, side_mm), days))
 
 
+def stage_scans(
+    config: SimulatorConfig,
+    growth: GrowthConfig,
+    progress: bool = True,
+    channels: tuple[str, ...] = ("gray",),
+) -> list[Path]:
+    """The replayed scan of each stage of ``growth``, the bed as laid out first (cached, made on
+    first use)."""
+    stages = range(len(growth.at) + 1)
+    return [replay_dataset(config, progress, channels, growth=growth, stage=stage) for stage in stages]
+
+
 def with_growth(
     sim: Simulator,
     config: SimulatorConfig,
     growth: GrowthConfig,
     progress: bool = True,
     channels: tuple[str, ...] = ("gray",),
+    scans: list[Path] | None = None,
 ) -> Simulator:
     """``sim`` with the stages of ``growth`` (as it is when ``growth.at`` is empty): the live
     gantry compiles a stage's scene when it first changes to it, the replay answers from a scan
-    of each stage, cached as the first bed's is (made here, on first use)."""
+    of each stage: ``scans``, or :func:`stage_scans`."""
     if not growth.at:
         return sim
     if config.kind == "live":
@@ -334,8 +347,8 @@ def with_growth(
         from lettuce_mj.datasets.replay import ReplaySimulator
 
         assert isinstance(sim, ReplaySimulator)
-        stages = range(len(growth.at) + 1)
-        scans = [replay_dataset(config, progress, channels, growth=growth, stage=stage) for stage in stages]
+        if scans is None:
+            scans = stage_scans(config, growth, progress, channels)
         sim.set_stages(scans.__getitem__)
     return sim
 

@@ -32,6 +32,7 @@ from agent.runs.run_inputs import (
     replay_dataset,
     replay_simulator,
     run_simulator,
+    stage_scans,
     with_growth,
 )
 from lettuce_mj.files import atomic_write_bytes
@@ -95,6 +96,8 @@ class ShippedInputs:
     image_file: ShippedFile
     cae_files: tuple[ShippedFile, ...]
     """The CAE checkpoint of each modality in use, in order (none for ``cae.start = "random"``)."""
+    stage_files: tuple[ShippedFile, ...] = ()
+    """A replayed growing bed's scan of each stage after the first (``growth.at``)."""
 
     def simulator(self, config: RunConfig, progress: bool) -> Simulator:
         channels = config.modality.channels
@@ -102,8 +105,10 @@ class ShippedInputs:
             sim = make_simulator(config.simulator, progress, channels, config.world, config.seed)
         else:
             sim = replay_simulator(self.replay_file.local_path, config.simulator, channels, config.seed)
-        # the stages' scans are not shipped: a node scans them once into its own cache
-        return with_growth(sim, config.simulator, config.growth, progress, channels)
+        scans = None
+        if self.replay_file is not None and self.stage_files:
+            scans = [self.replay_file.local_path, *(stage.local_path for stage in self.stage_files)]
+        return with_growth(sim, config.simulator, config.growth, progress, channels, scans)
 
     def images(self, config: RunConfig, sim: Simulator, progress: bool) -> ImageSet:
         return load_image_set(self.image_file.local_path, config.modality.channels)
@@ -139,4 +144,8 @@ def gather_inputs(config: RunConfig) -> ShippedInputs:
     if config.cae.start != "random":
         trained = modality_caes(config, load_image_set(images_path, channels), progress=False)
         caes = tuple(ShippedFile.read(cae.checkpoint_path) for cae in trained)
-    return ShippedInputs(replay, images, caes)
+    stages: tuple[ShippedFile, ...] = ()
+    if replay_path is not None and config.growth.at:
+        later = stage_scans(config.simulator, config.growth, False, channels)[1:]
+        stages = tuple(ShippedFile.read(path) for path in later)
+    return ShippedInputs(replay, images, caes, stages)

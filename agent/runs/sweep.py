@@ -277,8 +277,10 @@ def load_sweep_record(out_dir: Path) -> SweepSpec:
 
 
 def prepare_shared_inputs(runs: list[PlannedRun]) -> None:
-    """Render the image sets and train the CAEs once, here, so parallel runs only read caches."""
-    from agent.runs.run_inputs import image_set, modality_caes, run_simulator
+    """Make the scans (a growing bed's of every stage), render the image sets and train the CAEs
+    once, here, so parallel runs only read caches."""
+    from agent.runs.run_inputs import image_set, modality_caes
+    from agent.runs.shipped_inputs import LocalInputs
 
     seen = set()
     for run in runs:
@@ -287,7 +289,7 @@ def prepare_shared_inputs(runs: list[PlannedRun]) -> None:
             continue
         seen.add(key)
         configure_torch(run.config)  # the runs' thread count: more threads only contend on a busy CPU
-        sim = run_simulator(run.config, progress=True)
+        sim = LocalInputs().simulator(run.config, progress=True)
         try:
             modality_caes(run.config, image_set(run.config, sim, progress=True), progress=True)
         finally:
