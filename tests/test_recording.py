@@ -221,7 +221,8 @@ def test_view_serve_listens_on_the_loopback_only_and_stops_its_server_on_ctrl_c(
     import psutil
 
     port = _free_port()
-    command = [sys.executable, "-c", "from lettuce_mj.cli.main import main; main()", "view"]
+    command = [sys.executable, "-X", "faulthandler", "-c", "from lettuce_mj.cli.main import main; main()"]
+    command += ["view"]
     command += ["assets/default_bed.json", "--rerun", f"serve:{port}"]
     process = subprocess.Popen(
         command, stdout=subprocess.PIPE, text=True, cwd=Path(__file__).parents[1], start_new_session=True
@@ -241,5 +242,10 @@ def test_view_serve_listens_on_the_loopback_only_and_stops_its_server_on_ctrl_c(
         assert {address.ip for address in listening} == {"127.0.0.1"}, listening
     finally:
         process.send_signal(signal.SIGINT)
-        process.wait(timeout=90)  # a loaded machine takes its time to shut the viewer down
+        try:
+            process.wait(timeout=90)  # a loaded machine takes its time to shut the viewer down
+        except subprocess.TimeoutExpired:
+            process.send_signal(signal.SIGABRT)  # faulthandler prints where each thread is stuck
+            process.wait(timeout=30)
+            raise
     assert not any(p.is_running() and p.status() != psutil.STATUS_ZOMBIE for p in tree[1:]), "server left"

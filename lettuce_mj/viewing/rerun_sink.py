@@ -32,6 +32,7 @@ from lettuce_mj.viewing.rerun_server import rerun_server
 from lettuce_mj.viewing.sink_options import LOOPBACK, WEB_VIEWER_PORT
 
 SinkMode = Literal["save", "spawn", "serve"]
+STOP_FLUSH_TIMEOUT_S = 10.0  # after Ctrl-C on a served recording: the most it waits for the server
 
 
 @dataclass(frozen=True)
@@ -152,6 +153,9 @@ def open_recording(
             raise
         if sink.mode == "serve":
             _serve_until_interrupted()
+            # the SDK's flush waits for the server without a limit by default: bounded here, so
+            # a server slow to answer cannot keep the stopped command from exiting
+            recording.flush(timeout_sec=STOP_FLUSH_TIMEOUT_S)
         recording.disconnect()
         if temporary is not None:
             os.replace(temporary, sink.path)
