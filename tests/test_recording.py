@@ -211,7 +211,14 @@ def _free_port() -> int:
         return probe.getsockname()[1]
 
 
-def test_view_serve_listens_on_the_loopback_only_and_stops_its_server_on_ctrl_c():
+# A terminal's Ctrl-C reaches a command whose SIGINT is Python's handler; a command started in
+# the background by a non-interactive shell (as a CI job may be) inherits SIGINT ignored, so the
+# child is given Python's handler explicitly, as a terminal's shell would leave it.
+TERMINAL_SIGINT = "import signal; signal.signal(signal.SIGINT, signal.default_int_handler); "
+
+
+@pytest.mark.parametrize("stop", ["SIGINT", "SIGTERM"])
+def test_view_serve_listens_on_the_loopback_only_and_stops_its_server_on_ctrl_c_or_sigterm(stop):
     import queue
     import signal
     import subprocess
@@ -221,8 +228,8 @@ def test_view_serve_listens_on_the_loopback_only_and_stops_its_server_on_ctrl_c(
     import psutil
 
     port = _free_port()
-    command = [sys.executable, "-X", "faulthandler", "-c", "from lettuce_mj.cli.main import main; main()"]
-    command += ["view"]
+    entry = TERMINAL_SIGINT + "from lettuce_mj.cli.main import main; main()"
+    command = [sys.executable, "-X", "faulthandler", "-c", entry, "view"]
     command += ["assets/default_bed.json", "--rerun", f"serve:{port}"]
     process = subprocess.Popen(
         command, stdout=subprocess.PIPE, text=True, cwd=Path(__file__).parents[1], start_new_session=True
@@ -241,11 +248,12 @@ def test_view_serve_listens_on_the_loopback_only_and_stops_its_server_on_ctrl_c(
         assert ("127.0.0.1", port) in listening and len(listening) >= 2, listening  # web viewer and gRPC
         assert {address.ip for address in listening} == {"127.0.0.1"}, listening
     finally:
-        process.send_signal(signal.SIGINT)
+        process.send_signal(getattr(signal, stop))
         try:
             process.wait(timeout=90)  # a loaded machine takes its time to shut the viewer down
         except subprocess.TimeoutExpired:
             process.send_signal(signal.SIGABRT)  # faulthandler prints where each thread is stuck
             process.wait(timeout=30)
             raise
+    assert process.returncode == 0
     assert not any(p.is_running() and p.status() != psutil.STATUS_ZOMBIE for p in tree[1:]), "server left"

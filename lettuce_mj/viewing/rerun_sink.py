@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import ipaddress
 import os
+import signal
 import sys
 import time
 from collections.abc import Iterator
@@ -32,7 +33,6 @@ from lettuce_mj.viewing.rerun_server import rerun_server
 from lettuce_mj.viewing.sink_options import LOOPBACK, WEB_VIEWER_PORT
 
 SinkMode = Literal["save", "spawn", "serve"]
-STOP_FLUSH_TIMEOUT_S = 10.0  # after Ctrl-C on a served recording: the most it waits for the server
 
 
 @dataclass(frozen=True)
@@ -153,18 +153,24 @@ def open_recording(
             raise
         if sink.mode == "serve":
             _serve_until_interrupted()
-            # the SDK's flush waits for the server without a limit by default: bounded here, so
-            # a server slow to answer cannot keep the stopped command from exiting
-            recording.flush(timeout_sec=STOP_FLUSH_TIMEOUT_S)
         recording.disconnect()
         if temporary is not None:
             os.replace(temporary, sink.path)
 
 
 def _serve_until_interrupted() -> None:
-    print("rerun: serving the recording; press Ctrl-C to stop", flush=True)
+    """Wait for Ctrl-C or SIGTERM (``kill``): either stops the served recording the same way,
+    the rerun server with it."""
+    print("rerun: serving the recording; press Ctrl-C (or send SIGTERM) to stop", flush=True)
+    previous = signal.signal(signal.SIGTERM, _interrupt)
     try:
         while True:
             time.sleep(1.0)
     except KeyboardInterrupt:
         pass
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+
+
+def _interrupt(signum: int, frame: object) -> None:
+    raise KeyboardInterrupt
