@@ -5,6 +5,7 @@ are not shared, the archive's records and their round trip, and bad [analysis] t
 from __future__ import annotations
 
 import json
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -516,3 +517,79 @@ arm = [
     assert len(worlds) == 2 and len(arms) == 2 and len(pivots) == 4
     assert "mse_by_world_at_mode-lp_lp_rule-paper.png" in arms
     assert any(name.startswith("mse_by_arm_at_mem_size-2_at-") for name in worlds)
+
+
+def test_the_share_on_changed_goals_counts_choices_from_the_bed_s_first_change():
+    from agent.results.run_metrics import changed_goal_share, random_changed_goal_share
+
+    it_goal = np.array([0] * 50 + [0] * 20 + [1] * 25 + [3] * 5)  # 100 iterations of 4 goals
+    record = {
+        "it_goal": it_goal,
+        "goal_position_mm": np.zeros((4, 2)),
+        "growth_iteration": np.array([50, 80]),
+        # goal 0 changed by the first change, goal 3 by the second: both count from iteration 50
+        "growth_goal_changed": np.array([[True, False, False, False], [True, False, False, True]]),
+    }
+    assert changed_goal_share(record) == pytest.approx((20 + 5) / 50)
+    assert random_changed_goal_share(record) == pytest.approx(2 / 4)
+    unchanged = {key: value for key, value in record.items() if not key.startswith("growth_")}
+    assert changed_goal_share(unchanged) is None and random_changed_goal_share(unchanged) is None
+    assert "changed_goal_share" in METRICS and RUN_METRICS["changed_goal_share"].higher_is_better
+
+
+def _add_growth(run_dir: Path, changed: np.ndarray) -> None:
+    """Give a synthetic run's metrics a bed change at iteration 50 that altered ``changed`` goals."""
+    metrics = dict(np.load(run_dir / "metrics.npz"))
+    metrics["growth_iteration"] = np.array([50])
+    metrics["growth_goal_changed"] = changed[None]
+    np.savez(run_dir / "metrics.npz", **metrics)
+
+
+def test_exploratory_metrics_are_tested_in_a_family_of_their_own_where_they_apply(tmp_path):
+    out = synthetic_sweep(tmp_path)
+    for run_dir in out.glob("mem_size-2_*/seed-*"):
+        _add_growth(run_dir, np.array([True, False, False, False]))
+    planned = write_report(out, tmp_path / "planned", with_figures=False)["curiosity"]
+    written = write_report(
+        out, tmp_path / "report", with_figures=False, exploratory={"changed_goal_share": 0.05}
+    )
+    section = written["curiosity"]
+    added = [t for t in section["tests"] if t["metric"] == "changed_goal_share"]
+    # only the condition whose runs changed; 5 questions there
+    assert len(added) == 5 and {t["condition"] for t in added} == {"memory.mem_size = 2"}
+    assert {t["family"] for t in added} == {"interest, exploratory"} and {t["margin"] for t in added} == {
+        0.05
+    }
+    assert [t["q"] for t in added] == pytest.approx(benjamini_hochberg([t["p"] for t in added]), nan_ok=True)
+    # the pre-registered families and their q values are untouched
+    assert [t for t in section["tests"] if t["metric"] != "changed_goal_share"] == planned["tests"]
+    lp = next(
+        row
+        for row in section["arms"]
+        if row["condition"] == "memory.mem_size = 2"
+        and row["arm"] == "interest.mode = lp, interest.lp_rule = paper"
+    )
+    # lp's runs put their first `off` choices on goal 2 and the rest on goal 0, the changed one
+    known = [truth({"memory.mem_size": 2, "interest.mode": "lp"}, s) for s in (0, 1, 2)]
+    expected = [
+        min(1.0, (ITERATIONS - round(k["off_learnable_goal_share"] * ITERATIONS)) / 50) for k in known
+    ]
+    assert lp["changed_goal_share"]["mean"] == pytest.approx(np.mean(expected))
+    assert lp["random_changed_goal_share"] == pytest.approx(0.25)
+    markdown = (tmp_path / "report" / "summary.md").read_text()
+    assert "Exploratory (named when the report was drawn, not pre-registered): changed_goal_share" in markdown
+
+
+@pytest.mark.parametrize(
+    "given, message",
+    [
+        ("speed", "not a metric; choose from .*changed_goal_share"),
+        ("travel_mm=wide", "the margin must be a number > 0"),
+    ],
+)
+def test_a_bad_exploratory_metric_is_refused_naming_it(report, tmp_path, given, message):
+    out, _, _ = report
+    done = lettuce_agent("report", str(out), "-o", str(tmp_path / "report"), "--exploratory", given)
+    assert done.returncode == 2, done.stderr
+    assert re.search(f"--exploratory {given}: {message}", done.stderr), done.stderr
+    assert not (tmp_path / "report").exists()

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import math
 from pathlib import Path
 from typing import Annotated
 
@@ -122,6 +123,24 @@ def archive_command(
     )
 
 
+def _exploratory_metric(given: str) -> tuple[str, float | None]:
+    """``METRIC`` or ``METRIC=MARGIN`` of ``--exploratory``, checked."""
+    from agent.runs.analysis_plan import METRICS
+
+    name, _, margin = given.partition("=")
+    if name not in METRICS:
+        raise ValueError(f"--exploratory {given}: not a metric; choose from {', '.join(METRICS)}")
+    if not margin:
+        return name, None
+    try:
+        value = float(margin)
+    except ValueError:
+        value = math.nan
+    if not 0 < value < math.inf:
+        raise ValueError(f"--exploratory {given}: the margin must be a number > 0, e.g. {name}=0.05")
+    return name, value
+
+
 def report_command(
     sweep_dir: Annotated[
         Path, typer.Argument(help="The -o folder of `lettuce-agent sweep`, or its --archive folder.")
@@ -132,13 +151,23 @@ def report_command(
     tables_only: Annotated[
         bool, typer.Option("--tables-only", help="Write the tables, draw no figures.")
     ] = False,
+    exploratory: Annotated[
+        list[str] | None,
+        typer.Option(
+            "--exploratory",
+            help="METRIC or METRIC=MARGIN: a metric to test beside the pre-registered ones (repeatable), "
+            "e.g. changed_goal_share=0.05 (the margin of its equivalence test); the report names it "
+            "exploratory and tests it in a family of its own.",
+        ),
+    ] = None,
 ) -> None:
     """Figures (MSE and R² mean +- sd per pivot against iterations and fits, goal choices, per-run
     figures) and the tables of a sweep: summary, paired comparisons and, for a sweep file with an
     [analysis] table, the When-curiosity-helps section."""
     from agent.results.report import write_report
 
-    written = write_report(sweep_dir, out, with_figures=not tables_only)
+    margins = dict(_exploratory_metric(given) for given in exploratory or [])
+    written = write_report(sweep_dir, out, with_figures=not tables_only, exploratory=margins)
     for path in written["figures"]:
         typer.echo(path)
     typer.echo(out / "summary.md")

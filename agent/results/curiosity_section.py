@@ -16,12 +16,13 @@ for BH).
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from typing import Any, Protocol
 
 import numpy as np
 
 from agent.results.comparisons import add_family_q, compare
-from agent.results.run_metrics import RUN_METRICS, random_goal_share
+from agent.results.run_metrics import RUN_METRICS, random_changed_goal_share, random_goal_share
 from agent.results.stats import planning_alpha, seeds_for_power
 from agent.results.table_cells import cell, difference_cell, mean_sd_ci, number, tost_cell
 from agent.runs.analysis_plan import METRICS, AnalysisPlan, family_of
@@ -45,10 +46,25 @@ def _metric_values(result: Configuration, name: str) -> dict[int, float | None]:
     return {seed: compute(record) for seed, record in zip(result.seeds, result.records, strict=True)}
 
 
-def curiosity_rows(results: list[Configuration], analysis: AnalysisPlan) -> dict:
+def _mean_defined(values: list[float | None]) -> float | None:
+    defined = [value for value in values if value is not None]
+    return float(np.mean(defined)) if defined else None
+
+
+def curiosity_rows(
+    results: list[Configuration],
+    analysis: AnalysisPlan,
+    exploratory: Mapping[str, float | None] | None = None,
+) -> dict:
     """The section's numbers: ``arms`` (one row per condition and arm), ``tests`` (one row per
-    condition, arm, compared arm and metric) and the plan they follow."""
-    metrics = (*analysis.primary, *analysis.secondary)
+    condition, arm, compared arm and metric) and the plan they follow. ``exploratory``: metrics
+    named after the runs (agent.runs.analysis_plan.METRICS) with their TOST margins (None: no
+    equivalence test), tested in a family of their own wherever a run of the condition defines
+    them; the planned families are left as they are."""
+    planned = (*analysis.primary, *analysis.secondary)
+    added = {name: margin for name, margin in (exploratory or {}).items() if name not in planned}
+    margins = analysis.margins | added
+    metrics = (*planned, *added)
     arm_family = " + ".join(dict.fromkeys(family_of(key, analysis.families) for key in analysis.arms))
     by_condition: dict[str, dict[str, Configuration]] = {}
     for result in results:
@@ -65,6 +81,9 @@ def curiosity_rows(results: list[Configuration], analysis: AnalysisPlan) -> dict
                 defined = [v for v in values[label][name].values() if v is not None]
                 row[name] = mean_sd_ci(np.array(defined)) if defined else None
             row["random_goal_share"] = float(np.mean([random_goal_share(r) for r in result.records]))
+            row["random_changed_goal_share"] = _mean_defined(
+                [random_changed_goal_share(r) for r in result.records]
+            )
             arm_rows.append(row)
         # the questions: every arm against the reference, and every other arm against the baseline
         pairs = [(label, reference) for label in arms if label != reference]
@@ -75,16 +94,26 @@ def curiosity_rows(results: list[Configuration], analysis: AnalysisPlan) -> dict
             if label not in arms or other not in arms:
                 continue
             for name in metrics:
-                tier = "primary" if name in analysis.primary else "secondary"
+                tier = (
+                    "primary"
+                    if name in analysis.primary
+                    else "secondary"
+                    if name in planned
+                    else "exploratory"
+                )
+                if tier == "exploratory" and not any(
+                    value is not None for arm in (label, other) for value in values[arm][name].values()
+                ):
+                    continue
                 tests.append(
                     {"condition": condition, "arm": label, "versus": other, "metric": name}
                     | {"family": f"{arm_family}, {tier}"}
-                    | compare(values[label][name], values[other][name], analysis.margins.get(name))
+                    | compare(values[label][name], values[other][name], margins.get(name))
                 )
     add_family_q(tests)
     for test in tests:
         _plan_and_verdict(test, tests, analysis.alpha)
-    return {"plan": analysis.to_json(), "arms": arm_rows, "tests": tests}
+    return {"plan": analysis.to_json(), "exploratory": list(added), "arms": arm_rows, "tests": tests}
 
 
 def _plan_and_verdict(test: dict, tests: list[dict], alpha: float) -> None:
@@ -106,10 +135,15 @@ def _plan_and_verdict(test: dict, tests: list[dict], alpha: float) -> None:
         test["verdict"] = "inconclusive"
 
 
+def _changed_chance(arms: list[dict]) -> str:
+    chance = _mean_defined([row["random_changed_goal_share"] for row in arms])
+    return "" if chance is None else f" and {chance:.3g} on the goals the bed's changes altered"
+
+
 def curiosity_markdown(section: dict) -> str:
     """The section as markdown: the plan, then per condition the arms' metrics and the tests."""
     plan = section["plan"]
-    metrics = [*plan["primary"], *plan["secondary"]]
+    metrics = [*plan["primary"], *plan["secondary"], *section["exploratory"]]
     lines = [
         "",
         "## When curiosity helps",
@@ -125,6 +159,13 @@ def curiosity_markdown(section: dict) -> str:
         "",
         "Metrics: " + "; ".join(f"{name}: {METRICS[name]}" for name in metrics) + ".",
     ]
+    if section["exploratory"]:
+        lines += [
+            "",
+            "Exploratory (named when the report was drawn, not pre-registered): "
+            + ", ".join(section["exploratory"])
+            + "; tested in families of their own, which leave the planned families' q values as they are.",
+        ]
     for condition in dict.fromkeys(row["condition"] for row in section["arms"]):
         arms = [row for row in section["arms"] if row["condition"] == condition]
         chance = np.mean([row["random_goal_share"] for row in arms])
@@ -132,7 +173,9 @@ def curiosity_markdown(section: dict) -> str:
             "",
             f"### {condition}",
             "",
-            f"A random goal puts {chance:.3g} of its choices off the learnable goals (k/G, by construction).",
+            f"A random goal puts {chance:.3g} of its choices off the learnable goals (k/G, by construction)"
+            + _changed_chance(arms)
+            + ".",
             "",
             "| arm | seeds | " + " | ".join(metrics) + " |",
             "|---|---|" + "---|" * len(metrics),

@@ -21,6 +21,7 @@ from __future__ import annotations
 import csv
 import io
 import json
+from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -425,9 +426,16 @@ def _run_figures(results: list[ConfigResult], report_dir: Path) -> list[Path]:
     return written
 
 
-def write_report(out_dir: Path, report_dir: Path, with_figures: bool = True) -> dict:
+def write_report(
+    out_dir: Path,
+    report_dir: Path,
+    with_figures: bool = True,
+    exploratory: Mapping[str, float | None] | None = None,
+) -> dict:
     """Every table and (unless ``with_figures`` is False) figure of the sweep (or archive folder) in
-    ``out_dir``; returns what was written."""
+    ``out_dir``; returns what was written. ``exploratory``: metrics (and their TOST margins) the
+    curiosity section tests beside its pre-registered ones
+    (agent.results.curiosity_section.curiosity_rows)."""
     spec: SweepSpec = load_sweep_record(out_dir)
     results = collect(Path(out_dir))
     report_dir = Path(report_dir)
@@ -438,7 +446,7 @@ def write_report(out_dir: Path, report_dir: Path, with_figures: bool = True) -> 
         comparison_rows(results, families),
         modality_rows(results),
     )
-    curiosity = curiosity_rows(results, spec.analysis) if spec.analysis else None
+    curiosity = curiosity_rows(results, spec.analysis, exploratory) if spec.analysis else None
     table = {"configurations": rows, "comparisons": tests, "modalities": per_modality, "curiosity": curiosity}
     markdown = _markdown(rows, tests) + modality_markdown(per_modality)
     if curiosity is not None:

@@ -59,6 +59,33 @@ def random_goal_share(record: Record) -> float:
     return float(np.mean(goal_classes(record) != GOAL_LEARNABLE))
 
 
+def bed_changed(record: Record) -> bool:
+    """Whether the run's bed changed (``[growth]``)."""
+    return "growth_iteration" in record and len(record["growth_iteration"]) > 0
+
+
+def changed_goals(record: Record) -> np.ndarray | None:
+    """(G,) which goals a change of the bed altered (any change); None for a bed that never changed."""
+    if not bed_changed(record):
+        return None
+    return np.asarray(np.asarray(record["growth_goal_changed"], bool).any(axis=0))
+
+
+def changed_goal_share(record: Record) -> float | None:
+    """The share of goal choices, from the bed's first change on, that fell on goals a change
+    altered (:func:`changed_goals`); None for a bed that never changed."""
+    changed = changed_goals(record)
+    if changed is None:
+        return None
+    return float(np.mean(changed[record["it_goal"][int(record["growth_iteration"][0]) :]]))
+
+
+def random_changed_goal_share(record: Record) -> float | None:
+    """What a uniformly random goal gives for :func:`changed_goal_share`: the changed goals' share."""
+    changed = changed_goals(record)
+    return None if changed is None else float(np.mean(changed))
+
+
 def learnable_goal_error_mm(record: Record) -> float | None:
     """Mean goal error on the learnable goals over the last 20 % of evaluations."""
     learnable = goal_classes(record) == GOAL_LEARNABLE
@@ -115,7 +142,7 @@ def recovery_iterations(record: Record) -> float | None:
     """Mean iterations the changed goals' error took to come back after each change of the bed
     (agent.results.recovery.recovery_times); None for runs without growth, or where a change
     was never recovered from."""
-    if "growth_iteration" not in record or not len(record["growth_iteration"]):
+    if not bed_changed(record):
         return None
     times = recovery_times(record, record)
     return None if None in times else float(np.mean(times))
@@ -138,4 +165,5 @@ RUN_METRICS = {
     "travel_mm": RunMetric(travel_mm, False, "mm"),
     "same_goal_share": RunMetric(same_goal_share, False, "share"),
     "recovery_iterations": RunMetric(recovery_iterations, False, "iterations"),
+    "changed_goal_share": RunMetric(changed_goal_share, True, "share"),
 }

@@ -33,6 +33,7 @@ METRICS = {
     "travel_mm": "mean length of a move between consecutive commands",
     "same_goal_share": "share of iterations on the same goal as the one before",
     "recovery_iterations": "iterations after each change of the bed until the changed goals' error is back",
+    "changed_goal_share": "share of goal choices, from the bed's first change on, on goals it changed",
 }
 """The metrics an analysis can name, with what each measures."""
 
