@@ -203,6 +203,7 @@ class RunConfig:
                 f"cae.online and cae.start = 'random' apply to the gray CAE; modality.use = "
                 f"{self.modality.use!r}: set modality.use = 'gray' or leave the CAE pretrained and frozen"
             )
+        self._check_goals_inside()
         if self.growth.at and self.world.active:
             raise ValueError(
                 f"growth.at with world.distractor = {self.world.distractor!r}: one change of the bed at a "
@@ -222,6 +223,27 @@ class RunConfig:
             raise ValueError(
                 f"growth.at on the replay of simulator.dataset = {self.simulator.dataset!r}: a growing "
                 "bed replays a scan of each stage of simulator.layout; leave simulator.dataset empty"
+            )
+
+    def _check_goals_inside(self) -> None:
+        inside = self.world.goals_inside
+        if inside < 0:
+            return
+        if not self.world.active:
+            raise ValueError(
+                f"world.goals_inside = {inside} with world.distractor = 'none': no goal can see a "
+                "distractor; choose a world.distractor or set world.goals_inside = -1"
+            )
+        if inside > self.goals.count:
+            raise ValueError(
+                f"world.goals_inside = {inside} exceeds goals.count = {self.goals.count}; give at most "
+                f"{self.goals.count}"
+            )
+        if self.goals.strategy != "dataset":
+            raise ValueError(
+                f"world.goals_inside = {inside} draws goals at random; goals.strategy = "
+                f"{self.goals.strategy!r} places them by their codes: set goals.strategy = 'dataset' "
+                "or world.goals_inside = -1"
             )
 
 

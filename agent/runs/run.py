@@ -92,13 +92,15 @@ def make_targets(
     more_caes: Sequence[CAE] = (),
     test_images: ImageSet | None = None,
     unreachable_goals: ImageSet | None = None,
+    distracted: np.ndarray | None = None,
 ) -> tuple[Targets, dict]:
     """Goals and test set as motor values in ``motor``, both inside its reachable workspace,
     and the arrays to save. The test set is ``test_images`` (off the grid: ``data.test_from =
     "off-grid"``), else drawn from the image set disjoint from the goals; goals are drawn
     from the rest, then ``unreachable_goals`` (gray only: images of another bed) after them.
     ``more_caes``: those of the modalities after the first (the codes are those of every
-    modality, side by side)."""
+    modality, side by side). ``distracted``: (N,) whether each image's view meets the world's
+    distractor, which ``world.goals_inside`` needs."""
     caes = [cae, *more_caes]
     per_modality = modality_codes(config.modality.names, caes, images)
     codes = np.concatenate(per_modality, axis=1)
@@ -126,7 +128,7 @@ def make_targets(
             f"the image set has {len(rest)} images inside the reachable workspace besides the test "
             f"set; goals.count = {config.goals.count} are needed (use a finer data.grid_spacing_mm)"
         )
-    goals = rest[choose_goals(codes[rest], config.goals.count, config.goals.strategy, rng)]
+    goals = _draw_goals(config, codes, rest, distracted, rng)
     goal_codes, goal_positions, goal_gray = codes[goals], images.positions_mm[goals], images.gray[goals]
     goal_class = np.zeros(len(goals), np.int64)
     if unreachable_goals is not None:
@@ -156,6 +158,36 @@ def make_targets(
         "workspace_mm": np.array([motor.low_mm, motor.high_mm]),
     }
     return targets, saved | modality_setup(config.modality, images, per_modality, test_per_modality, goals)
+
+
+def _draw_goals(
+    config: RunConfig,
+    codes: np.ndarray,
+    rest: np.ndarray,
+    distracted: np.ndarray | None,
+    rng: np.random.Generator,
+) -> np.ndarray:
+    """The goals' indices among the images ``rest``: ``world.goals_inside`` of them whose view
+    meets the distractor and the others whose view does not, or (-1) as goals.strategy draws."""
+    inside = config.world.goals_inside
+    if inside < 0:
+        return rest[choose_goals(codes[rest], config.goals.count, config.goals.strategy, rng)]
+    if distracted is None:
+        raise ValueError(f"world.goals_inside = {inside}: give which images see the distractor (distracted)")
+    seen = distracted[rest]
+    pools = {"meets": (rest[seen], inside), "misses": (rest[~seen], config.goals.count - inside)}
+    for where, (pool, wanted) in pools.items():
+        if len(pool) < wanted:
+            raise ValueError(
+                f"world.goals_inside = {inside}: the reachable image set has {len(pool)} images whose "
+                f"view {where} the distractor besides the test set; {wanted} are needed (change "
+                "world.goals_inside or world.dose, or use a finer data.grid_spacing_mm)"
+            )
+    return np.sort(
+        np.concatenate(
+            [pool[rng.choice(len(pool), wanted, replace=False)] for pool, wanted in pools.values()]
+        )
+    )
 
 
 def configure_torch(config: RunConfig) -> None:
@@ -323,8 +355,9 @@ def _prepare(
     if config.goals.unreachable:
         positions = unreachable_goal_positions(config, sim.workspace_mm, grid_spacing(images.positions_mm))
         unreachable = inputs.other_bed_images(config, positions)
+    distracted = contaminated(config, images.positions_mm) if config.world.goals_inside >= 0 else None
     targets, saved = make_targets(
-        config, images, cae, state.rngs["setup"], motor, more_caes, test_images, unreachable
+        config, images, cae, state.rngs["setup"], motor, more_caes, test_images, unreachable, distracted
     )
     if config.world.active:  # what the distractor's view spoils no model can learn
         seen = contaminated(config, saved["goal_position_mm"]) & (saved["goal_class"] == GOAL_LEARNABLE)

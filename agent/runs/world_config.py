@@ -36,6 +36,10 @@ class WorldConfig:
     variants: int = 8
     """Replay: renders (K) of each recorded position whose view meets the distractor; a
     sample there gets one of the K, drawn from a stream seeded by the run's seed."""
+    goals_inside: int = -1
+    """How many of the ``goals.count`` goals are drawn among the images whose view meets the
+    distractor (the others among those whose view does not), so every seed has the same k/G;
+    -1: as the seed's uniform draw falls (k then varies by seed)."""
 
     def __post_init__(self) -> None:
         check_choice("world", "distractor", self.distractor, DISTRACTORS)
@@ -47,6 +51,7 @@ class WorldConfig:
         check_range("world", "center_x_mm", self.center_x_mm, -MAX_CENTER_MM, MAX_CENTER_MM)
         check_range("world", "center_y_mm", self.center_y_mm, -MAX_CENTER_MM, MAX_CENTER_MM)
         check_range("world", "variants", self.variants, 1, MAX_VARIANTS)
+        check_range("world", "goals_inside", self.goals_inside, -1)
 
     @property
     def active(self) -> bool:
