@@ -520,7 +520,7 @@ arm = [
 
 
 def test_the_share_on_changed_goals_counts_choices_from_the_bed_s_first_change():
-    from agent.results.run_metrics import changed_goal_share, random_changed_goal_share
+    from agent.results.run_metrics import changed_goal_share, goal_kinds, random_changed_goal_share
 
     it_goal = np.array([0] * 50 + [0] * 20 + [1] * 25 + [3] * 5)  # 100 iterations of 4 goals
     record = {
@@ -532,6 +532,7 @@ def test_the_share_on_changed_goals_counts_choices_from_the_bed_s_first_change()
     }
     assert changed_goal_share(record) == pytest.approx((20 + 5) / 50)
     assert random_changed_goal_share(record) == pytest.approx(2 / 4)
+    assert goal_kinds(record).tolist() == [3, 0, 0, 3]  # the figure's marker: changed by growth
     unchanged = {key: value for key, value in record.items() if not key.startswith("growth_")}
     assert changed_goal_share(unchanged) is None and random_changed_goal_share(unchanged) is None
     assert "changed_goal_share" in METRICS and RUN_METRICS["changed_goal_share"].higher_is_better

@@ -13,8 +13,10 @@ from agent.learner.motor import MotorSpace
 from agent.results.figures import new_figure, save_figure, workspace_axes
 from agent.results.run_metrics import (
     GOAL_CLASS_NAMES,
-    goal_classes,
+    changed_goal_share,
+    goal_kinds,
     off_learnable_goal_share,
+    random_changed_goal_share,
     random_goal_share,
 )
 
@@ -35,7 +37,7 @@ def goal_choice_figure(name: str, records: list[dict[str, np.ndarray]], path: Pa
     for goal_class, marker in MARKERS.items():
         positions, sizes = [], []
         for record, share in zip(records, shares, strict=True):
-            mine = goal_classes(record) == goal_class
+            mine = goal_kinds(record) == goal_class
             positions.append(record["goal_position_mm"][mine])
             sizes.append(share[mine])
         points, size = np.concatenate(positions), np.concatenate(sizes)
@@ -56,12 +58,12 @@ def goal_choice_figure(name: str, records: list[dict[str, np.ndarray]], path: Pa
     motor = MotorSpace.of_setup(records[0])
     off = np.mean([off_learnable_goal_share(r) for r in records])
     chance = np.mean([random_goal_share(r) for r in records])
-    workspace_axes(
-        axis,
-        motor,
-        f"{name}: goal choices, {len(records)} seed(s)\n"
-        f"off learnable goals {off:.2f} (a random goal: {chance:.2f})",
-    )
+    share = f"off learnable goals {off:.2f} (a random goal: {chance:.2f})"
+    changed = [changed_goal_share(r) for r in records]
+    if None not in changed:
+        chance = np.mean([random_changed_goal_share(r) for r in records])
+        share = f"on changed goals after the change {np.mean(changed):.2f} (a random goal: {chance:.2f})"
+    workspace_axes(axis, motor, f"{name}: goal choices, {len(records)} seed(s)\n{share}")
     figure.colorbar(drawn, ax=axis, label="share of the run's goal choices")
     axis.legend(loc="upper right", fontsize=7)
     save_figure(figure, path)

@@ -80,6 +80,16 @@ def changed_goal_share(record: Record) -> float | None:
     return float(np.mean(changed[record["it_goal"][int(record["growth_iteration"][0]) :]]))
 
 
+def goal_kinds(record: Record) -> np.ndarray:
+    """(G,) :func:`goal_classes` with the learnable goals a change of the bed altered marked
+    as changed by growth (3), for figures; the planned metrics read :func:`goal_classes`."""
+    kinds = goal_classes(record).copy()
+    changed = changed_goals(record)
+    if changed is not None:
+        kinds[changed & (kinds == GOAL_LEARNABLE)] = GOAL_GROWN
+    return kinds
+
+
 def random_changed_goal_share(record: Record) -> float | None:
     """What a uniformly random goal gives for :func:`changed_goal_share`: the changed goals' share."""
     changed = changed_goals(record)
