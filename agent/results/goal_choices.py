@@ -29,6 +29,19 @@ def choice_shares(record: dict[str, np.ndarray]) -> np.ndarray:
     return np.bincount(record["it_goal"], minlength=goals)[:goals] / max(1, len(record["it_goal"]))
 
 
+def _share_caption(records: list[dict[str, np.ndarray]]) -> str:
+    """The share on the goals that matter (off the learnable ones; for a growing bed, the
+    changed ones after the change) beside a random goal's."""
+    changed = [changed_goal_share(r) for r in records]
+    if None in changed:
+        off = np.mean([off_learnable_goal_share(r) for r in records])
+        chance = np.mean([random_goal_share(r) for r in records])
+        return f"off learnable goals {off:.2f} (a random goal: {chance:.2f})"
+    on_changed = float(np.mean([s for s in changed if s is not None]))
+    changed_chance = float(np.mean([random_changed_goal_share(r) or 0.0 for r in records]))
+    return f"on changed goals after the change {on_changed:.2f} (a random goal: {changed_chance:.2f})"
+
+
 def goal_choice_figure(name: str, records: list[dict[str, np.ndarray]], path: Path) -> None:
     """The bed of configuration ``name`` with every seed's goals (see the module docstring)."""
     figure, axis = new_figure(1, 1, (5.6, 5.0))
@@ -56,14 +69,7 @@ def goal_choice_figure(name: str, records: list[dict[str, np.ndarray]], path: Pa
                 label=GOAL_CLASS_NAMES[goal_class],
             )
     motor = MotorSpace.of_setup(records[0])
-    off = np.mean([off_learnable_goal_share(r) for r in records])
-    chance = np.mean([random_goal_share(r) for r in records])
-    share = f"off learnable goals {off:.2f} (a random goal: {chance:.2f})"
-    changed = [changed_goal_share(r) for r in records]
-    if None not in changed:
-        chance = np.mean([random_changed_goal_share(r) for r in records])
-        share = f"on changed goals after the change {np.mean(changed):.2f} (a random goal: {chance:.2f})"
-    workspace_axes(axis, motor, f"{name}: goal choices, {len(records)} seed(s)\n{share}")
+    workspace_axes(axis, motor, f"{name}: goal choices, {len(records)} seed(s)\n{_share_caption(records)}")
     figure.colorbar(drawn, ax=axis, label="share of the run's goal choices")
     axis.legend(loc="upper right", fontsize=7)
     save_figure(figure, path)
