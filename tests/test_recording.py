@@ -257,3 +257,22 @@ def test_view_serve_listens_on_the_loopback_only_and_stops_its_server_on_ctrl_c_
             raise
     assert process.returncode == 0
     assert not any(p.is_running() and p.status() != psutil.STATUS_ZOMBIE for p in tree[1:]), "server left"
+
+
+def test_sigterm_stops_the_served_recording_from_the_moment_the_prompt_is_shown(monkeypatch):
+    """The prompt tells a script it may send SIGTERM: the handler must be in place by then (a
+    loaded machine can run the script between the prompt and the next line)."""
+    import signal
+
+    from lettuce_mj.viewing import rerun_sink
+
+    handlers = []
+
+    def prompt(*_args: object, **_kwargs: object) -> None:
+        handlers.append(signal.getsignal(signal.SIGTERM))
+        raise KeyboardInterrupt  # the signal, arriving just after the prompt
+
+    before = signal.getsignal(signal.SIGTERM)
+    monkeypatch.setattr(rerun_sink, "print", prompt, raising=False)
+    rerun_sink._serve_until_interrupted()
+    assert handlers == [rerun_sink._interrupt] and signal.getsignal(signal.SIGTERM) is before

@@ -161,9 +161,9 @@ def open_recording(
 def _serve_until_interrupted() -> None:
     """Wait for Ctrl-C or SIGTERM (``kill``): either stops the served recording the same way,
     the rerun server with it."""
-    print("rerun: serving the recording; press Ctrl-C (or send SIGTERM) to stop", flush=True)
     previous = signal.signal(signal.SIGTERM, _interrupt)
     try:
+        print("rerun: serving the recording; press Ctrl-C (or send SIGTERM) to stop", flush=True)
         while True:
             time.sleep(1.0)
     except KeyboardInterrupt:
