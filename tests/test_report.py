@@ -594,3 +594,14 @@ def test_a_bad_exploratory_metric_is_refused_naming_it(report, tmp_path, given, 
     assert done.returncode == 2, done.stderr
     assert re.search(f"--exploratory {given}: {message}", done.stderr), done.stderr
     assert not (tmp_path / "report").exists()
+
+
+def test_a_report_of_some_of_the_seeds_reads_only_those(report, tmp_path):
+    out, written, _ = report
+    some = write_report(out, tmp_path / "some", with_figures=False, seeds=(0, 2))
+    assert {row["seeds"] for row in some["curiosity"]["arms"]} == {2}
+    assert {t["test"] for t in some["curiosity"]["tests"]} == {"paired t, 2 seeds, t interval"}
+    assert "seeds 0, 2 of 0, 1, 2" in (tmp_path / "some" / "summary.md").read_text()
+    done = lettuce_agent("report", str(out), "-o", str(tmp_path / "bad"), "--seeds", "0", "--seeds", "7")
+    assert done.returncode == 2 and "--seeds 7: not a seed of the sweep (0, 1, 2)" in done.stderr, done.stderr
+    assert not (tmp_path / "bad").exists()

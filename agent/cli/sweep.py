@@ -160,6 +160,12 @@ def report_command(
             "exploratory and tests it in a family of its own.",
         ),
     ] = None,
+    seeds: Annotated[
+        list[int] | None,
+        typer.Option(
+            "--seeds", help="Report only these seeds of the sweep (repeatable); default: every seed."
+        ),
+    ] = None,
 ) -> None:
     """Figures (MSE and R² mean +- sd per pivot against iterations and fits, goal choices, per-run
     figures) and the tables of a sweep: summary, paired comparisons and, for a sweep file with an
@@ -167,7 +173,7 @@ def report_command(
     from agent.results.report import write_report
 
     margins = dict(_exploratory_metric(given) for given in exploratory or [])
-    written = write_report(sweep_dir, out, with_figures=not tables_only, exploratory=margins)
+    written = write_report(sweep_dir, out, with_figures=not tables_only, exploratory=margins, seeds=seeds)
     for path in written["figures"]:
         typer.echo(path)
     typer.echo(out / "summary.md")

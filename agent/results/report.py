@@ -21,7 +21,7 @@ from __future__ import annotations
 import csv
 import io
 import json
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -124,11 +124,11 @@ def roughness(values: np.ndarray) -> np.ndarray:
     return np.abs(np.diff(values, axis=-1)).mean(axis=-1)
 
 
-def collect(out_dir: Path) -> list[ConfigResult]:
+def collect(out_dir: Path, seeds: Sequence[int] | None = None) -> list[ConfigResult]:
     """The finished runs of the sweep (or archive folder) ``out_dir``, grouped by grid point
-    in grid order."""
+    in grid order; only those of ``seeds`` when given."""
     spec = load_sweep_record(out_dir)
-    runs = plan(spec, out_dir)
+    runs = [run for run in plan(spec, out_dir) if seeds is None or run.seed in seeds]
     results = []
     for choices in grid_choices(spec):
         name = config_name(point_of(choices))
@@ -431,13 +431,20 @@ def write_report(
     report_dir: Path,
     with_figures: bool = True,
     exploratory: Mapping[str, float | None] | None = None,
+    seeds: Sequence[int] | None = None,
 ) -> dict:
     """Every table and (unless ``with_figures`` is False) figure of the sweep (or archive folder) in
     ``out_dir``; returns what was written. ``exploratory``: metrics (and their TOST margins) the
     curiosity section tests beside its pre-registered ones
-    (agent.results.curiosity_section.curiosity_rows)."""
+    (agent.results.curiosity_section.curiosity_rows). ``seeds``: report only these of the
+    sweep's seeds (e.g. a pilot's, while later seeds run); the summary names them."""
     spec: SweepSpec = load_sweep_record(out_dir)
-    results = collect(Path(out_dir))
+    if seeds is not None and set(seeds) - set(spec.seeds):
+        raise ValueError(
+            f"--seeds {', '.join(map(str, sorted(set(seeds) - set(spec.seeds))))}: not a seed of the sweep "
+            f"({', '.join(map(str, spec.seeds))})"
+        )
+    results = collect(Path(out_dir), seeds)
     report_dir = Path(report_dir)
     report_dir.mkdir(parents=True, exist_ok=True)
     families = spec.analysis.families if spec.analysis else {}
@@ -449,6 +456,9 @@ def write_report(
     curiosity = curiosity_rows(results, spec.analysis, exploratory) if spec.analysis else None
     table = {"configurations": rows, "comparisons": tests, "modalities": per_modality, "curiosity": curiosity}
     markdown = _markdown(rows, tests) + modality_markdown(per_modality)
+    if seeds is not None:
+        chosen, every = (", ".join(map(str, sorted(group))) for group in (seeds, spec.seeds))
+        markdown = f"Runs of seeds {chosen} of {every}.\n\n" + markdown
     if curiosity is not None:
         markdown += curiosity_markdown(curiosity)
     atomic_write(report_dir / "summary.md", lambda f: f.write(markdown.encode()))
