@@ -114,3 +114,24 @@ def test_a_family_of_tests_is_planned_at_the_bonferroni_level():
     one, ten = seeds_for_power(1.0, 1.0, 0.05), seeds_for_power(1.0, 1.0, planning_alpha(0.05, 10))
     assert ten.seeds > one.seeds and ten.alpha == pytest.approx(0.005)
     assert seeds_for_power(0.0, 1.0, 0.05).seeds is None  # no spread measured: no plan
+
+
+@pytest.mark.parametrize("seeds, effect", [(4, 0.10), (5, 0.10), (3, 0.15), (6, 0.15)])
+def test_power_at_a_strict_level_and_a_large_effect_matches_simulated_t_tests(seeds, effect):
+    """scipy's noncentral t gives NaN in this corner (df 2-5, noncentrality 10-20): the power
+    must still be a number, the one simulated paired t-tests give."""
+    from scipy import stats
+
+    sd, alpha = 0.019, 0.05 / 168
+    differences = np.random.default_rng(seeds).normal(effect, sd, (400_000, seeds))
+    t = differences.mean(axis=1) / (differences.std(axis=1, ddof=1) / np.sqrt(seeds))
+    simulated = np.mean(np.abs(t) > stats.t.ppf(1 - alpha / 2, seeds - 1))
+    assert paired_power(seeds, effect, sd, alpha) == pytest.approx(simulated, abs=0.005)
+
+
+def test_more_seeds_are_needed_for_a_smaller_effect_never_fewer():
+    alpha = 0.05 / 168
+    for sd in (0.019, 0.034, 0.048, 0.082):
+        plans = [seeds_for_power(sd, effect, alpha).seeds for effect in (0.05, 0.10, 0.15)]
+        assert plans == sorted(plans, reverse=True), (sd, plans)
+        assert paired_power(plans[0], 0.05, sd, alpha) >= 0.8 > paired_power(plans[0] - 1, 0.05, sd, alpha)

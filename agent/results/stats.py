@@ -13,7 +13,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy import stats
+from scipy import integrate, stats
 
 BOOTSTRAP_RESAMPLES = 10_000
 BOOTSTRAP_FROM = 10
@@ -168,7 +168,20 @@ def paired_power(seeds: int, effect: float, sd_difference: float, alpha: float) 
     df = seeds - 1
     noncentrality = abs(effect) / sd_difference * np.sqrt(seeds)
     critical = stats.t.ppf(1 - alpha / 2, df)
-    return float(stats.nct.sf(critical, df, noncentrality) + stats.nct.cdf(-critical, df, noncentrality))
+    power = stats.nct.sf(critical, df, noncentrality) + stats.nct.cdf(-critical, df, noncentrality)
+    if np.isfinite(power):
+        return float(power)
+
+    # scipy's noncentral t gives NaN at few seeds and a large noncentrality: integrate
+    # P(|Z + nc| > critical * sqrt(V / df)) over V ~ chi2(df) instead
+    def rejected(v: float) -> float:
+        bound = critical * np.sqrt(v / df)
+        return float(
+            (stats.norm.sf(bound - noncentrality) + stats.norm.cdf(-bound - noncentrality))
+            * stats.chi2.pdf(v, df)
+        )
+
+    return float(integrate.quad(rejected, 0.0, np.inf, limit=200)[0])
 
 
 @dataclass(frozen=True)
