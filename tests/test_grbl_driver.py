@@ -441,6 +441,20 @@ def test_a_machine_outside_its_travel_or_locked_is_refused_at_connect(small_emul
         GrblGantry(DriverConfig(url, stream, machine_space="positive"))
 
 
+def test_the_start_check_names_the_axis_whose_machine_space_is_off(small_emulator):
+    """$23 = 1 on the emulator's option-Z build: x homes low (0..750), y high (-750..0); at
+    300,300 only y is outside, and the hint is about y."""
+    client, server = small_emulator
+    host, port = server.camera.address
+    client.send("$23=1")
+    client.send("G0 X300 Y300")
+    client.wait_idle()
+    config = DriverConfig("socket://{}:{}".format(*server.tcp.address), f"http://{host}:{port}/stream.mjpg")
+    hint = r"outside its travel .*: is y's machine space wrong \(y negative: try machine_space = 'positive'\)"
+    with pytest.raises(DriverError, match=hint):
+        GrblGantry(config)
+
+
 @pytest.mark.parametrize(
     ("setting", "options", "homing_mask", "spaces"),
     [

@@ -106,13 +106,18 @@ class GrblGantry:
     def _check_start(self) -> None:
         slack = START_TOLERANCE_MM + self.link.settings.get(27, 0.0)  # homing pulls off the switches
         low, high = self._limits_mm[:, 0] - slack, self._limits_mm[:, 1] + slack
-        if np.any(self._position_mm < low) or np.any(self._position_mm > high):
-            other = "positive" if self.machine_spaces[0] == "negative" else "negative"
+        outside = (self._position_mm < low) | (self._position_mm > high)
+        if outside.any():
+            axis = "xy"[int(np.flatnonzero(outside)[0])]
+            space = self.machine_spaces["xy".index(axis)]
+            other = "positive" if space == "negative" else "negative"
+            mixed = self.machine_spaces[0] != self.machine_spaces[1]
+            which = f"{axis}'s machine space" if mixed else "the machine space"
             x, y = self._position_mm
             raise DriverError(
                 f"Grbl on {self.config.port} stands at {x:g},{y:g} mm, outside its travel "
-                f"{self._travel_text()}: is the machine space wrong (try machine_space = {other!r}), "
-                "or is it not homed ($H)?"
+                f"{self._travel_text()}: is {which} wrong ({axis} {space}: try machine_space = "
+                f"{other!r}), or is it not homed ($H)?"
             )
 
     def checked_target(self, *target: float, clip: bool = False) -> tuple[np.ndarray, bool]:
