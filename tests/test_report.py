@@ -605,3 +605,33 @@ def test_a_report_of_some_of_the_seeds_reads_only_those(report, tmp_path):
     done = lettuce_agent("report", str(out), "-o", str(tmp_path / "bad"), "--seeds", "0", "--seeds", "7")
     assert done.returncode == 2 and "--seeds 7: not a seed of the sweep (0, 1, 2)" in done.stderr, done.stderr
     assert not (tmp_path / "bad").exists()
+
+
+def test_an_arm_s_metric_undefined_for_some_seeds_says_how_many_it_averages(tmp_path):
+    """A run where a metric is undefined (a change never recovered from, a run without the
+    change) drops out of that metric's mean: the table says of how many seeds it is."""
+    out = synthetic_sweep(tmp_path)
+    for run_dir in out.glob("mem_size-2_*/seed-*"):
+        if not ("mode-lp_lp_rule-paper" in str(run_dir) and run_dir.name == "seed-2"):
+            _add_growth(run_dir, np.array([True, False, False, False]))
+    written = write_report(
+        out, tmp_path / "report", with_figures=False, exploratory={"changed_goal_share": 0.05}
+    )
+    rows = {
+        row["arm"]: row for row in written["curiosity"]["arms"] if row["condition"] == "memory.mem_size = 2"
+    }
+    lp = rows["interest.mode = lp, interest.lp_rule = paper"]
+    assert lp["seeds"] == 3 and lp["changed_goal_share"]["n"] == 2
+    assert rows["interest.mode = random-goal, interest.lp_rule = paper"]["changed_goal_share"]["n"] == 3
+    table_rows = [
+        line
+        for line in (tmp_path / "report" / "summary.md").read_text().splitlines()
+        if line.startswith("| interest.mode = lp, interest.lp_rule = paper | 3 |")
+    ]
+    assert len(table_rows) == 2  # one per condition
+    assert sum("(2 of 3 seeds)" in line for line in table_rows) == 1
+    assert not any(
+        "of 3 seeds)" in line
+        for line in (tmp_path / "report" / "summary.md").read_text().splitlines()
+        if line.startswith("| interest.mode = random-goal")
+    )

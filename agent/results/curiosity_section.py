@@ -181,7 +181,9 @@ def curiosity_markdown(section: dict) -> str:
             "|---|---|" + "---|" * len(metrics),
         ]
         lines += [
-            f"| {row['arm']} | {row['seeds']} | " + " | ".join(cell(row[name]) for name in metrics) + " |"
+            f"| {row['arm']} | {row['seeds']} | "
+            + " | ".join(cell(row[name], of=row["seeds"]) for name in metrics)
+            + " |"
             for row in arms
         ]
         tests = [test for test in section["tests"] if test["condition"] == condition]
