@@ -623,15 +623,12 @@ def test_an_arm_s_metric_undefined_for_some_seeds_says_how_many_it_averages(tmp_
     lp = rows["interest.mode = lp, interest.lp_rule = paper"]
     assert lp["seeds"] == 3 and lp["changed_goal_share"]["n"] == 2
     assert rows["interest.mode = random-goal, interest.lp_rule = paper"]["changed_goal_share"]["n"] == 3
+    lines = (tmp_path / "report" / "summary.md").read_text().splitlines()
     table_rows = [
-        line
-        for line in (tmp_path / "report" / "summary.md").read_text().splitlines()
-        if line.startswith("| interest.mode = lp, interest.lp_rule = paper | 3 |")
+        line for line in lines if line.startswith("| interest.mode = lp, interest.lp_rule = paper | 3 |")
     ]
     assert len(table_rows) == 2  # one per condition
     assert sum("(2 of 3 seeds)" in line for line in table_rows) == 1
     assert not any(
-        "of 3 seeds)" in line
-        for line in (tmp_path / "report" / "summary.md").read_text().splitlines()
-        if line.startswith("| interest.mode = random-goal")
+        "of 3 seeds)" in line for line in lines if line.startswith("| interest.mode = random-goal")
     )

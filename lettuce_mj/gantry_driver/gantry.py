@@ -108,8 +108,8 @@ class GrblGantry:
         low, high = self._limits_mm[:, 0] - slack, self._limits_mm[:, 1] + slack
         outside = (self._position_mm < low) | (self._position_mm > high)
         if outside.any():
-            axis = "xy"[int(np.flatnonzero(outside)[0])]
-            space = self.machine_spaces["xy".index(axis)]
+            index = int(np.flatnonzero(outside)[0])
+            axis, space = "xy"[index], self.machine_spaces[index]
             other = "positive" if space == "negative" else "negative"
             mixed = self.machine_spaces[0] != self.machine_spaces[1]
             which = f"{axis}'s machine space" if mixed else "the machine space"
