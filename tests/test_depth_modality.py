@@ -80,9 +80,9 @@ def test_interest_over_goal_and_modality_picks_the_max_lp_pair():
     interest.update(7 * modalities + 1, 0.5)  # goal 7 in depth learns fastest
     interest.update(3 * modalities + 0, 0.2)
     chosen = [choose_goal_and_modality(interest, rng, modalities) for _ in range(200)]
-    greedy = [(goal, modality) for goal, modality, random in chosen if not random]
+    greedy = [(goal, modality) for goal, modality, choice in chosen if not choice.random]
     assert greedy and set(greedy) == {(7, 1)}
-    drawn = {(goal, modality) for goal, modality, random in chosen if random}
+    drawn = {(goal, modality) for goal, modality, choice in chosen if choice.random}
     assert {modality for _, modality in drawn} == {0, 1} and max(g for g, _ in drawn) < goals
 
 
@@ -90,8 +90,9 @@ def test_interest_with_one_modality_chooses_as_before():
     old, new = InterestModel(9), InterestModel(9)
     old_rng, new_rng, pe_rng = (np.random.default_rng(s) for s in (3, 3, 4))
     for _ in range(300):
-        goal, random = old.choose_goal(old_rng)
-        assert choose_goal_and_modality(new, new_rng, 1) == (goal, 0, random)
+        choice = old.choose_goal(old_rng)
+        assert choose_goal_and_modality(new, new_rng, 1) == (choice.goal, 0, choice)
+        goal = choice.goal
         pe = float(pe_rng.random())
         old.update(goal, pe)
         new.update(goal, pe)

@@ -40,7 +40,7 @@ def test_first_goal_and_all_zero_lp_are_random():
     model.update(4, 0.0)  # attempted, but LP still all 0
     assert model.choose_goal(rng)[1]
     model.update(4, 0.7)
-    assert model.choose_goal(rng) == (4, False)
+    assert model.choose_goal(rng) == (4, False, False)
 
 
 def test_goal_choice_is_greedy_with_15_percent_random():
@@ -48,11 +48,12 @@ def test_goal_choice_is_greedy_with_15_percent_random():
     model = InterestModel(9)
     model.update(3, 0.8)
     draws = [model.choose_goal(rng) for _ in range(10_000)]
-    random_share = np.mean([r for _, r in draws])
+    random_share = np.mean([d.random for d in draws])
     assert random_share == pytest.approx(0.15, abs=0.02)
-    greedy = [g for g, r in draws if not r]
+    assert not any(d.fallback for d in draws), "goal 3 has LP > 0: no draw is a fallback"
+    greedy = [d.goal for d in draws if not d.random]
     assert set(greedy) == {3}
-    uniform = np.bincount([g for g, r in draws if r], minlength=9)
+    uniform = np.bincount([d.goal for d in draws if d.random], minlength=9)
     assert uniform.min() > 0.5 * uniform.mean()
 
 

@@ -71,7 +71,7 @@ def _choose(rule: str, steps: int = 400) -> tuple[float, bool]:
     rng, noise = np.random.default_rng(0), np.random.default_rng(1)
     chosen = []
     for _ in range(steps):
-        goal, random = model.choose_goal(rng)
+        goal, random, _ = model.choose_goal(rng)
         k = model.attempts[goal]
         if goal == 0:
             distance, pe = 0.2 + 2.0 * np.exp(-k / 40), 0.1 + np.exp(-k / 40) + noise.normal(0, 0.02)
@@ -93,12 +93,12 @@ def test_competence_progress_leaves_a_goal_that_cannot_be_reached_which_the_pape
 
 
 def test_an_unknown_rule_or_a_window_below_2_is_refused_naming_the_key():
-    refused = r"interest\.lp_rule = 'slope'; choose one of paper, windowed, competence"
+    refused = r"interest\.lp_rule = 'slope'; choose one of paper, windowed, competence, competence-abs"
     with pytest.raises(ValueError, match=refused):
         with_overrides(RunConfig(), {"interest.lp_rule": "slope"})
     with pytest.raises(ValueError, match=r"interest\.lp_window = 1 is out of range; it must be >= 2"):
         InterestConfig(lp_window=1)
-    assert list(LP_RULES) == ["paper", "windowed", "competence"]
+    assert list(LP_RULES) == ["paper", "windowed", "competence", "competence-abs"]
 
 
 @pytest.mark.parametrize("rule", list(LP_RULES))

@@ -9,6 +9,7 @@ from typing import Protocol
 from agent.config_checks import check_choice as _check_choice
 from agent.config_checks import check_range as _check_range
 from agent.learner.budget import BUDGETS
+from agent.learner.goal_choice import GOAL_CHOICES
 from agent.learner.goals import GOAL_STRATEGIES
 from agent.learner.growth_config import GrowthConfig
 from agent.learner.lp_rules import LP_RULES
@@ -61,6 +62,9 @@ class GoalsConfig:
             )
 
 
+INTEREST_MODES = ("lp", "random-goal", "babbling", "oracle")
+
+
 @dataclass(frozen=True)
 class InterestConfig:
     """Learning progress and the choice of goal and command."""
@@ -71,8 +75,9 @@ class InterestConfig:
     through PE / code scale over the goal's last ``lp_window`` attempts (the authors' 2020
     successor work, explauto); ``competence``: competence progress, ``max(0, mean of the
     newer half - mean of the older half)`` of the last ``lp_window`` competences ``-||code
-    seen at the target - goal code|| / code scale``. Both new rules give 0 below 2 attempts;
-    the code scale is the RMS norm of the goal codes."""
+    seen at the target - goal code|| / code scale``; ``competence-abs``: the absolute change of
+    that mean (SAGG-RIAC). The window rules give 0 below 2 attempts; the code scale is the RMS
+    norm of the goal codes."""
     lp_window: int = 10
     """``windowed`` and ``competence``: the attempts per goal the rule reads (at least 2)."""
     gain: float = 1.0
@@ -82,8 +87,14 @@ class InterestConfig:
     """All LPs are multiplied by this at every update; paper 1 (none), authors' code 0.9."""
     floor: float = 0.0
     """LPs below this are set to 0; paper 0, authors' code 0.01."""
+    choice: str = "argmax"
+    """How ``lp`` mode picks a goal from the LPs (agent.learner.goal_choice):
+    ``argmax`` (the paper), ``proportional`` (probability LP_g / sum LP) or ``softmax``
+    (probability proportional to exp(LP_g / ``temperature``))."""
+    temperature: float = 0.1
+    """``softmax`` choice: the temperature, in LP units (LP is in [0, 1))."""
     p_random_goal: float = 0.15
-    """Probability of a uniformly random goal instead of the max-LP one."""
+    """Probability of a uniformly random goal instead of the one ``choice`` picks."""
     p_random_command: float = 0.30
     """Probability of a uniformly random motor command instead of the inverse model's."""
     noise_sigma: float = 0.02
@@ -91,14 +102,17 @@ class InterestConfig:
     mode: str = "lp"
     """``lp``: goals chosen by learning progress (the paper); the baselines ``random-goal``
     (a uniformly random goal every iteration, LP ignored) and ``babbling`` (every command
-    uniformly random: motor babbling)."""
+    uniformly random: motor babbling); ``oracle``: a uniformly random goal among the learnable
+    ones only (setup.npz ``goal_class`` 0), the upper bound of goal choice."""
     lp_on_random_command: bool = True
     """Update the goal's LP also when a random command replaced the inverse model's (paper);
     the authors' code skipped those updates."""
 
     def __post_init__(self) -> None:
-        _check_choice("interest", "mode", self.mode, ("lp", "random-goal", "babbling"))
+        _check_choice("interest", "mode", self.mode, INTEREST_MODES)
         _check_choice("interest", "lp_rule", self.lp_rule, tuple(LP_RULES))
+        _check_choice("interest", "choice", self.choice, tuple(GOAL_CHOICES))
+        _check_range("interest", "temperature", self.temperature, 1e-6)
         _check_range("interest", "lp_window", self.lp_window, 2)
         _check_range("interest", "gain", self.gain, 0.0)
         _check_range("interest", "decay", self.decay, 0.0, 1.0)

@@ -20,6 +20,12 @@ GOAL_LEARNABLE = 0
 GOAL_DISTRACTED = 1  # its image shows a distractor (agent.runs.world_config)
 GOAL_UNREACHABLE = 2
 GOAL_GROWN = 3  # changed by growth
+GOAL_CLASS_NAMES = {
+    GOAL_LEARNABLE: "learnable",
+    GOAL_DISTRACTED: "distractor",
+    GOAL_UNREACHABLE: "unreachable",
+    GOAL_GROWN: "grown",
+}
 
 
 def choose_goals(codes: np.ndarray, count: int, strategy: str, rng: np.random.Generator) -> np.ndarray:

@@ -5,17 +5,33 @@
 goal g's previous attempt (``PE_g`` starts at 0). Every update first multiplies all LPs by
 ``decay``, then writes the attempted goal's new LP, then zeroes LPs below ``floor``.
 
-``mode`` ``lp`` is the paper's interest model; ``random-goal`` and ``babbling`` are the
-baselines it is measured against (a uniformly random goal every iteration; a uniformly
-random command every iteration).
+``mode`` ``lp`` is the paper's interest model, its goal picked from the LPs by ``choice``
+(agent.learner.goal_choice); ``random-goal`` and ``babbling`` are the baselines it is measured
+against (a uniformly random goal every iteration; a uniformly random command every
+iteration); ``oracle`` draws a goal uniformly among the learnable ones only
+(:attr:`InterestModel.goal_class` 0), the upper bound of what goal choice can gain.
 """
 
 from __future__ import annotations
 
+from typing import NamedTuple
+
 import numpy as np
 
 from agent.learner.config import InterestConfig
+from agent.learner.goal_choice import GOAL_CHOICES
+from agent.learner.goals import GOAL_LEARNABLE
 from agent.learner.lp_rules import LP_RULES, Attempt
+
+
+class GoalChoice(NamedTuple):
+    """A chosen goal and how it was chosen."""
+
+    goal: int
+    random: bool
+    """Drawn uniformly: an exploration draw, a baseline's or the oracle's draw, or a fallback."""
+    fallback: bool
+    """Drawn uniformly because no LP could choose (the first goal, or every LP 0)."""
 
 
 class InterestModel:
@@ -24,7 +40,9 @@ class InterestModel:
 
     ``code_scale`` divides PE and competence for the rules that read them (``windowed``,
     ``competence``): the RMS norm of the goal codes (agent.learner.lp_rules.rms_code_norm),
-    set by the loop's caller before the run starts or resumes.
+    set by the loop's caller before the run starts or resumes; so is ``goal_class``, each
+    goal's class (agent.learner.goals: all learnable until set), which tells the ``oracle``
+    mode the goals it may draw.
     """
 
     def __init__(self, goals: int, config: InterestConfig | None = None, code_scale: float = 1.0) -> None:
@@ -32,6 +50,7 @@ class InterestModel:
         self.config = config or InterestConfig()
         self.rule = LP_RULES[self.config.lp_rule]
         self.code_scale = code_scale
+        self.goal_class = np.full(goals, GOAL_LEARNABLE)
         self.last_pe = np.zeros(goals)
         self.lp = np.zeros(goals)
         self.attempts = np.zeros(goals, dtype=np.int64)
@@ -41,40 +60,50 @@ class InterestModel:
         """Per goal, the rule's signal of its last ``lp_window`` attempts, oldest first (NaN: none yet)."""
         return np.full((self.goals, self.config.lp_window), np.nan)
 
-    def update(self, goal: int, pe: float, competence: float = 0.0) -> None:
+    def update(self, goal: int, pe: float, competence: float = 0.0) -> float:
         """Record goal ``goal``'s new prediction error ``pe`` (and ``competence``, which only
-        the ``competence`` rule reads: see :meth:`observe`)."""
-        attempt = Attempt(abs(pe - self.last_pe[goal]), pe / self.code_scale, competence)
+        the competence rules read: see :meth:`observe`); returns the rule's signed change."""
+        attempt = Attempt(float(self.last_pe[goal] - pe), pe / self.code_scale, competence)
         window = self.window[goal]
         window[:-1] = window[1:]
         window[-1] = self.rule.signal(attempt)
+        change = float(self.rule.change(attempt, window[~np.isnan(window)]))
         self.lp *= self.config.decay
-        self.lp[goal] = np.tanh(self.config.gain * self.rule.progress(attempt, window[~np.isnan(window)]))
+        self.lp[goal] = np.tanh(self.config.gain * self.rule.progress(change))
         self.lp[self.lp < self.config.floor] = 0.0
         self.last_pe[goal] = pe
         self.attempts[goal] += 1
+        return change
 
     def observe(
         self, goal: int, pe: float, random_command: bool, seen_code: np.ndarray, goal_code: np.ndarray
-    ) -> None:
+    ) -> float:
         """Goal ``goal``'s prediction error after a command, and the code seen at the target
         and the goal's (in the goal's modality): an :meth:`update` with competence
         ``-||seen_code - goal_code|| / code_scale``, unless the command was random and
-        ``lp_on_random_command`` is off (the authors' code)."""
-        if self.config.lp_on_random_command or not random_command:
-            competence = -float(np.linalg.norm(seen_code - goal_code)) / self.code_scale
-            self.update(goal, pe, competence)
+        ``lp_on_random_command`` is off (the authors' code). Returns the rule's signed
+        change, NaN when nothing was updated."""
+        if not (self.config.lp_on_random_command or not random_command):
+            return float("nan")
+        competence = -float(np.linalg.norm(seen_code - goal_code)) / self.code_scale
+        return self.update(goal, pe, competence)
 
-    def choose_goal(self, rng: np.random.Generator) -> tuple[int, bool]:
-        """(goal, drawn at random): max LP, else uniform with probability ``p_random_goal``.
+    def choose_goal(self, rng: np.random.Generator) -> GoalChoice:
+        """A goal by ``choice`` over the LPs, else uniform with probability ``p_random_goal``.
 
-        Also uniform for the very first goal, whenever every LP is 0, and always unless
-        ``mode`` is ``lp``.
+        Also uniform (a fallback) for the very first goal and, unless ``choice`` is
+        ``softmax``, whenever every LP is 0; always unless ``mode`` is ``lp``; uniform among
+        the learnable goals in ``oracle`` mode.
         """
-        explore = rng.random() < self.config.p_random_goal
-        if explore or self.config.mode != "lp" or not self.attempts.any() or not self.lp.any():
-            return int(rng.integers(self.goals)), True
-        return int(np.argmax(self.lp)), False
+        config = self.config
+        if config.mode == "oracle":
+            return GoalChoice(int(rng.choice(np.flatnonzero(self.goal_class == GOAL_LEARNABLE))), True, False)
+        explore = rng.random() < config.p_random_goal
+        if explore or config.mode != "lp":
+            return GoalChoice(int(rng.integers(self.goals)), True, False)
+        if not self.attempts.any() or (config.choice != "softmax" and not self.lp.any()):
+            return GoalChoice(int(rng.integers(self.goals)), True, True)
+        return GoalChoice(GOAL_CHOICES[config.choice](self.lp, rng, config.temperature), False, False)
 
     def command(
         self, predicted: np.ndarray, rng: np.random.Generator, force_random: bool = False
@@ -108,8 +137,8 @@ class InterestModel:
 
 def choose_goal_and_modality(
     interest: InterestModel, rng: np.random.Generator, modalities: int
-) -> tuple[int, int, bool]:
-    """(goal, modality, drawn at random) from an interest model over goal * ``modalities`` pairs."""
-    choice, random = interest.choose_goal(rng)
-    goal, modality = divmod(choice, modalities)
-    return goal, modality, random
+) -> tuple[int, int, GoalChoice]:
+    """(goal, modality, the choice) from an interest model over goal * ``modalities`` pairs."""
+    choice = interest.choose_goal(rng)
+    goal, modality = divmod(choice.goal, modalities)
+    return goal, modality, choice

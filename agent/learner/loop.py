@@ -41,9 +41,11 @@ class Log:
 
     goal: list[int] = field(default_factory=list)
     goal_random: list[bool] = field(default_factory=list)
+    goal_fallback: list[bool] = field(default_factory=list)
     command: list[np.ndarray] = field(default_factory=list)
     command_random: list[bool] = field(default_factory=list)
     pe: list[float] = field(default_factory=list)
+    lp_change: list[float] = field(default_factory=list)
     lp: list[np.ndarray] = field(default_factory=list)
     fits: list[int] = field(default_factory=list)
     sample_iteration: list[np.ndarray] = field(default_factory=list)
@@ -76,9 +78,11 @@ class Log:
         return {
             "it_goal": stack(self.goal, (), np.int64),
             "it_goal_random": stack(self.goal_random, (), bool),
+            "it_goal_fallback": stack(self.goal_fallback, (), bool),
             "it_command": stack(self.command, (2,), np.float64),
             "it_command_random": stack(self.command_random, (), bool),
             "it_pe": stack(self.pe, (), np.float64),
+            "it_lp_change": stack(self.lp_change, (), np.float64),
             "it_lp": stack(self.lp, lp_shape, np.float64),
             "it_fits": stack(self.fits, (), np.int64),
             "sample_iteration": np.concatenate(self.sample_iteration)
@@ -102,8 +106,12 @@ class Log:
         }
 
     def __setstate__(self, state: dict) -> None:
-        """A log from a checkpoint; those written before the budgets lack their counters."""
+        """A log from a checkpoint; those written before the budgets lack their counters, those
+        before the interest diagnostics their columns (fallbacks unknown: False; changes: NaN)."""
         self.__dict__.update(state)
+        if "goal_fallback" not in state:
+            self.goal_fallback = [False] * len(self.goal)
+            self.lp_change = [float("nan")] * len(self.goal)
         if "total_fits" not in state:
             self.total_fits = int(sum(self.fits))
             self.total_samples = int(sum(len(s) for s in self.sample_iteration))
@@ -251,8 +259,8 @@ def run_iterations(
     while not budget.finished(state):
         spent_before = budget.spent(log)
         # 1. (set-up) the goals are encoded images; PE and LP start at 0 in the interest model.
-        # 2. The interest model picks a goal (and modality): max LP, or a random one.
-        goal, modality, goal_random = choose_goal_and_modality(interest, state.rngs["interest"], len(pairs))
+        # 2. The interest model picks a goal (and modality): by LP, or a random one.
+        goal, modality, choice = choose_goal_and_modality(interest, state.rngs["interest"], len(pairs))
         forward, inverse = pairs[modality].forward, pairs[modality].inverse
         columns = code_columns(modality)
         # 3. The inverse model maps the goal's code to a command; noise or a random command
@@ -275,7 +283,7 @@ def run_iterations(
         # 7. PE against the image seen at the target (or, as the authors did, the goal's code).
         pe = float(np.linalg.norm(predicted_code - pe_reference(goal_codes[goal], codes)[columns]))
         # 8. The goal's learning progress is updated with PE (and what was seen against the goal).
-        interest.observe(
+        lp_change = interest.observe(
             goal * len(pairs) + modality, pe, command_random, codes[-1, columns], goal_codes[goal, columns]
         )
         step = Step(state.iteration, goal, modality, samples, codes)
@@ -308,10 +316,12 @@ def run_iterations(
             log.seconds[key] = log.seconds.get(key, 0.0) + seconds
         # 12. Record, and repeat until the last iteration.
         log.goal.append(goal)
-        log.goal_random.append(goal_random)
+        log.goal_random.append(choice.random)
+        log.goal_fallback.append(choice.fallback)
         log.command.append(command)
         log.command_random.append(command_random)
         log.pe.append(pe)
+        log.lp_change.append(lp_change)
         log.lp.append(interest.lp.copy())
         log.fits.append(fits)
         log.total_fits += fits

@@ -2,25 +2,29 @@
 
 The interest model (agent.learner.interest) keeps, per goal, the PE of its previous attempt
 and a window of its last ``interest.lp_window`` values of each rule's signal; a rule reads
-them after each attempt and returns the goal's progress ``p >= 0``. The model then writes
-``LP = tanh(gain * p)`` (and applies ``decay`` and ``floor``) whatever the rule.
+them after each attempt and returns the goal's signed change ``d`` (positive: the goal got
+easier). Its progress is ``p = |d|`` for the absolute rules and ``p = max(0, d)`` for the
+others; the model then writes ``LP = tanh(gain * p)`` (and applies ``decay`` and ``floor``)
+whatever the rule.
 
 ``paper``
-    ``p = |PE_g(t) - PE_g(t-1)|`` (``PE_g`` starts at 0): the paper's rule; its window is
-    not read.
+    ``d = PE_g(t-1) - PE_g(t)`` (``PE_g`` starts at 0), absolute: ``p = |PE_g(t) -
+    PE_g(t-1)|``, the paper's rule; its window is not read.
 ``windowed``
-    ``p = max(0, -s)``, ``s`` the least-squares slope of ``PE / code_scale`` against the
-    attempt index over the goal's last ``W`` attempts (the current one included): PE falling
-    is progress, PE rising or flat is none. With fewer than 2 attempts ``p = 0``. The rule
-    of the authors' 2020 successor work and of explauto's interest models.
+    ``d = -s``, ``s`` the least-squares slope of ``PE / code_scale`` against the attempt index
+    over the goal's last ``W`` attempts (the current one included): PE falling is progress,
+    PE rising or flat is none. With fewer than 2 attempts ``d = 0``. The rule of the
+    authors' 2020 successor work and of explauto's interest models.
 ``competence``
     Competence ``c = -||code seen at the target - goal code|| / code_scale``; over the
-    goal's last ``n = min(attempts, W)`` competences, oldest first, ``p = max(0,
-    mean(newer half) - mean(older half))``, the halves the first and the last ``n // 2``
-    (the middle one left out when ``n`` is odd). With fewer than 2 attempts ``p = 0``. A
+    goal's last ``n = min(attempts, W)`` competences, oldest first, ``d = mean(newer half) -
+    mean(older half)``, the halves the first and the last ``n // 2`` (the middle one left
+    out when ``n`` is odd), and ``p = max(0, d)``. With fewer than 2 attempts ``d = 0``. A
     goal that cannot be reached (competence flat, however low) gets no progress, one the
-    models are learning to reach gets ``p > 0``. (explauto takes the absolute change, so
-    that a fall in competence also draws interest; here only improvement counts.)
+    models are learning to reach gets ``p > 0``.
+``competence-abs``
+    The same ``d``, absolute (``p = |d|``): a fall in competence draws interest too, as in
+    SAGG-RIAC and explauto.
 
 ``code_scale`` is the RMS norm of the goal codes (:func:`rms_code_norm`), so that ``gain``
 means the same for any CAE.
@@ -38,8 +42,8 @@ import numpy as np
 class Attempt:
     """One attempt at a goal, as the rules read it."""
 
-    pe_change: float
-    """``|PE - the goal's previous PE|`` (the previous PE is 0 before its first attempt)."""
+    pe_drop: float
+    """The goal's previous PE minus this one (the previous PE is 0 before its first attempt)."""
     scaled_pe: float
     """``PE / code_scale``."""
     competence: float
@@ -48,13 +52,18 @@ class Attempt:
 
 @dataclass(frozen=True)
 class LPRule:
-    """A rule: the signal its window keeps and its progress."""
+    """A rule: the signal its window keeps, its signed change, and how the change is progress."""
 
     signal: Callable[[Attempt], float]
     """The value of an attempt kept in the goal's window."""
-    progress: Callable[[Attempt, np.ndarray], float]
-    """The progress from the attempt and the goal's window (its valid values, oldest first,
-    this attempt's last)."""
+    change: Callable[[Attempt, np.ndarray], float]
+    """The signed change from the attempt and the goal's window (its valid values, oldest
+    first, this attempt's last): positive when the goal got easier."""
+    absolute: bool
+    """Progress is ``|change|`` (else ``max(0, change)``)."""
+
+    def progress(self, change: float) -> float:
+        return abs(change) if self.absolute else max(0.0, change)
 
 
 def window_slope(values: np.ndarray) -> float:
@@ -74,12 +83,15 @@ def half_change(values: np.ndarray) -> float:
 
 
 LP_RULES: dict[str, LPRule] = {
-    "paper": LPRule(signal=lambda a: a.scaled_pe, progress=lambda a, window: a.pe_change),
+    "paper": LPRule(signal=lambda a: a.scaled_pe, change=lambda a, window: a.pe_drop, absolute=True),
     "windowed": LPRule(
-        signal=lambda a: a.scaled_pe, progress=lambda a, window: max(0.0, -window_slope(window))
+        signal=lambda a: a.scaled_pe, change=lambda a, window: -window_slope(window), absolute=False
     ),
     "competence": LPRule(
-        signal=lambda a: a.competence, progress=lambda a, window: max(0.0, half_change(window))
+        signal=lambda a: a.competence, change=lambda a, window: half_change(window), absolute=False
+    ),
+    "competence-abs": LPRule(
+        signal=lambda a: a.competence, change=lambda a, window: half_change(window), absolute=True
     ),
 }
 """``interest.lp_rule``: the rules by name (see the module's docstring)."""

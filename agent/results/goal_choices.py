@@ -9,10 +9,10 @@ from pathlib import Path
 
 import numpy as np
 
+from agent.learner.goals import GOAL_CLASS_NAMES
 from agent.learner.motor import MotorSpace
 from agent.results.figures import new_figure, save_figure, workspace_axes
 from agent.results.run_metrics import (
-    GOAL_CLASS_NAMES,
     changed_goal_share,
     goal_kinds,
     off_learnable_goal_share,

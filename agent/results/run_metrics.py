@@ -13,19 +13,14 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from agent.learner.goals import GOAL_DISTRACTED, GOAL_GROWN, GOAL_LEARNABLE, GOAL_UNREACHABLE
+from agent.learner.goals import GOAL_GROWN, GOAL_LEARNABLE
 from agent.learner.metrics import mean_predictor_mse, r_squared
 from agent.learner.motor import MotorSpace
 from agent.results.recovery import recovery_times
 
 Record = dict[str, np.ndarray]
 LAST_SHARE = 0.2
-GOAL_CLASS_NAMES = {
-    GOAL_LEARNABLE: "learnable",
-    GOAL_DISTRACTED: "distractor",
-    GOAL_UNREACHABLE: "unreachable",
-    GOAL_GROWN: "grown",
-}
+FAILURE_MM = 50.0  # a goal missed by more than this is a failure (about 10 pixels of a 64-pixel view)
 
 
 def goal_classes(record: Record) -> np.ndarray:
@@ -52,6 +47,13 @@ def goal_errors_mm(record: Record) -> np.ndarray:
 def off_learnable_goal_share(record: Record) -> float:
     """The share of the run's goal choices that fell on goals of class != 0."""
     return float(np.mean(goal_classes(record)[record["it_goal"]] != GOAL_LEARNABLE))
+
+
+def late_off_learnable_goal_share(record: Record) -> float:
+    """:func:`off_learnable_goal_share` over the second half of the run's iterations, where
+    learning progress has had the first half to tell the goals apart."""
+    goals = record["it_goal"]
+    return float(np.mean(goal_classes(record)[goals[len(goals) // 2 :]] != GOAL_LEARNABLE))
 
 
 def random_goal_share(record: Record) -> float:
@@ -98,11 +100,32 @@ def random_changed_goal_share(record: Record) -> float | None:
 
 def learnable_goal_error_mm(record: Record) -> float | None:
     """Mean goal error on the learnable goals over the last 20 % of evaluations."""
+    errors = learnable_goal_errors_mm(record)
+    return None if errors is None else float(errors.mean())
+
+
+def learnable_goal_errors_mm(record: Record) -> np.ndarray | None:
+    """(learnable G,) each learnable goal's error, averaged over the last 20 % of evaluations;
+    None without learnable goals."""
     learnable = goal_classes(record) == GOAL_LEARNABLE
     if not learnable.any():
         return None
     errors = goal_errors_mm(record)
-    return float(errors[last_evaluations(len(errors)), :][:, learnable].mean())
+    return np.asarray(errors[last_evaluations(len(errors)), :][:, learnable].mean(axis=0))
+
+
+def learnable_goal_error_median_mm(record: Record) -> float | None:
+    """The median over learnable goals of :func:`learnable_goal_errors_mm`: a few goals the
+    run never reaches move the mean, not this."""
+    errors = learnable_goal_errors_mm(record)
+    return None if errors is None else float(np.median(errors))
+
+
+def learnable_goal_failure_share(record: Record) -> float | None:
+    """The share of learnable goals whose :func:`learnable_goal_errors_mm` exceeds
+    :data:`FAILURE_MM`."""
+    errors = learnable_goal_errors_mm(record)
+    return None if errors is None else float(np.mean(errors > FAILURE_MM))
 
 
 def learnable_r2(record: Record, model: str) -> float | None:
@@ -169,7 +192,10 @@ class RunMetric:
 
 RUN_METRICS = {
     "off_learnable_goal_share": RunMetric(off_learnable_goal_share, False, "share"),
+    "late_off_learnable_goal_share": RunMetric(late_off_learnable_goal_share, False, "share"),
     "learnable_goal_error_mm": RunMetric(learnable_goal_error_mm, False, "mm"),
+    "learnable_goal_error_median_mm": RunMetric(learnable_goal_error_median_mm, False, "mm"),
+    "learnable_goal_failure_share": RunMetric(learnable_goal_failure_share, False, "share"),
     "learnable_forward_r2": RunMetric(lambda record: learnable_r2(record, "forward"), True, "R²"),
     "learnable_inverse_r2": RunMetric(lambda record: learnable_r2(record, "inverse"), True, "R²"),
     "travel_mm": RunMetric(travel_mm, False, "mm"),

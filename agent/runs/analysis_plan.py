@@ -27,7 +27,10 @@ from typing import Any
 
 METRICS = {
     "off_learnable_goal_share": "share of goal choices on goals with goal_class != 0",
+    "late_off_learnable_goal_share": "share of goal choices on goals with goal_class != 0, second half",
     "learnable_goal_error_mm": "goal error on learnable goals, mean over the last 20 % of evaluations",
+    "learnable_goal_error_median_mm": "median over learnable goals of their error, last 20 % of evaluations",
+    "learnable_goal_failure_share": "share of learnable goals missed by > 50 mm, last 20 % of evaluations",
     "learnable_forward_r2": "forward R² on the learnable test images, last 20 % of evaluations",
     "learnable_inverse_r2": "inverse R² on the learnable test images, last 20 % of evaluations",
     "travel_mm": "mean length of a move between consecutive commands",

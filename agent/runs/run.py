@@ -34,6 +34,7 @@ from agent.learner.budget import Budget
 from agent.learner.codes import code_columns
 from agent.learner.evaluation import Targets
 from agent.learner.goals import GOAL_DISTRACTED, GOAL_LEARNABLE, GOAL_UNREACHABLE, choose_goals
+from agent.learner.interest_diagnostics import interest_diagnostics
 from agent.learner.loop import IterationObserver, Log, LoopState, new_state, run_iterations
 from agent.learner.lp_rules import rms_code_norm
 from agent.learner.motor import MotorSpace
@@ -364,6 +365,12 @@ def _prepare(
         saved["goal_class"][seen] = GOAL_DISTRACTED
         saved["test_learnable"] = ~contaminated(config, saved["test_position_mm"])
     state.interest.code_scale = rms_code_norm(targets.goal_codes, len(config.modality.names))
+    state.interest.goal_class = np.repeat(saved["goal_class"], len(config.modality.names))
+    if config.interest.mode == "oracle" and not (saved["goal_class"] == GOAL_LEARNABLE).any():
+        raise ValueError(
+            "interest.mode = 'oracle' draws among the learnable goals, and this run has none: "
+            "lower world.goals_inside or the distractor's world.dose, or choose another mode"
+        )
     test_gray = images.gray[saved["test_index"]] if test_images is None else test_images.gray
     part_inputs = PartInputs(cae, [cae, *more_caes], targets, saved["goal_gray"], test_gray, state.pairs)
     state.parts = build_parts(config, part_inputs)
@@ -448,6 +455,9 @@ def _continue(
         "mean_goal_error_mm": log.eval_goal_error_mm[-1],
         "memory_fill": state.memory.size,
         "random_goal_share": float(np.mean(log.goal_random)),
+        "interest_diagnostics": interest_diagnostics(
+            state.arrays(), state.interest.goal_class[:: len(config.modality.names)]
+        ),
         "random_command_share": float(np.mean(log.command_random)),
         "sampling_this_session": sim.sampling_report(),
         "fit_path_this_session": state.pairs[0].describe(),

@@ -1,0 +1,46 @@
+"""The goal-choice and goal-error metrics of the positive control, by hand on a small record."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from agent.results.run_metrics import (
+    RUN_METRICS,
+    late_off_learnable_goal_share,
+    learnable_goal_error_median_mm,
+    learnable_goal_error_mm,
+    learnable_goal_failure_share,
+)
+
+
+def _record() -> dict[str, np.ndarray]:
+    """4 goals (goal 3 unreachable) on a 0-1000 mm workspace, 5 evaluations: the last one
+    (20 % of 5) misses goals 0-3 by 10, 20, 90 and 500 mm along x."""
+    goals = np.array([[100.0, 100.0], [200.0, 200.0], [300.0, 300.0], [400.0, 400.0]])
+    predicted = np.repeat(goals[None] / 1000, 5, axis=0)
+    predicted[-1, :, 0] += np.array([10.0, 20.0, 90.0, 500.0]) / 1000
+    return {
+        "goal_position_mm": goals,
+        "goal_class": np.array([0, 0, 0, 2]),
+        "workspace_mm": np.array([0.0, 1000.0]),
+        "eval_goal_prediction": predicted,
+        # 10 iterations: the first half on goal 3 four times, the second half once
+        "it_goal": np.array([3, 3, 3, 3, 0, 1, 2, 3, 0, 1]),
+    }
+
+
+def test_goal_error_mean_median_and_failures_over_the_learnable_goals_of_the_last_evaluations():
+    record = _record()
+    assert learnable_goal_error_mm(record) == pytest.approx(40.0)
+    assert learnable_goal_error_median_mm(record) == pytest.approx(20.0)
+    assert learnable_goal_failure_share(record) == pytest.approx(1 / 3), (
+        "90 mm > 50 mm; goal 3 is not counted"
+    )
+    record["goal_class"] = np.full(4, 2)
+    assert learnable_goal_error_median_mm(record) is None and learnable_goal_failure_share(record) is None
+
+
+def test_the_late_share_counts_only_the_second_half_of_the_run():
+    assert late_off_learnable_goal_share(_record()) == pytest.approx(1 / 5)
+    assert RUN_METRICS["late_off_learnable_goal_share"].higher_is_better is False
