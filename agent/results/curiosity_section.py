@@ -35,6 +35,7 @@ class Configuration(Protocol):
     point: dict
     seeds: list[int]
     records: list[dict[str, np.ndarray]]
+    summaries: list[dict]
 
 
 def _label(values: dict[str, Any]) -> str:
@@ -49,6 +50,29 @@ def _metric_values(result: Configuration, name: str) -> dict[int, float | None]:
 def _mean_defined(values: list[float | None]) -> float | None:
     defined = [value for value in values if value is not None]
     return float(np.mean(defined)) if defined else None
+
+
+DIAGNOSTICS = ("choice_share", "lp_positive", "mean_lp", "change_snr")
+
+
+def _mean_diagnostics(summaries: list[dict]) -> dict | None:
+    """The seeds' mean of each interest diagnostic (agent.learner.interest_diagnostics) per
+    goal class, over the seeds that define it; None for runs that predate them."""
+    found = [summary["interest_diagnostics"] for summary in summaries if "interest_diagnostics" in summary]
+    if not found:
+        return None
+    classes = dict.fromkeys(kind for diagnostics in found for kind in diagnostics["by_class"])
+    return {
+        "seeds": len(found),
+        "by_class": {
+            kind: {
+                name: _mean_defined([d["by_class"].get(kind, {}).get(name) for d in found])
+                for name in DIAGNOSTICS
+            }
+            for kind in classes
+        },
+        "uniform_fallback_share": _mean_defined([d["uniform_fallback_share"] for d in found]),
+    }
 
 
 def curiosity_rows(
@@ -81,6 +105,7 @@ def curiosity_rows(
                 defined = [v for v in values[label][name].values() if v is not None]
                 row[name] = mean_sd_ci(np.array(defined)) if defined else None
             row["random_goal_share"] = float(np.mean([random_goal_share(r) for r in result.records]))
+            row["interest"] = _mean_diagnostics(result.summaries)
             row["random_changed_goal_share"] = _mean_defined(
                 [random_changed_goal_share(r) for r in result.records]
             )
@@ -140,6 +165,31 @@ def _changed_chance(arms: list[dict]) -> str:
     return "" if chance is None else f" and {chance:.3g} on the goals the bed's changes altered"
 
 
+def _diagnostics_table(arms: list[dict]) -> list[str]:
+    """The interest signal of each arm per goal class (seeds' means), for runs that log it."""
+    logged = [row for row in arms if row.get("interest")]
+    if not logged:
+        return []
+    lines = [
+        "",
+        "Interest signal (means over seeds; agent.learner.interest_diagnostics): the share of choices "
+        "on the class's goals, P(LP > 0), the mean LP, the rule's change over its standard error "
+        "(SNR), and the share of choices drawn uniformly because no LP could choose.",
+        "",
+        "| arm | goal class | choices | P(LP > 0) | mean LP | change SNR | uniform fallbacks |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    for row in logged:
+        interest = row["interest"]
+        for kind, values in interest["by_class"].items():
+            lines.append(
+                f"| {row['arm']} | {kind} | "
+                + " | ".join(number(values[name]) for name in DIAGNOSTICS)
+                + f" | {number(interest['uniform_fallback_share'])} |"
+            )
+    return lines
+
+
 def curiosity_markdown(section: dict) -> str:
     """The section as markdown: the plan, then per condition the arms' metrics and the tests."""
     plan = section["plan"]
@@ -186,6 +236,7 @@ def curiosity_markdown(section: dict) -> str:
             + " |"
             for row in arms
         ]
+        lines += _diagnostics_table(arms)
         tests = [test for test in section["tests"] if test["condition"] == condition]
         if tests:
             lines += [
