@@ -27,6 +27,7 @@ MM_PER_LEVEL = 4.0  # the camera's gray level per mm of machine position
 BANNER = "Grbl 1.1h ['$' for help]"
 BOUNDARY = "frame"
 FRAME_SHAPE = (48, 64)
+_MOTION = re.compile(r"(G53 ?)?G0?[01](?![0-9.])")
 _AXIS = re.compile(r"([XYZ])(-?[0-9.]+|nan|inf)", re.IGNORECASE)
 
 
@@ -174,7 +175,7 @@ class FakeGrbl:
         if line == "$I":
             return ["[VER:1.1h.20190830:]\r\n", "[OPT:VZL,15,128]\r\n", "ok\r\n"]
         words = line.upper()
-        if words.startswith(("G0", "G1")) and "X" in words:
+        if _MOTION.match(words):
             return self._motion_line(words, now)
         if words.startswith("G4"):
             if self._faulty() and controller.drop_ok:
@@ -259,6 +260,7 @@ class FakeCamera:
 
     grbl: FakeGrbl
     camera: Camera = field(default_factory=Camera)
+    port: int = 0  # 0: any free one
 
     def __post_init__(self) -> None:
         fake = self
@@ -276,9 +278,10 @@ class FakeCamera:
             def log_message(self, *args: object) -> None:
                 pass
 
-        self.server = ThreadingHTTPServer(("127.0.0.1", 0), Handler)
+        self.server = ThreadingHTTPServer(("127.0.0.1", self.port), Handler)
         self.server.daemon_threads = True
-        self.url = "http://127.0.0.1:{}/stream.mjpg".format(self.server.server_address[1])
+        self.port = self.server.server_address[1]
+        self.url = f"http://127.0.0.1:{self.port}/stream.mjpg"
         self.sent = 0
         self._thread = threading.Thread(target=self.server.serve_forever, args=(0.05,), daemon=True)
         self._thread.start()

@@ -31,12 +31,13 @@ from hostile_peers import TRAVEL_MM, Camera, Controller, FakeCamera, FakeGrbl, p
 from lettuce_mj.datasets.dataset import open_dataset
 from lettuce_mj.datasets.grid import Grid
 from lettuce_mj.gantry_driver import frames, gantry, link
-from lettuce_mj.gantry_driver.config import DriverConfig, DriverError
+from lettuce_mj.gantry_driver.config import Calibration, DriverConfig, DriverError
 from lettuce_mj.gantry_driver.gantry import GrblGantry
 from lettuce_mj.gantry_driver.scan import driver_scan
 
 GRID = Grid(100.0, 100.0, 400.0)  # 4 x 4 points
 CHUNK = 4
+LATENCY_S = 0.05
 SLACK_S = 8.0  # a 16-point scan and a store on a loaded two-core machine, with room to spare
 SHORT = {  # the driver's timeouts, shortened for the tests
     (link, "REPORT_TIMEOUT_S"): 1.0,
@@ -97,7 +98,7 @@ MODES = {
     ),
     "a corrupt JPEG in ten": Mode(camera=Camera(corrupt_every=10)),
     "frames resized to 8x8": Mode(
-        camera=Camera(resize_to=(8, 8)), finishes=False, message="changed its frame size", timeout_s=0
+        camera=Camera(resize_to=(8, 8)), finishes=False, message="frames changed size", timeout_s=0
     ),
     "stalled camera": Mode(camera=Camera(stall=True), finishes=False, message="no frame", timeout_s=1.0),
 }
@@ -140,7 +141,7 @@ def test_the_invariant_holds_under_a_hostile_controller_or_camera(name, tmp_path
     fake = FakeGrbl(mode.controller, start_mm=tuple(np.array(mode.controller.wco_mm[:2]) + 5.0))
     camera = FakeCamera(fake, mode.camera)
     output = tmp_path / "scan.zarr"
-    config = DriverConfig(fake.url, camera.url)
+    config = driver_config(fake, camera)
     start_wco = np.array(mode.controller.wco_mm)
     try:
         outcome, seconds = run_in_thread(
@@ -166,14 +167,21 @@ def test_the_invariant_holds_under_a_hostile_controller_or_camera(name, tmp_path
     finally:
         fake.close()
         camera.close()
-    resume_on_a_good_controller(output, fake.position()[:2], start_wco)
+    resume_on_a_good_controller(output, fake.position()[:2], start_wco, camera.port)
 
 
-def resume_on_a_good_controller(output: Path, where_mm: np.ndarray, wco_mm: np.ndarray) -> None:
+def driver_config(fake: FakeGrbl, camera: FakeCamera) -> DriverConfig:
+    """The fakes' driver; frames are timed a little before they arrive (FFmpeg reads ahead)."""
+    return DriverConfig(fake.url, camera.url, calibration=Calibration(latency_s=LATENCY_S))
+
+
+def resume_on_a_good_controller(output: Path, where_mm: np.ndarray, wco_mm: np.ndarray, port: int) -> None:
+    """The scan in ``output`` resumed (or begun) on a well-behaved controller and camera (on
+    the camera's port: it is part of the store's identity) finishes, every image in place."""
     fake = FakeGrbl(Controller(wco_mm=tuple(wco_mm)), start_mm=tuple(np.clip(where_mm, 0, TRAVEL_MM)))
-    camera = FakeCamera(fake)
+    camera = FakeCamera(fake, port=port)
     try:
-        driver_scan(output, DriverConfig(fake.url, camera.url), GRID, CHUNK, resume=output.exists(), progress=False)
+        driver_scan(output, driver_config(fake, camera), GRID, CHUNK, resume=output.exists(), progress=False)
     finally:
         fake.close()
         camera.close()
@@ -187,16 +195,16 @@ def test_a_resumed_scan_under_another_work_offset_shoots_where_it_began(tmp_path
     fake = FakeGrbl(Controller(stall=True, after=9), start_mm=(10.0, 10.0))
     camera = FakeCamera(fake)
     try:
-        with pytest.raises(DriverError):
-            driver_scan(output, DriverConfig(fake.url, camera.url), GRID, CHUNK, progress=False)
+        with pytest.raises(DriverError, match="--resume"):
+            driver_scan(output, driver_config(fake, camera), GRID, CHUNK, progress=False)
     finally:
         fake.close()
         camera.close()
     assert 0 < check_store(output, np.zeros(3)) < 4
     fake = FakeGrbl(Controller(wco_mm=(100.0, 50.0, 0.0)), start_mm=(10.0, 10.0))
-    camera = FakeCamera(fake)
+    camera = FakeCamera(fake, port=camera.port)
     try:
-        driver_scan(output, DriverConfig(fake.url, camera.url), GRID, CHUNK, resume=True, progress=False)
+        driver_scan(output, driver_config(fake, camera), GRID, CHUNK, resume=True, progress=False)
     finally:
         fake.close()
         camera.close()

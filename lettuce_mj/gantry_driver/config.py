@@ -18,6 +18,10 @@ GRAY_CONVERSIONS = ("luma", "red", "green", "blue")
 """``luma``: ITU-R BT.601 weights, as the simulator's gray images; or one colour channel."""
 
 
+AGENT_RESUME_HINT = "`lettuce-agent resume RUN` continues a run from its last checkpoint"
+"""How an agent run stopped by the driver goes on; a scan gives its own (``--resume``)."""
+
+
 class DriverError(ValueError):
     """The driver cannot go on: a port or camera that does not open or was lost, a target
     outside the controller's travel, an ``error:N`` or ``ALARM:N``. One line, naming the input

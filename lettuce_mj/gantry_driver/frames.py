@@ -5,6 +5,10 @@ network's) to be taken later for a newer one: a frame asked for after a move has
 one that arrived after it (:meth:`FrameSource.frame_after`), and the frames of a move are those
 that arrived during it (:meth:`FrameSource.frames_between`). A camera is an OpenCV
 ``VideoCapture``: a device index, a video file or a stream URL such as an MJPEG server's.
+An MJPEG stream's JPEGs are decoded here, not by FFmpeg (which scales every frame to the
+first one's size and hides a corrupt one): a frame that does not decode is passed over (the camera is lost only after
+:data:`FRAME_TIMEOUT_S` without one that does); a frame of another size than the first ends
+the run, since the crop and calibration are for that size.
 """
 
 from __future__ import annotations
@@ -18,7 +22,7 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-from lettuce_mj.gantry_driver.config import Calibration, DriverError
+from lettuce_mj.gantry_driver.config import AGENT_RESUME_HINT, Calibration, DriverError
 
 # FFmpeg (OpenCV's stream reader) prints its own complaints on stderr, e.g. when a stream
 # ends; the driver says what went wrong in one line. Read once, before the first capture.
@@ -27,6 +31,7 @@ os.environ.setdefault("OPENCV_FFMPEG_LOGLEVEL", "-8")
 OPEN_TIMEOUT_S = 5.0
 FRAME_TIMEOUT_S = 5.0  # no new frame this long: the camera is gone
 KEPT_FRAMES = 600  # about 20 s of a 30 frames/s camera: longer than any move's frames are needed
+RETRY_S = 0.01  # after a read that gave no frame
 
 
 @dataclass(frozen=True)
@@ -39,12 +44,15 @@ class Frame:
 
 class FrameSource:
     """The camera ``source`` (``"0"``: device 0; else a file or URL), read until :meth:`close`;
-    frames are timed ``latency_s`` before they arrive."""
+    frames are timed ``latency_s`` before they arrive. ``resume_hint`` ends the error that
+    stops a run: how to continue it."""
 
-    def __init__(self, source: str, latency_s: float = 0.0) -> None:
+    def __init__(self, source: str, latency_s: float = 0.0, resume_hint: str = AGENT_RESUME_HINT) -> None:
         self.source = source
         self._latency_s = latency_s
-        self._capture = _open(source)
+        self._resume_hint = resume_hint
+        self._unreadable = 0  # reads that gave no frame (a corrupt JPEG, a stream that ended)
+        self._capture, self._jpeg_packets = _open(source)
         self._frames: deque[Frame] = deque(maxlen=KEPT_FRAMES)
         self._arrived = threading.Condition()
         self._lost: str | None = None
@@ -61,16 +69,36 @@ class FrameSource:
             ) from None
 
     def _read_frames(self) -> None:
+        shape: tuple[int, ...] | None = None
+        last_frame = time.monotonic()
         while not self._stop.is_set():
             ok, image = self._capture.read()
             arrived = time.monotonic()
+            if ok and self._jpeg_packets:
+                image = cv2.imdecode(image, cv2.IMREAD_COLOR)
             with self._arrived:
                 if not ok or image is None:
-                    self._lost = "it sent no more frames"
+                    self._unreadable += 1
+                    if arrived - last_frame > FRAME_TIMEOUT_S:
+                        self._lost = self._silence()
+                        self._arrived.notify_all()
+                        return
+                    self._arrived.wait(RETRY_S)
+                    continue
+                if shape is not None and image.shape != shape:
+                    self._lost = (
+                        f"its frames changed size from {shape[1]}x{shape[0]} to {image.shape[1]}x"
+                        f"{image.shape[0]}; the crop and calibration are for one size: set the camera back"
+                    )
                     self._arrived.notify_all()
                     return
+                shape, last_frame = image.shape, arrived
                 self._frames.append(Frame(image, arrived - self._latency_s))
                 self._arrived.notify_all()
+
+    def _silence(self) -> str:
+        unreadable = f", {self._unreadable} reads without one it could decode" if self._unreadable else ""
+        return f"no frame for {FRAME_TIMEOUT_S:g} s{unreadable}"
 
     def frame_after(self, time_s: float) -> Frame:
         """The first frame exposed after ``time_s``, waiting for it; stale ones are passed over."""
@@ -83,7 +111,7 @@ class FrameSource:
                 self._check_lost()
                 remaining = deadline - time.monotonic()
                 if remaining <= 0:
-                    self._lost = f"no frame for {FRAME_TIMEOUT_S:g} s"
+                    self._lost = self._silence()
                     self._check_lost()
                 self._arrived.wait(remaining)
 
@@ -97,7 +125,7 @@ class FrameSource:
         if self._lost is not None:
             raise DriverError(
                 f"lost the camera {self.source!r} ({self._lost}); reconnect it and start again "
-                "(`lettuce-agent resume RUN` continues a run from its last checkpoint)"
+                f"({self._resume_hint})"
             )
 
     def close(self) -> None:
@@ -107,8 +135,9 @@ class FrameSource:
             self._capture.release()
 
 
-def _open(source: str) -> cv2.VideoCapture:
-    """An opened capture of ``source``, quiet (the driver says what went wrong in one line)."""
+def _open(source: str) -> tuple[cv2.VideoCapture, bool]:
+    """An opened capture of ``source``, quiet (the driver says what went wrong in one line),
+    and whether it gives each MJPEG frame's JPEG undecoded (a stream or file of MJPEG)."""
     level = cv2.utils.logging.getLogLevel()
     cv2.utils.logging.setLogLevel(cv2.utils.logging.LOG_LEVEL_SILENT)
     try:
@@ -118,6 +147,12 @@ def _open(source: str) -> cv2.VideoCapture:
             timeouts = [cv2.CAP_PROP_OPEN_TIMEOUT_MSEC, int(OPEN_TIMEOUT_S * 1000)]
             timeouts += [cv2.CAP_PROP_READ_TIMEOUT_MSEC, int(FRAME_TIMEOUT_S * 1000)]
             capture = cv2.VideoCapture(source, cv2.CAP_FFMPEG, timeouts)
+        jpeg_packets = (
+            not source.isdigit()
+            and capture.isOpened()
+            and int(capture.get(cv2.CAP_PROP_FOURCC)).to_bytes(4, "little") == b"MJPG"
+            and capture.set(cv2.CAP_PROP_FORMAT, -1)  # packets as they came, not decoded frames
+        )
     finally:
         cv2.utils.logging.setLogLevel(level)
     if not capture.isOpened():
@@ -126,7 +161,7 @@ def _open(source: str) -> cv2.VideoCapture:
             f"camera {source!r} gives no frames (it does not open: no such {kind}, or no video there); "
             "give a device index (0), a video file or a stream URL (e.g. http://HOST:PORT/stream.mjpg)"
         )
-    return capture
+    return capture, bool(jpeg_packets)
 
 
 def calibrated(image_bgr: np.ndarray, calibration: Calibration, sizes: dict[str, tuple[int, int]]) -> dict:

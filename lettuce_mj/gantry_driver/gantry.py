@@ -2,11 +2,15 @@
 frames as samples.
 
 :class:`GrblGantry` has the interface of ``lettuce_mj.sim.gantry.Gantry`` that the agent uses
-(``agent.learner.simulator.Simulator``). Positions are Grbl's work coordinates (WPos: MPos
-less the work offset WCO), in mm. Targets must lie in the controller's own travel ($130 and
-$131, on the side of zero that each axis' machine space takes, less the work offset); ``clip=True``
-clamps them into it. Each move is a G0 (or a G1 at ``feed_mm_min``) followed by ``G4 P0``,
-whose ``ok`` comes once the machine has stopped; the move's end is the Idle report after it.
+(``agent.learner.simulator.Simulator``). Positions are work coordinates in mm: MPos less the
+work offset (WCO) Grbl reported at connect, or the one given (a resumed scan's), kept for the
+whole session. Targets must lie in the controller's own travel ($130 and $131, on the side of
+zero that each axis' machine space takes, less that offset); ``clip=True`` clamps them into it.
+Each move is sent in machine coordinates (``G53 G0``, or ``G53 G1`` at ``feed_mm_min``), so
+that an offset changed at the controller during the run moves nothing outside the travel,
+then ``G4 P0``, whose ``ok`` comes once the machine has stopped. The move's end is the first
+Idle report at the target; a move is bounded in time (:meth:`GrblGantry.move_bound_s`) and an
+Idle report elsewhere for :data:`ARRIVAL_TIMEOUT_S` ends the run.
 
 Sampling (``DriverConfig.sampling``): ``stop-and-shoot`` takes one frame after the move has
 settled (the second to arrive after the Idle report: the first may have been exposed before);
@@ -23,7 +27,7 @@ import time
 
 import numpy as np
 
-from lettuce_mj.gantry_driver.config import DriverConfig, DriverError
+from lettuce_mj.gantry_driver.config import AGENT_RESUME_HINT, DriverConfig, DriverError
 from lettuce_mj.gantry_driver.frames import Frame, FrameSource, calibrated, check_crop
 from lettuce_mj.gantry_driver.link import STATUS_HZ, GrblLink
 from lettuce_mj.gantry_driver.reports import StatusReport
@@ -31,6 +35,10 @@ from lettuce_mj.sim.sampling import MoveSamples
 from lettuce_mj.sim.workspace import parse_target
 
 START_TOLERANCE_MM = 2.0  # beyond the travel by more than this (with the pull-off): a wrong machine_space
+ARRIVED_MM = 0.1  # Idle this close to the target: arrived (Grbl stops on its target, to a step)
+ARRIVAL_TIMEOUT_S = 1.0  # Idle elsewhere this long: the move did not run (a doubled ok)
+MOVE_SLACK_S = 10.0  # a move may take this long more than twice its time at the machine's rates
+FALLBACK_RATE_MM_MIN = 500.0  # $110/$111 or $120/$121 not reported: a slow machine
 HOMING_ORIGIN_OPTION = "Z"  # $I's option letter for HOMING_FORCE_SET_ORIGIN
 
 
@@ -49,20 +57,34 @@ def machine_spaces(setting: str, build_options: str | None, homing_mask: int) ->
 
 class GrblGantry:
     """A Grbl v1.1 gantry on ``config.port`` with its camera ``config.camera``, connected,
-    checked (Idle, position inside its travel) and ready to move."""
+    checked (Idle, position inside its travel) and ready to move. Positions are relative to
+    ``work_offset_mm`` (machine coordinates of the work zero; default: the WCO at connect).
+    ``resume_hint`` ends the errors that stop a run: how to continue it."""
 
-    def __init__(self, config: DriverConfig, channels: tuple[str, ...] = ("gray",)) -> None:
+    def __init__(
+        self,
+        config: DriverConfig,
+        channels: tuple[str, ...] = ("gray",),
+        *,
+        work_offset_mm: np.ndarray | None = None,
+        resume_hint: str = AGENT_RESUME_HINT,
+    ) -> None:
         if tuple(channels) != ("gray",):
             raise DriverError(
                 f"channels {', '.join(channels)}: a camera gives gray images only; use modality.use = 'gray'"
             )
         self.config = config
-        self.link = GrblLink(config.port)
+        self.link = GrblLink(config.port, resume_hint)
+        self._again = f"start again ({resume_hint})"
+        offset = self.link.wco_mm if work_offset_mm is None else np.asarray(work_offset_mm, np.float64)
+        self.work_offset_mm = np.array(offset[:3], dtype=np.float64)
         self.machine_spaces = machine_spaces(
             config.machine_space, self.link.build_options, int(self.link.settings.get(23, 0))
         )
         try:
-            self.camera = FrameSource(config.camera, config.calibration.latency_s)
+            if self.work_offset_mm.shape != (3,) or not np.all(np.isfinite(self.work_offset_mm)):
+                raise DriverError(f"work offset {offset!r} mm: give x, y and z, finite")
+            self.camera = FrameSource(config.camera, config.calibration.latency_s, resume_hint)
             check_crop(config.calibration, self.camera.shape, config.camera)
             self._limits_mm = self._work_limits()
             self.workspace_mm = (float(self._limits_mm[:, 0].max()), float(self._limits_mm[:, 1].min()))
@@ -83,7 +105,7 @@ class GrblGantry:
         travel = np.array([self.link.settings[130], self.link.settings[131]])
         negative = np.array([space == "negative" for space in self.machine_spaces])
         machine = np.stack([np.where(negative, -travel, 0.0), np.where(negative, 0.0, travel)], axis=1)
-        return machine - self.link.wco_mm[:2, None]
+        return machine - self.work_offset_mm[:2, None]
 
     def _travel_text(self) -> str:
         (xl, xh), (yl, yh) = self._limits_mm
@@ -91,7 +113,7 @@ class GrblGantry:
         return (
             f"x {xl:g}..{xh:g} mm, y {yl:g}..{yh:g} mm in work coordinates ($130={settings[130]:g}, "
             f"$131={settings[131]:g}, {self._spaces_text()}, work offset "
-            f"{self.link.wco_mm[0]:g},{self.link.wco_mm[1]:g})"
+            f"{self.work_offset_mm[0]:g},{self.work_offset_mm[1]:g})"
         )
 
     def _spaces_text(self) -> str:
@@ -167,20 +189,56 @@ class GrblGantry:
         _, settled = self._move(target_mm)
         return self._samples([self._stop_and_shoot_after(settled, target_mm)], target_mm, clipped)
 
+    def move_bound_s(self, start_mm: np.ndarray, target_mm: np.ndarray) -> float:
+        """How long the move may take: twice its time at the machine's rates and
+        accelerations ($110, $111, $120, $121; the feed if slower), plus :data:`MOVE_SLACK_S`."""
+        settings = self.link.settings
+        rate = min(settings.get(110, FALLBACK_RATE_MM_MIN), settings.get(111, FALLBACK_RATE_MM_MIN))
+        if self.config.feed_mm_min:
+            rate = min(rate, self.config.feed_mm_min)
+        speed_mm_s = max(rate, 1.0) / 60.0
+        acceleration = max(min(settings.get(120, 10.0), settings.get(121, 10.0)), 1.0)
+        distance = float(np.hypot(*(np.asarray(target_mm) - np.asarray(start_mm))))
+        return 2.0 * (distance / speed_mm_s + speed_mm_s / acceleration) + MOVE_SLACK_S
+
     def _move(self, target_mm: np.ndarray) -> tuple[float, StatusReport]:
-        """Send the move and wait until it has stopped; (when it was sent, the Idle report)."""
-        x, y = target_mm
+        """Send the move and wait until it has stopped at the target; (when it was sent, the
+        Idle report there)."""
+        x, y = target_mm + self.work_offset_mm[:2]  # machine coordinates: whatever the offset is now
         feed = self.config.feed_mm_min
         started = time.monotonic()
-        self.link.send(f"G1 X{x:.3f} Y{y:.3f} F{feed:g}" if feed else f"G0 X{x:.3f} Y{y:.3f}")
+        deadline = started + self.move_bound_s(self._position_mm, target_mm)
+        self.link.send(f"G53 G1 X{x:.3f} Y{y:.3f} F{feed:g}" if feed else f"G53 G0 X{x:.3f} Y{y:.3f}")
         self.link.send("G4 P0")  # its ok comes once the motion before it has ended
-        self.link.wait_answered()
-        while not (settled := self.link.status()).idle:  # e.g. a feed hold at the machine
-            time.sleep(1.0 / STATUS_HZ)
+        self.link.wait_answered(deadline - time.monotonic())
+        settled = self._arrival(target_mm, deadline)
         self._position_mm = self._wpos(settled)
         self._counts["moves"] += 1
         self._settle_mm.append(float(np.hypot(*(self._position_mm - target_mm))))
         return started, settled
+
+    def _arrival(self, target_mm: np.ndarray, deadline: float) -> StatusReport:
+        """The first Idle report at ``target_mm``; a hold and a DriverError once Idle elsewhere
+        for :data:`ARRIVAL_TIMEOUT_S` or past ``deadline`` (a hold at the machine waits till then)."""
+        idle_elsewhere: float | None = None
+        while True:
+            report = self.link.status()
+            where = self._wpos(report)
+            now = time.monotonic()
+            if report.idle and np.hypot(*(where - target_mm)) <= ARRIVED_MM:
+                return report
+            idle_elsewhere = (idle_elsewhere or now) if report.idle else None
+            late = now > deadline
+            if late or (idle_elsewhere is not None and now - idle_elsewhere > ARRIVAL_TIMEOUT_S):
+                self.link.feed_hold()
+                waited = "past the move's time bound" if late else f"for {ARRIVAL_TIMEOUT_S:g} s"
+                raise DriverError(
+                    f"Grbl on {self.config.port} reports {report.state} at {where[0]:g},{where[1]:g} mm "
+                    f"{waited}, not at the target {target_mm[0]:g},{target_mm[1]:g} mm (all its lines "
+                    f"answered: an ok doubled, a hold?); the machine was held (!): check it, then "
+                    f"{self._again}"
+                )
+            time.sleep(1.0 / STATUS_HZ)
 
     def _stop_and_shoot_after(self, settled: StatusReport, target_mm: np.ndarray) -> tuple[Frame, np.ndarray]:
         first = self.camera.frame_after(settled.time_s)  # may have been exposed before
@@ -222,7 +280,7 @@ class GrblGantry:
         )
 
     def _wpos(self, report: StatusReport) -> np.ndarray:
-        return report.mpos_mm[:2] - self.link.wco_mm[:2]
+        return report.mpos_mm[:2] - self.work_offset_mm[:2]
 
     # -- the rest of the simulator interface -------------------------------------------
     def world_scene(self) -> None:
@@ -262,7 +320,9 @@ class GrblGantry:
     def __enter__(self) -> GrblGantry:
         return self
 
-    def __exit__(self, *exc: object) -> None:
+    def __exit__(self, kind: object, *exc: object) -> None:
+        if kind is not None:  # stopped by an error or Ctrl-C: nothing queued may go on moving
+            self.link.feed_hold()
         self.close()
 
 

@@ -50,17 +50,23 @@ class StatusReport:
         return self.state == "Idle"
 
 
+AXES = 3  # x, y, z: a report's positions have at least these (a 4-axis build sends one more)
+
+
 def parse_status(line: str, time_s: float, wco_mm: np.ndarray, inches: bool) -> StatusReport:
     """A ``<State|MPos:x,y,z|...|WCO:x,y,z>`` line (or with ``WPos:``, which adds ``wco_mm``,
-    the offset last reported, back). ``inches``: Grbl reports inches ($13=1)."""
-    fields = line.strip().strip("<>").split("|")
+    the offset last reported, back). ``inches``: Grbl reports inches ($13=1). A report whose
+    positions are not finite or lack an axis is refused (ValueError): nothing there says where
+    the machine is."""
+    text = line.strip()
+    if not (text.startswith("<") and text.endswith(">")):
+        raise ValueError(f"status report {line!r} is not enclosed in <...>")
+    fields = text[1:-1].split("|")
     values: dict[str, np.ndarray] = {}
     for item in fields[1:]:
         name, _, numbers = item.partition(":")
         if name in ("MPos", "WPos", "WCO"):
-            values[name] = np.array([float(v) for v in numbers.split(",")][:3]) * (
-                MM_PER_INCH if inches else 1
-            )
+            values[name] = _axes(name, numbers, line, MM_PER_INCH if inches else 1.0)
     offset = values.get("WCO")
     if "MPos" in values:
         mpos = values["MPos"]
@@ -68,4 +74,16 @@ def parse_status(line: str, time_s: float, wco_mm: np.ndarray, inches: bool) -> 
         mpos = values["WPos"] + (wco_mm if offset is None else offset)
     else:
         raise ValueError(f"status report {line!r} has neither MPos nor WPos")
+    if not fields[0] or not np.all(np.isfinite(mpos)):
+        raise ValueError(f"status report {line!r} has no state or no finite position")
     return StatusReport(fields[0], mpos, offset, time_s)
+
+
+def _axes(name: str, numbers: str, line: str, scale: float) -> np.ndarray:
+    try:
+        values = np.array([float(value) for value in numbers.split(",")], dtype=np.float64) * scale
+    except ValueError:
+        raise ValueError(f"status report {line!r}: {name} {numbers!r} is not numbers") from None
+    if len(values) < AXES or not np.all(np.isfinite(values)):
+        raise ValueError(f"status report {line!r}: {name} needs {AXES} finite values, has {numbers!r}")
+    return values[:AXES]

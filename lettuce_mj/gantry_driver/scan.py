@@ -8,7 +8,9 @@ controller's travel, and is checked before the first move. A point is stored at 
 position once the machine has stopped within :data:`REACHED_MM` of it (a move that stops
 farther away ends the scan). A chunk is written when all its points are shot, so an interrupted
 scan resumes (``resume``) from its first missing chunk; chunks are small
-(:data:`DRIVER_CHUNK_LEN` points) so that little is shot again.
+(:data:`DRIVER_CHUNK_LEN` points) so that little is shot again. Positions are work coordinates
+of the work offset the scan began with (its metadata's ``grbl.wco_mm``): a resumed scan shoots
+at the same machine positions whatever the controller's offset is now.
 """
 
 from __future__ import annotations
@@ -36,6 +38,7 @@ from lettuce_mj.gantry_driver.gantry import GrblGantry
 
 REACHED_MM = 0.5
 DRIVER_CHUNK_LEN = 16
+SCAN_RESUME_HINT = "rerun the same `lettuce-mj scan run` with --resume: it continues from the last whole chunk"
 _IDENTITY_KEYS = ("grid", "chunk_len", "channels", "camera")
 
 
@@ -57,31 +60,60 @@ def driver_scan(
     if chunk_len is not None and chunk_len < 1:
         raise ValueError(f"chunk_len={chunk_len} must be >= 1")
     positions = grid.positions_mm()
-    with exclusive_lock(output, "scan store"), GrblGantry(config) as gantry:
-        for corner in (positions.min(axis=0), positions.max(axis=0)):
-            gantry.checked_target(corner)
-        attrs = _metadata(config, gantry)
-        chunk = chunk_len or DRIVER_CHUNK_LEN
-        dataset = _prepare(output, grid, {"gray": config.calibration.size}, attrs, chunk, resume, overwrite)
-        todo = np.flatnonzero(~dataset.done_chunks())
-        done = len(dataset) - sum(len(positions[dataset.chunk_slice(int(c))]) for c in todo)
-        with tqdm(
-            total=len(dataset), initial=done, unit="img", desc=f"scan {output.name}", disable=not progress
-        ) as bar:
-            for index in todo:
-                where = dataset.chunk_slice(int(index))
-                gray = np.empty((where.stop - where.start, *config.calibration.size), np.uint8)
-                for offset in _serpentine(positions[where], grid.spacing_mm):
-                    gray[offset] = _shoot(gantry, positions[where.start + offset])
-                    bar.update(1)
-                dataset.write_chunk(int(index), positions[where], {"gray": gray})
+    with exclusive_lock(output, "scan store"):
+        offset = _resumed_offset(output) if resume else None
+        with GrblGantry(config, work_offset_mm=offset, resume_hint=SCAN_RESUME_HINT) as gantry:
+            return _scan(output, config, grid, positions, gantry, chunk_len, resume, overwrite, progress)
+
+
+def _resumed_offset(output: Path) -> np.ndarray | None:
+    """The work offset a scan to resume in ``output`` began with (None: nothing to resume)."""
+    if not (output.is_dir() and any(output.iterdir())):
+        return None
+    stored = open_dataset(output, require_complete=False).metadata.get("grbl", {}).get("wco_mm")
+    if stored is None:
+        raise ValueError(
+            f"{output} holds a scan without a work offset (grbl.wco_mm): not one shot through the "
+            "driver; give another output folder, or pass --overwrite to replace it"
+        )
+    return np.array(stored, dtype=np.float64)
+
+
+def _scan(
+    output: Path,
+    config: DriverConfig,
+    grid: Grid,
+    positions: np.ndarray,
+    gantry: GrblGantry,
+    chunk_len: int | None,
+    resume: bool,
+    overwrite: bool,
+    progress: bool,
+) -> Dataset:
+    for corner in (positions.min(axis=0), positions.max(axis=0)):
+        gantry.checked_target(corner)
+    attrs = _metadata(config, gantry)
+    chunk = chunk_len or DRIVER_CHUNK_LEN
+    dataset = _prepare(output, grid, {"gray": config.calibration.size}, attrs, chunk, resume, overwrite)
+    todo = np.flatnonzero(~dataset.done_chunks())
+    done = len(dataset) - sum(len(positions[dataset.chunk_slice(int(c))]) for c in todo)
+    with tqdm(
+        total=len(dataset), initial=done, unit="img", desc=f"scan {output.name}", disable=not progress
+    ) as bar:
+        for index in todo:
+            where = dataset.chunk_slice(int(index))
+            gray = np.empty((where.stop - where.start, *config.calibration.size), np.uint8)
+            for offset in _serpentine(positions[where], grid.spacing_mm):
+                gray[offset] = _shoot(gantry, positions[where.start + offset])
+                bar.update(1)
+            dataset.write_chunk(int(index), positions[where], {"gray": gray})
     return open_dataset(output)
 
 
 def _shoot(gantry: GrblGantry, point_mm: np.ndarray) -> np.ndarray:
     samples = gantry.render_at(*point_mm)
     reached = samples.positions_mm[-1]
-    if np.hypot(*(reached - point_mm)) > REACHED_MM:
+    if not np.hypot(*(reached - point_mm)) <= REACHED_MM:  # NaN too
         raise DriverError(
             f"the gantry stopped at {reached[0]:g},{reached[1]:g} mm for the grid point "
             f"{point_mm[0]:g},{point_mm[1]:g} mm (more than {REACHED_MM:g} mm away); check the machine's "
@@ -112,7 +144,7 @@ def _metadata(config: DriverConfig, gantry: GrblGantry) -> dict:
             "travel_mm": [settings[130], settings[131]],
             "machine_space": config.machine_space,
             "machine_spaces": list(gantry.machine_spaces),
-            "wco_mm": gantry.link.wco_mm.tolist(),
+            "wco_mm": gantry.work_offset_mm.tolist(),  # positions are relative to it
         },
         "versions": _versions(),
     }
