@@ -11,6 +11,7 @@ image says where it was taken."""
 
 from __future__ import annotations
 
+import contextlib
 import re
 import socket
 import threading
@@ -64,7 +65,9 @@ class _Motion:
 class FakeGrbl:
     """A fake Grbl 1.1 on 127.0.0.1 (one client at a time), behaving as ``controller`` says."""
 
-    def __init__(self, controller: Controller | None = None, start_mm: tuple[float, float] = (0.0, 0.0)) -> None:
+    def __init__(
+        self, controller: Controller | None = None, start_mm: tuple[float, float] = (0.0, 0.0)
+    ) -> None:
         self.controller = controller or Controller()
         self.lock = threading.Lock()
         self.mpos_mm = np.array([*start_mm, 0.0])
@@ -80,7 +83,7 @@ class FakeGrbl:
         self._stop = threading.Event()
         self._listener = socket.create_server(("127.0.0.1", 0))
         self._listener.settimeout(0.1)
-        self.url = "socket://127.0.0.1:{}".format(self._listener.getsockname()[1])
+        self.url = f"socket://127.0.0.1:{self._listener.getsockname()[1]}"
         self._thread = threading.Thread(target=self._serve, daemon=True)
         self._thread.start()
 
@@ -270,10 +273,8 @@ class FakeCamera:
                 self.send_response(200)
                 self.send_header("Content-Type", f"multipart/x-mixed-replace; boundary={BOUNDARY}")
                 self.end_headers()
-                try:
+                with contextlib.suppress(OSError):  # the driver closed it
                     fake._stream(self.wfile)
-                except OSError:
-                    pass
 
             def log_message(self, *args: object) -> None:
                 pass

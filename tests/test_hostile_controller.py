@@ -72,7 +72,9 @@ class Mode:
 MODES = {
     "well-behaved": Mode(),
     "slow replies (60 ms)": Mode(Controller(report_delay_s=0.06)),
-    "WCO one report in ten, slow": Mode(Controller(report_delay_s=0.045, wco_every=10, wco_after_change=False)),
+    "WCO one report in ten, slow": Mode(
+        Controller(report_delay_s=0.045, wco_every=10, wco_after_change=False)
+    ),
     "boot banner on connect": Mode(Controller(banner_on_connect=True)),
     "doubled ok, 100 ms motion-start lag": Mode(Controller(double_ok=True, start_lag_s=0.1)),
     "offset changed mid-run": Mode(Controller(offset_change_mm=(120.0, 60.0), wco_mm=(50.0, 20.0, 0.0))),
@@ -82,10 +84,16 @@ MODES = {
         Controller(alarm_state=True), finishes=False, message="reports Alarm", timeout_s=0
     ),
     "NaN positions": Mode(
-        Controller(position_text="nan,nan,0.000"), finishes=False, message="no status report it can read", timeout_s=1.0
+        Controller(position_text="nan,nan,0.000"),
+        finishes=False,
+        message="no status report it can read",
+        timeout_s=1.0,
     ),
     "short positions": Mode(
-        Controller(position_text="400.000"), finishes=False, message="no status report it can read", timeout_s=1.0
+        Controller(position_text="400.000"),
+        finishes=False,
+        message="no status report it can read",
+        timeout_s=1.0,
     ),
     "stalled controller": Mode(
         Controller(stall=True), finishes=False, message="stopped answering", timeout_s=1.0
@@ -93,9 +101,7 @@ MODES = {
     "move that never ends": Mode(
         Controller(run_forever=True), finishes=False, message="still Run", timeout_s=1.0
     ),
-    "travel $130=inf": Mode(
-        Controller(travel_text="inf"), finishes=False, message=r"\$130=inf", timeout_s=0
-    ),
+    "travel $130=inf": Mode(Controller(travel_text="inf"), finishes=False, message=r"\$130=inf", timeout_s=0),
     "a corrupt JPEG in ten": Mode(camera=Camera(corrupt_every=10)),
     "frames resized to 8x8": Mode(
         camera=Camera(resize_to=(8, 8)), finishes=False, message="frames changed size", timeout_s=0
@@ -151,7 +157,9 @@ def test_the_invariant_holds_under_a_hostile_controller_or_camera(name, tmp_path
         print(f"{name}: {outcome[0]} in {seconds:.2f} s (bound {mode.bound_s:g} s)")
         for target in fake.targets_mm:
             assert np.all(np.isfinite(target[:2])), f"{name}: target {target}"
-            assert np.all((target[:2] >= 0) & (target[:2] <= TRAVEL_MM)), f"{name}: target {target} outside travel"
+            assert np.all((target[:2] >= 0) & (target[:2] <= TRAVEL_MM)), (
+                f"{name}: target {target} outside travel"
+            )
         if mode.finishes:
             assert outcome[0] == "returned", f"{name}: {outcome[1]!r}"
             assert check_store(output, start_wco) == GRID.positions_mm().shape[0] // CHUNK
@@ -235,9 +243,9 @@ def test_a_target_outside_the_travel_is_refused_and_nothing_is_sent(target):
     fake = FakeGrbl()
     camera = FakeCamera(fake)
     try:
-        with GrblGantry(DriverConfig(fake.url, camera.url)) as driven:
-            with pytest.raises(ValueError, match="outside the controller's travel|not finite"):
-                driven.move_to(*target)
+        refused = pytest.raises(ValueError, match="outside the controller's travel|not finite")
+        with GrblGantry(DriverConfig(fake.url, camera.url)) as driven, refused:
+            driven.move_to(*target)
     finally:
         fake.close()
         camera.close()

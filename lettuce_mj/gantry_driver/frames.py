@@ -6,9 +6,9 @@ one that arrived after it (:meth:`FrameSource.frame_after`), and the frames of a
 that arrived during it (:meth:`FrameSource.frames_between`). A camera is an OpenCV
 ``VideoCapture``: a device index, a video file or a stream URL such as an MJPEG server's.
 An MJPEG stream's JPEGs are decoded here, not by FFmpeg (which scales every frame to the
-first one's size and hides a corrupt one): a frame that does not decode is passed over (the camera is lost only after
-:data:`FRAME_TIMEOUT_S` without one that does); a frame of another size than the first ends
-the run, since the crop and calibration are for that size.
+first one's size and hides a corrupt one): a frame that does not decode is passed over (the
+camera is lost only after :data:`FRAME_TIMEOUT_S` without one that does); a frame of another
+size than the first ends the run, since the crop and calibration are for that size.
 """
 
 from __future__ import annotations
@@ -72,10 +72,9 @@ class FrameSource:
         shape: tuple[int, ...] | None = None
         last_frame = time.monotonic()
         while not self._stop.is_set():
-            ok, image = self._capture.read()
+            ok, packet = self._capture.read()
             arrived = time.monotonic()
-            if ok and self._jpeg_packets:
-                image = cv2.imdecode(image, cv2.IMREAD_COLOR)
+            image = cv2.imdecode(packet, cv2.IMREAD_COLOR) if ok and self._jpeg_packets else packet
             with self._arrived:
                 if not ok or image is None:
                     self._unreadable += 1

@@ -81,7 +81,8 @@ def parse_status(line: str, time_s: float, wco_mm: np.ndarray, inches: bool) -> 
 
 def _axes(name: str, numbers: str, line: str, scale: float) -> np.ndarray:
     try:
-        values = np.array([float(value) for value in numbers.split(",")], dtype=np.float64) * scale
+        with np.errstate(over="ignore"):  # too large in mm: not finite, refused below
+            values = np.array([float(value) for value in numbers.split(",")], dtype=np.float64) * scale
     except ValueError:
         raise ValueError(f"status report {line!r}: {name} {numbers!r} is not numbers") from None
     if len(values) < AXES or not np.all(np.isfinite(values)):

@@ -38,7 +38,9 @@ from lettuce_mj.gantry_driver.gantry import GrblGantry
 
 REACHED_MM = 0.5
 DRIVER_CHUNK_LEN = 16
-SCAN_RESUME_HINT = "rerun the same `lettuce-mj scan run` with --resume: it continues from the last whole chunk"
+SCAN_RESUME_HINT = (
+    "rerun the same `lettuce-mj scan run` with --resume: it continues from the last whole chunk"
+)
 _IDENTITY_KEYS = ("grid", "chunk_len", "channels", "camera")
 
 
