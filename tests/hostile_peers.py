@@ -49,6 +49,8 @@ class Controller:
     position_text: str | None = None  # e.g. "nan,nan,0" or "400": what MPos says instead
     offset_change_mm: tuple[float, float] | None = None  # G92-like shift of WCO at the machine
     stall: bool = False  # nothing answered any more, the port open
+    hang_up: bool = False  # the connection closed (a bridge or cable gone)
+    wpos: bool = False  # reports WPos (MPos less WCO), as with $10=0
     run_forever: bool = False  # Run reported, the move never ends
     travel_text: str = f"{TRAVEL_MM:g}"  # what $130 and $131 say
     wco_mm: tuple[float, float, float] = (0.0, 0.0, 0.0)
@@ -154,6 +156,8 @@ class FakeGrbl:
             out = [item for item in out if item[0] > now]
             if self.controller.stall and self._faulty():
                 continue  # heard, never answered
+            if self.controller.hang_up and self._faulty():
+                return
             data = b"".join(payload or self._report(now).encode() for _, payload in due)
             if data:
                 try:
@@ -229,10 +233,12 @@ class FakeGrbl:
             if (controller.wco_after_change and self.wco_due) or self._reports % controller.wco_every == 0:
                 wco = "|WCO:{:.3f},{:.3f},{:.3f}".format(*self.wco_mm)
                 self.wco_due = False
-        text = "{:.3f},{:.3f},{:.3f}".format(*position)
+        shown = position - self.wco_mm if controller.wpos else position
+        text = "{:.3f},{:.3f},{:.3f}".format(*shown)
         if controller.position_text is not None and self._faulty():
             text = controller.position_text
-        return f"<{state}|MPos:{text}|FS:0,0{wco}>\r\n"
+        kind = "WPos" if controller.wpos else "MPos"
+        return f"<{state}|{kind}:{text}|FS:0,0{wco}>\r\n"
 
     def close(self) -> None:
         self._stop.set()

@@ -6,9 +6,10 @@ against the fakes of ``hostile_peers``, and one invariant holds in every mode:
 - no motion target outside the travel the driver measured ($130 x $131, machine coordinates);
 - every stored image was taken where the store says (the fake camera draws the carriage's
   position);
-- within the mode's bound the scan either finishes, or ends with one DriverError line, after a
-  feed hold (``!``) sent once the misbehaviour began, leaving a store that a resumed scan on a
-  well-behaved controller finishes.
+- within the mode's bound the scan either finishes, or ends with one DriverError line (how to
+  resume included), after a feed hold (``!``) sent once the misbehaviour began (none when the
+  machine stood Idle with every line answered: Grbl would stay held), leaving a store that a
+  resumed scan on a well-behaved controller finishes.
 
 The driver's timeouts are shortened here (:data:`SHORT`) so that each mode takes a few
 seconds; each bound is that mode's timeout plus :data:`SLACK_S` for the scan itself on a
@@ -63,6 +64,7 @@ class Mode:
     finishes: bool = True
     message: str = ""
     timeout_s: float = 0.0  # the driver's timeout that ends it (0: none)
+    hold: bool | None = True  # a feed hold expected (False: none, None: either)
 
     @property
     def bound_s(self) -> float:
@@ -78,6 +80,9 @@ MODES = {
     "boot banner on connect": Mode(Controller(banner_on_connect=True)),
     "doubled ok, 100 ms motion-start lag": Mode(Controller(double_ok=True, start_lag_s=0.1)),
     "offset changed mid-run": Mode(Controller(offset_change_mm=(120.0, 60.0), wco_mm=(50.0, 20.0, 0.0))),
+    "WPos reports, offset changed mid-run": Mode(
+        Controller(wpos=True, wco_every=10, offset_change_mm=(-30.0, 40.0), wco_mm=(50.0, 20.0, 0.0))
+    ),
     "missing ok": Mode(Controller(drop_ok=True), finishes=False, message="has not answered", timeout_s=0.5),
     "garbled ok": Mode(Controller(garble_ok=True), finishes=False, message="has not answered", timeout_s=0.5),
     "Alarm without ALARM: line": Mode(
@@ -95,6 +100,9 @@ MODES = {
         message="no status report it can read",
         timeout_s=1.0,
     ),
+    "port lost": Mode(
+        Controller(hang_up=True), finishes=False, message="lost the Grbl port", timeout_s=0, hold=None
+    ),
     "stalled controller": Mode(
         Controller(stall=True), finishes=False, message="stopped answering", timeout_s=1.0
     ),
@@ -104,9 +112,15 @@ MODES = {
     "travel $130=inf": Mode(Controller(travel_text="inf"), finishes=False, message=r"\$130=inf", timeout_s=0),
     "a corrupt JPEG in ten": Mode(camera=Camera(corrupt_every=10)),
     "frames resized to 8x8": Mode(
-        camera=Camera(resize_to=(8, 8)), finishes=False, message="frames changed size", timeout_s=0
+        camera=Camera(resize_to=(8, 8)),
+        finishes=False,
+        message="frames changed size",
+        timeout_s=0,
+        hold=False,
     ),
-    "stalled camera": Mode(camera=Camera(stall=True), finishes=False, message="no frame", timeout_s=1.0),
+    "stalled camera": Mode(
+        camera=Camera(stall=True), finishes=False, message="no frame", timeout_s=1.0, hold=False
+    ),
 }
 
 
@@ -166,10 +180,13 @@ def test_the_invariant_holds_under_a_hostile_controller_or_camera(name, tmp_path
             return
         assert outcome[0] == "raised" and isinstance(outcome[1], DriverError), f"{name}: {outcome!r}"
         message = str(outcome[1])
-        assert "\n" not in message
+        assert "\n" not in message and "lettuce-agent" not in message, message
+        assert "--resume" in message or not fake.targets_mm, message  # it moved: how to go on
         assert re.search(mode.message, message), message
-        if fake.targets_mm:  # it moved: the machine was held after the misbehaviour began
+        if fake.targets_mm and mode.hold:  # it moved: the machine was held after the misbehaviour began
             assert fake.hold_times and fake.hold_times[-1] >= (fake.fault_time or 0.0), name
+        if mode.hold is False:  # it stood still, Idle: a hold would only keep it held for the next session
+            assert fake.hold_times == [], name
         if output.exists():
             check_store(output, start_wco)
     finally:

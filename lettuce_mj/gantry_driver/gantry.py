@@ -322,7 +322,7 @@ class GrblGantry:
 
     def __exit__(self, kind: object, *exc: object) -> None:
         if kind is not None:  # stopped by an error or Ctrl-C: nothing queued may go on moving
-            self.link.feed_hold()
+            self.link.hold_if_moving()
         self.close()
 
 

@@ -174,6 +174,14 @@ class GrblLink:
         with contextlib.suppress(serial.SerialException, OSError):  # gone: nothing moves without it
             self._serial.write(b"!")
 
+    def hold_if_moving(self) -> None:
+        """A feed hold unless the machine is known to stand still (Idle, every line answered):
+        a hold on an Idle Grbl would keep it held for the next sender."""
+        with self._changed:
+            still = not self._pending and bool(self.reports) and self.reports[-1].idle
+        if not still:
+            self.feed_hold()
+
     def _wait(
         self, done: Callable[[], bool], what: str, eager: bool = False, timeout_s: float | None = None
     ) -> None:
