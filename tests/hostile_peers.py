@@ -105,7 +105,8 @@ class FakeGrbl:
         return motion.start_mm + share * (motion.end_mm - motion.start_mm)
 
     def _moving(self, now: float) -> bool:
-        return self.motion is not None and (now < self.motion.ends_s or self.controller.run_forever)
+        forever = self.controller.run_forever and self._faulty()
+        return self.motion is not None and (now < self.motion.ends_s or forever)
 
     def _faulty(self) -> bool:
         return self._motion_lines > self.controller.after

@@ -20,6 +20,9 @@ from __future__ import annotations
 
 import _thread
 import re
+import signal
+import subprocess
+import sys
 import threading
 import time
 from dataclasses import dataclass, field
@@ -40,6 +43,7 @@ GRID = Grid(100.0, 100.0, 400.0)  # 4 x 4 points
 CHUNK = 4
 LATENCY_S = 0.05
 SLACK_S = 8.0  # a 16-point scan and a store on a loaded two-core machine, with room to spare
+LETTUCE_MJ = [sys.executable, "-c", "from lettuce_mj.cli.main import main; main()"]
 SHORT = {  # the driver's timeouts, shortened for the tests
     (link, "REPORT_TIMEOUT_S"): 1.0,
     (link, "ANSWER_TIMEOUT_S"): 0.5,
@@ -267,3 +271,43 @@ def test_a_target_outside_the_travel_is_refused_and_nothing_is_sent(target):
         fake.close()
         camera.close()
     assert fake.targets_mm == []
+
+
+def scan_cli(output: Path, fake: FakeGrbl, camera: FakeCamera, *more: str) -> subprocess.Popen:
+    grid = ["--spacing", "100", "--low", "100", "--high", "400", "--chunk-len", str(CHUNK)]
+    command = [*LETTUCE_MJ, "scan", "run", str(output), *grid, "--grbl", fake.url, "--camera", camera.url]
+    return subprocess.Popen([*command, "--no-progress", *more], stderr=subprocess.PIPE, text=True)
+
+
+def test_the_scan_command_ends_a_lost_controller_in_one_line_that_says_resume(tmp_path):
+    fake = FakeGrbl(Controller(hang_up=True, after=6))
+    camera = FakeCamera(fake)
+    try:
+        process = scan_cli(tmp_path / "scan.zarr", fake, camera)
+        _, error = process.communicate(timeout=60)
+    finally:
+        fake.close()
+        camera.close()
+    lines = error.strip().splitlines()
+    assert process.returncode == 2 and len(lines) == 1, error
+    assert lines[0].startswith("error: lost the Grbl port") and "--resume" in lines[0], lines
+    assert "lettuce-agent" not in lines[0]
+    assert 0 < check_store(tmp_path / "scan.zarr", np.zeros(3)) < 4
+
+
+def test_ctrl_c_on_the_scan_command_holds_the_machine(tmp_path):
+    fake = FakeGrbl(Controller(run_forever=True, after=2))
+    camera = FakeCamera(fake)
+    try:
+        process = scan_cli(tmp_path / "scan.zarr", fake, camera)
+        deadline = time.monotonic() + 60
+        while fake.fault_time is None:  # the move that never ends has begun
+            assert process.poll() is None and time.monotonic() < deadline, process.stderr.read()
+            time.sleep(0.02)
+        process.send_signal(signal.SIGINT)
+        process.communicate(timeout=30)
+    finally:
+        fake.close()
+        camera.close()
+    assert process.returncode != 0
+    assert fake.hold_times and fake.hold_times[-1] >= fake.fault_time
