@@ -47,6 +47,7 @@ LETTUCE_MJ = [sys.executable, "-c", "from lettuce_mj.cli.main import main; main(
 SHORT = {  # the driver's timeouts, shortened for the tests
     (link, "REPORT_TIMEOUT_S"): 1.0,
     (link, "ANSWER_TIMEOUT_S"): 0.5,
+    (link, "CONNECT_TIMEOUT_S"): 1.5,
     (gantry, "MOVE_SLACK_S"): 1.0,
     (gantry, "ARRIVAL_TIMEOUT_S"): 0.5,
     (frames, "FRAME_TIMEOUT_S"): 1.0,
@@ -83,7 +84,7 @@ MODES = {
     ),
     "boot banner on connect": Mode(Controller(banner_on_connect=True)),
     "doubled ok, 100 ms motion-start lag": Mode(Controller(double_ok=True, start_lag_s=0.1)),
-    "offset changed mid-run": Mode(Controller(offset_change_mm=(120.0, 60.0), wco_mm=(50.0, 20.0, 0.0))),
+    "offset changed mid-run": Mode(Controller(offset_change_mm=(420.0, 60.0), wco_mm=(50.0, 20.0, 0.0))),
     "WPos reports, offset changed mid-run": Mode(
         Controller(wpos=True, wco_every=10, offset_change_mm=(-30.0, 40.0), wco_mm=(50.0, 20.0, 0.0))
     ),
@@ -97,6 +98,12 @@ MODES = {
         finishes=False,
         message="no status report it can read",
         timeout_s=1.0,
+    ),
+    "NaN positions from the start": Mode(
+        Controller(position_text="nan,nan,0.000", after=-1),
+        finishes=False,
+        message="no status report it can read",
+        timeout_s=1.5,
     ),
     "short positions": Mode(
         Controller(position_text="400.000"),

@@ -76,14 +76,14 @@ class GrblGantry:
         self.config = config
         self.link = GrblLink(config.port, resume_hint)
         self._again = f"start again ({resume_hint})"
-        offset = self.link.wco_mm if work_offset_mm is None else np.asarray(work_offset_mm, np.float64)
-        self.work_offset_mm = np.array(offset[:3], dtype=np.float64)
+        offset = self.link.wco_mm if work_offset_mm is None else work_offset_mm
+        self.work_offset_mm = np.array(offset, dtype=np.float64)
         self.machine_spaces = machine_spaces(
             config.machine_space, self.link.build_options, int(self.link.settings.get(23, 0))
         )
         try:
             if self.work_offset_mm.shape != (3,) or not np.all(np.isfinite(self.work_offset_mm)):
-                raise DriverError(f"work offset {offset!r} mm: give x, y and z, finite")
+                raise DriverError(f"work offset {self.work_offset_mm.tolist()} mm: give x, y and z, finite")
             self.camera = FrameSource(config.camera, config.calibration.latency_s, resume_hint)
             check_crop(config.calibration, self.camera.shape, config.camera)
             self._limits_mm = self._work_limits()

@@ -142,6 +142,11 @@ class GrblLink:
                 self._check_faults()
                 if self.reports:
                     return self.reports[-1]
+        if self._refused is not None:
+            raise DriverError(
+                f"Grbl on {self.port} sent no status report it can read in {CONNECT_TIMEOUT_S:g} s (the "
+                f"last: {self._refused!r}; a position needs finite x, y and z): is it Grbl v1.1?"
+            )
         raise DriverError(
             f"no Grbl answered on {self.port} within {CONNECT_TIMEOUT_S:g} s (no status report to '?'); "
             "check the port, the baud rate (115200) and that Grbl runs there"

@@ -73,12 +73,17 @@ def _resumed_offset(output: Path) -> np.ndarray | None:
     if not (output.is_dir() and any(output.iterdir())):
         return None
     stored = open_dataset(output, require_complete=False).metadata.get("grbl", {}).get("wco_mm")
-    if stored is None:
+    try:
+        offset = np.array(stored, dtype=np.float64)
+    except (TypeError, ValueError):
+        offset = np.array([])
+    if offset.shape != (3,) or not np.all(np.isfinite(offset)):
         raise ValueError(
-            f"{output} holds a scan without a work offset (grbl.wco_mm): not one shot through the "
-            "driver; give another output folder, or pass --overwrite to replace it"
+            f"{output} holds a scan without a work offset (grbl.wco_mm is {stored!r}, not x, y, z in mm): "
+            "not one shot through the driver, or damaged; give another output folder, or pass "
+            "--overwrite to replace it"
         )
-    return np.array(stored, dtype=np.float64)
+    return offset
 
 
 def _scan(
