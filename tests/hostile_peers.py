@@ -52,6 +52,7 @@ class Controller:
     hang_up: bool = False  # the connection closed (a bridge or cable gone)
     wpos: bool = False  # reports WPos (MPos less WCO), as with $10=0
     run_forever: bool = False  # Run reported, the move never ends
+    operator_hold_s: float = 0.0  # each move held (Hold:0) this long at its start, then resumed
     travel_text: str = f"{TRAVEL_MM:g}"  # what $130 and $131 say
     wco_mm: tuple[float, float, float] = (0.0, 0.0, 0.0)
 
@@ -213,6 +214,8 @@ class FakeGrbl:
             if not np.all(np.isfinite(end[:2]) & (end[:2] >= 0) & (end[:2] <= TRAVEL_MM)):
                 return ["error:15\r\n"]  # soft limits would refuse it; the test's invariant sees it
             lag = controller.start_lag_s if controller.double_ok else 0.0
+            if self._faulty():
+                lag += controller.operator_hold_s
             distance = float(np.hypot(*(end - start)[:2]))
             begins = now + lag
             self.mpos_mm = end
@@ -225,6 +228,8 @@ class FakeGrbl:
             moving = self._moving(now) and not (self.motion is not None and now < self.motion.begins_s)
             position = self._position(now)
             state = "Run" if moving else "Idle"
+            if controller.operator_hold_s and self.motion is not None and now < self.motion.begins_s:
+                state = "Hold:0"
             if self.hold_times and self.motion is not None:
                 state = "Hold:0"
             if controller.alarm_state and self._faulty():

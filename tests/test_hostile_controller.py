@@ -88,6 +88,7 @@ MODES = {
     "WPos reports, offset changed mid-run": Mode(
         Controller(wpos=True, wco_every=10, offset_change_mm=(-30.0, 40.0), wco_mm=(50.0, 20.0, 0.0))
     ),
+    "held 0.15 s at the machine, each move": Mode(Controller(operator_hold_s=0.15)),
     "missing ok": Mode(Controller(drop_ok=True), finishes=False, message="has not answered", timeout_s=0.5),
     "garbled ok": Mode(Controller(garble_ok=True), finishes=False, message="has not answered", timeout_s=0.5),
     "Alarm without ALARM: line": Mode(
