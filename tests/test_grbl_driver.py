@@ -379,7 +379,9 @@ def test_an_alarm_holds_the_machine_and_names_the_alarm_and_line(small_emulator)
     )
     with GrblGantry(config) as gantry:
         assert gantry.workspace_mm == (-750.0, 0.0)
-        with pytest.raises(DriverError, match=r"ALARM:2 \(Soft limit.*\) after 'G53 G0 X-100\.000 Y-50\.000'"):
+        with pytest.raises(
+            DriverError, match=r"ALARM:2 \(Soft limit.*\) after 'G53 G0 X-100\.000 Y-50\.000'"
+        ):
             gantry.move_to(-100, -50)
         with pytest.raises(DriverError, match="target 10,0 mm is outside the controller's travel"):
             gantry.move_to(10, 0)
