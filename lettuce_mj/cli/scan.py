@@ -94,7 +94,8 @@ def run(
     Default: gray 64x64 every 5 mm over 0..785 mm (158 x 158 = 24,964 images); --y-low and
     --y-high give y an extent of its own (a rectangular grid). Stop it
     at any time (Ctrl-C, or a killed process) and rerun it with --resume. With --grbl and
-    --camera, the real gantry visits the grid and its camera's gray images are stored.
+    --camera, the real gantry visits the grid and its camera's gray images are stored; a
+    resumed one shoots at the machine positions it began with, whatever the work offset is now.
     """
     from lettuce_mj.datasets.grid import Grid
 
