@@ -112,6 +112,16 @@ class FakeGrbl:
     def _faulty(self) -> bool:
         return self._motion_lines > self.controller.after
 
+    def held_since(self, since_s: float, timeout_s: float = 5.0) -> bool:
+        """Whether a feed hold came after ``since_s`` (waiting up to ``timeout_s`` for it to be read)."""
+        deadline = time.monotonic() + timeout_s
+        while time.monotonic() < deadline:
+            with self.lock:
+                if self.hold_times and self.hold_times[-1] >= since_s:
+                    return True
+            time.sleep(0.01)
+        return False
+
     # -- the line -------------------------------------------------------------------------
     def _serve(self) -> None:
         while not self._stop.is_set():

@@ -196,9 +196,9 @@ def test_the_invariant_holds_under_a_hostile_controller_or_camera(name, tmp_path
         assert "--resume" in message or not fake.targets_mm, message  # it moved: how to go on
         assert re.search(mode.message, message), message
         if fake.targets_mm and mode.hold:  # it moved: the machine was held after the misbehaviour began
-            assert fake.hold_times and fake.hold_times[-1] >= (fake.fault_time or 0.0), name
+            assert fake.held_since(fake.fault_time or 0.0), name
         if mode.hold is False:  # it stood still, Idle: a hold would only keep it held for the next session
-            assert fake.hold_times == [], name
+            assert not fake.held_since(0.0, timeout_s=0.2), name
         if output.exists():
             check_store(output, start_wco)
     finally:
@@ -250,19 +250,22 @@ def test_a_resumed_scan_under_another_work_offset_shoots_where_it_began(tmp_path
 
 
 def test_ctrl_c_during_a_hung_wait_holds_the_machine(monkeypatch):
-    monkeypatch.setattr(link, "ANSWER_TIMEOUT_S", 60.0, raising=False)
+    """As the agent drives it (no ``with``): Ctrl-C while a dwell's ok never comes."""
+    for module, name in [(link, "ANSWER_TIMEOUT_S"), (gantry, "MOVE_SLACK_S")]:
+        monkeypatch.setattr(module, name, 120.0, raising=False)  # Ctrl-C comes first, always
     fake = FakeGrbl(Controller(drop_ok=True, after=0))
     camera = FakeCamera(fake)
-    timer = threading.Timer(1.0, _thread.interrupt_main)
+    timer = threading.Timer(0.5, _thread.interrupt_main)
+    driven = GrblGantry(DriverConfig(fake.url, camera.url))
     try:
-        with GrblGantry(DriverConfig(fake.url, camera.url)) as driven:
-            fake.hold_times.clear()
-            timer.start()
-            with pytest.raises(KeyboardInterrupt):
-                driven.move_to(200, 300)  # its dwell's ok never comes
-        assert fake.hold_times, "no feed hold after Ctrl-C"
+        started = time.monotonic()
+        timer.start()
+        with pytest.raises(KeyboardInterrupt):
+            driven.move_to(200, 300)
+        assert fake.held_since(started), "no feed hold after Ctrl-C"
     finally:
         timer.cancel()
+        driven.close()
         fake.close()
         camera.close()
 
@@ -318,4 +321,4 @@ def test_ctrl_c_on_the_scan_command_holds_the_machine(tmp_path):
         fake.close()
         camera.close()
     assert process.returncode != 0
-    assert fake.hold_times and fake.hold_times[-1] >= fake.fault_time
+    assert fake.held_since(fake.fault_time)
