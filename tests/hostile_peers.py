@@ -52,6 +52,7 @@ class Controller:
     hang_up: bool = False  # the connection closed (a bridge or cable gone)
     wpos: bool = False  # reports WPos (MPos less WCO), as with $10=0
     run_forever: bool = False  # Run reported, the move never ends
+    ignore_moves: bool = False  # motion lines answered ok, nothing moves (Idle where it was)
     operator_hold_s: float = 0.0  # each move held (Hold:0) this long at its start, then resumed
     travel_text: str = f"{TRAVEL_MM:g}"  # what $130 and $131 say
     wco_mm: tuple[float, float, float] = (0.0, 0.0, 0.0)
@@ -221,6 +222,8 @@ class FakeGrbl:
                 if name in axes:
                     end[index] = axes[name] + offset[index]
             self.targets_mm.append(end.copy())
+            if controller.ignore_moves and self._faulty():
+                return ["ok\r\n"]
             if not np.all(np.isfinite(end[:2]) & (end[:2] >= 0) & (end[:2] <= TRAVEL_MM)):
                 return ["error:15\r\n"]  # soft limits would refuse it; the test's invariant sees it
             lag = controller.start_lag_s if controller.double_ok else 0.0

@@ -118,6 +118,9 @@ MODES = {
     "stalled controller": Mode(
         Controller(stall=True), finishes=False, message="stopped answering", timeout_s=1.0
     ),
+    "moves answered, never run": Mode(
+        Controller(ignore_moves=True), finishes=False, message="not at the target", timeout_s=0.5
+    ),
     "move that never ends": Mode(
         Controller(run_forever=True), finishes=False, message="still Run", timeout_s=1.0
     ),
@@ -322,3 +325,22 @@ def test_ctrl_c_on_the_scan_command_holds_the_machine(tmp_path):
         camera.close()
     assert process.returncode != 0
     assert fake.held_since(fake.fault_time)
+
+
+@pytest.mark.parametrize("rate", [float("inf"), float("nan"), 0.0, -5.0])
+def test_a_move_is_bounded_in_time_whatever_rates_grbl_reports(rate):
+    fake = FakeGrbl()
+    camera = FakeCamera(fake)
+    try:
+        with GrblGantry(DriverConfig(fake.url, camera.url)) as driven:
+            for number in (110, 111, 120, 121):
+                driven.link.settings[number] = rate
+            bound = driven.move_bound_s(np.zeros(2), np.array([800.0, 800.0]))
+    finally:
+        fake.close()
+        camera.close()
+    assert (
+        gantry.MOVE_SLACK_S
+        < bound
+        < 2 * (1132 / (gantry.FALLBACK_RATE_MM_MIN / 60) + 10) + gantry.MOVE_SLACK_S
+    )

@@ -38,7 +38,8 @@ START_TOLERANCE_MM = 2.0  # beyond the travel by more than this (with the pull-o
 ARRIVED_MM = 0.1  # Idle this close to the target: arrived (Grbl stops on its target, to a step)
 ARRIVAL_TIMEOUT_S = 1.0  # Idle elsewhere this long: the move did not run (a doubled ok)
 MOVE_SLACK_S = 10.0  # a move may take this long more than twice its time at the machine's rates
-FALLBACK_RATE_MM_MIN = 500.0  # $110/$111 or $120/$121 not reported: a slow machine
+FALLBACK_RATE_MM_MIN = 500.0  # $110/$111 missing (or not > 0): a slow machine
+FALLBACK_ACCELERATION = 10.0  # mm/s², for $120/$121 likewise
 HOMING_ORIGIN_OPTION = "Z"  # $I's option letter for HOMING_FORCE_SET_ORIGIN
 
 
@@ -192,14 +193,20 @@ class GrblGantry:
     def move_bound_s(self, start_mm: np.ndarray, target_mm: np.ndarray) -> float:
         """How long the move may take: twice its time at the machine's rates and
         accelerations ($110, $111, $120, $121; the feed if slower), plus :data:`MOVE_SLACK_S`."""
-        settings = self.link.settings
-        rate = min(settings.get(110, FALLBACK_RATE_MM_MIN), settings.get(111, FALLBACK_RATE_MM_MIN))
+        rate = min(self._setting(110, FALLBACK_RATE_MM_MIN), self._setting(111, FALLBACK_RATE_MM_MIN))
         if self.config.feed_mm_min:
             rate = min(rate, self.config.feed_mm_min)
-        speed_mm_s = max(rate, 1.0) / 60.0
-        acceleration = max(min(settings.get(120, 10.0), settings.get(121, 10.0)), 1.0)
+        speed_mm_s = rate / 60.0
+        acceleration = min(
+            self._setting(120, FALLBACK_ACCELERATION), self._setting(121, FALLBACK_ACCELERATION)
+        )
         distance = float(np.hypot(*(np.asarray(target_mm) - np.asarray(start_mm))))
         return 2.0 * (distance / speed_mm_s + speed_mm_s / acceleration) + MOVE_SLACK_S
+
+    def _setting(self, number: int, fallback: float) -> float:
+        """``$number``, or ``fallback`` where it is missing, not finite or not > 0."""
+        value = self.link.settings.get(number, fallback)
+        return value if np.isfinite(value) and value > 0 else fallback
 
     def _move(self, target_mm: np.ndarray) -> tuple[float, StatusReport]:
         """Send the move and wait until it has stopped at the target; (when it was sent, the

@@ -7,7 +7,8 @@ midpoint between the ``?`` and its answer, one ``?`` outstanding at a time) whil
 waits for its lines to be answered. Lines are sent as soon as Grbl's 128-byte receive buffer
 has room for them (:data:`RX_BUFFER_BYTES` counted, as Grbl's own streaming script does), and
 each ``ok`` or ``error:N`` answers the oldest line not yet answered. Before an error or an
-alarm is raised, a feed hold (``!``) stops whatever motion is still queued; so does Ctrl-C.
+alarm is raised, a feed hold (``!``) stops whatever motion is still queued; so does Ctrl-C
+unless the machine stands Idle with every line answered (a hold would keep it held).
 
 Every wait is bounded: no readable status report for :data:`REPORT_TIMEOUT_S`, lines left
 unanswered while Grbl reports Idle for :data:`ANSWER_TIMEOUT_S`, or a state in which nothing
@@ -193,7 +194,7 @@ class GrblLink:
         """Until ``done()`` (read with the answers matched so far), polling the status at
         :data:`STATUS_HZ` (``eager``: as soon as the last poll is answered); raise on an error,
         an alarm, a reset, a lost port, silence, a lost ``ok`` or after ``timeout_s``. Ctrl-C
-        holds the machine."""
+        holds the machine unless it stands still."""
         started = time.monotonic()
         try:
             while True:
@@ -206,7 +207,7 @@ class GrblLink:
                 self._poll(eager=eager)
                 self._check_time(started, what, timeout_s)
         except KeyboardInterrupt:
-            self.feed_hold()
+            self.hold_if_moving()
             raise
 
     def _check_time(self, started: float, what: str, timeout_s: float | None) -> None:
