@@ -30,9 +30,10 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+import zarr
 from hostile_peers import TRAVEL_MM, Camera, Controller, FakeCamera, FakeGrbl, position_from_gray
 
-from lettuce_mj.datasets.dataset import open_dataset
+from lettuce_mj.datasets.dataset import METADATA_KEY, open_dataset
 from lettuce_mj.datasets.grid import Grid
 from lettuce_mj.gantry_driver import frames, gantry, link
 from lettuce_mj.gantry_driver.config import Calibration, DriverConfig, DriverError
@@ -344,3 +345,24 @@ def test_a_move_is_bounded_in_time_whatever_rates_grbl_reports(rate):
         < bound
         < 2 * (1132 / (gantry.FALLBACK_RATE_MM_MIN / 60) + 10) + gantry.MOVE_SLACK_S
     )
+
+
+@pytest.mark.parametrize("stored", [None, [1.0, 2.0], "abc", [float("nan"), 0.0, 0.0]])
+def test_resuming_a_store_without_a_usable_work_offset_names_it(tmp_path, stored):
+    output = tmp_path / "scan.zarr"
+    fake = FakeGrbl(Controller(stall=True, after=5))
+    camera = FakeCamera(fake)
+    try:
+        with pytest.raises(DriverError):
+            driver_scan(output, driver_config(fake, camera), GRID, CHUNK, progress=False)
+    finally:
+        fake.close()
+        camera.close()
+    group = zarr.open_group(str(output), mode="r+")
+    metadata = dict(group.attrs[METADATA_KEY])
+    metadata["grbl"] = {**metadata["grbl"], "wco_mm": stored}
+    group.attrs[METADATA_KEY] = metadata
+    with pytest.raises(ValueError, match=r"holds a scan without a work offset \(grbl\.wco_mm is"):
+        driver_scan(
+            output, DriverConfig("socket://127.0.0.1:1", "0"), GRID, CHUNK, resume=True, progress=False
+        )
