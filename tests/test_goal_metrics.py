@@ -44,3 +44,25 @@ def test_goal_error_mean_median_and_failures_over_the_learnable_goals_of_the_las
 def test_the_late_share_counts_only_the_second_half_of_the_run():
     assert late_off_learnable_goal_share(_record()) == pytest.approx(1 / 5)
     assert RUN_METRICS["late_off_learnable_goal_share"].higher_is_better is False
+
+
+def test_labels_hold_where_every_labelled_goal_is_missed_by_5x_the_learnable_median():
+    from agent.results.label_check import label_rows, outcome_mode
+
+    held, unlabelled, too_close = _record(), _record(), _record()
+    unlabelled["goal_class"] = np.zeros(4, np.int64)
+    too_close["goal_class"] = np.array([0, 0, 2, 0])  # learnable 10, 20, 500 mm: median 20
+    too_close["eval_goal_prediction"][-1, 2, 0] -= 20 / 1000  # the labelled goal at 70 mm: 3.5x
+    rows = label_rows([0, 1, 2], [held, unlabelled, too_close])
+    assert rows[0] == {
+        "seed": 0,
+        "k": 1,
+        "learnable_median_mm": pytest.approx(20.0),
+        "labelled_min_mm": pytest.approx(500.0),
+        "labelled_median_mm": pytest.approx(500.0),
+        "min_ratio": pytest.approx(25.0),
+        "holds": True,
+    }
+    assert rows[1]["k"] == 0 and not rows[1]["holds"], "k = 0: nothing to label"
+    assert rows[2]["min_ratio"] == pytest.approx(3.5) and not rows[2]["holds"]
+    assert outcome_mode(["lp", "babbling", "oracle"]) == "oracle" and outcome_mode(["lp"]) is None

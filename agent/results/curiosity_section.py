@@ -22,6 +22,7 @@ from typing import Any, Protocol
 import numpy as np
 
 from agent.results.comparisons import add_family_q, compare
+from agent.results.label_check import RATIO, label_rows, outcome_mode
 from agent.results.run_metrics import RUN_METRICS, random_changed_goal_share, random_goal_share
 from agent.results.stats import planning_alpha, seeds_for_power
 from agent.results.table_cells import cell, difference_cell, mean_sd_ci, number, tost_cell
@@ -96,8 +97,12 @@ def curiosity_rows(
         by_condition.setdefault(condition, {})[_label({k: result.point[k] for k in analysis.arms})] = result
     reference = _label(analysis.reference)
     baseline = None if analysis.baseline is None else _label(analysis.baseline)
-    arm_rows, tests = [], []
+    arm_rows, tests, labels = [], [], {}
     for condition, arms in by_condition.items():
+        judge = outcome_mode([result.point.get("interest.mode", "lp") for result in arms.values()])
+        if judge is not None:
+            result = next(r for r in arms.values() if r.point.get("interest.mode") == judge)
+            labels[condition] = {"mode": judge, "seeds": label_rows(result.seeds, result.records)}
         values = {label: {m: _metric_values(result, m) for m in metrics} for label, result in arms.items()}
         for label, result in arms.items():
             row: dict[str, Any] = {"condition": condition, "arm": label, "seeds": len(result.seeds)}
@@ -138,7 +143,13 @@ def curiosity_rows(
     add_family_q(tests)
     for test in tests:
         _plan_and_verdict(test, tests, analysis.alpha)
-    return {"plan": analysis.to_json(), "exploratory": list(added), "arms": arm_rows, "tests": tests}
+    return {
+        "plan": analysis.to_json(),
+        "exploratory": list(added),
+        "arms": arm_rows,
+        "tests": tests,
+        "labels": labels,
+    }
 
 
 def _plan_and_verdict(test: dict, tests: list[dict], alpha: float) -> None:
@@ -190,6 +201,30 @@ def _diagnostics_table(arms: list[dict]) -> list[str]:
     return lines
 
 
+def _labels_table(labels: dict | None) -> list[str]:
+    """Per seed, whether the goals labelled not learnable are so in the outcome arm's runs."""
+    if labels is None or not any(row["k"] for row in labels["seeds"]):
+        return []
+    rows = labels["seeds"]
+    lines = [
+        "",
+        f"Labels by outcome (agent.results.label_check), from the {labels['mode']} arm's final goal "
+        f"errors: the labels hold in a seed where every goal labelled not learnable is missed by at least "
+        f"{RATIO:g} times the learnable goals' median; they hold in {sum(r['holds'] for r in rows)} of "
+        f"{len(rows)} seeds.",
+        "",
+        "| seed | k | learnable median (mm) | labelled: smallest (mm) | labelled: median (mm) "
+        "| smallest ratio | holds |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    lines += [
+        f"| {r['seed']} | {r['k']} | {number(r['learnable_median_mm'])} | {number(r['labelled_min_mm'])} "
+        f"| {number(r['labelled_median_mm'])} | {number(r['min_ratio'])} | {'yes' if r['holds'] else 'no'} |"
+        for r in rows
+    ]
+    return lines
+
+
 def curiosity_markdown(section: dict) -> str:
     """The section as markdown: the plan, then per condition the arms' metrics and the tests."""
     plan = section["plan"]
@@ -237,6 +272,7 @@ def curiosity_markdown(section: dict) -> str:
             for row in arms
         ]
         lines += _diagnostics_table(arms)
+        lines += _labels_table(section.get("labels", {}).get(condition))
         tests = [test for test in section["tests"] if test["condition"] == condition]
         if tests:
             lines += [

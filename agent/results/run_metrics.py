@@ -104,14 +104,16 @@ def learnable_goal_error_mm(record: Record) -> float | None:
     return None if errors is None else float(errors.mean())
 
 
-def learnable_goal_errors_mm(record: Record) -> np.ndarray | None:
-    """(learnable G,) each learnable goal's error, averaged over the last 20 % of evaluations;
-    None without learnable goals."""
-    learnable = goal_classes(record) == GOAL_LEARNABLE
-    if not learnable.any():
-        return None
+def final_goal_errors_mm(record: Record) -> np.ndarray:
+    """(G,) each goal's error, averaged over the last 20 % of evaluations."""
     errors = goal_errors_mm(record)
-    return np.asarray(errors[last_evaluations(len(errors)), :][:, learnable].mean(axis=0))
+    return np.asarray(errors[last_evaluations(len(errors))].mean(axis=0))
+
+
+def learnable_goal_errors_mm(record: Record) -> np.ndarray | None:
+    """(learnable G,) :func:`final_goal_errors_mm` of the learnable goals; None without any."""
+    learnable = goal_classes(record) == GOAL_LEARNABLE
+    return final_goal_errors_mm(record)[learnable] if learnable.any() else None
 
 
 def learnable_goal_error_median_mm(record: Record) -> float | None:
