@@ -71,41 +71,60 @@ def exclusive_lock(target: str | Path, what: str, wait: bool = False) -> Iterato
     A second writer is refused at once with :class:`LockedError` naming the holder's pid and
     host, or, with ``wait`` (caches that another process may be filling), waits for the
     holder to finish. The lock is an ``flock`` on :func:`lock_path`: the kernel drops it when
-    its holder exits, even by SIGKILL, so a crash never leaves a stale lock behind. It is
-    per open file, so a process must not take the same lock twice. A worker spawned by
-    multiprocessing that re-runs its parent's script without a main guard, and so asks for a
-    lock its parent holds while the parent waits for it, gets :class:`LockedByParentError`.
+    its holder exits, even by SIGKILL, so a crash never leaves a stale lock behind, and the
+    holder removes the file when it leaves (by an error too). It is per open file, so a
+    process must not take the same lock twice. A worker spawned by multiprocessing that
+    re-runs its parent's script without a main guard, and so asks for a lock its parent holds
+    while the parent waits for it, gets :class:`LockedByParentError`.
     """
     path = lock_path(target)
     path.parent.mkdir(parents=True, exist_ok=True)
-    with open(path, "a+") as stream:
-        try:
-            fcntl.flock(stream, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except BlockingIOError:
-            stream.seek(0)
-            holder = stream.read().strip() or "an unknown process"
-            if _rerun_by_a_worker_of(holder):
-                raise LockedByParentError(
-                    f"{what} {target} is held by this process's parent ({holder}), which waits for "
-                    "this process: a worker it spawned re-ran the script that started it. Put the "
-                    'script\'s code under `if __name__ == "__main__":`'
-                ) from None
-            if not wait:
-                raise LockedError(
-                    f"{what} {target} is in use by {holder}; wait for it to finish or stop it "
-                    f"(the lock is {path})"
-                ) from None
-            fcntl.flock(stream, fcntl.LOCK_EX)
-        stream.seek(0)
-        stream.truncate()
-        stream.write(_holder(os.getpid()))
-        stream.flush()
-        try:
-            yield
-        finally:
+    while True:
+        with open(path, "a+") as stream:
+            _take(stream, path, target, what, wait)
+            if not _is_the_file_at(stream, path):
+                continue  # its holder removed it while we waited: lock the one there now
             stream.seek(0)
             stream.truncate()
-            fcntl.flock(stream, fcntl.LOCK_UN)
+            stream.write(_holder(os.getpid()))
+            stream.flush()
+            try:
+                yield
+            finally:
+                path.unlink(missing_ok=True)  # before unlocking: a waiter then sees it is gone
+                fcntl.flock(stream, fcntl.LOCK_UN)
+            return
+
+
+def _take(stream: IO[str], path: Path, target: str | Path, what: str, wait: bool) -> None:
+    """flock ``stream``, the lock file ``path`` of ``target`` (see :func:`exclusive_lock`)."""
+    try:
+        fcntl.flock(stream, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except BlockingIOError:
+        stream.seek(0)
+        holder = stream.read().strip() or "an unknown process"
+        if _rerun_by_a_worker_of(holder):
+            raise LockedByParentError(
+                f"{what} {target} is held by this process's parent ({holder}), which waits for "
+                "this process: a worker it spawned re-ran the script that started it. Put the "
+                'script\'s code under `if __name__ == "__main__":`'
+            ) from None
+        if not wait:
+            raise LockedError(
+                f"{what} {target} is in use by {holder}; wait for it to finish or stop it "
+                f"(the lock is {path})"
+            ) from None
+        fcntl.flock(stream, fcntl.LOCK_EX)
+
+
+def _is_the_file_at(stream: IO[str], path: Path) -> bool:
+    """Whether the open ``stream`` is still the file at ``path`` (not removed or replaced)."""
+    try:
+        found = path.stat()
+    except FileNotFoundError:
+        return False
+    opened = os.fstat(stream.fileno())
+    return (found.st_dev, found.st_ino) == (opened.st_dev, opened.st_ino)
 
 
 def _rerun_by_a_worker_of(holder: str) -> bool:

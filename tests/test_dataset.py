@@ -138,7 +138,7 @@ def test_an_export_removes_the_staging_folder_a_killed_export_left(store, tmp_pa
     stale.mkdir()
     (stale / "x000_y000.jpeg").write_bytes(b"half")
     export_folder(store, tmp_path / "images", progress=False)
-    assert sorted(p.name for p in tmp_path.iterdir() if p.name.startswith(".images")) == [".images.lock"]
+    assert not [p.name for p in tmp_path.iterdir() if p.name.startswith(".images")]  # nor its lock
 
 
 def test_verify_of_a_store_with_several_damaged_chunks_is_one_line(damaged):

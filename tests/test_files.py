@@ -72,3 +72,46 @@ def test_a_script_without_a_main_guard_ends_with_a_clear_message_on_a_cold_cache
     )
     assert result.returncode != 0
     assert 'if __name__ == "__main__":' in result.stderr, result.stderr[-3000:]
+
+
+def test_a_lock_file_is_removed_when_its_holder_leaves_normally_or_by_an_error(tmp_path):
+    from lettuce_mj.files import exclusive_lock, lock_path
+
+    target = tmp_path / "store.zarr"
+    with exclusive_lock(target, "scan store"):
+        assert lock_path(target).is_file()
+    assert not lock_path(target).exists()
+    with pytest.raises(RuntimeError, match="failed"), exclusive_lock(target, "scan store"):
+        raise RuntimeError("failed")
+    assert sorted(p.name for p in tmp_path.iterdir()) == []
+
+
+def test_removing_lock_files_never_lets_two_holders_in_at_once(tmp_path):
+    """Waiters that opened the lock file before its holder removed it must not take the lock on
+    the removed file while a newcomer takes it on a new one."""
+    import threading
+    import time
+
+    from lettuce_mj.files import exclusive_lock
+
+    target, inside, overlaps = tmp_path / "run", [0], []
+    guard = threading.Lock()
+
+    def writer() -> None:
+        for _ in range(100):
+            with exclusive_lock(target, "run directory", wait=True):
+                with guard:
+                    inside[0] += 1
+                    if inside[0] > 1:
+                        overlaps.append(inside[0])
+                time.sleep(0.001)  # long enough for another writer to open the lock file
+                with guard:
+                    inside[0] -= 1
+
+    threads = [threading.Thread(target=writer) for _ in range(4)]
+    for thread in threads:
+        thread.start()
+    for thread in threads:
+        thread.join(60)
+    assert not overlaps and not any(thread.is_alive() for thread in threads)
+    assert not list(tmp_path.iterdir())

@@ -350,7 +350,7 @@ def test_bad_input_is_one_line_naming_the_file_exit_2_and_no_store(store, tmp_pa
     status, out, err = cli("scan", "import", photos, "-o", output, "--no-progress", *extra)
     assert status == 2 and len(err.strip().splitlines()) == 1 and "Traceback" not in err, err
     assert all(name in err for name in named) and fix in err, err
-    assert sorted(p.name for p in tmp_path.iterdir() if p.name != ".out.zarr.lock") == before
+    assert sorted(p.name for p in tmp_path.iterdir()) == before  # no store, no lock file
 
 
 def test_an_existing_output_is_kept_without_overwrite_and_replaced_with_it(store, tmp_path):
@@ -375,14 +375,7 @@ def test_an_existing_output_is_kept_without_overwrite_and_replaced_with_it(store
         import_photos(photos, tmp_path / "other", overwrite=True, progress=False)
     replaced = import_photos(photos, output, gray_size=(32, 32), overwrite=True, progress=False)
     assert replaced.gray.shape == (36, 32, 32) and "photos" in open_dataset(output).metadata
-    assert sorted(p.name for p in tmp_path.iterdir()) == [
-        ".other.lock",
-        ".out.zarr.lock",
-        ".photos.lock",  # the export's
-        "other",
-        "out.zarr",
-        "photos",
-    ]
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["other", "out.zarr", "photos"]  # no lock files
 
 
 def test_an_imported_store_opens_in_the_viewer_on_the_bare_gantry(store, tmp_path):
