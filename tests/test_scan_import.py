@@ -5,10 +5,12 @@ from __future__ import annotations
 import csv
 import json
 import shutil
+import struct
 import subprocess
 import sys
 import tracemalloc
 import warnings
+import zlib
 from pathlib import Path
 
 import cv2
@@ -212,7 +214,16 @@ def test_a_csv_places_colour_jpegs_of_several_sizes_resized_with_gray_derived(tm
     output = tmp_path / "photos.zarr"
     sizes = ["--gray-size", 32, "--rgb-size", "24x40"]
     status, out, err = cli(
-        "scan", "import", folder, "--positions", positions, "-o", output, *sizes, "--no-progress"
+        "scan",
+        "import",
+        folder,
+        "--positions",
+        positions,
+        "-o",
+        output,
+        *sizes,
+        "--no-progress",
+        "--mixed-sizes",
     )
     assert status == 0 and "9 photos (gray, rgb) on a 12.5 mm grid" in out, err
     dataset = open_dataset(output)
@@ -317,6 +328,64 @@ def a_csv_position_that_is_not_a_number(folder: Path) -> list[str]:
     return write_csv(folder, [["x240_y240.png", "24O", "240"]])
 
 
+def png_claiming(width: int, height: int) -> bytes:
+    """A small PNG file whose header claims a gray image of ``width`` x ``height`` (a bomb's header)."""
+
+    def chunk(kind: bytes, data: bytes) -> bytes:
+        return struct.pack(">I", len(data)) + kind + data + struct.pack(">I", zlib.crc32(kind + data))
+
+    header = struct.pack(">IIBBBBB", width, height, 8, 0, 0, 0, 0)  # 8-bit gray
+    rows = zlib.compress(bytes(width + 1) * 4)  # the first rows of zeros; the rest missing
+    return b"\x89PNG\r\n\x1a\n" + chunk(b"IHDR", header) + chunk(b"IDAT", rows) + chunk(b"IEND", b"")
+
+
+def a_photo_of_25000x25000_pixels(folder: Path) -> list[str]:
+    (folder / "x280_y300.png").write_bytes(png_claiming(25000, 25000))
+    return []
+
+
+def photos_of_two_sizes(folder: Path) -> list[str]:
+    assert cv2.imwrite(str(folder / "x300_y260.png"), np.zeros((48, 80), np.uint8))
+    return []
+
+
+def an_outside_photo(folder: Path) -> Path:
+    """A copy of one of the photos in a folder beside ``folder``."""
+    (folder.parent / "secret").mkdir(exist_ok=True)
+    return shutil.copy(folder / "x340_y340.png", folder.parent / "secret" / "private.png")
+
+
+def a_csv_row_leaving_the_folder(folder: Path) -> list[str]:
+    an_outside_photo(folder)
+    return write_csv(folder, [*named_rows(folder)[:-1], ["../secret/private.png", "340", "340"]])
+
+
+def a_csv_row_with_an_absolute_path(folder: Path) -> list[str]:
+    outside = an_outside_photo(folder)
+    return write_csv(folder, [*named_rows(folder)[:-1], [str(outside), "340", "340"]])
+
+
+def a_link_out_of_the_folder(folder: Path) -> list[str]:
+    outside = an_outside_photo(folder)
+    (folder / "x340_y340.png").unlink()
+    (folder / "x340_y340.png").symlink_to(outside)
+    return []
+
+
+def a_latin1_csv(folder: Path) -> list[str]:
+    rows = [",".join(row) for row in named_rows(folder)]
+    rows[2] = "r\u00e9colte.png,280,240"  # in Latin-1: a byte that is not UTF-8
+    path = folder.parent / "positions.csv"
+    path.write_bytes("\n".join(rows).encode("latin-1"))
+    return ["--positions", str(path)]
+
+
+def a_csv_row_far_from_the_others(folder: Path) -> list[str]:
+    rows = named_rows(folder)
+    shutil.copy(folder / "x340_y340.png", folder / "stray.png")
+    return write_csv(folder, [*rows, ["stray.png", "1e9", "240"]])  # a 50-million-point grid
+
+
 # what breaks the input -> what the one line must name, and the fix it must give
 BAD_INPUTS = {
     a_csv_row_naming_a_missing_file: (["positions.csv row 37", "gone.png"], "fix the file name in the CSV"),
@@ -337,6 +406,22 @@ BAD_INPUTS = {
     other_spacings_on_x_and_y: (["20 mm apart on x and 40 mm on y"], "import every other row or column"),
     a_gray_photo_after_a_colour_one: (["x260_y240.png is a gray photo"], "--channels gray"),
     a_csv_position_that_is_not_a_number: (["positions.csv row 1: x = '24O'"], "fix the row"),
+    a_photo_of_25000x25000_pixels: (["x280_y300.png", "25000x25000 pixels", "50,000,000"], "--max-pixels"),
+    photos_of_two_sizes: (["x300_y260.png is 80x48 pixels", "x240_y240.png", "64x64"], "--mixed-sizes"),
+    a_csv_row_leaving_the_folder: (
+        ["positions.csv row 36", "../secret/private.png", "outside the folder"],
+        "copy the photo into the folder",
+    ),
+    a_csv_row_with_an_absolute_path: (
+        ["positions.csv row 36", "secret/private.png", "outside the folder"],
+        "copy the photo into the folder",
+    ),
+    a_link_out_of_the_folder: (["x340_y340.png", "outside the folder"], "copy the photo into the folder"),
+    a_latin1_csv: (["positions.csv", "line 3", "not UTF-8"], "save it as UTF-8"),
+    a_csv_row_far_from_the_others: (
+        ["positions.csv row 37", "stray.png", "at (1e+09, 240) mm"],
+        "fix its position or remove it",
+    ),
 }
 
 
@@ -351,6 +436,38 @@ def test_bad_input_is_one_line_naming_the_file_exit_2_and_no_store(store, tmp_pa
     assert status == 2 and len(err.strip().splitlines()) == 1 and "Traceback" not in err, err
     assert all(name in err for name in named) and fix in err, err
     assert sorted(p.name for p in tmp_path.iterdir()) == before  # no store, no lock file
+
+
+@pytest.mark.parametrize(
+    "leave_the_folder",
+    [a_csv_row_leaving_the_folder, a_csv_row_with_an_absolute_path, a_link_out_of_the_folder],
+)
+def test_a_file_outside_the_folder_is_refused_alike_whether_it_exists_or_not(
+    store, tmp_path, cli, leave_the_folder
+):
+    """The error must not tell a caller whether a file outside the folder exists."""
+    photos = png_folder(store, tmp_path / "photos")
+    extra = leave_the_folder(photos)
+    errors = []
+    for _ in range(2):
+        status, _, err = cli("scan", "import", photos, "-o", tmp_path / "out.zarr", "--no-progress", *extra)
+        assert status == 2 and "outside the folder" in err, err
+        errors.append(err)
+        (tmp_path / "secret" / "private.png").unlink(missing_ok=True)
+    assert errors[0] == errors[1]
+
+
+def test_the_pixel_bound_and_the_one_size_rule_give_way_to_their_options(store, tmp_path, cli):
+    photos = png_folder(store, tmp_path / "photos")
+    photos_of_two_sizes(photos)
+    command = ["scan", "import", photos, "-o", tmp_path / "out.zarr", "--no-progress"]
+    status, _, err = cli(*command, "--max-pixels", 4095)
+    assert status == 2 and "x240_y240.png is 64x64 pixels (4,096), more than --max-pixels 4,095" in err, err
+    status, _, err = cli(*command, "--max-pixels", 4096)
+    assert status == 2 and "--mixed-sizes" in err, err
+    status, out, err = cli(*command, "--max-pixels", 4096, "--mixed-sizes")
+    assert status == 0 and "36 photos (gray)" in out, err
+    assert open_dataset(tmp_path / "out.zarr").gray.shape == (36, 64, 64)
 
 
 def test_an_existing_output_is_kept_without_overwrite_and_replaced_with_it(store, tmp_path):
@@ -410,3 +527,38 @@ def test_scan_run_takes_its_own_y_extent_and_the_store_replays_it(tmp_path, cli)
     full = open_dataset(square)
     rows = [int(np.flatnonzero(np.all(full.positions_mm == p, axis=1))[0]) for p in dataset.positions_mm]
     np.testing.assert_array_equal(dataset.read("gray", np.arange(6)), full.read("gray", np.array(rows)))
+
+
+@pytest.mark.parametrize(
+    "extension, parameters",
+    [
+        (".png", []),
+        (".jpeg", []),
+        (".jpeg", [cv2.IMWRITE_JPEG_PROGRESSIVE, 1]),
+        (".jpeg", [cv2.IMWRITE_JPEG_RST_INTERVAL, 4]),
+    ],
+)
+@pytest.mark.parametrize("shape", [(37, 91), (91, 37, 3)])
+def test_the_size_read_from_a_photo_header_is_the_decoded_size(tmp_path, extension, parameters, shape):
+    from lettuce_mj.datasets.photo_size import photo_size
+
+    path = tmp_path / f"photo{extension}"
+    assert cv2.imwrite(str(path), np.random.default_rng(0).integers(0, 256, shape, np.uint8), parameters)
+    decoded = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
+    assert photo_size(path) == (decoded.shape[1], decoded.shape[0])
+    data = path.read_bytes()
+    path.write_bytes(data[:20])  # the header cut short
+    assert photo_size(path) is None
+    path.write_bytes(b"GIF89a" + data[6:])
+    assert photo_size(path) is None
+
+
+def test_a_jpeg_s_size_is_read_past_the_segments_before_its_frame_header(tmp_path):
+    from lettuce_mj.datasets.photo_size import photo_size
+
+    ok, jpeg = cv2.imencode(".jpg", np.zeros((30, 50, 3), np.uint8))
+    exif = b"\xff\xe1" + (2 + 60000).to_bytes(2, "big") + bytes(60000)  # a large EXIF segment first
+    path = tmp_path / "photo.jpg"
+    path.write_bytes(jpeg.tobytes()[:2] + exif + b"\xff\xff" + jpeg.tobytes()[2:])  # and fill bytes
+    assert ok and photo_size(path) == (50, 30)
+    assert cv2.imread(str(path)).shape == (30, 50, 3)

@@ -10,6 +10,7 @@ from typing import Annotated
 import typer
 
 from lettuce_mj.cli.app import RayAddressOption, UseRayOption, deprecated_alias, image_size
+from lettuce_mj.datasets.photo_size import MAX_PIXELS
 
 app = typer.Typer(
     help="Grid scans of a layout: render the camera at every grid point into a Zarr store, "
@@ -219,6 +220,16 @@ def import_photos(
             "--camera-height-m", help="Camera above the bed when the photos were taken, m (recorded)."
         ),
     ] = None,
+    max_pixels: Annotated[
+        int,
+        typer.Option(
+            "--max-pixels",
+            help="The most pixels a photo may have (read from its header before it is decoded).",
+        ),
+    ] = MAX_PIXELS,
+    mixed_sizes: Annotated[
+        bool, typer.Option("--mixed-sizes", help="Accept photos of several sizes (default: one size).")
+    ] = False,
     overwrite: Annotated[bool, typer.Option("--overwrite", help="Replace the scan store at OUTPUT.")] = False,
     progress: Annotated[bool, typer.Option(help="Show a progress bar with rate and ETA.")] = True,
 ) -> None:
@@ -227,6 +238,7 @@ def import_photos(
     The positions must form a complete grid with one spacing on x and y (its extents on x and
     y may differ); the spacing and extents are inferred and recorded.
     Photos are resized to the store's sizes; colour photos give gray (BT.601 luma) and rgb.
+    Only PNG and JPEG files inside FOLDER are read (no links or CSV paths out of it).
     """
     from lettuce_mj.datasets.import_photos import import_photos as import_folder
 
@@ -239,6 +251,8 @@ def import_photos(
         rgb_size=image_size(rgb_size),
         tolerance_mm=tolerance_mm,
         camera_height_m=camera_height_m,
+        max_pixels=max_pixels,
+        mixed_sizes=mixed_sizes,
         overwrite=overwrite,
         progress=progress,
     )

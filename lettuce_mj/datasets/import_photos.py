@@ -8,15 +8,20 @@ must form a complete grid, one spacing on x and y and an extent on each
 ``gray`` (BT.601 luma, as the simulated camera's) and ``rgb``; gray photos give ``gray``.
 Every image is resized to the store's size (area interpolation).
 
-Everything that can be checked without decoding (names, the CSV, the grid, the output) is
-checked first; the photos are then decoded one store chunk at a time, so a folder of any
-size is never held in memory. The store is written to a hidden sibling folder and renamed
-into place at the end: an error (one line naming the file and the fix) leaves no store.
+Only regular files inside the folder are read: a CSV row leading out of it (an absolute path,
+``..``) or a link out of it is refused by its name, before anything is opened. Everything that
+can be checked without decoding (names, the CSV, the grid, each photo's size from its PNG or
+JPEG header, the output) is checked first: a photo of more than ``max_pixels``, or of another
+size than the first (unless ``mixed_sizes``), is refused before any is decoded. The photos are
+then decoded one store chunk at a time, so a folder of any size is never held in memory. The
+store is written to a hidden sibling folder and renamed into place at the end: an error (one
+line naming the file and the fix) leaves no store.
 """
 
 from __future__ import annotations
 
 import csv
+import io
 import math
 import os
 import platform
@@ -45,6 +50,7 @@ from lettuce_mj.datasets.dataset import (
 )
 from lettuce_mj.datasets.grid import Grid
 from lettuce_mj.datasets.photo_grid import photo_grid
+from lettuce_mj.datasets.photo_size import MAX_PIXELS, photo_size
 from lettuce_mj.files import exclusive_lock
 from lettuce_mj.sim.sampling import check_image_size
 
@@ -76,6 +82,8 @@ def photos_in_folder(folder: str | Path) -> list[Photo]:
         if path.name.startswith("."):
             continue
         match = PHOTO_NAME.match(path.name)
+        if match:
+            _check_inside(folder, path.name, str(path))
         if not match or not path.is_file():
             raise PhotoImportError(
                 f"{path}: the name matches no photo convention (x{{XXX}}_y{{YYY}}.jpeg, .jpg or .png, "
@@ -98,28 +106,25 @@ def photos_from_csv(folder: str | Path, positions_csv: str | Path) -> list[Photo
         )
     photos: list[Photo] = []
     rows: dict[Path, int] = {}  # resolved path -> its row
-    with open(positions_csv, newline="", encoding="utf-8-sig") as stream:
-        for number, row in enumerate(csv.reader(stream), start=1):
-            fields = [field.strip() for field in row]
-            if not any(fields) or (number == 1 and [f.lower() for f in fields] == CSV_HEADER):
-                continue
-            where = f"{positions_csv} row {number}"
-            if len(fields) != 3:
-                raise PhotoImportError(f"{where}: {len(fields)} fields {row}; give file,x,y (x and y in mm)")
-            path = folder / fields[0]
-            position = tuple(
-                _millimetres(text, axis, where) for text, axis in zip(fields[1:], "xy", strict=True)
+    for number, row in enumerate(csv.reader(io.StringIO(_csv_text(positions_csv), newline="")), start=1):
+        fields = [field.strip() for field in row]
+        if not any(fields) or (number == 1 and [f.lower() for f in fields] == CSV_HEADER):
+            continue
+        where = f"{positions_csv} row {number}"
+        if len(fields) != 3:
+            raise PhotoImportError(f"{where}: {len(fields)} fields {row}; give file,x,y (x and y in mm)")
+        path = _check_inside(folder, fields[0], f"{where}: {fields[0]}")
+        position = tuple(_millimetres(text, axis, where) for text, axis in zip(fields[1:], "xy", strict=True))
+        if path.resolve() in rows:
+            raise PhotoImportError(
+                f"{where} names {fields[0]} again (row {rows[path.resolve()]}); give each photo one row"
             )
-            if path.resolve() in rows:
-                raise PhotoImportError(
-                    f"{where} names {fields[0]} again (row {rows[path.resolve()]}); give each photo one row"
-                )
-            if not path.is_file():
-                raise PhotoImportError(
-                    f"{where}: photo {path} does not exist; fix the file name in the CSV or add the photo"
-                )
-            rows[path.resolve()] = number
-            photos.append(Photo(path, f"{where} ({path})", (position[0], position[1])))
+        if not path.is_file():
+            raise PhotoImportError(
+                f"{where}: photo {path} does not exist; fix the file name in the CSV or add the photo"
+            )
+        rows[path.resolve()] = number
+        photos.append(Photo(path, f"{where} ({path})", (position[0], position[1])))
     if not photos:
         raise PhotoImportError(f"positions file {positions_csv} has no rows; give one file,x,y row per photo")
     return photos
@@ -135,6 +140,8 @@ def import_photos(
     rgb_size: tuple[int, int] = (256, 256),
     tolerance_mm: float = 0.01,
     camera_height_m: float | None = None,
+    max_pixels: int = MAX_PIXELS,
+    mixed_sizes: bool = False,
     overwrite: bool = False,
     progress: bool = True,
 ) -> Dataset:
@@ -144,7 +151,8 @@ def import_photos(
     ``channels`` is ``("gray",)`` or ``("gray", "rgb")``; None takes both for colour photos
     and gray for gray ones (decided by the first photo, y-major). Positions within
     ``tolerance_mm`` of a grid point are on it. ``camera_height_m`` (above the bed) is
-    recorded for the replay's world view; None records it as unknown. An existing
+    recorded for the replay's world view; None records it as unknown. Each photo may have
+    at most ``max_pixels``, and all one size unless ``mixed_sizes``. An existing
     ``output`` is replaced only with ``overwrite``, and only if it is a scan store.
     Raises :class:`PhotoImportError` (or :class:`~lettuce_mj.datasets.photo_grid.PhotoGridError`)
     naming the file at fault; nothing is left at ``output`` then.
@@ -158,6 +166,8 @@ def import_photos(
         raise PhotoImportError(
             f"channels {', '.join(channels) or '(none)'}: photos give gray, or gray and rgb"
         )
+    if max_pixels < 1:
+        raise PhotoImportError(f"--max-pixels {max_pixels}: give the most pixels a photo may have, >= 1")
     if camera_height_m is not None and not (math.isfinite(camera_height_m) and camera_height_m > 0):
         raise PhotoImportError(f"camera height {camera_height_m} m: give a height above the bed > 0 in m")
     sizes = {"gray": gray_size, "rgb": rgb_size}
@@ -169,6 +179,7 @@ def import_photos(
         np.array([p.position_mm for p in photos]), [p.label for p in photos], tolerance_mm
     )
     ordered = [photos[i] for i in photo_at]
+    _check_sizes(ordered, max_pixels, mixed_sizes)
     if channels is None:
         channels = ("gray", "rgb") if _read(ordered[0]).ndim == 3 else ("gray",)
     sizes = {c: sizes[c] for c in channels}
@@ -230,14 +241,44 @@ def _store_images(photo: Photo, sizes: dict[str, tuple[int, int]], first: str) -
     return {c: _resized(converted[c], sizes[c]) for c in sizes}
 
 
+def _check_sizes(photos: list[Photo], max_pixels: int, mixed_sizes: bool) -> None:
+    """Refuse, from their headers, photos of more than ``max_pixels`` or (unless ``mixed_sizes``)
+    of another size than the first."""
+    first: tuple[Photo, tuple[int, int]] | None = None
+    for photo in photos:
+        try:
+            size = photo_size(photo.path)
+        except OSError as error:
+            raise _unreadable(photo, error) from error
+        if size is None:
+            raise PhotoImportError(
+                f"{photo.label} is not a readable image (no intact PNG or JPEG header: empty, truncated, "
+                "corrupt or another format); replace it with an intact copy of the photo, in PNG or JPEG"
+            )
+        (width, height), pixels = size, size[0] * size[1]
+        if pixels > max_pixels:
+            raise PhotoImportError(
+                f"{photo.label} is {width}x{height} pixels ({pixels:,}), more than --max-pixels "
+                f"{max_pixels:,}; pass --max-pixels {pixels} to import photos that large (each then takes "
+                f"{3 * pixels / 2**20:,.0f} MiB in colour while decoded, on each of {DECODE_THREADS} "
+                "threads), or shrink the photos"
+            )
+        if first is None:
+            first = photo, size
+        elif size != first[1] and not mixed_sizes:
+            raise PhotoImportError(
+                f"{photo.label} is {width}x{height} pixels but {first[0].label} is {first[1][0]}x"
+                f"{first[1][1]}: an import takes photos of one size; pass --mixed-sizes to import photos "
+                "of several sizes (each is resized to the store's sizes), or leave this one out"
+            )
+
+
 def _read(photo: Photo) -> np.ndarray:
     """The photo decoded as 8-bit gray (H, W) or BGR (H, W, 3); alpha is dropped."""
     try:
         data = np.fromfile(photo.path, dtype=np.uint8)
     except OSError as error:
-        raise PhotoImportError(
-            f"{photo.label} cannot be read ({error.strerror}); check its permissions"
-        ) from error
+        raise _unreadable(photo, error) from error
     image = cv2.imdecode(data, cv2.IMREAD_ANYCOLOR) if data.size else None
     if image is None:
         raise PhotoImportError(
@@ -245,6 +286,10 @@ def _read(photo: Photo) -> np.ndarray:
             "replace it with an intact copy of the photo"
         )
     return image
+
+
+def _unreadable(photo: Photo, error: OSError) -> PhotoImportError:
+    return PhotoImportError(f"{photo.label} cannot be read ({error.strerror}); check its permissions")
 
 
 def _resized(image: np.ndarray, size: tuple[int, int]) -> np.ndarray:
@@ -268,6 +313,33 @@ def _check_folder(folder: str | Path) -> Path:
     if not folder.is_dir():
         raise PhotoImportError(f"{folder} is not a folder; give the folder that holds the photos")
     return folder
+
+
+def _check_inside(folder: Path, name: str, label: str) -> Path:
+    """The path of the file ``name`` of ``folder``, refused unless it lies inside the folder, as
+    written and with links followed. Decided by the names alone, before the file is opened
+    or looked for: the error says nothing of what lies outside."""
+    root, path = folder.resolve(), folder / name
+    for resolved in (os.path.normpath(root / name), os.path.realpath(path)):  # as written, linked
+        if not Path(resolved).is_relative_to(root):
+            raise PhotoImportError(
+                f"{label} is outside the folder {folder} (an absolute path, '..' or a link out of it): an "
+                "import reads only the folder's own files; copy the photo into the folder and name it there"
+            )
+    return path
+
+
+def _csv_text(positions_csv: Path) -> str:
+    data = positions_csv.read_bytes()
+    try:
+        return data.decode("utf-8-sig")
+    except UnicodeDecodeError as error:
+        line = data.count(b"\n", 0, error.start) + 1
+        raise PhotoImportError(
+            f"positions file {positions_csv} is not UTF-8 text (byte 0x{data[error.start]:02x} on line "
+            f"{line}); save it as UTF-8 (e.g. iconv -f latin1 -t utf-8 {positions_csv} > positions-utf8.csv) "
+            "and give that file"
+        ) from None
 
 
 def _check_output(output: Path, overwrite: bool) -> None:

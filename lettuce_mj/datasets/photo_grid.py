@@ -35,9 +35,12 @@ def photo_grid(
     if not (math.isfinite(tolerance_mm) and tolerance_mm >= 0):
         raise PhotoGridError(f"tolerance {tolerance_mm} mm: give a distance >= 0 in mm")
     _check_distinct(positions_mm, labels)
-    grid = _grid(_axis(positions_mm, 0, tolerance_mm), _axis(positions_mm, 1, tolerance_mm), tolerance_mm)
+    x_axis, y_axis = _axis(positions_mm, 0, tolerance_mm), _axis(positions_mm, 1, tolerance_mm)
+    grid = _grid(x_axis, y_axis, tolerance_mm)
+    # nothing the size of the grid is made before it is known to hold one photo per point: a
+    # stray position (x = 1e9 mm) spans a grid of millions of points
     low = np.array([grid.x_extent_mm[0], grid.y_extent_mm[0]])
-    counts = np.array([len(grid.x_axis_mm), len(grid.y_axis_mm)])
+    counts = np.array([x_axis[2], y_axis[2]])
     index = np.rint((positions_mm - low) / grid.spacing_mm).astype(np.int64)
     off = np.abs(positions_mm - (low + index * grid.spacing_mm)).max(axis=1) > tolerance_mm
     off |= ((index < 0) | (index >= counts)).any(axis=1)
@@ -50,22 +53,50 @@ def photo_grid(
             "position or remove it"
         )
     flat = index[:, 1] * counts[0] + index[:, 0]
-    photo_at = np.full(len(grid), -1, dtype=np.int64)
-    for photo, point in enumerate(flat):
-        if photo_at[point] >= 0:
-            raise PhotoGridError(
-                f"{labels[photo_at[point]]} and {labels[photo]} are both at the grid point "
-                f"{_mm(grid.positions_mm()[point])} mm (within {tolerance_mm:g} mm); keep one of them"
-            )
-        photo_at[point] = photo
-    missing = np.flatnonzero(photo_at < 0)
-    if len(missing):
+    order = np.argsort(flat, kind="stable")
+    points = flat[order]
+    shared = np.flatnonzero(points[1:] == points[:-1])
+    if len(shared):
+        first, second = order[shared[0]], order[shared[0] + 1]
         raise PhotoGridError(
-            f"the {_described(grid)} has no photo at {_mm(grid.positions_mm()[missing[0]])} mm "
-            f"({len(missing)} of the {len(grid)} points have none); add the photos taken there: replay "
-            "needs every grid point"
+            f"{labels[first]} and {labels[second]} are both at the grid point "
+            f"{_mm(_point_mm(grid, counts, points[shared[0]]))} mm (within {tolerance_mm:g} mm); keep one "
+            "of them"
         )
-    return grid, photo_at
+    _check_complete(grid, counts, points, positions_mm, labels)
+    return grid, order  # the photos by point: one at each, in the grid's y-major order
+
+
+def _check_complete(
+    grid: Grid, counts: np.ndarray, points: np.ndarray, positions_mm: np.ndarray, labels: Sequence[str]
+) -> None:
+    """Refuse a grid with a point that has no photo (``points``: the photos' grid points, sorted)."""
+    size = int(counts[0] * counts[1])
+    if size == len(points):
+        return
+    missing = size - len(points)
+    if missing > len(points):  # mostly empty: the positions that span it are the likelier fault
+        far = int(np.argmax(np.abs(positions_mm - np.median(positions_mm, axis=0)).max(axis=1)))
+        raise PhotoGridError(
+            f"the {_described(grid)} that the photos span has {missing:,} of its {size:,} points without a "
+            f"photo: {labels[far]} at {_mm(positions_mm[far])} mm is the farthest from the others; fix its "
+            "position or remove it"
+        )
+    gaps = np.flatnonzero(points != np.arange(len(points)))
+    first_missing = int(gaps[0]) if len(gaps) else len(points)
+    raise PhotoGridError(
+        f"the {_described(grid)} has no photo at {_mm(_point_mm(grid, counts, first_missing))} mm "
+        f"({missing} of the {size} points have none); add the photos taken there: replay "
+        "needs every grid point"
+    )
+
+
+def _point_mm(grid: Grid, counts: np.ndarray, point: int) -> np.ndarray:
+    """The position of the grid point ``point`` (y-major index)."""
+    column, row = int(point) % int(counts[0]), int(point) // int(counts[0])
+    return np.array(
+        [grid.x_extent_mm[0] + column * grid.spacing_mm, grid.y_extent_mm[0] + row * grid.spacing_mm]
+    )
 
 
 def _check_distinct(positions_mm: np.ndarray, labels: Sequence[str]) -> None:
