@@ -8,6 +8,7 @@ import struct
 import subprocess
 import threading
 import time
+import urllib.error
 import urllib.request
 
 import cv2
@@ -196,18 +197,28 @@ def test_a_half_sent_http_request_is_dropped_after_the_timeout(emulator):
         assert time.monotonic() - start < REQUEST_TIMEOUT_S + 5.0  # dropped, before the 10 s recv timeout
 
 
-def test_http_connections_beyond_the_cap_are_closed_at_once(emulator):
+def test_http_requests_beyond_the_cap_are_answered_503_at_once(emulator):
+    """Streams watched hold the answering slots; connections still sending their heads hold
+    none (tests/test_camera_slow_clients.py)."""
     held = [socket.create_connection(emulator.camera.address, timeout=10) for _ in range(MAX_CLIENTS)]
+    url = "http://{}:{}/state.json".format(*emulator.camera.address)
     try:
-        time.sleep(0.1)
-        with socket.create_connection(emulator.camera.address, timeout=1) as extra:
-            assert extra.recv(1024) == b""  # before the held ones' timeout
+        for stream in held:
+            stream.sendall(b"GET /stream.mjpg HTTP/1.0\r\n\r\n")
+            assert stream.recv(1024).startswith(b"HTTP/1.0 200")
+        with pytest.raises(urllib.error.HTTPError, match="503"):
+            urllib.request.urlopen(url, timeout=1)  # before the held ones' timeout
     finally:
         for connection in held:
             connection.close()
-    time.sleep(0.1)
-    url = "http://{}:{}/state.json".format(*emulator.camera.address)
-    assert b'"state"' in urllib.request.urlopen(url, timeout=10).read()
+    deadline = time.monotonic() + 10.0  # a stream's thread sees its client gone at its next frame
+    while True:
+        try:
+            assert b'"state"' in urllib.request.urlopen(url, timeout=10).read()
+            break
+        except urllib.error.HTTPError as error:
+            assert error.code == 503 and time.monotonic() < deadline
+            time.sleep(0.05)
 
 
 def test_no_frame_is_drawn_for_a_client_that_left(emulator):

@@ -13,13 +13,20 @@ none for clients that have already gone. Stream frames are drawn while someone w
 every stream client gets the same frames (a slow one skips to the newest); each part carries,
 besides its JPEG, ``X-Timestamp`` (the wall-clock time it was drawn, as mjpg-streamer's) and
 ``X-MPos`` (the joints it shows, in mm: the truth a driver's positions can be measured
-against). At most :data:`MAX_CLIENTS` connections are served at once (more are closed at
-once), and a client silent for :data:`REQUEST_TIMEOUT_S` mid-request is dropped, as is a
-stream client that stops reading for as long.
+against).
+
+Slow clients cannot starve the others: a request head (its line and headers) must arrive
+whole within :data:`REQUEST_TIMEOUT_S` of the connection, however slowly it trickles, and a
+connection still sending its head holds no answering slot. At most :data:`MAX_WAITING`
+connections wait for their heads (beyond that, the one waiting longest is dropped) and at
+most :data:`MAX_CLIENTS` requests are answered at once (more get 503); a stream client that
+stops reading for :data:`REQUEST_TIMEOUT_S` is dropped.
 """
 
 from __future__ import annotations
 
+import contextlib
+import io
 import json
 import queue
 import select
@@ -34,8 +41,10 @@ from typing import Protocol
 import cv2
 import numpy as np
 
-MAX_CLIENTS = 8
-REQUEST_TIMEOUT_S = 2.0
+MAX_CLIENTS = 8  # requests answered at once (streams included)
+MAX_WAITING = 64  # connections still sending their request heads
+REQUEST_TIMEOUT_S = 2.0  # for a whole request head; for each write of an answer
+MAX_HEAD_BYTES = 64 * 1024  # of a request head (a client's is a few hundred)
 RENDER_TIMEOUT_S = 10.0
 STREAM_FPS = 30.0
 JPEG_QUALITY = 90
@@ -99,30 +108,86 @@ class _Stream:
             return None if self.closed or self.number <= number else (self.number, self.part)
 
 
+class _HeadReader(io.RawIOBase):
+    """A connection's first :data:`MAX_HEAD_BYTES` until ``deadline`` (``time.monotonic()``):
+    a socket timeout bounds each read only, so a client sending a byte a second would
+    otherwise never be dropped."""
+
+    def __init__(self, connection: socket.socket, deadline: float) -> None:
+        self._connection = connection
+        self._deadline = deadline
+        self._left = MAX_HEAD_BYTES
+
+    def readable(self) -> bool:
+        return True
+
+    def readinto(self, buffer: memoryview) -> int:
+        left_s = self._deadline - time.monotonic()
+        if left_s <= 0:
+            raise TimeoutError(f"no whole request head within {REQUEST_TIMEOUT_S} s")
+        if not self._left:
+            return 0  # the end, for a head this long: refused as malformed
+        self._connection.settimeout(left_s)
+        try:
+            received = self._connection.recv_into(memoryview(buffer)[: self._left])
+            self._left -= received
+            return received
+        finally:
+            self._connection.settimeout(REQUEST_TIMEOUT_S)  # the bound of each write again
+
+
 class _BoundedServer(ThreadingHTTPServer):
-    """One thread per connection, at most ``max_clients`` of them; quiet about clients that leave."""
+    """One thread per connection: at most ``max_waiting`` still sending their request heads
+    (a newcomer drops the one waiting longest), at most ``max_clients`` being answered (the
+    handler answers 503 beyond); quiet about clients that leave."""
 
     daemon_threads = True
 
-    def __init__(self, address: tuple[str, int], handler: type, max_clients: int) -> None:
+    def __init__(self, address: tuple[str, int], handler: type, max_clients: int, max_waiting: int) -> None:
         super().__init__(address, handler)
-        self._slots = threading.BoundedSemaphore(max_clients)
+        self._answering = threading.BoundedSemaphore(max_clients)
+        self._max_waiting = max_waiting
+        self._lock = threading.Lock()
+        self._waiting: dict[socket.socket, None] = {}  # still sending their heads, oldest first
+        self._answered: set[socket.socket] = set()  # holding an answering slot
 
     def process_request(self, request: socket.socket, client_address: tuple) -> None:
-        if not self._slots.acquire(blocking=False):
-            self.shutdown_request(request)
-            return
+        with self._lock:
+            if len(self._waiting) >= self._max_waiting:
+                oldest = next(iter(self._waiting))
+                del self._waiting[oldest]
+                with contextlib.suppress(OSError):  # gone already
+                    oldest.shutdown(socket.SHUT_RDWR)  # its thread's read ends, and the thread
+            self._waiting[request] = None
         try:
             super().process_request(request, client_address)
         except Exception:
-            self._slots.release()
+            self._forget(request)
             raise
+
+    def head_received(self, request: socket.socket) -> bool:
+        """Whether the connection whose head just arrived may be answered now (a slot is free)."""
+        with self._lock:
+            if request not in self._waiting:  # dropped for a newcomer meanwhile
+                return False
+            del self._waiting[request]
+            if not self._answering.acquire(blocking=False):
+                return False
+            self._answered.add(request)
+            return True
 
     def process_request_thread(self, request: socket.socket, client_address: tuple) -> None:
         try:
             super().process_request_thread(request, client_address)
         finally:
-            self._slots.release()
+            self._forget(request)
+
+    def _forget(self, request: socket.socket) -> None:
+        with self._lock:
+            self._waiting.pop(request, None)
+            if request in self._answered:
+                self._answered.remove(request)
+                self._answering.release()
 
     def handle_error(self, request: socket.socket, client_address: tuple) -> None:
         if not isinstance(sys.exc_info()[1], ConnectionError | TimeoutError):  # gone, or too slow
@@ -151,6 +216,18 @@ class CameraChannel:
 
         class Handler(BaseHTTPRequestHandler):
             timeout = REQUEST_TIMEOUT_S
+
+            def setup(self) -> None:
+                super().setup()
+                self.rfile = io.BufferedReader(_HeadReader(self.connection, time.monotonic() + self.timeout))
+
+            def parse_request(self) -> bool:  # called once the request line is in; reads the headers
+                if not super().parse_request():
+                    return False
+                if not server.head_received(self.connection):
+                    self.send_error(503, f"{MAX_CLIENTS} clients are being answered; try again")
+                    return False
+                return True
 
             def do_GET(self) -> None:  # noqa: N802 (the name http.server calls)
                 if self.path == "/state.json":
@@ -192,7 +269,7 @@ class CameraChannel:
             def log_message(self, *args: object) -> None:
                 pass
 
-        self.server = _BoundedServer((host, port), Handler, MAX_CLIENTS)
+        self.server = server = _BoundedServer((host, port), Handler, MAX_CLIENTS, MAX_WAITING)
         self.address = self.server.server_address[:2]
         self._threads = [
             threading.Thread(target=self.server.serve_forever, daemon=True),
