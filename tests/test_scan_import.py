@@ -562,3 +562,22 @@ def test_a_jpeg_s_size_is_read_past_the_segments_before_its_frame_header(tmp_pat
     path.write_bytes(jpeg.tobytes()[:2] + exif + b"\xff\xff" + jpeg.tobytes()[2:])  # and fill bytes
     assert ok and photo_size(path) == (50, 30)
     assert cv2.imread(str(path)).shape == (30, 50, 3)
+
+
+def test_noisy_positions_of_a_large_scan_are_refused_without_a_quadratic_allocation():
+    """24,964 positions logged with 2 mm of noise, beyond the 0.01 mm tolerance: nearly every
+    one is a coordinate of its own, which a comparison of all pairs took 6.5 GB to place."""
+    from lettuce_mj.datasets.photo_grid import PhotoGridError
+
+    axis = 20.0 * np.arange(158)
+    x, y = np.meshgrid(axis, axis)
+    positions = np.stack([x.ravel(), y.ravel()], axis=1)
+    positions += np.random.default_rng(0).uniform(-2.0, 2.0, positions.shape)
+    tracemalloc.start()
+    try:
+        with pytest.raises(PhotoGridError, match="one spacing on both axes"):  # a grid it is not
+            photo_grid(positions, [f"photo {i}" for i in range(len(positions))], tolerance_mm=0.01)
+        peak = tracemalloc.get_traced_memory()[1]
+    finally:
+        tracemalloc.stop()
+    assert peak < 100 * 2**20, f"peak {peak / 2**20:.0f} MiB"

@@ -135,13 +135,33 @@ def _axis(positions_mm: np.ndarray, axis: int, tolerance_mm: float) -> tuple[flo
             f"the positions on {name} are {spacing:g} mm apart, within twice the tolerance of "
             f"{tolerance_mm:g} mm; give a smaller --tolerance-mm"
         )
-    offsets = (coordinates[None, :] - coordinates[:, None]) / spacing
-    on_grid = np.abs(offsets - np.rint(offsets)) * spacing <= tolerance_mm
     photos = np.bincount(cluster, minlength=len(coordinates))
-    members = coordinates[on_grid[int(np.argmax(on_grid @ photos))]]
+    members = coordinates[_on_the_fullest_grid(coordinates, photos, spacing, tolerance_mm)]
     decimals = max(0, math.ceil(-math.log10(tolerance_mm))) if tolerance_mm > 0 else 12
     low, spacing = round(float(members[0]), decimals), round(spacing, decimals)
     return low, spacing, int(round((members[-1] - low) / spacing)) + 1
+
+
+def _on_the_fullest_grid(
+    coordinates: np.ndarray, photos: np.ndarray, spacing: float, tolerance_mm: float
+) -> np.ndarray:
+    """Which ``coordinates`` are on the grid of ``spacing`` through one of them that holds the
+    most photos (``photos`` at each; the lowest such origin on a tie), within the tolerance.
+
+    Two coordinates are on one grid when their phases (coordinate modulo spacing) are within
+    the tolerance around the circle of the spacing: the photos near each phase are counted
+    from the phases sorted, not by comparing all pairs, which noisy positions (each its own
+    coordinate) would make millions of.
+    """
+    phase = np.mod(coordinates, spacing)
+    within = tolerance_mm + 8 * np.spacing(max(float(np.abs(coordinates).max()), spacing))  # + rounding
+    order = np.argsort(phase)
+    ring = np.concatenate([phase[order] - spacing, phase[order], phase[order] + spacing])  # once around
+    photos_to = np.concatenate([[0], np.cumsum(np.tile(photos[order], 3))])
+    near = photos_to[np.searchsorted(ring, phase + within, side="right")]
+    near -= photos_to[np.searchsorted(ring, phase - within, side="left")]
+    apart = np.abs(phase - phase[int(np.argmax(near))])
+    return np.minimum(apart, spacing - apart) <= within  # a window < spacing: each counted once
 
 
 def _clusters(values: np.ndarray, tolerance_mm: float) -> tuple[np.ndarray, np.ndarray]:

@@ -157,7 +157,7 @@ class _BoundedServer(ThreadingHTTPServer):
                 oldest = next(iter(self._waiting))
                 del self._waiting[oldest]
                 with contextlib.suppress(OSError):  # gone already
-                    oldest.shutdown(socket.SHUT_RDWR)  # its thread's read ends, and the thread
+                    oldest.shutdown(socket.SHUT_RDWR)  # its thread's read then ends
             self._waiting[request] = None
         try:
             super().process_request(request, client_address)
