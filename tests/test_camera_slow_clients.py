@@ -11,7 +11,7 @@ import urllib.request
 import numpy as np
 import pytest
 
-from lettuce_mj.grbl.camera import MAX_CLIENTS, MAX_WAITING, REQUEST_TIMEOUT_S, CameraChannel
+from lettuce_mj.grbl.camera import MAX_CLIENTS, MAX_HEAD_BYTES, MAX_WAITING, REQUEST_TIMEOUT_S, CameraChannel
 
 TRICKLE_S = 0.2  # one byte this often: each read is quick, the head never ends
 
@@ -117,3 +117,14 @@ def test_connections_beyond_the_waiting_cap_drop_the_one_waiting_longest(camera)
     finally:
         for connection in held:
             connection.close()
+
+
+def test_a_request_head_longer_than_the_bound_is_answered_431_without_waiting_for_its_end(camera):
+    pad = b"".join(b"X-Pad-%02d: %s\r\n" % (i, b"a" * 3000) for i in range(60))
+    head = (b"GET /state.json HTTP/1.0\r\n" + pad)[:MAX_HEAD_BYTES]  # exactly the bound, no blank line
+    with socket.create_connection(camera.address, timeout=10) as client:
+        start = time.monotonic()
+        client.sendall(head)
+        answer = b"".join(iter(lambda: client.recv(4096), b""))
+        elapsed = time.monotonic() - start
+    assert answer.startswith(b"HTTP/1.0 431") and elapsed < REQUEST_TIMEOUT_S, (answer[:80], elapsed)

@@ -26,6 +26,7 @@ stops reading for :data:`REQUEST_TIMEOUT_S` is dropped.
 from __future__ import annotations
 
 import contextlib
+import http.client
 import io
 import json
 import queue
@@ -44,7 +45,7 @@ import numpy as np
 MAX_CLIENTS = 8  # requests answered at once (streams included)
 MAX_WAITING = 64  # connections still sending their request heads
 REQUEST_TIMEOUT_S = 2.0  # for a whole request head; for each write of an answer
-MAX_HEAD_BYTES = 64 * 1024  # of a request head (a client's is a few hundred)
+MAX_HEAD_BYTES = 128 * 1024  # of a request head (a client's is a few hundred; a line, 64 KiB)
 RENDER_TIMEOUT_S = 10.0
 STREAM_FPS = 30.0
 JPEG_QUALITY = 90
@@ -125,8 +126,8 @@ class _HeadReader(io.RawIOBase):
         left_s = self._deadline - time.monotonic()
         if left_s <= 0:
             raise TimeoutError(f"no whole request head within {REQUEST_TIMEOUT_S} s")
-        if not self._left:
-            return 0  # the end, for a head this long: refused as malformed
+        if not self._left:  # parse_request answers 431
+            raise http.client.LineTooLong(f"a request head of over {MAX_HEAD_BYTES} bytes")
         self._connection.settimeout(left_s)
         try:
             received = self._connection.recv_into(memoryview(buffer)[: self._left])
