@@ -180,6 +180,32 @@ def test_unreachable_goals_are_images_of_another_bed_at_reachable_positions(asse
     assert np.array_equal(base["test_position_mm"], setup["test_position_mm"])
 
 
+def test_noise_goals_are_seeded_random_pixels_beside_the_same_bed_goals_and_test_set(assets, tmp_path):
+    config = small_config(
+        assets, **{"iterations": 2, "goals.unreachable": 3, "goals.unreachable_kind": "noise"}
+    )
+    start_run(config, tmp_path / "run", progress=False)
+    setup = arrays(tmp_path / "run" / "setup.npz")
+    assert setup["goal_class"].tolist() == [0] * 9 + [2] * 3
+    noise = setup["goal_gray"][9:].astype(float)
+    assert noise.min() == 0 and noise.max() == 255 and abs(noise.mean() - 127.5) < 3, "uniform pixels"
+    assert abs(np.corrcoef(noise[0, :, :-1].ravel(), noise[0, :, 1:].ravel())[0, 1]) < 0.1, "no structure"
+    again = small_config(
+        assets, **{"iterations": 2, "goals.unreachable": 3, "goals.unreachable_kind": "noise"}
+    )
+    start_run(again, tmp_path / "again", progress=False)
+    assert np.array_equal(arrays(tmp_path / "again" / "setup.npz")["goal_gray"], setup["goal_gray"])
+    without = small_config(assets, **{"iterations": 2})
+    start_run(without, tmp_path / "without", progress=False)
+    base = arrays(tmp_path / "without" / "setup.npz")
+    assert np.array_equal(base["goal_position_mm"], setup["goal_position_mm"][:9])
+    assert np.array_equal(base["test_position_mm"], setup["test_position_mm"])
+    with pytest.raises(
+        ValueError, match=r"goals\.unreachable_kind = 'static'; choose one of other-bed, noise"
+    ):
+        with_overrides(config, {"goals.unreachable_kind": "static"})
+
+
 def test_a_real_gantry_tests_on_its_own_images_and_refuses_simulated_goals_and_growth():
     grbl = with_overrides(
         RunConfig(),
@@ -201,7 +227,7 @@ def test_the_shipped_curiosity_sweeps_match_every_arm_on_fits_and_preregister_th
     from agent.runs.sweep import DEFAULT_SWEEP, load_sweep, plan
 
     sweeps = DEFAULT_SWEEP.parent
-    for name, runs in (("curiosity-default-bed", 25), ("curiosity-worlds", 150)):
+    for name, runs in (("curiosity-default-bed", 25), ("curiosity-worlds", 150), ("curiosity-control", 60)):
         spec = load_sweep(sweeps / f"{name}.toml")
         planned = plan(spec, sweeps)
         assert len(planned) == runs and spec.analysis is not None

@@ -36,6 +36,10 @@ class GoalsConfig:
     sees them (setup.npz ``goal_class`` 2). Their goal error is reported apart."""
     unreachable_bed_seed: int = 1
     """The seed of the other bed's random layout (lettuce_mj.beds.layout_generators)."""
+    unreachable_kind: str = "other-bed"
+    """What the ``unreachable`` goals are: ``other-bed`` (images of another bed, above: views
+    of this bed may come close to them, so competence can still rise) or ``noise`` (images of
+    uniformly random pixels, from the run's seed: no view comes closer to one than another)."""
 
     @property
     def total(self) -> int:
@@ -49,6 +53,7 @@ class GoalsConfig:
         _check_range("goals", "som_radius", self.som_radius, 0.1)
         _check_range("goals", "unreachable", self.unreachable, 0)
         _check_range("goals", "unreachable_bed_seed", self.unreachable_bed_seed, 0)
+        _check_choice("goals", "unreachable_kind", self.unreachable_kind, ("other-bed", "noise"))
         if self.unreachable and self.strategy == "som-online":
             raise ValueError(
                 "goals.unreachable adds fixed goals of another bed; goals.strategy = 'som-online' moves "

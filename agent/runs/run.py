@@ -53,7 +53,12 @@ from agent.runs.modality_inputs import modality_codes, modality_setup
 from agent.runs.provenance import provenance
 from agent.runs.run_inputs import cae_preset, contaminated
 from agent.runs.shipped_inputs import LocalInputs, RunInputs
-from agent.runs.test_images import grid_spacing, test_positions, unreachable_goal_positions
+from agent.runs.test_images import (
+    grid_spacing,
+    noise_goal_images,
+    test_positions,
+    unreachable_goal_positions,
+)
 
 
 class Recorder(Protocol):
@@ -355,7 +360,11 @@ def _prepare(
     unreachable = None
     if config.goals.unreachable:
         positions = unreachable_goal_positions(config, sim.workspace_mm, grid_spacing(images.positions_mm))
-        unreachable = inputs.other_bed_images(config, positions)
+        unreachable = (
+            noise_goal_images(config, positions, IMAGE_SIZE)
+            if config.goals.unreachable_kind == "noise"
+            else inputs.other_bed_images(config, positions)
+        )
     distracted = contaminated(config, images.positions_mm) if config.world.goals_inside >= 0 else None
     targets, saved = make_targets(
         config, images, cae, state.rngs["setup"], motor, more_caes, test_images, unreachable, distracted

@@ -58,6 +58,14 @@ def unreachable_goal_positions(
     return off_grid_positions(workspace_mm, spacing_mm, config.goals.unreachable, rng)
 
 
+def noise_goal_images(config: RunConfig, positions_mm: np.ndarray, size: int) -> ImageSet:
+    """``goals.unreachable_kind = "noise"``: one image of uniformly random gray pixels per
+    position, from a stream of the run's seed of their own. No view of any bed looks like
+    them, so no command brings the camera closer to one: a goal that cannot be learned."""
+    rng = np.random.default_rng([config.seed, config.goals.unreachable_bed_seed, 3])
+    return ImageSet(positions_mm, rng.integers(0, 256, (len(positions_mm), size, size), dtype=np.uint8))
+
+
 def grid_spacing(positions_mm: np.ndarray) -> float:
     """The spacing of the grid an image set was taken on (one spacing on x and y, each axis its
     own extent): its smallest step along either axis, every coordinate a whole number of steps
