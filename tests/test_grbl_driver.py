@@ -196,7 +196,7 @@ def test_an_agent_run_over_the_pseudo_terminal_stops_and_shoots(image_set, emula
     assert len(run_arrays(tmp_path / "run" / "metrics.npz")["sample_iteration"]) == 200  # one frame a move
 
 
-def test_an_agent_run_over_tcp_samples_along_moves(image_set, emulator, tmp_path):
+def test_an_agent_run_over_tcp_samples_along_moves(image_set, emulator, tmp_path, capsys):
     config = run_config(image_set, emulator.url, emulator.stream, **{"simulator.sampling": "along-move"})
     summary = start_run(config, tmp_path / "run", progress=False)
     report = summary["sampling_this_session"]
@@ -204,6 +204,10 @@ def test_an_agent_run_over_tcp_samples_along_moves(image_set, emulator, tmp_path
     check_stop_and_shoot_run(tmp_path / "run", summary, config, emulator)
     assert report["along_move_samples"] > 0 and report["samples"] == 200 + report["along_move_samples"] + 1
     assert 0 < report["along_move_bracket_mean_mm"] <= report["along_move_bracket_max_mm"]
+    # at 50 times real speed the machine runs far between two reports: the summary and stderr say so
+    assert report["along_move_bracket_mean_mm"] > report["along_move_bracket_bound_mm"]
+    assert "lettuce-mj grbl -r 1" in report["along_move_warning"]
+    assert capsys.readouterr().err.count("warning: along-move frames lie") == 1
 
 
 def test_along_move_positions_against_the_emulators_joints():
@@ -217,6 +221,7 @@ def test_along_move_positions_against_the_emulators_joints():
         with GrblGantry(config) as gantry:
             moves = [gantry.move_to(*target) for target in [(300, 200), (100, 400), (450, 450)]]
             reports = list(gantry.link.reports)
+            sampling = gantry.sampling_report()
     finally:
         parts = truth.stop()
         emulator.stop()
@@ -247,6 +252,7 @@ def test_along_move_positions_against_the_emulators_joints():
     )
     assert len(errors) >= max(100, 0.8 * frames)
     assert errors.mean() < min(np.mean(unrefined), 5.0)  # interpolating helps; within a pixel (5.2 mm)
+    assert sampling["along_move_warning"] is None, sampling  # real speed: within the bracket bound
 
 
 def test_killing_the_emulator_ends_the_run_in_one_line_and_resume_finishes_it(image_set, tmp_path):

@@ -23,6 +23,7 @@ mean and worst are in :meth:`GrblGantry.sampling_report`.
 
 from __future__ import annotations
 
+import sys
 import time
 
 import numpy as np
@@ -40,6 +41,9 @@ ARRIVAL_TIMEOUT_S = 1.0  # Idle elsewhere this long: the move did not run (a dou
 MOVE_SLACK_S = 10.0  # a move may take this long more than twice its time at the machine's rates
 FALLBACK_RATE_MM_MIN = 500.0  # $110/$111 missing (or not > 0): a slow machine
 FALLBACK_ACCELERATION = 10.0  # mm/s², for $120/$121 likewise
+BRACKET_BOUND_PX = 2.0  # along-move: status reports this far apart on average (in pixels) are warned of
+BRACKET_BOUND_MM = 10.0  # the same without camera_pixel_mm: 2 pixels of the agent's view of the default bed
+BRACKET_WARN_AFTER = 20  # frames taken while moving before the mean bracket is judged
 HOMING_ORIGIN_OPTION = "Z"  # $I's option letter for HOMING_FORCE_SET_ORIGIN
 
 
@@ -98,6 +102,7 @@ class GrblGantry:
         self._settle_mm: list[float] = []
         self._frame_wait_s: list[float] = []
         self._bracket_mm: list[float] = []
+        self._warned_of_brackets = False
         self._report_gap_s: list[float] = []
 
     # -- limits ------------------------------------------------------------------------
@@ -270,7 +275,31 @@ class GrblGantry:
             after = min(int(np.searchsorted(times, frame.time_s)), len(times) - 1)
             self._bracket_mm.append(float(np.hypot(*(positions[after] - positions[max(after - 1, 0)]))))
             kept.append((frame, where))
+        self._warn_of_wide_brackets()
         return kept
+
+    def _bracket_bound_mm(self) -> float:
+        """The widest mean bracket along-move positions are trusted with: :data:`BRACKET_BOUND_PX`
+        pixels of the agent's image with ``camera_pixel_mm``, else :data:`BRACKET_BOUND_MM`."""
+        pixel_mm = self.config.calibration.pixel_mm
+        return BRACKET_BOUND_PX * pixel_mm if pixel_mm else BRACKET_BOUND_MM
+
+    def _bracket_warning(self) -> str | None:
+        """Why along-move positions are not to be trusted, once enough frames show it; else None."""
+        bracket, bound = _mean(self._bracket_mm), self._bracket_bound_mm()
+        if len(self._bracket_mm) < BRACKET_WARN_AFTER or bracket is None or bracket <= bound:
+            return None
+        return (
+            f"along-move frames lie {bracket:.3g} mm on average between the status reports around them, "
+            f"over the {bound:.3g} mm bound (their positions are interpolated across that): the machine "
+            f"moves too far between two reports. Slow it (an emulator: `lettuce-mj grbl -r 1`, real "
+            f"time), or use simulator.sampling = 'stop-and-shoot'"
+        )
+
+    def _warn_of_wide_brackets(self) -> None:
+        if not self._warned_of_brackets and (warning := self._bracket_warning()) is not None:
+            print(f"warning: {warning}", file=sys.stderr)
+            self._warned_of_brackets = True
 
     def _samples(
         self, frames: list[tuple[Frame, np.ndarray]], target_mm: np.ndarray, clipped: bool
@@ -315,6 +344,8 @@ class GrblGantry:
                 "along_move_bracket_mean_px": bracket / pixel_mm
                 if bracket is not None and pixel_mm
                 else None,
+                "along_move_bracket_bound_mm": self._bracket_bound_mm(),
+                "along_move_warning": self._bracket_warning(),
             }
         return report
 
