@@ -89,7 +89,7 @@ class Simulator(Protocol):
         lettuce_mj.viewing's scene logger); None: a simulator without a 3D world."""
         ...
 
-    def sampling_report(self) -> dict[str, float | int | None]:
+    def sampling_report(self) -> dict[str, float | int | str | None]:
         """Numbers about the samples given so far, for the run's summary (may be empty)."""
         ...
 

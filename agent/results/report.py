@@ -37,6 +37,7 @@ from agent.results.curiosity_section import curiosity_markdown, curiosity_rows
 from agent.results.curve_axes import shared_axis
 from agent.results.goal_choices import goal_choice_figure
 from agent.results.modality_report import modality_markdown, modality_rows
+from agent.results.retention_section import retention_markdown
 from agent.results.run_metrics import goal_errors_mm
 from agent.results.table_cells import cell, difference_cell, mean_sd_ci, number, tost_cell
 from agent.runs import run_files
@@ -455,7 +456,7 @@ def write_report(
     )
     curiosity = curiosity_rows(results, spec.analysis, exploratory) if spec.analysis else None
     table = {"configurations": rows, "comparisons": tests, "modalities": per_modality, "curiosity": curiosity}
-    markdown = _markdown(rows, tests) + modality_markdown(per_modality)
+    markdown = _markdown(rows, tests) + modality_markdown(per_modality) + retention_markdown(results)
     if seeds is not None:
         chosen, every = (", ".join(map(str, sorted(group))) for group in (seeds, spec.seeds))
         markdown = f"Runs of seeds {chosen} of {every}.\n\n" + markdown

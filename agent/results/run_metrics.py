@@ -16,6 +16,7 @@ import numpy as np
 from agent.learner.goals import GOAL_GROWN, GOAL_LEARNABLE
 from agent.learner.metrics import mean_predictor_mse, r_squared
 from agent.learner.motor import MotorSpace
+from agent.learner.retention import forgetting, goal_density
 from agent.results.recovery import recovery_times
 
 Record = dict[str, np.ndarray]
@@ -183,6 +184,25 @@ def recovery_iterations(record: Record) -> float | None:
     return None if None in times else float(np.mean(times))
 
 
+def forgetting_mm(record: Record) -> float | None:
+    """The mean change of a goal's error from the first evaluation after it was last chosen,
+    at least 100 iterations later (agent.learner.retention.forgetting); None without such pairs."""
+    return forgetting(goal_errors_mm(record), record["eval_iteration"], record["it_goal"])["mean_change"]
+
+
+def goal_density_late(record: Record) -> float | None:
+    """The commands' concentration within 50 mm of the learnable goals over the run's last
+    fifth, against a uniform command's (agent.learner.retention.goal_density)."""
+    learnable = goal_classes(record) == GOAL_LEARNABLE
+    if not learnable.any() or len(record["it_command"]) == 0:
+        return None
+    motor = MotorSpace.of_setup(record)
+    density = goal_density(
+        motor.to_mm(record["it_command"]), record["goal_position_mm"][learnable], motor.low_mm, motor.high_mm
+    )
+    return density["by_window"][-1]
+
+
 @dataclass(frozen=True)
 class RunMetric:
     """How to compute one metric of a run, and which way is better."""
@@ -204,4 +224,6 @@ RUN_METRICS = {
     "same_goal_share": RunMetric(same_goal_share, False, "share"),
     "recovery_iterations": RunMetric(recovery_iterations, False, "iterations"),
     "changed_goal_share": RunMetric(changed_goal_share, True, "share"),
+    "forgetting_mm": RunMetric(forgetting_mm, False, "mm"),
+    "goal_density_late": RunMetric(goal_density_late, True, "ratio"),
 }

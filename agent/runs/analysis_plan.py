@@ -37,6 +37,8 @@ METRICS = {
     "same_goal_share": "share of iterations on the same goal as the one before",
     "recovery_iterations": "iterations after each change of the bed until the changed goals' error is back",
     "changed_goal_share": "share of goal choices, from the bed's first change on, on goals it changed",
+    "forgetting_mm": "a goal's error change since its last practice, 100 or more iterations later",
+    "goal_density_late": "commands within 50 mm of a learnable goal over the uniform share, last fifth",
 }
 """The metrics an analysis can name, with what each measures."""
 

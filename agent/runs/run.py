@@ -41,6 +41,7 @@ from agent.learner.motor import MotorSpace
 from agent.learner.online_cae import cae_from_state, random_cae
 from agent.learner.part_table import build_parts
 from agent.learner.parts import PartInputs
+from agent.learner.retention import forgetting, goal_density
 from agent.learner.simulator import Simulator
 from agent.networks.cae import CAE, IMAGE_SIZE
 from agent.networks.cae_train import held_out_of
@@ -386,6 +387,21 @@ def _prepare(
     return cae, state, targets, saved, provenance(cae.checkpoint_path, images.gray, images.positions_mm)
 
 
+def retention_summary(log: Log, targets: Targets, goal_class: np.ndarray) -> dict:
+    """The summary's ``forgetting`` of every goal and ``goal_density`` around the learnable ones
+    (agent.learner.retention), in mm of the workspace."""
+    motor = targets.motor
+    errors = np.linalg.norm(np.array(log.eval_goal_prediction) - targets.goal_motor, axis=2) * motor.span_mm
+    goals_mm = motor.to_mm(targets.goal_motor)[goal_class == GOAL_LEARNABLE]
+    commands_mm = motor.to_mm(np.array(log.command).reshape(-1, 2))
+    return {
+        "forgetting": forgetting(errors, np.array(log.eval_iteration), np.array(log.goal, np.int64)),
+        "goal_density": goal_density(commands_mm, goals_mm, motor.low_mm, motor.high_mm)
+        if len(goals_mm)
+        else None,
+    }
+
+
 def save_checkpoint(out_dir: Path, config: RunConfig, state: LoopState, sim: Simulator) -> None:
     save_npz(out_dir / run_files.METRICS, state.arrays())
     save_torch(
@@ -467,6 +483,7 @@ def _continue(
         "interest_diagnostics": interest_diagnostics(
             state.arrays(), state.interest.goal_class[:: len(config.modality.names)]
         ),
+        **retention_summary(log, targets, state.interest.goal_class[:: len(config.modality.names)]),
         "random_command_share": float(np.mean(log.command_random)),
         "sampling_this_session": sim.sampling_report(),
         "fit_path_this_session": state.pairs[0].describe(),

@@ -149,7 +149,7 @@ class ReplaySimulator:
         _, index = self._tree.query(np.asarray(positions_mm, dtype=np.float64))
         return index
 
-    def sampling_report(self) -> dict[str, float | int | None]:
+    def sampling_report(self) -> dict[str, float | int | str | None]:
         """Samples answered so far, their mean and worst distance to the recorded image they
         got, and how many were farther than one grid spacing (outside the recording)."""
         d = self._distances

@@ -323,12 +323,12 @@ class GrblGantry:
         """None: the real bed has no model to draw."""
         return None
 
-    def sampling_report(self) -> dict[str, float | int | None]:
+    def sampling_report(self) -> dict[str, float | int | str | None]:
         """Moves and samples so far; how far each move stopped from its target and how long
         the frame after it took; along-move: the frames taken while moving and the distance
         between the status reports around them (it bounds the interpolation error), in mm and,
         with ``camera_pixel_mm``, in pixels of the agent's image."""
-        report: dict[str, float | int | None] = {
+        report: dict[str, float | int | str | None] = {
             **self._counts,
             "settle_error_mean_mm": _mean(self._settle_mm),
             "settle_error_max_mm": max(self._settle_mm, default=None),

@@ -284,7 +284,7 @@ class Gantry:
         """The scene this gantry renders, for recordings (lettuce_mj.viewing.recording.SceneLogger)."""
         return self.scene
 
-    def sampling_report(self) -> dict[str, float | int | None]:
+    def sampling_report(self) -> dict[str, float | int | str | None]:
         """What a run's summary should know about the samples: nothing for live renders
         (each is exact); the replay reports its distances to the recorded images."""
         return {}
