@@ -21,6 +21,8 @@ from agent.results.run_metrics import RUN_METRICS
 from agent.results.stats import benjamini_hochberg, seeds_for_power
 from agent.runs.analysis_plan import METRICS
 from agent.runs.archive import EVALUATION, archive_runs, compact_record
+from agent.runs.config import RunConfig, to_toml
+from agent.runs.planned_runs import PlannedRun
 from agent.runs.sweep import load_sweep, plan, prepare_sweep_dir
 
 ANALYSIS = """
@@ -70,8 +72,9 @@ def truth(point: dict, seed: int) -> dict[str, float]:
     }
 
 
-def write_run(run_dir: Path, point: dict, seed: int) -> None:
+def write_run(run: PlannedRun) -> None:
     """A finished run's files, as a run writes them, with the numbers of :func:`truth`."""
+    run_dir, point, seed = run.run_dir, run.point, run.seed
     known = truth(point, seed)
     off = round(known["off_learnable_goal_share"] * ITERATIONS)
     goal_position = np.array([[100, 100], [600, 200], [200, 600], [700, 700]], float) + seed
@@ -116,8 +119,9 @@ def write_run(run_dir: Path, point: dict, seed: int) -> None:
     run_dir.mkdir(parents=True)
     np.savez(run_dir / "metrics.npz", **metrics)
     np.savez(run_dir / "setup.npz", **setup)
-    (run_dir / "config.toml").write_text(f"seed = {seed}\n")
+    (run_dir / "config.toml").write_text(to_toml(run.config))
     summary = {
+        "iterations": ITERATIONS,
         "samples": 3 * ITERATIONS,
         "fits": int(fits.sum()),
         "seconds_by_part_all_sessions": {"render": 1.0, "fit": 2.0 + seed},
@@ -134,7 +138,7 @@ def synthetic_sweep(root: Path, grid: str = GRID, analysis: str = ANALYSIS, seed
     prepare_sweep_dir(spec, out)
     for run in plan(spec, out):
         if (run.config_name, run.seed) not in skip:
-            write_run(run.run_dir, run.point, run.seed)
+            write_run(run)
     return out
 
 
@@ -293,7 +297,12 @@ def test_an_archive_gives_the_same_report_and_its_records_are_small(report, tmp_
     }
     assert archive_runs(plan(spec, out), archive, progress=False)["already"] == 24
     record = archive / "mem_size-0_mode-lp_lp_rule-paper" / "seed-1"
-    assert sorted(p.name for p in record.iterdir()) == ["config.toml", "evaluation.npz", "summary.json"]
+    assert sorted(p.name for p in record.iterdir()) == [
+        "config.toml",
+        "evaluation.npz",
+        "slot.json",
+        "summary.json",
+    ]
     with np.load(record / EVALUATION) as arrays:
         assert not any(key.startswith("sample_") for key in arrays.files)
         assert {"eval_fits", "eval_samples", "goal_class", "test_learnable", "it_command"} <= set(
@@ -344,7 +353,7 @@ def test_a_long_run_s_record_stays_small(tmp_path):
     (run_dir / "summary.json").write_text("{}")
     from agent.runs.archive import archive_run
 
-    archive_run(run_dir, tmp_path / "record")
+    archive_run(PlannedRun({}, 0, RunConfig(), run_dir), tmp_path / "record")
     size = (tmp_path / "record" / EVALUATION).stat().st_size
     assert size < 300_000, size
     assert "eval_som_code" not in compact_record(run_dir) and "goal_gray" not in compact_record(run_dir)
@@ -632,3 +641,35 @@ def test_an_arm_s_metric_undefined_for_some_seeds_says_how_many_it_averages(tmp_
     assert not any(
         "of 3 seeds)" in line for line in lines if line.startswith("| interest.mode = random-goal")
     )
+
+
+SHIPPED_ARCHIVES = Path(__file__).resolve().parents[1] / "docs" / "results" / "runs"
+
+
+def test_a_changed_key_that_no_run_reads_does_not_block_extending_an_archive(tmp_path):
+    out = synthetic_sweep(tmp_path, seeds=(0,))
+    spec = load_sweep(tmp_path / "sweep.toml")
+    record = json.loads((out / "sweep.json").read_text())
+    # the Grbl driver's default and an online CAE's rate, neither read by these runs
+    record["base_config"]["simulator"]["machine_space"] = "negative"
+    record["base_config"]["cae"]["online_lr"] = 0.5
+    (out / "sweep.json").write_text(json.dumps(record))
+    before = (out / "sweep.json").read_bytes()
+    prepare_sweep_dir(spec, out)
+    assert (out / "sweep.json").read_bytes() == before  # the sweep's own record is kept as it began
+    record["base_config"]["models"]["lr"] = 0.5  # this one changes what the runs compute
+    (out / "sweep.json").write_text(json.dumps(record))
+    with pytest.raises(ValueError, match=r"models\.lr \(was 0\.5, now 0\.0014\)"):
+        prepare_sweep_dir(spec, out)
+
+
+@pytest.mark.parametrize("name", ["curiosity-default-bed", "curiosity-worlds"])
+def test_the_readme_s_commands_extending_the_shipped_archives_accept_them(name, tmp_path):
+    archive = SHIPPED_ARCHIVES / name
+    before = (archive / "sweep.json").read_bytes()
+    result = lettuce_agent("sweep", name, "-o", str(tmp_path / "out"), "--archive", str(archive), "--dry-run")
+    assert result.returncode == 0, result.stderr
+    assert (archive / "sweep.json").read_bytes() == before
+    records = len(list(archive.glob("*/seed-*/summary.json")))
+    assert f"0 to run, {records} in the archive" in result.stdout
+    assert not (tmp_path / "out").exists()

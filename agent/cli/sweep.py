@@ -72,6 +72,14 @@ def sweep_command(
         ),
     ] = None,
     quiet: Annotated[bool, typer.Option("--quiet", "-q", help="No progress bar.")] = False,
+    dry_run: Annotated[
+        bool,
+        typer.Option(
+            "--dry-run",
+            help="Check the folders and list the runs the sweep would run (those not in the archive); "
+            "run nothing, write nothing.",
+        ),
+    ] = False,
 ) -> None:
     """Run a grid of configurations x seeds; finished runs are skipped, interrupted ones resumed.
 
@@ -79,9 +87,17 @@ def sweep_command(
     5000 iterations at the paper's density (replay of the default bed's 5 mm scan). Stop it
     at any time (Ctrl-C) and run the same command again to continue.
     """
-    from agent.runs.sweep import run_sweep
+    from agent.runs.sweep import run_sweep, sweep_runs
 
     spec = sweep_spec(sweep, seeds, iterations)
+    if dry_run:
+        planned, archived = sweep_runs(spec, out, archive)
+        pending = [run for run in planned if run not in archived]
+        for waiting in pending:
+            typer.echo(f"  {waiting.run_dir}")
+        in_archive = f", {len(archived)} in the archive" if archive else ""
+        typer.echo(f"{out}: {len(pending)} to run{in_archive}")
+        return
     outcomes = run_sweep(
         spec,
         out,

@@ -43,6 +43,7 @@ from agent.runs import run_files
 from agent.runs.analysis_plan import family_of
 from agent.runs.archive import load_record
 from agent.runs.config import RunConfig
+from agent.runs.record_checks import read_summary
 from agent.runs.sweep import SweepSpec, config_name, grid_choices, load_sweep_record, plan, point_of
 
 MODELS = ("forward", "inverse")
@@ -132,7 +133,7 @@ def collect(out_dir: Path, seeds: Sequence[int] | None = None) -> list[ConfigRes
     results = []
     for choices in grid_choices(spec):
         name = config_name(point_of(choices))
-        found = [(run, load_record(run.run_dir)) for run in runs if run.config_name == name]
+        found = [(run, load_record(run)) for run in runs if run.config_name == name]
         mine = [(run, record) for run, record in found if record is not None]
         if mine:
             results.append(_config_result(name, choices, [run for run, _ in mine], [r for _, r in mine]))
@@ -179,7 +180,7 @@ def _config_result(name: str, choices: dict, runs: list, records: list[dict]) ->
         np.stack([goal_errors_mm(r).mean(axis=1) for r in records]),
         [run.run_dir for run in runs],
         records,
-        [json.loads((run.run_dir / run_files.SUMMARY).read_text()) for run in runs],
+        [read_summary(run.run_dir, "resume or rerun that run") for run in runs],
         config,
         np.array([r["eval_cae_test_loss"][[0, -1]] for r in records]) if config.cae.online else None,
     )

@@ -20,6 +20,8 @@ class PlannedRun:
     seed: int
     config: RunConfig
     run_dir: Path
+    sweep: str = ""
+    """The sweep's digest (agent.runs.sweep.SweepSpec.digest): its records' slot names it."""
 
     @property
     def config_name(self) -> str:

@@ -48,6 +48,7 @@ from agent.runs.config_diff import config_differences
 from agent.runs.planned_runs import PlannedRun, execute, input_key
 from agent.runs.run import configure_torch
 from agent.runs.run_files import run_status
+from lettuce_mj.files import exclusive_lock
 from lettuce_mj.workers import process_map, ray_session  # stdlib only (Ray imported when used)
 
 SWEEP_FORMAT = "lettuce-agent-sweep/1"
@@ -78,6 +79,12 @@ class SweepSpec:
             "set": self.overrides,
             "analysis": None if self.analysis is None else self.analysis.to_json(),
         }
+
+    def digest(self) -> str:
+        """What the runs' slots name: the base, grid and fixed overrides (not the seeds, which
+        a sweep may extend, nor the analysis, which changes no run)."""
+        what = {key: value for key, value in self.to_json().items() if key in ("base", "grid", "set")}
+        return hashlib.sha256(json.dumps(what, sort_keys=True).encode()).hexdigest()[:16]
 
 
 def load_sweep(path: str | Path) -> SweepSpec:
@@ -197,18 +204,19 @@ def plan(spec: SweepSpec, out_dir: Path) -> list[PlannedRun]:
         raise ValueError(
             f"two grid points share the folder name {clash!r}; make the grid values distinct as text"
         )
-    runs = []
+    runs, digest = [], spec.digest()
     for seed in spec.seeds:
         for point in points:
             config = with_overrides(base, {**point, "seed": seed})
-            runs.append(PlannedRun(point, seed, config, out_dir / config_name(point) / f"seed-{seed}"))
+            run_dir = out_dir / config_name(point) / f"seed-{seed}"
+            runs.append(PlannedRun(point, seed, config, run_dir, digest))
     return runs
 
 
-def prepare_sweep_dir(spec: SweepSpec, *folders: Path) -> None:
-    """Write ``sweep.json`` (the sweep and its resolved base config) in each folder (the -o
-    folder, an archive), or check that an existing one describes this same sweep on the same
-    base config; every folder is checked before any is written."""
+def check_sweep_dirs(spec: SweepSpec, *folders: Path) -> None:
+    """Check that each folder (the -o folder, an archive) is new, empty, or holds a
+    ``sweep.json`` of this same sweep on the same base config (keys its runs never read
+    aside, agent.runs.config_diff); writes nothing."""
     base = base_config(spec)
     for folder in map(Path, folders):
         record = folder / "sweep.json"
@@ -230,11 +238,20 @@ def prepare_sweep_dir(spec: SweepSpec, *folders: Path) -> None:
             raise FileExistsError(
                 f"{folder} is not empty and holds no sweep.json; choose an empty or new folder"
             )
-    for folder in folders:
-        save_json(
-            Path(folder) / "sweep.json",
-            {"format": SWEEP_FORMAT, "sweep": spec.to_json(), "base_config": to_dict(base)},
-        )
+
+
+def prepare_sweep_dir(spec: SweepSpec, *folders: Path) -> None:
+    """:func:`check_sweep_dirs`, then write ``sweep.json`` (the sweep and its resolved base
+    config) in each folder that has none, or one without a base config; every folder is
+    checked before any is written. An existing record is kept as it is: it says what the
+    sweep's first runs ran on."""
+    check_sweep_dirs(spec, *folders)
+    base = base_config(spec)
+    for folder in map(Path, folders):
+        record = folder / "sweep.json"
+        if record.exists() and "base_config" in json.loads(record.read_text()):
+            continue
+        save_json(record, {"format": SWEEP_FORMAT, "sweep": spec.to_json(), "base_config": to_dict(base)})
 
 
 def _check_same_base(recorded: dict | None, base: RunConfig, spec: SweepSpec, out_dir: Path) -> None:
@@ -296,6 +313,18 @@ def prepare_shared_inputs(runs: list[PlannedRun]) -> None:
             sim.close()
 
 
+def sweep_runs(
+    spec: SweepSpec, out_dir: Path, archive: Path | None = None
+) -> tuple[list[PlannedRun], list[PlannedRun]]:
+    """Every planned run of the sweep into ``out_dir`` and those whose whole record is in
+    ``archive`` already (agent.runs.archive.is_archived), after checking both folders
+    (:func:`check_sweep_dirs`); writes nothing (``lettuce-agent sweep --dry-run``)."""
+    planned = plan(spec, Path(out_dir))
+    check_sweep_dirs(spec, Path(out_dir), *([] if archive is None else [Path(archive)]))
+    archived = [] if archive is None else [run for run in planned if is_archived(run, archive)]
+    return planned, archived
+
+
 def run_sweep(
     spec: SweepSpec,
     out_dir: Path,
@@ -310,32 +339,35 @@ def run_sweep(
 
     On Ray (reached before any input is prepared) the runs need no file system shared with
     the driver: see :mod:`agent.runs.ray_runs`. With ``archive``, each finished run's compact
-    record is copied there as it finishes (agent.runs.archive)."""
+    record is copied there as it finishes (agent.runs.archive). The sweep holds the lock of
+    ``out_dir`` while it runs: a second sweep into the same folder is refused at once."""
     out_dir = Path(out_dir)
-    planned = plan(spec, out_dir)
-    prepare_sweep_dir(spec, out_dir, *([] if archive is None else [Path(archive)]))
-    outcomes: dict[str, str] = {}
-    if archive is not None:
-        outcomes = {str(r.run_dir): "archived" for r in planned if is_archived(record_dir(archive, r))}
-    runs = [run for run in planned if str(run.run_dir) not in outcomes]
     workers = workers or os.cpu_count() or 1
     if workers < 1:
         raise ValueError(f"--workers {workers}: use at least 1 worker")
-    with ray_session(ray_address) if use_ray else nullcontext():
-        prepare_shared_inputs(runs)
-        if use_ray:
-            from agent.runs.ray_runs import ray_runs  # Ray is imported only when used
+    with exclusive_lock(out_dir, "sweep folder"):
+        planned, archived = sweep_runs(spec, out_dir, archive)
+        prepare_sweep_dir(spec, out_dir, *([] if archive is None else [Path(archive)]))
+        outcomes = {str(run.run_dir): "archived" for run in archived}
+        runs = [run for run in planned if str(run.run_dir) not in outcomes]
+        with ray_session(ray_address) if use_ray else nullcontext():
+            prepare_shared_inputs(runs)
+            if use_ray:
+                from agent.runs.ray_runs import ray_runs  # Ray is imported only when used
 
-            done = ray_runs(runs, ray_address)
-        else:
-            done = process_map(execute, runs, workers)
-        bar = tqdm(total=len(planned), initial=len(outcomes), unit="run", desc="sweep", disable=not progress)
-        for run, outcome in done:
-            if archive is not None and not outcome.startswith("failed"):
-                archive_run(run.run_dir, record_dir(archive, run))
-            outcomes[str(run.run_dir)] = outcome
-            bar.update(1)
-            left = len(planned) - len(outcomes)
-            bar.set_postfix(done=len(outcomes), running=min(left, workers), left=left - min(left, workers))
-        bar.close()
+                done = ray_runs(runs, ray_address)
+            else:
+                done = process_map(execute, runs, workers)
+            bar = tqdm(
+                total=len(planned), initial=len(outcomes), unit="run", desc="sweep", disable=not progress
+            )
+            for run, outcome in done:
+                if archive is not None and not outcome.startswith("failed"):
+                    archive_run(run, record_dir(archive, run))
+                outcomes[str(run.run_dir)] = outcome
+                bar.update(1)
+                left = len(planned) - len(outcomes)
+                running = min(left, workers)
+                bar.set_postfix(done=len(outcomes), running=running, left=left - running)
+            bar.close()
     return outcomes
