@@ -673,3 +673,115 @@ def test_the_readme_s_commands_extending_the_shipped_archives_accept_them(name, 
     records = len(list(archive.glob("*/seed-*/summary.json")))
     assert f"0 to run, {records} in the archive" in result.stdout
     assert not (tmp_path / "out").exists()
+
+
+ARMS_ONLY = '[grid]\n"memory.mem_size" = [2]\n"interest.mode" = ["lp", "random-goal"]\n'
+
+
+@pytest.fixture
+def archived(tmp_path):
+    """A sweep folder of 4 synthetic runs (2 arms x seeds 0, 1) and its archive."""
+    out = synthetic_sweep(tmp_path, grid=ARMS_ONLY, analysis="", seeds=(0, 1))
+    spec = load_sweep(tmp_path / "sweep.toml")
+    archive = tmp_path / "archive"
+    prepare_sweep_dir(spec, archive)
+    assert archive_runs(plan(spec, out), archive, progress=False)["archived"] == 4
+    return spec, out, archive
+
+
+def _replace_record(source: Path, target: Path) -> None:
+    for path in source.iterdir():
+        (target / path.name).write_bytes(path.read_bytes())
+
+
+@pytest.mark.parametrize("legacy", [False, True], ids=["with-slot", "records-without-slot"])
+@pytest.mark.parametrize(
+    "source, target, message",
+    [
+        (
+            "mem_size-2_mode-lp/seed-0",
+            "mem_size-2_mode-random-goal/seed-0",
+            r"interest\.mode = 'lp' \(its folder's: 'random-goal'\)",
+        ),
+        ("mem_size-2_mode-lp/seed-0", "mem_size-2_mode-lp/seed-1", r"seed = 0 \(its folder's: 1\)"),
+    ],
+)
+def test_a_record_in_another_run_s_slot_is_refused_naming_it(
+    archived, tmp_path, legacy, source, target, message
+):
+    spec, out, archive = archived
+    if legacy:  # as the records archived before slots were written: checked through their config
+        for slot in archive.glob("*/seed-*/slot.json"):
+            slot.unlink()
+    else:
+        message = r"slot\.json is the record of 'mem_size-2_mode-lp' seed 0 of sweep '[0-9a-f]+', not of"
+    _replace_record(archive / source, archive / target)
+    with pytest.raises(ValueError, match=message) as error:
+        write_report(archive, tmp_path / "report", with_figures=False)
+    assert str(archive / target) in str(error.value)
+    with pytest.raises(ValueError, match=message):  # nor does a sweep take it for archived
+        archive_runs(plan(spec, out), archive, progress=False)
+    _replace_record(out / source, out / target)  # a run folder moved in a sweep folder
+    with pytest.raises(ValueError, match=r"config\.toml is the config of another run") as error:
+        write_report(out, tmp_path / "report", with_figures=False)
+    assert str(out / target) in str(error.value)
+
+
+def _rewrite_evaluation(record: Path, change) -> None:
+    with np.load(record / EVALUATION) as data:
+        arrays = {key: data[key] for key in data.files}
+    change(arrays)
+    np.savez(record / EVALUATION, **arrays)
+
+
+@pytest.mark.parametrize(
+    "damage, message",
+    [
+        (
+            lambda a: a.update(it_goal=a["it_goal"][:10]),
+            r"it_goal has 10 entries for the 100 iterations .*truncated",
+        ),
+        (lambda a: a.pop("eval_forward_mse"), r"has no array 'eval_forward_mse'"),
+        (lambda a: a["eval_inverse_mse"].__setitem__(3, np.nan), r"eval_inverse_mse holds NaN"),
+        (
+            lambda a: a["eval_goal_prediction"].__setitem__((2, 1, 0), np.inf),
+            r"eval_goal_prediction holds NaN",
+        ),
+    ],
+    ids=["truncated-it_goal", "missing-array", "nan", "inf"],
+)
+def test_a_damaged_record_is_refused_naming_its_file_and_archived_again(archived, tmp_path, damage, message):
+    spec, out, archive = archived
+    record = archive / "mem_size-2_mode-random-goal" / "seed-1"
+    _rewrite_evaluation(record, damage)
+    with pytest.raises(ValueError, match=message) as error:
+        write_report(archive, tmp_path / "report", with_figures=False)
+    assert str(record / EVALUATION) in str(error.value)
+    # a damaged record is not archived: the sweep archives (or runs) it again
+    assert archive_runs(plan(spec, out), archive, progress=False) == {
+        "archived": 1,
+        "already": 3,
+        "unfinished": 0,
+    }
+    write_report(archive, tmp_path / "report", with_figures=False)
+
+
+def test_truncated_record_files_are_errors_naming_them_and_are_archived_again(archived, tmp_path):
+    spec, out, archive = archived
+    summary = archive / "mem_size-2_mode-lp" / "seed-0" / "summary.json"
+    summary.write_bytes(summary.read_bytes()[:20])
+    with pytest.raises(ValueError, match=f"{summary} cannot be read"):
+        write_report(archive, tmp_path / "report", with_figures=False)
+    evaluation = archive / "mem_size-2_mode-lp" / "seed-1" / EVALUATION
+    evaluation.write_bytes(evaluation.read_bytes()[:500])
+    assert archive_runs(plan(spec, out), archive, progress=False) == {
+        "archived": 2,
+        "already": 2,
+        "unfinished": 0,
+    }
+    write_report(archive, tmp_path / "report", with_figures=False)
+    (out / "mem_size-2_mode-lp" / "seed-0" / "summary.json").write_text('{"samples": 3')  # and a run folder's
+    with pytest.raises(
+        ValueError, match=f"{out / 'mem_size-2_mode-lp' / 'seed-0' / 'summary.json'} cannot be read"
+    ):
+        write_report(out, tmp_path / "report", with_figures=False)

@@ -121,6 +121,12 @@ def check_arrays(record: Record, summary: dict, source: Path, remedy: str) -> No
     for key, values in record.items():
         if values.dtype.kind in "fc" and not np.isfinite(values).all():
             raise ValueError(f"{source}: {key} holds NaN or infinite values; {remedy}")
+    iterations = summary.get("iterations")
+    if iterations is not None and len(record["it_goal"]) != iterations:
+        raise ValueError(
+            f"{source}: it_goal has {len(record['it_goal'])} entries for the {iterations} iterations its "
+            f"summary.json counts: the record is truncated; {remedy}"
+        )
     for prefix, length_of in (("eval_", "eval_iteration"), ("it_", "it_goal")):
         length = len(record[length_of])
         for key, values in record.items():
@@ -129,12 +135,6 @@ def check_arrays(record: Record, summary: dict, source: Path, remedy: str) -> No
                     f"{source}: {key} has {len(values)} entries, {length_of} {length}: the record is "
                     f"truncated; {remedy}"
                 )
-    iterations = summary.get("iterations")
-    if iterations is not None and len(record["it_goal"]) != iterations:
-        raise ValueError(
-            f"{source}: it_goal has {len(record['it_goal'])} entries for the {iterations} iterations its "
-            f"summary.json counts: the record is truncated; {remedy}"
-        )
     goals = len(record["goal_position_mm"])
     chosen = record["it_goal"]
     if len(chosen) and not (chosen.dtype.kind in "iu" and chosen.min() >= 0 and chosen.max() < goals):
