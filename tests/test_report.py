@@ -5,6 +5,7 @@ are not shared, the archive's records and their round trip, and bad [analysis] t
 from __future__ import annotations
 
 import json
+import math
 import re
 import subprocess
 import sys
@@ -393,6 +394,21 @@ def test_the_report_computes_every_metric_an_analysis_can_name():
             "analysis.reference: interest.mode = 'lq'",
         ),
         (("travel_mm = 5.0", "travel_mm = -1"), r"analysis\.margins\.travel_mm = -1"),
+        (("travel_mm = 5.0", "travel_mm = inf"), r"analysis\.margins\.travel_mm = inf: .*finite"),
+        (("travel_mm = 5.0", "travel_mm = nan"), r"analysis\.margins\.travel_mm = nan"),
+        (("travel_mm = 5.0", "travel_mm = 0"), r"analysis\.margins\.travel_mm = 0"),
+        (
+            ("travel_mm = 5.0", "travel_mm = 1e9"),
+            r"analysis\.margins\.travel_mm = 1e\+09: .*mm, so a margin above 1000",
+        ),
+        (
+            ("off_learnable_goal_share = 0.05", "off_learnable_goal_share = 1.5"),
+            r"analysis\.margins\.off_learnable_goal_share = 1\.5: .*a share or an R², so a margin above 1 ",
+        ),
+        (
+            ("learnable_inverse_r2 = 0.05", "learnable_inverse_r2 = 2"),
+            r"learnable_inverse_r2 = 2: .*an R², so a margin above 1 ",
+        ),
         (("learnable_forward_r2 = 0.05\n", ""), "analysis.margins lacks learnable_forward_r2"),
         (
             ("[analysis.margins]", '[analysis.families]\n"world.dose" = "options"\n[analysis.margins]'),
@@ -594,7 +610,8 @@ def test_exploratory_metrics_are_tested_in_a_family_of_their_own_where_they_appl
     "given, message",
     [
         ("speed", "not a metric; choose from .*changed_goal_share"),
-        ("travel_mm=wide", "the margin must be a number > 0"),
+        ("travel_mm=wide", "the margin = nan: give a finite margin > 0"),
+        ("changed_goal_share=3", "the margin = 3: changed_goal_share is a share or an R²"),
     ],
 )
 def test_a_bad_exploratory_metric_is_refused_naming_it(report, tmp_path, given, message):
@@ -785,3 +802,40 @@ def test_truncated_record_files_are_errors_naming_them_and_are_archived_again(ar
         ValueError, match=f"{out / 'mem_size-2_mode-lp' / 'seed-0' / 'summary.json'} cannot be read"
     ):
         write_report(out, tmp_path / "report", with_figures=False)
+
+
+@pytest.mark.parametrize(
+    "tamper, message",
+    [
+        (
+            lambda a: a["margins"].update(learnable_goal_error_mm=1e9),
+            r"analysis\.margins\.learnable_goal_error_mm = 1e\+?0?9",
+        ),
+        (
+            lambda a: a["primary"].append("speed"),
+            "analysis.primary: unknown metric 'speed'; the metrics are off_learnable",
+        ),
+        (
+            lambda a: a["margins"].update(speed=0.1),
+            r"analysis\.margins\.speed: not a primary or secondary metric",
+        ),
+        (lambda a: a.update(alpha=float("nan")), r"analysis\.alpha = nan"),
+    ],
+    ids=["huge-margin", "unknown-metric", "unknown-margin", "nan-alpha"],
+)
+def test_a_tampered_analysis_in_sweep_json_is_refused_naming_the_file(tmp_path, tamper, message):
+    out = synthetic_sweep(tmp_path, seeds=(0,))
+    record = json.loads((out / "sweep.json").read_text())
+    tamper(record["sweep"]["analysis"])
+    (out / "sweep.json").write_text(json.dumps(record))
+    with pytest.raises(ValueError, match=message) as error:
+        write_report(out, tmp_path / "report", with_figures=False)
+    assert str(out / "sweep.json") in str(error.value)
+
+
+def test_the_margin_ceilings_follow_the_metrics_units():
+    from agent.runs.analysis_plan import margin_ceiling
+
+    ceilings = {"share": 1.0, "R²": 1.0, "mm": 1000.0}
+    for name, metric in RUN_METRICS.items():
+        assert margin_ceiling(name) == ceilings.get(metric.unit, math.inf), name

@@ -141,7 +141,7 @@ def archive_command(
 
 def _exploratory_metric(given: str) -> tuple[str, float | None]:
     """``METRIC`` or ``METRIC=MARGIN`` of ``--exploratory``, checked."""
-    from agent.runs.analysis_plan import METRICS
+    from agent.runs.analysis_plan import METRICS, check_margin
 
     name, _, margin = given.partition("=")
     if name not in METRICS:
@@ -152,9 +152,10 @@ def _exploratory_metric(given: str) -> tuple[str, float | None]:
         value = float(margin)
     except ValueError:
         value = math.nan
-    if not 0 < value < math.inf:
-        raise ValueError(f"--exploratory {given}: the margin must be a number > 0, e.g. {name}=0.05")
-    return name, value
+    try:
+        return name, check_margin(name, value, "the margin")
+    except ValueError as error:
+        raise ValueError(f"--exploratory {given}: {error}") from None
 
 
 def report_command(

@@ -22,6 +22,7 @@ arm keys may come from a grid entry of tables (``arm = [{...}, ...]``). The metr
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -36,6 +37,39 @@ METRICS = {
     "changed_goal_share": "share of goal choices, from the bed's first change on, on goals it changed",
 }
 """The metrics an analysis can name, with what each measures."""
+
+MAX_MARGIN_MM = 1000.0
+"""The largest margin of a metric in mm: more than the gantry's 750 mm workspace, so a
+difference within it would say nothing."""
+
+
+def margin_ceiling(metric: str) -> float:
+    """The largest equivalence margin that means something for ``metric``: 1 for a share or an
+    R² (``*_share``, ``*_r2``), :data:`MAX_MARGIN_MM` for a length (``*_mm``), else unbounded."""
+    if metric.endswith(("_share", "_r2")):
+        return 1.0
+    return MAX_MARGIN_MM if metric.endswith("_mm") else math.inf
+
+
+def check_margin(metric: str, margin: object, label: str) -> float:
+    """``margin`` as a float if it is a finite number in (0, :func:`margin_ceiling`], else a
+    ValueError that starts with ``label`` (the key or option that gave it)."""
+    if (
+        isinstance(margin, bool)
+        or not isinstance(margin, float | int)
+        or not math.isfinite(margin)
+        or margin <= 0
+    ):
+        raise ValueError(f"{label} = {margin!r}: give a finite margin > 0 in the metric's units")
+    ceiling = margin_ceiling(metric)
+    if margin > ceiling:
+        what = "a length in mm" if ceiling == MAX_MARGIN_MM else "a share or an R²"
+        raise ValueError(
+            f"{label} = {margin:g}: {metric} is {what}, so a margin above {ceiling:g} calls any two arms "
+            "equivalent; give a margin of at most that (e.g. 0.05 for a share or an R², 10 for mm)"
+        )
+    return float(margin)
+
 
 ANALYSIS_KEYS = {"primary", "secondary", "arms", "reference", "baseline", "alpha", "margins", "families"}
 DEFAULT_ALPHA = 0.05
@@ -67,17 +101,11 @@ class AnalysisPlan:
         }
 
     @classmethod
-    def from_json(cls, record: dict) -> AnalysisPlan:
-        return cls(
-            primary=tuple(record["primary"]),
-            arms=tuple(record["arms"]),
-            reference=record["reference"],
-            margins=record["margins"],
-            secondary=tuple(record["secondary"]),
-            baseline=record["baseline"],
-            alpha=record["alpha"],
-            families=record["families"],
-        )
+    def from_json(cls, record: object, grid: dict[str, tuple[Any, ...]]) -> AnalysisPlan:
+        """The plan :meth:`to_json` wrote, checked as :func:`parse_analysis` checks a sweep file's."""
+        if isinstance(record, dict) and record.get("baseline", "") is None:
+            record = {key: value for key, value in record.items() if key != "baseline"}
+        return parse_analysis(record, grid)
 
 
 def family_of(key: str, families: dict[str, str]) -> str:
@@ -115,7 +143,7 @@ def parse_analysis(table: object, grid: dict[str, tuple[Any, ...]]) -> AnalysisP
     reference = _arm(table, "reference", arms, grid)
     baseline = _arm(table, "baseline", arms, grid) if "baseline" in table else None
     alpha = table.get("alpha", DEFAULT_ALPHA)
-    if not (isinstance(alpha, float | int) and not isinstance(alpha, bool) and 0 < alpha < 1):
+    if not (isinstance(alpha, float | int) and not isinstance(alpha, bool) and 0 < alpha < 1):  # NaN too
         raise ValueError(f"analysis.alpha = {alpha!r}: give a level between 0 and 1, e.g. 0.05")
     margins = _margins(table["margins"], primary, secondary)
     families = table.get("families", {})
@@ -159,8 +187,7 @@ def _margins(margins: object, primary: tuple[str, ...], secondary: tuple[str, ..
     for name, margin in margins.items():
         if name not in primary + secondary:
             raise ValueError(f"analysis.margins.{name}: not a primary or secondary metric of this analysis")
-        if isinstance(margin, bool) or not isinstance(margin, float | int) or not margin > 0:
-            raise ValueError(f"analysis.margins.{name} = {margin!r}: give a margin > 0 in the metric's units")
+        check_margin(name, margin, f"analysis.margins.{name}")
     missing = [name for name in primary if name not in margins]
     if missing:
         raise ValueError(

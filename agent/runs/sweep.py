@@ -284,12 +284,19 @@ def load_sweep_record(out_dir: Path) -> SweepSpec:
             f"{SWEEP_FORMAT!r}; rerun it into a new folder (-o)"
         )
     sweep = found["sweep"]
+    grid = {key: tuple(values) for key, values in sweep["grid"].items()}
+    try:
+        analysis = (
+            None
+            if sweep.get("analysis") is None
+            else AnalysisPlan.from_json(sweep["analysis"], key_values(grid))
+        )
+    except ValueError as error:
+        raise ValueError(
+            f"{record}: {error}; restore the sweep's analysis as it was pre-registered"
+        ) from error
     return SweepSpec(
-        base=sweep["base"],
-        seeds=tuple(sweep["seeds"]),
-        grid={key: tuple(values) for key, values in sweep["grid"].items()},
-        overrides=sweep["set"],
-        analysis=None if sweep.get("analysis") is None else AnalysisPlan.from_json(sweep["analysis"]),
+        base=sweep["base"], seeds=tuple(sweep["seeds"]), grid=grid, overrides=sweep["set"], analysis=analysis
     )
 
 
