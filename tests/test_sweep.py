@@ -5,6 +5,7 @@ from __future__ import annotations
 import ipaddress
 import json
 import os
+import re
 import signal
 import subprocess
 import sys
@@ -479,3 +480,69 @@ def test_runs_in_different_worlds_or_growth_schedules_do_not_share_inputs(tmp_pa
     assert len(runs) == 30 and len(keys) == 6
     for key in keys:
         assert sum(input_key(run) == key for run in runs) == 5
+
+
+@pytest.mark.parametrize("use_ray", [False, True], ids=["pool", "ray"])
+def test_a_second_sweep_into_the_same_folder_is_refused_at_once(pool_sweep, tmp_path, use_ray, monkeypatch):
+    from lettuce_mj.files import LockedError, exclusive_lock
+
+    prepared = []
+    monkeypatch.setattr("agent.runs.sweep.prepare_shared_inputs", prepared.append)
+    out = tmp_path / "out"
+    with (
+        exclusive_lock(out, "sweep folder"),
+        pytest.raises(LockedError, match=f"sweep folder {out} is in use"),
+    ):
+        run_sweep(load_sweep(pool_sweep / "tiny.toml"), out, workers=1, progress=False, use_ray=use_ray)
+    assert prepared == [] and not out.exists()  # nothing run, nothing written
+
+
+def test_a_finished_or_started_run_of_another_config_in_a_run_s_folder_is_not_taken_for_it(
+    pool_sweep, tmp_path
+):
+    import shutil
+
+    from agent.runs.planned_runs import execute
+
+    planned = {
+        (run.config_name, run.seed): run for run in plan(load_sweep(pool_sweep / "tiny.toml"), tmp_path)
+    }
+    run = planned["mem_size-2", 0]
+    shutil.copytree(pool_sweep / "pool" / "mem_size-0" / "seed-0", run.run_dir)
+    before = sorted((p.name, p.stat().st_mtime_ns) for p in run.run_dir.iterdir())
+    outcome = execute(run)
+    assert outcome.startswith(f"failed: {run.run_dir / 'config.toml'} holds another run") and (
+        "memory.mem_size (there 0, planned 2)" in outcome
+    ), outcome
+    (run.run_dir / "summary.json").unlink()  # an interrupted one is not resumed either
+    assert "memory.mem_size (there 0, planned 2)" in execute(run)
+    assert sorted((p.name, p.stat().st_mtime_ns) for p in run.run_dir.iterdir()) == [
+        entry for entry in before if entry[0] != "summary.json"
+    ]
+
+
+@pytest.mark.parametrize("name", ["../../../escaped.txt", "/tmp/escaped-absolute.txt", "sub/file", "..", ""])
+def test_file_names_from_a_ray_worker_outside_the_run_folder_are_refused(tmp_path, name):
+    from agent.runs.ray_runs import write_files
+
+    run_dir = tmp_path / "a" / "b" / "c" / "run"
+    with pytest.raises(ValueError, match=f"file name {re.escape(repr(name))} .* not a plain name"):
+        write_files(run_dir, {"metrics.npz": b"kept out too", name: b"escaped"})
+    assert sorted(p.relative_to(tmp_path) for p in tmp_path.rglob("*") if p.is_file()) == []
+    assert not Path("/tmp/escaped-absolute.txt").exists()
+
+
+def test_a_ray_task_that_fails_with_another_error_fails_alone(pool_sweep, tmp_path):
+    """An error no run expects (here an IndexError: the task names inputs the sweep has not
+    shipped) is that run's failure; the other runs in flight still come back."""
+    from agent.runs.ray_runs import ShippedRun, execute_shipped
+    from lettuce_mj.workers import ray_map
+
+    runs = plan(load_sweep(pool_sweep / "tiny.toml"), pool_sweep / "pool")
+    finished = {p.name: p.read_bytes() for p in runs[0].run_dir.iterdir() if p.is_file()}
+    shipped = [ShippedRun(runs[1], 7, {"config.toml": b"seed = 1\n"}), ShippedRun(runs[0], 0, finished)]
+    outcomes = {
+        item.run.run_dir: outcome for item, (outcome, _) in ray_map(execute_shipped, shipped, None, (None,))
+    }
+    assert outcomes[runs[0].run_dir] == "skipped"
+    assert outcomes[runs[1].run_dir].startswith("failed: IndexError: tuple index out of range")

@@ -41,17 +41,31 @@ def folder_files(folder: Path) -> dict[str, bytes]:
 
 
 def write_files(folder: Path, files: dict[str, bytes]) -> None:
+    """Write ``files`` (name -> bytes) into ``folder``; every name must be a plain file name
+    (another node sent them): a path, ``..`` or an absolute name is refused before any file
+    is written."""
+    for name in files:
+        if not isinstance(name, str) or name in ("", ".", "..") or Path(name).name != name or "\\" in name:
+            raise ValueError(
+                f"file name {name!r} from a Ray task is not a plain name of a file in its run folder "
+                f"{folder}; none of that run's files were written"
+            )
     for name, data in files.items():
         atomic_write_bytes(folder / name, data)
 
 
 def execute_shipped(inputs: tuple[ShippedInputs, ...], shipped: ShippedRun) -> tuple[str, dict[str, bytes]]:
     """Bring a shipped run to completion in a folder of this node; returns what was done (see
-    :func:`agent.runs.planned_runs.execute`) and the run folder's files."""
+    :func:`agent.runs.planned_runs.execute`) and the run folder's files. Any other error (a
+    full disk on this node, say) is this run's failure, ``failed: <type>: <error>``, not the
+    sweep's: the other runs in flight go on, and the files so far come back to resume from."""
     with tempfile.TemporaryDirectory(prefix="lettuce-run-") as folder:
         run_dir = Path(folder) / "run"
-        write_files(run_dir, shipped.files)
-        outcome = execute(replace(shipped.run, run_dir=run_dir), inputs[shipped.inputs])
+        try:
+            write_files(run_dir, shipped.files)
+            outcome = execute(replace(shipped.run, run_dir=run_dir), inputs[shipped.inputs])
+        except Exception as error:  # noqa: BLE001 - the task's boundary: one run's failure
+            outcome = f"failed: {type(error).__name__}: {error}"
         return outcome, folder_files(run_dir)
 
 
@@ -71,5 +85,8 @@ def ray_runs(runs: list[PlannedRun], address: str | None) -> Iterator[tuple[Plan
             inputs.append(gather_inputs(run.config))
         shipped.append(ShippedRun(run, keys[key], folder_files(run.run_dir)))
     for item, (outcome, files) in ray_map(execute_shipped, shipped, address, tuple(inputs)):
-        write_files(item.run.run_dir, files)
+        try:
+            write_files(item.run.run_dir, files)
+        except ValueError as error:
+            outcome = f"failed: {error}"
         yield item.run, outcome
