@@ -33,11 +33,50 @@ def test_paper_config_is_the_default_but_for_its_in_sample_test_and_round_trips(
         ({"iterations": 0}, "run.iterations = 0 is out of range"),
         ({"loop": {"pe": "nearest"}}, "loop.pe = 'nearest'; choose one of observation, goal"),
         ({"colour": 1}, "unknown config key 'colour'"),
+        (
+            {"iterations": 100, "growth": {"at": [50, 5000]}},
+            r"growth\.at = \[50, 5000\]: the change at iteration 5000 never happens: the run ends after "
+            r"iterations = 100.*give changes below 100 or raise iterations",
+        ),
+        ({"iterations": 100, "growth": {"at": [100]}}, r"the change at iteration 100 never happens"),
+        (  # under a fits budget the iteration count is the cap: beyond it, still never
+            {"iterations": 100, "loop": {"budget": "fits", "budget_amount": 50}, "growth": {"at": [5000]}},
+            r"the change at iteration 5000 never happens: the run ends after iterations = 100 at the latest",
+        ),
+        (
+            {"goals": {"count": 10**9}},
+            r"goals\.count = 1000000000 is out of range; it must be in \[1, 1024\]",
+        ),
+        (
+            {"goals": {"unreachable": 10**7}},
+            r"goals\.unreachable = 10000000: 9 goals and 10000000 unreachable ones are more than 1024 goals",
+        ),
+        (
+            {"world": {"distractor": "noisy-tv", "dose": 1e-300}},
+            r"world\.dose = 1e-300 .* side of 7\.5e-148 mm",
+        ),
     ],
 )
 def test_bad_config_values_name_the_field(values, message):
     with pytest.raises(ValueError, match=message):
         config_from_dict(values)
+
+
+@pytest.mark.parametrize(
+    "values",
+    [
+        {"iterations": 100, "growth": {"at": [99]}},
+        {
+            "iterations": 100000,
+            "loop": {"budget": "fits", "budget_amount": 5000},
+            "growth": {"at": [300, 600]},
+        },
+        {"goals": {"count": 1000, "unreachable": 24}},
+        {"world": {"distractor": "flicker", "dose": 0.0002}},
+    ],
+)
+def test_the_largest_and_smallest_sensible_values_are_accepted(values):
+    config_from_dict(values)
 
 
 def test_overrides_are_validated():

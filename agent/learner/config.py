@@ -43,10 +43,22 @@ class GoalsConfig:
 
     def __post_init__(self) -> None:
         _check_choice("goals", "strategy", self.strategy, GOAL_STRATEGIES)
-        _check_range("goals", "count", self.count, 1)
+        # Learning progress needs each goal chosen many times; more goals than this (the default
+        # bed's image set holds 2601) leave each a few choices in even a long run.
+        most = 1024
+        try:
+            _check_range("goals", "count", self.count, 1, most)
+        except ValueError as error:
+            raise ValueError(f"{error}: a few goals, each chosen often, e.g. the paper's 9") from None
         _check_range("goals", "som_rate", self.som_rate, 1e-9, 1.0)
         _check_range("goals", "som_radius", self.som_radius, 0.1)
         _check_range("goals", "unreachable", self.unreachable, 0)
+        if self.total > most:
+            raise ValueError(
+                f"goals.unreachable = {self.unreachable}: {self.count} goals and {self.unreachable} "
+                f"unreachable ones are more than {most} goals; give at most {most - self.count} (a few, "
+                "e.g. 3, show whether learning progress avoids them)"
+            )
         _check_range("goals", "unreachable_bed_seed", self.unreachable_bed_seed, 0)
         if self.unreachable and self.strategy == "som-online":
             raise ValueError(

@@ -204,6 +204,14 @@ class RunConfig:
                 f"{self.modality.use!r}: set modality.use = 'gray' or leave the CAE pretrained and frozen"
             )
         self._check_goals_inside()
+        never = [iteration for iteration in self.growth.at if iteration >= self.iterations]
+        if never:
+            cap = " at the latest" if self.loop.budget != "iterations" else ""
+            raise ValueError(
+                f"growth.at = {self.growth.at}: the change at iteration {never[0]} never happens: the "
+                f"run ends after iterations = {self.iterations}{cap}; give changes below "
+                f"{self.iterations} or raise iterations"
+            )
         if self.growth.at and self.world.active:
             raise ValueError(
                 f"growth.at with world.distractor = {self.world.distractor!r}: one change of the bed at a "

@@ -13,10 +13,12 @@ import math
 from dataclasses import dataclass
 
 from agent.config_checks import check_choice, check_range
+from agent.learner.growth_config import REACHABLE_MM
 
 DISTRACTORS = ("none", "noisy-tv", "wind", "flicker")
 MAX_CENTER_MM = 100_000.0  # the largest bed a layout may have
 MAX_VARIANTS = 64  # a scan's limit (lettuce_mj.datasets.scan.MAX_VARIANTS)
+MIN_SIDE_MM = 10.0  # about two pixels of the default camera's 64-pixel view (331 mm wide)
 
 
 @dataclass(frozen=True)
@@ -48,6 +50,13 @@ class WorldConfig:
                 f"world.dose = {self.dose!r} is out of range; it must be in (0, 1], the fraction of "
                 "the workspace's area the distractor covers"
             )
+        if self.side_mm < MIN_SIDE_MM:
+            least = (MIN_SIDE_MM / (REACHABLE_MM[1] - REACHABLE_MM[0])) ** 2
+            raise ValueError(
+                f"world.dose = {self.dose!r} gives the distractor a square of side of {self.side_mm:.2g} mm, "
+                f"less than {MIN_SIDE_MM:g} mm (two pixels of the camera's 64x64 view of the bed): no "
+                f"image would show it; give world.dose >= {least:.2g}"
+            )
         check_range("world", "center_x_mm", self.center_x_mm, -MAX_CENTER_MM, MAX_CENTER_MM)
         check_range("world", "center_y_mm", self.center_y_mm, -MAX_CENTER_MM, MAX_CENTER_MM)
         check_range("world", "variants", self.variants, 1, MAX_VARIANTS)
@@ -56,6 +65,12 @@ class WorldConfig:
     @property
     def active(self) -> bool:
         return self.distractor != "none"
+
+    @property
+    def side_mm(self) -> float:
+        """The side of the distractor's square on the reachable workspace, mm."""
+        low, high = REACHABLE_MM
+        return math.sqrt(self.dose) * (high - low)
 
     def region_mm(self, workspace_mm: tuple[float, float]) -> tuple[float, float, float, float]:
         """The square (x0, y0, x1, y1) in mm, for a workspace spanning ``workspace_mm`` on x and y."""
