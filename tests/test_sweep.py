@@ -521,15 +521,15 @@ def test_a_finished_or_started_run_of_another_config_in_a_run_s_folder_is_not_ta
     ]
 
 
-@pytest.mark.parametrize("name", ["../../../escaped.txt", "/tmp/escaped-absolute.txt", "sub/file", "..", ""])
+@pytest.mark.parametrize("name", ["../../../escaped.txt", "{tmp}/escaped-absolute.txt", "sub/file", "..", ""])
 def test_file_names_from_a_ray_worker_outside_the_run_folder_are_refused(tmp_path, name):
     from agent.runs.ray_runs import write_files
 
+    name = name.format(tmp=tmp_path)  # {tmp}: an absolute name inside this test's folder
     run_dir = tmp_path / "a" / "b" / "c" / "run"
     with pytest.raises(ValueError, match=f"file name {re.escape(repr(name))} .* not a plain name"):
         write_files(run_dir, {"metrics.npz": b"kept out too", name: b"escaped"})
     assert sorted(p.relative_to(tmp_path) for p in tmp_path.rglob("*") if p.is_file()) == []
-    assert not Path("/tmp/escaped-absolute.txt").exists()
 
 
 def test_a_ray_task_that_fails_with_another_error_fails_alone(pool_sweep, tmp_path):
