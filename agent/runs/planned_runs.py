@@ -35,8 +35,8 @@ def execute(run: PlannedRun, inputs: RunInputs = LOCAL_INPUTS) -> str:
     """Bring one run to completion; returns what was done (``skipped``, ``resumed``, ``ran``,
     or ``failed: <why>`` for a run that stopped with a user-level error, e.g. diverging models,
     or whose folder holds a run of another config, so that one bad configuration does not hold
-    up or hide the rest of the sweep). ``inputs``:
-    where its simulator, image set and CAEs come from."""
+    up or hide the rest of the sweep). ``inputs``: where its simulator, image set and CAEs come
+    from."""
     status = run_status(run.run_dir)
     if status != "new":
         other = _other_config(run)
