@@ -5,6 +5,7 @@ are not shared, the archive's records and their round trip, and bad [analysis] t
 from __future__ import annotations
 
 import json
+import math
 import re
 import subprocess
 import sys
@@ -21,6 +22,8 @@ from agent.results.run_metrics import RUN_METRICS
 from agent.results.stats import benjamini_hochberg, seeds_for_power
 from agent.runs.analysis_plan import METRICS
 from agent.runs.archive import EVALUATION, archive_runs, compact_record
+from agent.runs.config import RunConfig, to_toml
+from agent.runs.planned_runs import PlannedRun
 from agent.runs.sweep import load_sweep, plan, prepare_sweep_dir
 
 ANALYSIS = """
@@ -70,8 +73,9 @@ def truth(point: dict, seed: int) -> dict[str, float]:
     }
 
 
-def write_run(run_dir: Path, point: dict, seed: int) -> None:
+def write_run(run: PlannedRun) -> None:
     """A finished run's files, as a run writes them, with the numbers of :func:`truth`."""
+    run_dir, point, seed = run.run_dir, run.point, run.seed
     known = truth(point, seed)
     off = round(known["off_learnable_goal_share"] * ITERATIONS)
     goal_position = np.array([[100, 100], [600, 200], [200, 600], [700, 700]], float) + seed
@@ -116,8 +120,9 @@ def write_run(run_dir: Path, point: dict, seed: int) -> None:
     run_dir.mkdir(parents=True)
     np.savez(run_dir / "metrics.npz", **metrics)
     np.savez(run_dir / "setup.npz", **setup)
-    (run_dir / "config.toml").write_text(f"seed = {seed}\n")
+    (run_dir / "config.toml").write_text(to_toml(run.config))
     summary = {
+        "iterations": ITERATIONS,
         "samples": 3 * ITERATIONS,
         "fits": int(fits.sum()),
         "seconds_by_part_all_sessions": {"render": 1.0, "fit": 2.0 + seed},
@@ -134,7 +139,7 @@ def synthetic_sweep(root: Path, grid: str = GRID, analysis: str = ANALYSIS, seed
     prepare_sweep_dir(spec, out)
     for run in plan(spec, out):
         if (run.config_name, run.seed) not in skip:
-            write_run(run.run_dir, run.point, run.seed)
+            write_run(run)
     return out
 
 
@@ -293,7 +298,12 @@ def test_an_archive_gives_the_same_report_and_its_records_are_small(report, tmp_
     }
     assert archive_runs(plan(spec, out), archive, progress=False)["already"] == 24
     record = archive / "mem_size-0_mode-lp_lp_rule-paper" / "seed-1"
-    assert sorted(p.name for p in record.iterdir()) == ["config.toml", "evaluation.npz", "summary.json"]
+    assert sorted(p.name for p in record.iterdir()) == [
+        "config.toml",
+        "evaluation.npz",
+        "slot.json",
+        "summary.json",
+    ]
     with np.load(record / EVALUATION) as arrays:
         assert not any(key.startswith("sample_") for key in arrays.files)
         assert {"eval_fits", "eval_samples", "goal_class", "test_learnable", "it_command"} <= set(
@@ -344,7 +354,7 @@ def test_a_long_run_s_record_stays_small(tmp_path):
     (run_dir / "summary.json").write_text("{}")
     from agent.runs.archive import archive_run
 
-    archive_run(run_dir, tmp_path / "record")
+    archive_run(PlannedRun({}, 0, RunConfig(), run_dir), tmp_path / "record")
     size = (tmp_path / "record" / EVALUATION).stat().st_size
     assert size < 300_000, size
     assert "eval_som_code" not in compact_record(run_dir) and "goal_gray" not in compact_record(run_dir)
@@ -384,6 +394,21 @@ def test_the_report_computes_every_metric_an_analysis_can_name():
             "analysis.reference: interest.mode = 'lq'",
         ),
         (("travel_mm = 5.0", "travel_mm = -1"), r"analysis\.margins\.travel_mm = -1"),
+        (("travel_mm = 5.0", "travel_mm = inf"), r"analysis\.margins\.travel_mm = inf: .*finite"),
+        (("travel_mm = 5.0", "travel_mm = nan"), r"analysis\.margins\.travel_mm = nan"),
+        (("travel_mm = 5.0", "travel_mm = 0"), r"analysis\.margins\.travel_mm = 0"),
+        (
+            ("travel_mm = 5.0", "travel_mm = 1e9"),
+            r"analysis\.margins\.travel_mm = 1e\+09: .*mm, so a margin above 1000",
+        ),
+        (
+            ("off_learnable_goal_share = 0.05", "off_learnable_goal_share = 1.5"),
+            r"analysis\.margins\.off_learnable_goal_share = 1\.5: .*a share or an R², so a margin above 1 ",
+        ),
+        (
+            ("learnable_inverse_r2 = 0.05", "learnable_inverse_r2 = 2"),
+            r"learnable_inverse_r2 = 2: .*an R², so a margin above 1 ",
+        ),
         (("learnable_forward_r2 = 0.05\n", ""), "analysis.margins lacks learnable_forward_r2"),
         (
             ("[analysis.margins]", '[analysis.families]\n"world.dose" = "options"\n[analysis.margins]'),
@@ -585,7 +610,8 @@ def test_exploratory_metrics_are_tested_in_a_family_of_their_own_where_they_appl
     "given, message",
     [
         ("speed", "not a metric; choose from .*changed_goal_share"),
-        ("travel_mm=wide", "the margin must be a number > 0"),
+        ("travel_mm=wide", "the margin = nan: give a finite margin > 0"),
+        ("changed_goal_share=3", "the margin = 3: changed_goal_share is a share or an R²"),
     ],
 )
 def test_a_bad_exploratory_metric_is_refused_naming_it(report, tmp_path, given, message):
@@ -632,3 +658,184 @@ def test_an_arm_s_metric_undefined_for_some_seeds_says_how_many_it_averages(tmp_
     assert not any(
         "of 3 seeds)" in line for line in lines if line.startswith("| interest.mode = random-goal")
     )
+
+
+SHIPPED_ARCHIVES = Path(__file__).resolve().parents[1] / "docs" / "results" / "runs"
+
+
+def test_a_changed_key_that_no_run_reads_does_not_block_extending_an_archive(tmp_path):
+    out = synthetic_sweep(tmp_path, seeds=(0,))
+    spec = load_sweep(tmp_path / "sweep.toml")
+    record = json.loads((out / "sweep.json").read_text())
+    # the Grbl driver's default and an online CAE's rate, neither read by these runs
+    record["base_config"]["simulator"]["machine_space"] = "negative"
+    record["base_config"]["cae"]["online_lr"] = 0.5
+    (out / "sweep.json").write_text(json.dumps(record))
+    before = (out / "sweep.json").read_bytes()
+    prepare_sweep_dir(spec, out)
+    assert (out / "sweep.json").read_bytes() == before  # the sweep's own record is kept as it began
+    record["base_config"]["models"]["lr"] = 0.5  # this one changes what the runs compute
+    (out / "sweep.json").write_text(json.dumps(record))
+    with pytest.raises(ValueError, match=r"models\.lr \(was 0\.5, now 0\.0014\)"):
+        prepare_sweep_dir(spec, out)
+
+
+@pytest.mark.parametrize("name", ["curiosity-default-bed", "curiosity-worlds"])
+def test_the_readme_s_commands_extending_the_shipped_archives_accept_them(name, tmp_path):
+    archive = SHIPPED_ARCHIVES / name
+    before = (archive / "sweep.json").read_bytes()
+    result = lettuce_agent("sweep", name, "-o", str(tmp_path / "out"), "--archive", str(archive), "--dry-run")
+    assert result.returncode == 0, result.stderr
+    assert (archive / "sweep.json").read_bytes() == before
+    records = len(list(archive.glob("*/seed-*/summary.json")))
+    assert f"0 to run, {records} in the archive" in result.stdout
+    assert not (tmp_path / "out").exists()
+
+
+ARMS_ONLY = '[grid]\n"memory.mem_size" = [2]\n"interest.mode" = ["lp", "random-goal"]\n'
+
+
+@pytest.fixture
+def archived(tmp_path):
+    """A sweep folder of 4 synthetic runs (2 arms x seeds 0, 1) and its archive."""
+    out = synthetic_sweep(tmp_path, grid=ARMS_ONLY, analysis="", seeds=(0, 1))
+    spec = load_sweep(tmp_path / "sweep.toml")
+    archive = tmp_path / "archive"
+    prepare_sweep_dir(spec, archive)
+    assert archive_runs(plan(spec, out), archive, progress=False)["archived"] == 4
+    return spec, out, archive
+
+
+def _replace_record(source: Path, target: Path) -> None:
+    for path in source.iterdir():
+        (target / path.name).write_bytes(path.read_bytes())
+
+
+@pytest.mark.parametrize("legacy", [False, True], ids=["with-slot", "records-without-slot"])
+@pytest.mark.parametrize(
+    "source, target, message",
+    [
+        (
+            "mem_size-2_mode-lp/seed-0",
+            "mem_size-2_mode-random-goal/seed-0",
+            r"interest\.mode = 'lp' \(its folder's: 'random-goal'\)",
+        ),
+        ("mem_size-2_mode-lp/seed-0", "mem_size-2_mode-lp/seed-1", r"seed = 0 \(its folder's: 1\)"),
+    ],
+)
+def test_a_record_in_another_run_s_slot_is_refused_naming_it(
+    archived, tmp_path, legacy, source, target, message
+):
+    spec, out, archive = archived
+    if legacy:  # as the records archived before slots were written: checked through their config
+        for slot in archive.glob("*/seed-*/slot.json"):
+            slot.unlink()
+    else:
+        message = r"slot\.json is the record of 'mem_size-2_mode-lp' seed 0 of sweep '[0-9a-f]+', not of"
+    _replace_record(archive / source, archive / target)
+    with pytest.raises(ValueError, match=message) as error:
+        write_report(archive, tmp_path / "report", with_figures=False)
+    assert str(archive / target) in str(error.value)
+    with pytest.raises(ValueError, match=message):  # nor does a sweep take it for archived
+        archive_runs(plan(spec, out), archive, progress=False)
+    _replace_record(out / source, out / target)  # a run folder moved in a sweep folder
+    with pytest.raises(ValueError, match=r"config\.toml is the config of another run") as error:
+        write_report(out, tmp_path / "report", with_figures=False)
+    assert str(out / target) in str(error.value)
+
+
+def _rewrite_evaluation(record: Path, change) -> None:
+    with np.load(record / EVALUATION) as data:
+        arrays = {key: data[key] for key in data.files}
+    change(arrays)
+    np.savez(record / EVALUATION, **arrays)
+
+
+@pytest.mark.parametrize(
+    "damage, message",
+    [
+        (
+            lambda a: a.update(it_goal=a["it_goal"][:10]),
+            r"it_goal has 10 entries for the 100 iterations .*truncated",
+        ),
+        (lambda a: a.pop("eval_forward_mse"), r"has no array 'eval_forward_mse'"),
+        (lambda a: a["eval_inverse_mse"].__setitem__(3, np.nan), r"eval_inverse_mse holds NaN"),
+        (
+            lambda a: a["eval_goal_prediction"].__setitem__((2, 1, 0), np.inf),
+            r"eval_goal_prediction holds NaN",
+        ),
+    ],
+    ids=["truncated-it_goal", "missing-array", "nan", "inf"],
+)
+def test_a_damaged_record_is_refused_naming_its_file_and_archived_again(archived, tmp_path, damage, message):
+    spec, out, archive = archived
+    record = archive / "mem_size-2_mode-random-goal" / "seed-1"
+    _rewrite_evaluation(record, damage)
+    with pytest.raises(ValueError, match=message) as error:
+        write_report(archive, tmp_path / "report", with_figures=False)
+    assert str(record / EVALUATION) in str(error.value)
+    # a damaged record is not archived: the sweep archives (or runs) it again
+    assert archive_runs(plan(spec, out), archive, progress=False) == {
+        "archived": 1,
+        "already": 3,
+        "unfinished": 0,
+    }
+    write_report(archive, tmp_path / "report", with_figures=False)
+
+
+def test_truncated_record_files_are_errors_naming_them_and_are_archived_again(archived, tmp_path):
+    spec, out, archive = archived
+    summary = archive / "mem_size-2_mode-lp" / "seed-0" / "summary.json"
+    summary.write_bytes(summary.read_bytes()[:20])
+    with pytest.raises(ValueError, match=f"{summary} cannot be read"):
+        write_report(archive, tmp_path / "report", with_figures=False)
+    evaluation = archive / "mem_size-2_mode-lp" / "seed-1" / EVALUATION
+    evaluation.write_bytes(evaluation.read_bytes()[:500])
+    assert archive_runs(plan(spec, out), archive, progress=False) == {
+        "archived": 2,
+        "already": 2,
+        "unfinished": 0,
+    }
+    write_report(archive, tmp_path / "report", with_figures=False)
+    (out / "mem_size-2_mode-lp" / "seed-0" / "summary.json").write_text('{"samples": 3')  # and a run folder's
+    with pytest.raises(
+        ValueError, match=f"{out / 'mem_size-2_mode-lp' / 'seed-0' / 'summary.json'} cannot be read"
+    ):
+        write_report(out, tmp_path / "report", with_figures=False)
+
+
+@pytest.mark.parametrize(
+    "tamper, message",
+    [
+        (
+            lambda a: a["margins"].update(learnable_goal_error_mm=1e9),
+            r"analysis\.margins\.learnable_goal_error_mm = 1e\+?0?9",
+        ),
+        (
+            lambda a: a["primary"].append("speed"),
+            "analysis.primary: unknown metric 'speed'; the metrics are off_learnable",
+        ),
+        (
+            lambda a: a["margins"].update(speed=0.1),
+            r"analysis\.margins\.speed: not a primary or secondary metric",
+        ),
+        (lambda a: a.update(alpha=float("nan")), r"analysis\.alpha = nan"),
+    ],
+    ids=["huge-margin", "unknown-metric", "unknown-margin", "nan-alpha"],
+)
+def test_a_tampered_analysis_in_sweep_json_is_refused_naming_the_file(tmp_path, tamper, message):
+    out = synthetic_sweep(tmp_path, seeds=(0,))
+    record = json.loads((out / "sweep.json").read_text())
+    tamper(record["sweep"]["analysis"])
+    (out / "sweep.json").write_text(json.dumps(record))
+    with pytest.raises(ValueError, match=message) as error:
+        write_report(out, tmp_path / "report", with_figures=False)
+    assert str(out / "sweep.json") in str(error.value)
+
+
+def test_the_margin_ceilings_follow_the_metrics_units():
+    from agent.runs.analysis_plan import margin_ceiling
+
+    ceilings = {"share": 1.0, "R²": 1.0, "mm": 1000.0}
+    for name, metric in RUN_METRICS.items():
+        assert margin_ceiling(name) == ceilings.get(metric.unit, math.inf), name

@@ -72,6 +72,14 @@ def sweep_command(
         ),
     ] = None,
     quiet: Annotated[bool, typer.Option("--quiet", "-q", help="No progress bar.")] = False,
+    dry_run: Annotated[
+        bool,
+        typer.Option(
+            "--dry-run",
+            help="Check the folders and list the runs the sweep would run (those not in the archive); "
+            "run nothing, write nothing.",
+        ),
+    ] = False,
 ) -> None:
     """Run a grid of configurations x seeds; finished runs are skipped, interrupted ones resumed.
 
@@ -79,9 +87,17 @@ def sweep_command(
     5000 iterations at the paper's density (replay of the default bed's 5 mm scan). Stop it
     at any time (Ctrl-C) and run the same command again to continue.
     """
-    from agent.runs.sweep import run_sweep
+    from agent.runs.sweep import run_sweep, sweep_runs
 
     spec = sweep_spec(sweep, seeds, iterations)
+    if dry_run:
+        planned, archived = sweep_runs(spec, out, archive)
+        pending = [run for run in planned if run not in archived]
+        for waiting in pending:
+            typer.echo(f"  {waiting.run_dir}")
+        in_archive = f", {len(archived)} in the archive" if archive else ""
+        typer.echo(f"{out}: {len(pending)} to run{in_archive}")
+        return
     outcomes = run_sweep(
         spec,
         out,
@@ -125,7 +141,7 @@ def archive_command(
 
 def _exploratory_metric(given: str) -> tuple[str, float | None]:
     """``METRIC`` or ``METRIC=MARGIN`` of ``--exploratory``, checked."""
-    from agent.runs.analysis_plan import METRICS
+    from agent.runs.analysis_plan import METRICS, check_margin
 
     name, _, margin = given.partition("=")
     if name not in METRICS:
@@ -136,9 +152,10 @@ def _exploratory_metric(given: str) -> tuple[str, float | None]:
         value = float(margin)
     except ValueError:
         value = math.nan
-    if not 0 < value < math.inf:
-        raise ValueError(f"--exploratory {given}: the margin must be a number > 0, e.g. {name}=0.05")
-    return name, value
+    try:
+        return name, check_margin(name, value, "the margin")
+    except ValueError as error:
+        raise ValueError(f"--exploratory {given}: {error}") from None
 
 
 def report_command(
