@@ -53,7 +53,7 @@ def test_the_report_prints_forgetting_and_goal_density_per_configuration(tmp_pat
     markdown = (tmp_path / "report" / "summary.md").read_text()
     assert "| configuration | forgetting (mm) | commands around the goals, last fifth |" in markdown
     run = plan(load_sweep_record(out), out)[0]
-    record = load_record(run.run_dir)
+    record = load_record(run)
     # the synthetic runs choose goal 2 for their first 20-24 iterations, then goal 0 to the end
     # (100): goal 2 is at most 80 iterations unpractised, too young to count; every command
     # sits at 0 or 75 mm on x, y = 0, over 100 mm from both learnable goals
