@@ -57,7 +57,13 @@ def snapshots(iterations: int) -> list[int]:
 
 
 def explored_positions(metrics: dict, setup: dict, path: Path) -> None:
-    """Sample positions after each snapshot iteration, with the goals and the convex hull."""
+    """Sample positions after each snapshot iteration, with the goals (numbered as in the
+    goal-prediction figure) and the convex hull."""
+    save_figure(explored_figure(metrics, setup), path)
+
+
+def explored_figure(metrics: dict, setup: dict) -> plt.Figure:
+    """:func:`explored_positions`' figure."""
     points, when = metrics["sample_position_mm"], metrics["sample_iteration"]
     marks = snapshots(len(metrics["it_goal"]))
     figure, axes = new_figure(1, len(marks), (3.0 * len(marks), 3.2), squeeze=False)
@@ -73,6 +79,10 @@ def explored_positions(metrics: dict, setup: dict, path: Path) -> None:
                 pass
         goals = setup["goal_position_mm"]
         axis.scatter(goals[:, 0], goals[:, 1], marker="*", s=60, c="tab:red", label="goals")
+        for number, (x, y) in enumerate(goals):
+            axis.annotate(
+                str(number), (x, y), xytext=(3, 3), textcoords="offset points", fontsize=6, color="tab:red"
+            )
         motor = MotorSpace.of_setup(setup)
         axis.set(
             xlim=(motor.low_mm, motor.high_mm),
@@ -83,7 +93,7 @@ def explored_positions(metrics: dict, setup: dict, path: Path) -> None:
         )
     axes[0, 0].set_ylabel("y (mm)")
     axes[0, 0].legend(loc="upper right", fontsize=6)
-    save_figure(figure, path)
+    return figure
 
 
 def goal_predictions(metrics: dict, setup: dict, path: Path) -> None:
@@ -119,23 +129,37 @@ def goal_predictions(metrics: dict, setup: dict, path: Path) -> None:
 
 
 def learning_progress(metrics: dict, path: Path) -> None:
-    """The selected goal over time, then each goal's LP over time."""
+    """The selected goal over time, chosen by LP or drawn at random, then each goal's LP."""
+    save_figure(learning_progress_figure(metrics), path)
+
+
+def learning_progress_figure(metrics: dict) -> plt.Figure:
+    """:func:`learning_progress`' figure."""
     lp, goal = metrics["it_lp"], metrics["it_goal"]
+    drawn = metrics.get("it_goal_random", np.zeros(len(goal), bool)).astype(bool)
     count = lp.shape[1]
     figure, axes = new_figure(count + 1, 1, (8.0, 1.0 * (count + 1)), sharex=True)
-    axes[0].plot(goal, ".", ms=1.5, color="k")
+    steps = np.arange(len(goal))
+    axes[0].plot(steps[~drawn], goal[~drawn], ".", ms=1.5, color="k", label="chosen by LP")
+    axes[0].plot(steps[drawn], goal[drawn], "x", ms=2.0, color="tab:orange", label="drawn at random")
     axes[0].set_ylabel("goal", fontsize=7)
+    axes[0].legend(fontsize=6, loc="upper right", ncols=2)
     for index in range(count):
         axes[index + 1].plot(lp[:, index], lw=0.7)
         axes[index + 1].set_ylabel(f"LP {index}", fontsize=7)
     axes[-1].set_xlabel("iteration")
-    save_figure(figure, path)
+    return figure
 
 
 def mse_curves(metrics: dict, setup: dict, path: Path) -> None:
     """Forward (latent) and inverse (normalised motor) test-set MSE over iterations, each
     with the MSE of predicting the test-set mean; then R² of both (0 = that mean predictor).
     With an online CAE the test codes, and so the forward baseline, change during the run."""
+    save_figure(mse_figure(metrics, setup), path)
+
+
+def mse_figure(metrics: dict, setup: dict) -> plt.Figure:
+    """:func:`mse_curves`' figure, laid out so that no panel's labels overlap another panel."""
     iterations = metrics["eval_iteration"]
     baselines = {
         "forward": metrics.get(
@@ -147,7 +171,7 @@ def mse_curves(metrics: dict, setup: dict, path: Path) -> None:
             mean_predictor_mse(MotorSpace.of_setup(setup).to_motor(setup["test_position_mm"])),
         ),
     }
-    figure, axes = new_figure(1, 3, (13.5, 3.2))
+    figure, axes = new_figure(1, 3, (13.5, 3.2), layout="constrained")
     for axis, model, title in (
         (axes[0], "forward", "forward model (latent)"),
         (axes[1], "inverse", "inverse model (motor, 0-1 over the travel)"),
@@ -163,7 +187,7 @@ def mse_curves(metrics: dict, setup: dict, path: Path) -> None:
     axes[2].set(title="R² on the test set", xlabel="iteration", ylabel="R² = 1 - MSE / baseline")
     axes[2].set_ylim(max(low, -1.0), 1.0)
     axes[2].legend(fontsize=7)
-    save_figure(figure, path)
+    return figure
 
 
 def online_cae_losses(metrics: dict, path: Path) -> None:
