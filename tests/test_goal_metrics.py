@@ -66,3 +66,41 @@ def test_labels_hold_where_every_labelled_goal_is_missed_by_5x_the_learnable_med
     assert rows[1]["k"] == 0 and not rows[1]["holds"], "k = 0: nothing to label"
     assert rows[2]["min_ratio"] == pytest.approx(3.5) and not rows[2]["holds"]
     assert outcome_mode(["lp", "babbling", "oracle"]) == "oracle" and outcome_mode(["lp"]) is None
+
+
+def _growth_record(error_mm: np.ndarray) -> dict[str, np.ndarray]:
+    """A bed changed at iteration 50 (evaluations every 10), goal 0 changed with ``error_mm``."""
+    prediction = np.zeros((len(error_mm), 2, 2))
+    prediction[:, 0, 0] = error_mm / 750.0  # goal 0 at (0, 0), missed along x
+    prediction[:, 1] = 0.5  # goal 1 (unchanged) exact
+    return {
+        "eval_iteration": np.arange(len(error_mm)) * 10,
+        "eval_goal_prediction": prediction,
+        "goal_position_mm": np.array([[0.0, 0.0], [375.0, 375.0]]),
+        "workspace_mm": np.array([0.0, 750.0]),
+        "growth_iteration": np.array([50]),
+        "growth_goal_changed": np.array([[True, False]]),
+    }
+
+
+def test_recovery_beyond_noise_counts_only_a_rise_out_of_the_band_and_the_way_back_into_it():
+    from agent.results.recovery import recovery_beyond_noise
+    from agent.results.run_metrics import recovery_beyond_noise_iterations, recovery_iterations
+
+    # before the change 42, 38, 42, 38 (the last four): mean 40, sd 2.31, band 44.6
+    before = [50.0, 42.0, 38.0, 42.0, 38.0]
+    risen = _growth_record(np.array([*before, 90.0, 60.0, 44.0, 40.0, 41.0, 39.0]))
+    assert recovery_beyond_noise_iterations(risen) == 20.0, "out at 50, back inside at 70"
+    # a change the error rides out within its noise: nothing to recover from, where the 10 %
+    # rule (of the one evaluation before, 38: up to 41.8) counts 20 iterations for 44 and 43
+    ridden = _growth_record(np.array([*before, 44.0, 43.0, 40.0, 41.0, 40.0, 39.0]))
+    assert recovery_iterations(ridden) == 20.0
+    assert recovery_beyond_noise_iterations(ridden) is None
+    assert recovery_beyond_noise(ridden["eval_iteration"], np.array([*before, 44.0] + [40.0] * 5), 50) == (
+        False,
+        None,
+    )
+    never = _growth_record(np.array([*before, 90.0, 80.0, 70.0, 60.0, 50.0, 48.0]))
+    assert recovery_beyond_noise_iterations(never) is None
+    with pytest.raises(ValueError, match="1 evaluation"):
+        recovery_beyond_noise(np.array([0, 10, 20]), np.array([40.0, 90.0, 40.0]), 10)

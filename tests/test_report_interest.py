@@ -49,3 +49,21 @@ def test_runs_without_diagnostics_print_no_interest_table(tmp_path):
     written = write_report(out, tmp_path / "report", with_figures=False)
     assert written["curiosity"]["arms"][0]["interest"] is None
     assert "goal class" not in (tmp_path / "report" / "summary.md").read_text()
+
+
+def test_the_report_counts_the_changes_that_raised_the_changed_goals_error_beyond_its_noise(tmp_path):
+    import numpy as np
+    from test_report import _add_growth
+
+    out = synthetic_sweep(tmp_path, seeds=(0, 1, 2))
+    runs = sorted(out.glob("mem_size-2_mode-lp_lp_rule-paper/seed-*"))
+    for run_dir in runs:
+        _add_growth(run_dir, np.array([True, False, False, False]))
+    metrics = dict(np.load(runs[0] / "metrics.npz"))
+    metrics["eval_goal_prediction"][6:8, 0, 0] += 0.2  # goal 0 missed by 150 mm more at iterations 60-70
+    np.savez(runs[0] / "metrics.npz", **metrics)
+    written = write_report(out, tmp_path / "report", with_figures=False)
+    rows = [row for row in written["curiosity"]["arms"] if row["changes_beyond_noise"] is not None]
+    assert [row["changes_beyond_noise"] for row in rows] == [(1, 3)]
+    markdown = (tmp_path / "report" / "summary.md").read_text()
+    assert f"counts only these): {rows[0]['arm']}: 1 of 3." in markdown

@@ -23,7 +23,8 @@ import numpy as np
 
 from agent.results.comparisons import add_family_q, compare
 from agent.results.label_check import RATIO, label_rows, outcome_mode
-from agent.results.run_metrics import RUN_METRICS, random_changed_goal_share, random_goal_share
+from agent.results.recovery import NOISE_EVALUATIONS, NOISE_SDS, recovery_times_beyond_noise
+from agent.results.run_metrics import RUN_METRICS, bed_changed, random_changed_goal_share, random_goal_share
 from agent.results.stats import planning_alpha, seeds_for_power
 from agent.results.table_cells import cell, difference_cell, mean_sd_ci, number, tost_cell
 from agent.runs.analysis_plan import METRICS, AnalysisPlan, family_of
@@ -76,6 +77,13 @@ def _mean_diagnostics(summaries: list[dict]) -> dict | None:
     }
 
 
+def _changes_beyond_noise(records: list[dict[str, np.ndarray]]) -> tuple[int, int] | None:
+    """(changes of the bed that raised the changed goals' error beyond its noise, changes), over
+    the seeds (agent.results.recovery.recovery_beyond_noise); None without growth."""
+    changes = [rose for r in records if bed_changed(r) for rose, _ in recovery_times_beyond_noise(r, r)]
+    return (sum(changes), len(changes)) if changes else None
+
+
 def curiosity_rows(
     results: list[Configuration],
     analysis: AnalysisPlan,
@@ -111,6 +119,7 @@ def curiosity_rows(
                 row[name] = mean_sd_ci(np.array(defined)) if defined else None
             row["random_goal_share"] = float(np.mean([random_goal_share(r) for r in result.records]))
             row["interest"] = _mean_diagnostics(result.summaries)
+            row["changes_beyond_noise"] = _changes_beyond_noise(result.records)
             row["random_changed_goal_share"] = _mean_defined(
                 [random_changed_goal_share(r) for r in result.records]
             )
@@ -174,6 +183,20 @@ def _plan_and_verdict(test: dict, tests: list[dict], alpha: float) -> None:
 def _changed_chance(arms: list[dict]) -> str:
     chance = _mean_defined([row["random_changed_goal_share"] for row in arms])
     return "" if chance is None else f" and {chance:.3g} on the goals the bed's changes altered"
+
+
+def _changes_line(arms: list[dict]) -> list[str]:
+    """Per arm, how many of the bed's changes raised the changed goals' error beyond its noise."""
+    risen = [(row["arm"], row["changes_beyond_noise"]) for row in arms if row.get("changes_beyond_noise")]
+    if not risen:
+        return []
+    counts = "; ".join(f"{arm}: {k} of {n}" for arm, (k, n) in risen)
+    return [
+        "",
+        f"Changes of the bed that raised the changed goals' error beyond its noise (the mean + {NOISE_SDS:g} "
+        f"sd of the {NOISE_EVALUATIONS} evaluations before; recovery_beyond_noise_iterations counts only "
+        f"these): {counts}.",
+    ]
 
 
 def _diagnostics_table(arms: list[dict]) -> list[str]:
@@ -271,6 +294,7 @@ def curiosity_markdown(section: dict) -> str:
             + " |"
             for row in arms
         ]
+        lines += _changes_line(arms)
         lines += _diagnostics_table(arms)
         lines += _labels_table(section.get("labels", {}).get(condition))
         tests = [test for test in section["tests"] if test["condition"] == condition]

@@ -1,6 +1,12 @@
 """Recovery after the bed changed (``[growth]``): how many iterations the goal error on the
 changed goals takes to come back to within a margin of what it was before the change.
 
+Two measures: :func:`recovery_time`, within 10 % of the one evaluation before the change
+(the worlds sweep's pre-registered ``recovery_iterations``); and :func:`recovery_beyond_noise`,
+which first asks whether the error rose at all beyond its own noise, the spread of the last
+:data:`NOISE_EVALUATIONS` evaluations before the change, and counts the iterations back into
+that band only where it did (``recovery_beyond_noise_iterations``).
+
 Pure functions of a run's arrays (metrics.npz and setup.npz, see agent.learner.growth).
 """
 
@@ -48,19 +54,71 @@ def recovery_time(
     return int(iterations[recovered[0]] - change_iteration) if recovered.size else None
 
 
+NOISE_EVALUATIONS = 4
+NOISE_SDS = 2.0
+
+
+def recovery_beyond_noise(
+    eval_iteration: np.ndarray, error: np.ndarray, change_iteration: int, until: int | None = None
+) -> tuple[bool, int | None]:
+    """(rose, iterations): whether the ``error`` of an evaluation at or after the change (before
+    ``until``) rose above the band of the last :data:`NOISE_EVALUATIONS` evaluations before it
+    (their mean + :data:`NOISE_SDS` sd), and if so the iterations from the change to the first
+    evaluation after that rise back inside the band (None: never)."""
+    iterations, errors = np.asarray(eval_iteration), np.asarray(error, np.float64)
+    before = errors[iterations < change_iteration][-NOISE_EVALUATIONS:]
+    if len(before) < 2:
+        raise ValueError(
+            f"{len(before)} evaluation(s) before the change at iteration {change_iteration}; its noise "
+            "needs 2 or more: evaluate more often (loop.metrics_every) or change the bed later"
+        )
+    band = before.mean() + NOISE_SDS * before.std(ddof=1)
+    after = np.flatnonzero((iterations >= change_iteration) & (iterations < (until or np.inf)))
+    risen = after[errors[after] > band]
+    if not risen.size:
+        return False, None
+    back = after[(after > risen[0]) & (errors[after] <= band)]
+    return True, int(iterations[back[0]] - change_iteration) if back.size else None
+
+
+def _changed_goal_errors(
+    metrics: Mapping[str, np.ndarray], setup: Mapping[str, np.ndarray]
+) -> list[tuple[int, np.ndarray, int | None]]:
+    """Per change of the bed: its iteration, the error on the goals it changed, and the next change's."""
+    motor = MotorSpace.of_setup(dict(setup))
+    goal_motor = motor.to_motor(np.asarray(setup["goal_position_mm"], np.float64))
+    changes = [int(iteration) for iteration in metrics["growth_iteration"]]
+    return [
+        (
+            change,
+            goal_error_mm_of(
+                metrics["eval_goal_prediction"],
+                goal_motor,
+                motor.span_mm,
+                metrics["growth_goal_changed"][index],
+            ),
+            changes[index + 1] if index + 1 < len(changes) else None,
+        )
+        for index, change in enumerate(changes)
+    ]
+
+
+def recovery_times_beyond_noise(
+    metrics: Mapping[str, np.ndarray], setup: Mapping[str, np.ndarray]
+) -> list[tuple[bool, int | None]]:
+    """:func:`recovery_beyond_noise` of each change of a run, on the goals it changed."""
+    return [
+        recovery_beyond_noise(metrics["eval_iteration"], error, change, until)
+        for change, error, until in _changed_goal_errors(metrics, setup)
+    ]
+
+
 def recovery_times(
     metrics: Mapping[str, np.ndarray], setup: Mapping[str, np.ndarray], within_percent: float = 10.0
 ) -> list[int | None]:
     """:func:`recovery_time` of each change of a run (``growth_iteration``), on the goals it
     changed (``growth_goal_changed``), each up to the next change."""
-    motor = MotorSpace.of_setup(dict(setup))
-    goal_motor = motor.to_motor(np.asarray(setup["goal_position_mm"], np.float64))
-    changes = [int(iteration) for iteration in metrics["growth_iteration"]]
-    times = []
-    for index, change in enumerate(changes):
-        error = goal_error_mm_of(
-            metrics["eval_goal_prediction"], goal_motor, motor.span_mm, metrics["growth_goal_changed"][index]
-        )
-        until = changes[index + 1] if index + 1 < len(changes) else None
-        times.append(recovery_time(metrics["eval_iteration"], error, change, within_percent, until))
-    return times
+    return [
+        recovery_time(metrics["eval_iteration"], error, change, within_percent, until)
+        for change, error, until in _changed_goal_errors(metrics, setup)
+    ]

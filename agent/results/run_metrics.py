@@ -17,7 +17,7 @@ from agent.learner.goals import GOAL_GROWN, GOAL_LEARNABLE
 from agent.learner.metrics import mean_predictor_mse, r_squared
 from agent.learner.motor import MotorSpace
 from agent.learner.retention import forgetting, goal_density
-from agent.results.recovery import recovery_times
+from agent.results.recovery import recovery_times, recovery_times_beyond_noise
 
 Record = dict[str, np.ndarray]
 LAST_SHARE = 0.2
@@ -203,6 +203,16 @@ def goal_density_late(record: Record) -> float | None:
     return density["by_window"][-1]
 
 
+def recovery_beyond_noise_iterations(record: Record) -> float | None:
+    """Mean iterations the changed goals' error took to come back into its noise band, over the
+    changes after which it rose beyond it (agent.results.recovery.recovery_beyond_noise); None
+    for runs without growth, where no change raised it, or where one was never recovered from."""
+    if not bed_changed(record):
+        return None
+    risen = [iterations for rose, iterations in recovery_times_beyond_noise(record, record) if rose]
+    return None if not risen or None in risen else float(np.mean(risen))
+
+
 @dataclass(frozen=True)
 class RunMetric:
     """How to compute one metric of a run, and which way is better."""
@@ -223,6 +233,7 @@ RUN_METRICS = {
     "travel_mm": RunMetric(travel_mm, False, "mm"),
     "same_goal_share": RunMetric(same_goal_share, False, "share"),
     "recovery_iterations": RunMetric(recovery_iterations, False, "iterations"),
+    "recovery_beyond_noise_iterations": RunMetric(recovery_beyond_noise_iterations, False, "iterations"),
     "changed_goal_share": RunMetric(changed_goal_share, True, "share"),
     "forgetting_mm": RunMetric(forgetting_mm, False, "mm"),
     "goal_density_late": RunMetric(goal_density_late, True, "ratio"),

@@ -37,6 +37,9 @@ METRICS = {
     "travel_mm": "mean length of a move between consecutive commands",
     "same_goal_share": "share of iterations on the same goal as the one before",
     "recovery_iterations": "iterations after each change of the bed until the changed goals' error is back",
+    "recovery_beyond_noise_iterations": (
+        "iterations until the changed goals' error is back in its noise band, where a change raised it"
+    ),
     "changed_goal_share": "share of goal choices, from the bed's first change on, on goals it changed",
     "forgetting_mm": "a goal's error change since its last practice, 100 or more iterations later",
     "goal_density_late": "commands within 50 mm of a learnable goal over the uniform share, last fifth",
