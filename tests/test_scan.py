@@ -86,6 +86,26 @@ def test_grid_points_past_the_soft_limit_are_rendered_there(tmp_path, source):
     assert len(Grid()) == 24_964 and Grid().x_axis_mm[-1] == Grid().y_axis_mm[-1] == 785.0
 
 
+def test_a_grid_whose_views_leave_the_soil_bed_is_refused_before_anything_is_written(tmp_path):
+    output = tmp_path / "void.zarr"
+    result = subprocess.run(
+        [*LETTUCE_MJ, "scan", "run", str(output), "--high", "2000", "--spacing", "100"],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert result.returncode == 2 and "Traceback" not in result.stderr
+    assert "keep --low and --high within x -117..867 mm" in result.stderr, result.stderr
+    assert not output.exists()
+    with pytest.raises(ScanError, match=r"keep --y-low and --y-high within y -117\.\.867 mm"):
+        scan(
+            tmp_path / "y.zarr",
+            SceneSource.from_file(),
+            ScanConfig(grid=Grid(100.0, 0.0, 700.0, -300.0, 700.0)),
+        )
+    assert not (tmp_path / "y.zarr").exists()
+
+
 def test_a_rectangular_grid_scans_y_major_and_round_trips_through_the_store(tmp_path, source):
     grid = Grid(20.0, 260.0, 340.0, 300.0, 345.0)  # 5 on x, 3 on y (the last y point at 340)
     assert Grid.from_json(grid.to_json()) == grid and grid.to_json()["y_extent_mm"] == [300.0, 345.0]

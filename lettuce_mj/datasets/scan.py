@@ -54,10 +54,10 @@ from lettuce_mj.datasets.dataset import (
 from lettuce_mj.files import exclusive_lock
 from lettuce_mj.resources import asset_path
 from lettuce_mj.sim.camera import CameraRenderer
-from lettuce_mj.sim.distractor_draws import distractors_in_view
+from lettuce_mj.sim.distractor_draws import distractors_in_view, footprint_half_mm
 from lettuce_mj.sim.gantry import Gantry
 from lettuce_mj.sim.sampling import CHANNELS, GantryConfig, check_image_size
-from lettuce_mj.sim.scene import CAMERA_NAME, DEFAULT_CAMERA_HEIGHT_M, Scene
+from lettuce_mj.sim.scene import CAMERA_NAME, DEFAULT_CAMERA_HEIGHT_M, Scene, mujoco
 from lettuce_mj.workers import process_map, ray_map
 
 # Metadata that must match for a resumed scan to continue the same one: everything that
@@ -383,6 +383,32 @@ def _prepare(output: Path, job: _Job, scene: Scene, attrs: dict, resume: bool, o
     return create_dataset(output, config.grid, config.channel_sizes(), attrs, config.resolved_chunk_len, sees)
 
 
+BED_GEOM = "bed"  # the soil plane of mjcf/scene.xml
+OVERHANG = 0.5  # of the view's half-width: how far past the soil bed's edge a view may reach
+
+
+def check_views_on_bed(scene: Scene, config: ScanConfig) -> None:
+    """Refuse a grid whose camera views reach past the soil bed by more than :data:`OVERHANG`
+    of their half-width (a quarter of the image: such views would be stored as images of the
+    void around the bed), naming the extent the bed allows."""
+    bed = mujoco.mj_name2id(scene.model, mujoco.mjtObj.mjOBJ_GEOM, BED_GEOM)
+    centre_mm, half_mm = scene.model.geom_pos[bed][:2] * 1000.0, scene.model.geom_size[bed][:2] * 1000.0
+    inset_mm = (1.0 - OVERHANG) * footprint_half_mm(scene, config.aspect)  # at home, the view's widest
+    allowed_low, allowed_high = centre_mm - half_mm + inset_mm, centre_mm + half_mm - inset_mm
+    grid = config.grid
+    for axis, (low, high), flags in (
+        (0, grid.x_extent_mm, ("--low", "--high")),
+        (1, grid.y_extent_mm, ("--y-low", "--y-high")),
+    ):
+        name, first, last = "xy"[axis], allowed_low[axis], allowed_high[axis]
+        if low < first - 1e-6 or high > last + 1e-6:
+            raise ScanError(
+                f"the grid spans {name} {low:g}..{high:g} mm, where the camera's view would show more "
+                f"than a quarter of the void past the soil bed: keep {flags[0]} and {flags[1]} within "
+                f"{name} {first:.0f}..{last:.0f} mm"
+            )
+
+
 def scan(
     output: str | Path,
     source: SceneSource,
@@ -410,6 +436,7 @@ def scan(
         raise ScanError(f"workers={workers} must be >= 1")
     job = _Job(source, config)
     scene = source.build(config.camera_height_m)  # fails here, before any file is touched
+    check_views_on_bed(scene, config)
     with exclusive_lock(output, "scan store"):
         dataset = _prepare(output, job, scene, scan_metadata(job, scene), resume, overwrite)
         _render_missing_chunks(dataset, job, workers, ray_address, use_ray, progress)
