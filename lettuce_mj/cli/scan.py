@@ -33,7 +33,7 @@ def run(
     spacing_mm: Annotated[float, typer.Option("--spacing", help="Grid spacing, mm.")] = 5.0,
     low_mm: Annotated[float, typer.Option("--low", help="First grid coordinate on x (and y), mm.")] = 0.0,
     high_mm: Annotated[
-        float, typer.Option("--high", help="Last grid coordinate on x (and y), mm (past 750 up to the bed's edge).")
+        float, typer.Option("--high", help="Last grid coordinate on x (and y), mm (past 750, up to the bed).")
     ] = 785.0,
     y_low_mm: Annotated[
         float | None, typer.Option("--y-low", help="First grid coordinate on y, mm. Default: --low.")
