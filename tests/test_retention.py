@@ -51,7 +51,10 @@ def test_the_report_prints_forgetting_and_goal_density_per_configuration(tmp_pat
     out = synthetic_sweep(tmp_path, seeds=(0, 1))
     write_report(out, tmp_path / "report", with_figures=False)
     markdown = (tmp_path / "report" / "summary.md").read_text()
-    assert "| configuration | forgetting (mm) | commands around the goals, last fifth |" in markdown
+    assert (
+        "| configuration | forgetting (mm) | commands around the goals, first fifth | last fifth |"
+        in markdown
+    )
     run = plan(load_sweep_record(out), out)[0]
     record = load_record(run)
     # the synthetic runs choose goal 2 for their first 20-24 iterations, then goal 0 to the end
@@ -59,7 +62,7 @@ def test_the_report_prints_forgetting_and_goal_density_per_configuration(tmp_pat
     # sits at 0 or 75 mm on x, y = 0, over 100 mm from both learnable goals
     assert forgetting_mm(record) is None
     assert goal_density_late(record) == pytest.approx(0.0)
-    assert f"| {run.config_name} | – | 0 ± 0 [0, 0] |" in markdown
+    assert f"| {run.config_name} | – | 0 ± 0 [0, 0] | 0 ± 0 [0, 0] |" in markdown
 
 
 def test_a_goal_never_chosen_has_no_last_choice_and_no_pair():

@@ -190,9 +190,9 @@ def forgetting_mm(record: Record) -> float | None:
     return forgetting(goal_errors_mm(record), record["eval_iteration"], record["it_goal"])["mean_change"]
 
 
-def goal_density_late(record: Record) -> float | None:
-    """The commands' concentration within 50 mm of the learnable goals over the run's last
-    fifth, against a uniform command's (agent.learner.retention.goal_density)."""
+def goal_density_windows(record: Record) -> list[float | None] | None:
+    """The commands' concentration within 50 mm of the learnable goals against a uniform
+    command's, in each fifth of the run (agent.learner.retention.goal_density)."""
     learnable = goal_classes(record) == GOAL_LEARNABLE
     if not learnable.any() or len(record["it_command"]) == 0:
         return None
@@ -200,7 +200,13 @@ def goal_density_late(record: Record) -> float | None:
     density = goal_density(
         motor.to_mm(record["it_command"]), record["goal_position_mm"][learnable], motor.low_mm, motor.high_mm
     )
-    return density["by_window"][-1]
+    return density["by_window"]
+
+
+def goal_density_late(record: Record) -> float | None:
+    """:func:`goal_density_windows` over the run's last fifth."""
+    windows = goal_density_windows(record)
+    return None if windows is None else windows[-1]
 
 
 def recovery_beyond_noise_iterations(record: Record) -> float | None:
