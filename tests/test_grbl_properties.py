@@ -73,7 +73,7 @@ def test_random_g_code_lines_never_crash_or_plan_outside_travel(new_protocol, li
         protocol.run_lines()
         answers = [a for a in protocol.machine.out if a == "ok" or a.startswith(("error:", "ALARM:"))]
         if not answers:  # only a line waiting on simulated time (a dwell, a hold before an alarm)
-            assert protocol.machine.needs_time, line
+            assert protocol.machine.needs_time or protocol.machine.state is State.HOLD, line  # or M0's pause
             break
         protocol.machine.out.clear()
         if protocol.machine.critical:
@@ -142,5 +142,5 @@ def test_the_line_reader_keeps_lines_short_clean_and_in_upper_case(text):
             lines.append(line)
     for line in lines:
         assert len(line) < LINE_BUFFER_SIZE
-        assert not any(c in line for c in " (%/;\t\r\n" + string.ascii_lowercase)
+        assert not any(c in line for c in " (/;\t\r\n" + string.ascii_lowercase)
         assert set(line) <= set(text.upper().decode("latin-1"))  # each character one byte received

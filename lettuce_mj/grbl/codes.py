@@ -29,14 +29,21 @@ ERRORS = {
     27: "Invalid line number",
     28: "Value word missing",
     29: "Unsupported coordinate system",
-    31: "Unused axis words",
+    30: "G53 without G0 or G1",
+    31: "Axis words with G80",
+    32: "No axis words in the arc's plane",
     33: "Invalid motion target",
+    34: "Arc radius too small for its end points",
+    35: "No arc offsets in the arc's plane",
     36: "Unused value words",
+    37: "G43.1 needs exactly the z axis word",
+    38: "Tool number over 255",
 }
 
 # ALARM:N numbers used here (Grbl v1.1's alarm table)
 SOFT_LIMIT_ALARM = 2  # motion target exceeds machine travel; position kept
 ABORT_DURING_CYCLE_ALARM = 3  # reset while in motion; re-homing recommended
+PROBE_CONTACT_ALARM = 5  # a G38.2/G38.4 probe move ended without contact
 HOMING_RESET_ALARM = 6  # reset during the homing cycle
 
 

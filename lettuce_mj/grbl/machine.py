@@ -21,15 +21,25 @@ from enum import Enum
 
 import numpy as np
 
-from lettuce_mj.grbl.codes import ABORT_DURING_CYCLE_ALARM, HOMING_RESET_ALARM, SOFT_LIMIT_ALARM, GrblError
-from lettuce_mj.grbl.gcode import MM_PER_INCH, Dwell, Motion, ParserState, parse_words
+from lettuce_mj.grbl.codes import (
+    ABORT_DURING_CYCLE_ALARM,
+    HOMING_RESET_ALARM,
+    PROBE_CONTACT_ALARM,
+    SOFT_LIMIT_ALARM,
+    GrblError,
+)
+from lettuce_mj.grbl.gcode import MM_PER_INCH, Block, Dwell, Motion, ParserState, Probe, parse_words
 from lettuce_mj.grbl.motion import Axes, MotionQueue, Segment
+from lettuce_mj.grbl.overrides import Overrides
 from lettuce_mj.grbl.settings import Settings
 
 VERSION = "1.1h"
 BANNER = f"Grbl {VERSION} ['$' for help]"
-WCO_EVERY = 10  # status reports between two that carry WCO, as Grbl refreshes it
-_SETTING = re.compile(r"\$(\d+)=([+-]?(\d+\.?\d*|\.\d+))")
+# status reports between two that carry WCO (and override values): idle, and while busy
+WCO_EVERY, WCO_EVERY_BUSY, OVERRIDES_EVERY, OVERRIDES_EVERY_BUSY = 10, 30, 10, 20
+PROGRAM_END = "[MSG:Pgm End]"
+_COMMAND_LETTERS = set("$#CGHIJNRSX")
+_SETTING_NUMBER = re.compile(r"[+-]?(\d+\.?\d*|\.\d+)")
 
 
 class State(Enum):
@@ -60,9 +70,20 @@ class Machine:
         self.state = State.ALARM if self.settings.homing else State.IDLE
         self.critical = False  # after a soft-limit alarm: only real-time commands until a reset
         self._pending_alarm: int | None = None
-        self._waiting_ok = False  # G4 and $H answer once done
+        self._waiting_ok = False  # G4, M2 and $H answer once done
+        self._when_done: list[str] = []  # what is said before that ok (M2's message)
+        self._pausing = False  # M0: a hold once the motion before it is done
+        self._limit_line = False  # the line a soft limit stopped: answered ok at the reset
         self._cancelling_jog = False
-        self._reports = 0
+        self._wco_in = 0  # reports before the next that carries WCO
+        self._overrides_in = 1
+        self.overrides = Overrides()
+        self.spindle_rpm = 0.0  # the spindle as it turns (M3/M4 outside check mode), and coolant
+        self.spindle_on: int | None = None
+        self.flood = False
+        self.build_info = ""
+        self._probe: Probe | None = None  # the probe move under way
+        self.probe_mm, self.probe_succeeded = np.zeros(3), False
         self.startup = ["", ""]  # $N0 and $N1: blocks run after each reset (kept, like EEPROM)
         self._boot()
 
@@ -81,12 +102,37 @@ class Machine:
         if settings.report_buffer:
             fields.append(f"Bf:{self.motion.free()},{rx_free}")
         feed = self.motion.moving_speed_mm_s * 60
-        feed_text = f"{feed / MM_PER_INCH:.1f}" if settings.report_inches else f"{feed:.0f}"
-        fields.append(f"FS:{feed_text},{self.parser.spindle_speed:.0f}")
-        if self._reports % WCO_EVERY == 0:
+        fields.append(f"FS:{self._rate(feed)},{self.spindle_rpm:.0f}")
+        busy = self.state in (State.RUN, State.HOLD, State.JOG, State.HOME)
+        if self._wco_in > 0:
+            self._wco_in -= 1
+        else:
+            self._wco_in = (WCO_EVERY_BUSY if busy else WCO_EVERY) - 1
+            self._overrides_in = self._overrides_in or 1  # the override values in the next report
             fields.append(f"WCO:{self._coordinates(offset)}")
-        self._reports += 1
+        if self._overrides_in > 0:
+            self._overrides_in -= 1
+        else:
+            self._overrides_in = (OVERRIDES_EVERY_BUSY if busy else OVERRIDES_EVERY) - 1
+            fields.append(f"Ov:{self.overrides.report()}")
+            accessories = {3: "S", 4: "C"}.get(self.spindle_on or 0, "") + ("F" if self.flood else "")
+            if accessories:
+                fields.append(f"A:{accessories}")
         return "<" + "|".join(fields) + ">"
+
+    def _rate(self, mm_min: float) -> str:
+        return f"{mm_min / MM_PER_INCH:.1f}" if self.settings.report_inches else f"{mm_min:.0f}"
+
+    def override(self, byte: int) -> None:
+        """0x90-0x9D (feed, rapid and spindle overrides), 0xA0 (flood toggle): Grbl's
+        real-time overrides; a change shows in the next report's ``Ov:``."""
+        if self.overrides.apply(byte):
+            self._overrides_in = 0
+            self._spin()
+        if byte == 0xA0 and self.state in (State.IDLE, State.RUN, State.HOLD):
+            self.flood = not self.flood
+            self.parser = replace(self.parser, flood=self.flood)
+            self._overrides_in = 0
 
     def feed_hold(self) -> None:
         if self.state is State.JOG:  # a hold ends a jog
@@ -99,6 +145,9 @@ class Machine:
         if self.state is State.HOLD and self._hold_complete() and self._pending_alarm is None:
             self.motion.hold = False
             self.state = State.RUN if self.motion.moving else State.IDLE
+            if self._waiting_ok and not self.motion.busy:  # an M0 pause, over
+                self._waiting_ok = False
+                self.out.append("ok")
 
     def jog_cancel(self) -> None:
         """0x85: slow the jog to a stop and drop the jogs queued after it."""
@@ -106,14 +155,26 @@ class Machine:
             self.motion.hold, self._cancelling_jog = True, True
 
     def soft_reset(self) -> None:
-        """Ctrl-X: stop at once, drop queued motion and reset the parser; alarms stay."""
+        """Ctrl-X: stop at once, drop queued motion and reset the parser; alarms stay. A stop
+        that keeps position (a completed hold) is no alarm; motion cut short is (ALARM:3)."""
         if self.state is State.HOME:
             self._alarm(HOMING_RESET_ALARM)
-        elif self.motion.moving and not self.critical:
+        elif (
+            self.motion.moving
+            and not self.critical
+            and not (self.state is State.HOLD and self._hold_complete())
+        ):
             self._alarm(ABORT_DURING_CYCLE_ALARM)
+        if self._limit_line:
+            self.out.append("ok")
         self.motion.clear()
         self.critical, self._pending_alarm, self._waiting_ok = False, None, False
-        self._cancelling_jog = False
+        self._cancelling_jog = self._pausing = self._limit_line = False
+        self._probe = None
+        self._when_done = []
+        self.overrides = Overrides()
+        self.spindle_on, self.spindle_rpm, self.flood = None, 0.0, False
+        self._wco_in = 0
         if self.state is State.SLEEP:  # the steppers were off: the position may be lost
             self.state = State.ALARM
         elif self.state is not State.ALARM:
@@ -125,7 +186,8 @@ class Machine:
     def ready(self) -> bool:
         """Whether the next line can run now (Grbl leaves it in the receive buffer otherwise)."""
         blocked = self.critical or self._waiting_ok or self._pending_alarm is not None
-        return not blocked and self.state is not State.SLEEP and self.motion.free() >= 2
+        held = self.state in (State.HOLD, State.SLEEP)
+        return not blocked and not held and self.motion.free() >= 2
 
     def execute(self, line: str) -> None:
         """Run one line as :class:`lettuce_mj.grbl.lines.LineReader` cleans it; answer ok or error:N."""
@@ -142,26 +204,66 @@ class Machine:
             return True
         if self.state in (State.ALARM, State.JOG):
             raise GrblError(9)
-        parser, actions = self.parser.execute(parse_words(line))
-        for action in actions:
-            if isinstance(action, Motion) and not self._inside(action.target_mm):
-                self._soft_limit()
-                return False
-        if self.state is State.CHECK:  # checked, and the parser follows; nothing moves
-            self.parser = parser
-            return True
+        block = self.parser.execute(parse_words(line), self.settings.values[12])
+        checking = self.state is State.CHECK
         start = self.parser.position_mm
-        for action in actions:
+        for action in block.actions:
+            if isinstance(action, Motion | Probe) and not self._inside(action.target_mm):
+                self._soft_limit()  # what was planned before it runs, then the alarm
+                self._limit_line = True
+                return False
+            if checking:
+                continue
             if isinstance(action, Dwell):
                 self.motion.add(action)
                 self._waiting_ok = True
                 continue
-            feed = np.inf if action.rapid else action.feed_mm_min / 60.0
-            self.motion.add(self._segment(start, action.target_mm, feed))
+            if isinstance(action, Motion) and action.rapid:
+                self.motion.add(self._segment(start, action.target_mm, np.inf, self.overrides.rapid_share))
+            else:
+                feed = self.overrides.feed_mm_min(action.feed_mm_min) / 60.0
+                self.motion.add(self._segment(start, action.target_mm, feed))
             start = action.target_mm
             if self.state is State.IDLE:
                 self.state = State.RUN
-        self.parser = parser
+            if isinstance(action, Probe):
+                self._probe, self._waiting_ok = action, True
+        self.parser = block.state
+        if not checking:
+            self._follow(block)
+        return self._flow(block, checking)
+
+    def _follow(self, block: Block) -> None:
+        """The spindle, coolant and work offset a block sets (not in check mode)."""
+        state = block.state
+        self.spindle_on = state.spindle if state.spindle in (3, 4) else None
+        self.flood = state.flood
+        self._spin()
+        if block.wco_changed:
+            self._wco_in = 0
+
+    def _spin(self) -> None:
+        """The spindle's speed: the programmed S times its override, within $30/$31; 0 when off."""
+        if self.spindle_on is None:
+            self.spindle_rpm = 0.0
+            return
+        low, high = self.settings.values[31], self.settings.values[30]
+        rpm = self.parser.spindle_speed * self.overrides.spindle / 100.0
+        self.spindle_rpm = high if low >= high or rpm >= high else (0.0 if rpm == 0 else max(rpm, low))
+
+    def _flow(self, block: Block, checking: bool) -> bool:
+        """M0 holds once the motion before it is done, and answers after the resume; M2/M30
+        end the program (their message) once it is done. Whether the line answers now."""
+        if block.flow == "end":
+            if checking or not self.motion.busy:
+                self.out.append(PROGRAM_END)
+                return not self._waiting_ok
+            self._when_done.append(PROGRAM_END)
+            self._waiting_ok = True
+        elif block.flow == "pause" and not checking:
+            self._pausing = self._waiting_ok = True
+            if not self.motion.busy:
+                self._pause()
         return not self._waiting_ok
 
     def _system(self, line: str) -> bool:
@@ -169,13 +271,13 @@ class Machine:
         if command == "":
             self.out.append("[HLP:$$ $# $G $I $N $x=val $Nx=line $J=line $SLP $C $X $H ~ ! ? ctrl-x]")
         elif command == "G":
-            self.out.append(self.parser.report())
+            self.out.append(self.parser.report(self.settings.report_inches))
         elif command == "X":
             if self.state is State.ALARM:
                 self.state = State.IDLE
                 self.out.append("[MSG:Caution: Unlocked]")
         elif command == "$":
-            if self.state in (State.RUN, State.HOLD, State.JOG):
+            if self.state in (State.RUN, State.HOLD):
                 raise GrblError(8)
             self.out.extend(self.settings.lines())
         elif command.startswith("J="):
@@ -192,19 +294,40 @@ class Machine:
             return False
         elif command.startswith("RST="):
             self._restore(command[4:])
+            self.out.append("ok")
+            self.soft_reset()  # as Grbl, which resets to take the restored values in
+            return False
         elif command.startswith("N"):
             self._startup_blocks(command[1:])
         elif command == "#":
             self.out.extend(self._parameters())
         elif command == "I":
-            self.out.extend([f"[VER:{VERSION}.lettuce-mj:]", f"[OPT:VZ,{MotionQueue.CAPACITY},128]"])
+            self.out.extend(
+                [f"[VER:{VERSION}.lettuce-mj:{self.build_info}]", f"[OPT:VZ,{MotionQueue.CAPACITY},128]"]
+            )
+        elif command.startswith("I="):
+            self.build_info = command[2:]
         elif command == "H":
             return self._home()
-        elif (setting := _SETTING.fullmatch(line)) is not None:
-            self.settings.write(int(setting.group(1)), float(setting.group(2)))
-        else:
+        elif command[:1] in _COMMAND_LETTERS:  # a known command's letter, and more after it
             raise GrblError(3)
+        else:
+            self._write_setting(command)
         return True
+
+    def _write_setting(self, command: str) -> None:
+        """``$N=value``: error:2 where a number is missing, error:3 for anything else after it."""
+        number = _SETTING_NUMBER.match(command)
+        if number is None:
+            raise GrblError(2)
+        if not command[number.end() :].startswith("="):
+            raise GrblError(3)
+        value = _SETTING_NUMBER.match(command, number.end() + 1)
+        if value is None:
+            raise GrblError(2)
+        if value.end() != len(command) or float(number.group()) > 255:
+            raise GrblError(3)
+        self.settings.write(int(float(number.group())), float(value.group()))
 
     def _jog(self, block: str) -> None:
         """``$J=``: a G1 move at its own F, in its own units and distance mode, that leaves the
@@ -247,18 +370,25 @@ class Machine:
         if rest == "":
             self.out.extend(f"$N{n}={block}" for n, block in enumerate(self.startup))
             return
-        number, equals, block = rest.partition("=")
-        if not equals or number not in ("0", "1"):
+        number = _SETTING_NUMBER.match(rest)
+        if number is None:
+            raise GrblError(2)
+        if not rest[number.end() :].startswith("="):
             raise GrblError(3)
+        block = rest[number.end() + 1 :]
         self._gcode(block)
-        self.startup[int(number)] = block
+        if int(float(number.group())) < len(self.startup):
+            self.startup[int(float(number.group()))] = block
 
     def _parameters(self) -> list[str]:
         point, parser = self._coordinates, self.parser
         systems = [f"[G{54 + i}:{point(offset)}]" for i, offset in enumerate(parser.systems_mm)]
         stored = [f"[G28:{point(parser.g28_mm)}]", f"[G30:{point(parser.g30_mm)}]"]
-        zero = np.zeros(3)
-        return [*systems, *stored, f"[G92:{point(parser.g92_mm)}]", "[TLO:0.000]", f"[PRB:{point(zero)}:0]"]
+        length = self._coordinates(np.array([parser.tool_length_mm]))
+        return [*systems, *stored, f"[G92:{point(parser.g92_mm)}]", f"[TLO:{length}]", self._probe_report()]
+
+    def _probe_report(self) -> str:
+        return f"[PRB:{self._coordinates(self.probe_mm)}:{int(self.probe_succeeded)}]"
 
     def _coordinates(self, point_mm: np.ndarray) -> str:
         """A point as Grbl reports it: mm to 3 decimals, or inches to 4 with $13=1."""
@@ -289,12 +419,34 @@ class Machine:
             self._cancelling_jog = False
         if self.state in (State.RUN, State.JOG) and not self.motion.moving:
             self.state = State.IDLE
-        if self._waiting_ok and not self.motion.busy:
+        if self._pausing and not self.motion.busy:
+            self._pause()
+        if self._waiting_ok and not self.motion.busy and self.state is not State.HOLD:
             self._waiting_ok = False
             if self.state is State.HOME:
                 self.state = State.IDLE
                 self.parser = self.parser.after_reset(np.zeros(3))
+            if self._probe is not None:
+                self._probe_done(self._probe)
+            self.out.extend(self._when_done)
+            self._when_done = []
             self.out.append("ok")
+
+    def _pause(self) -> None:
+        """M0: a feed hold, once the motion before it is done; its ok comes with the resume."""
+        self._pausing = False
+        self.state, self.motion.hold = State.HOLD, True
+
+    def _probe_done(self, probe: Probe) -> None:
+        """A probe move ended without contact (the bed is not probed): G38.2/G38.4 alarm
+        (ALARM:5) and keep the last probe position; G38.3/G38.5 take this one, unsucceeded."""
+        self._probe = None
+        if probe.alarm:
+            self._alarm(PROBE_CONTACT_ALARM)
+        else:
+            self.probe_mm = self._reported_position()
+        self.probe_succeeded = False
+        self.out.append(self._probe_report())
 
     @property
     def needs_time(self) -> bool:
@@ -352,6 +504,9 @@ class Machine:
         """The joints at Grbl's resolution (3 decimals, no -0.000): what reports and the parser see."""
         return self.axes.position_mm().round(3) + 0.0
 
-    def _segment(self, start: np.ndarray, end: np.ndarray, feed_mm_s: float) -> Segment:
+    def _segment(
+        self, start: np.ndarray, end: np.ndarray, feed_mm_s: float, rate_share: float = 1.0
+    ) -> Segment:
         settings = self.settings
-        return Segment.plan(start, end, feed_mm_s, settings.max_rate_mm_s, settings.acceleration_mm_s2)
+        max_rate = settings.max_rate_mm_s * rate_share
+        return Segment.plan(start, end, feed_mm_s, max_rate, settings.acceleration_mm_s2)

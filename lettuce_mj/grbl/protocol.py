@@ -9,8 +9,8 @@ the character-counting protocol (keep at most 128 bytes unanswered) and the send
 protocol (one line, then wait for ``ok``) guard against. Bytes leave the buffer for the line
 reader (:mod:`lettuce_mj.grbl.lines`) while the machine can take a line (its planner has room
 and no dwell or homing is in progress), so a sender counting characters sees ``ok`` only once
-a line is planned. An empty line answers ``ok``. 0x85 cancels a jog; other bytes from 0x80 up
-(Grbl's overrides) are ignored.
+a line is planned. An empty line answers ``ok``. 0x85 cancels a jog, 0x90-0x9D and 0xA0 are
+Grbl's overrides (:mod:`lettuce_mj.grbl.overrides`); other bytes from 0x80 up are ignored.
 """
 
 from __future__ import annotations
@@ -53,7 +53,7 @@ class Protocol:
             elif byte == JOG_CANCEL:
                 machine.jog_cancel()
             elif byte >= 0x80:
-                continue
+                machine.override(byte)
             else:
                 if len(self.rx) >= RX_BUFFER_SIZE - 1:
                     self.run_lines()  # Grbl empties its buffer as fast as bytes arrive

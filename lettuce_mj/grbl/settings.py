@@ -90,9 +90,10 @@ class Settings:
             after = {n: self.values[n] for n in (100 + axis, 110 + axis)} | {number: value}
             if after[100 + axis] * after[110 + axis] > MAX_STEP_RATE_HZ * 60.0:
                 raise GrblError(12)
-        soft, homing = (value, self.values[22]) if number == 20 else (self.values[20], value)
-        if number in (20, 22) and soft and not homing:
+        if number == 20 and value and not self.values[22]:
             raise GrblError(10)
+        if number == 22 and not value:
+            self.values[20] = 0.0  # no soft limits without homing, as Grbl forces
         self.values[number] = float(int(value)) if DEFAULTS[number][1] else float(value)
 
     def per_axis(self, first: int) -> np.ndarray:
