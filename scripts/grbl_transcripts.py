@@ -38,7 +38,7 @@ from pathlib import Path
 DATA = Path(__file__).resolve().parent.parent / "tests" / "data" / "grbl_differential"
 CORPUS, TRANSCRIPTS = DATA / "corpus.json", DATA / "transcripts.json"
 WAIT, IDLE, RESET, TRIES = "<wait>", "<idle>", "\x18", 3
-STEP_TIMEOUT_S, QUIET_S, WAIT_TIMEOUT_S, ARRIVAL_S = 5.0, 0.12, 30.0, 0.003
+STEP_TIMEOUT_S, QUIET_S, WAIT_TIMEOUT_S, ARRIVAL_S = 5.0, 0.12, 180.0, 0.003
 BUSY_STATES = ("Run", "Jog", "Home", "Hold:1")
 HOLDS = ("!", "M0\n", "$SLP\n")  # steps after which lines may wait for a resume or a reset
 CRITICAL_ALARMS, CRITICAL_MESSAGE = ("ALARM:1", "ALARM:2"), "[MSG:Reset to continue]"
@@ -160,17 +160,20 @@ def run_step(firmware: Firmware, step: str, critical: bool = False) -> list[str]
 
 
 def configured_eeprom(sim: Path, settings: list[str], where: Path) -> Path:
-    """An EEPROM file holding ``settings`` (``$N=value`` lines, homing before soft limits)."""
-    firmware = Firmware(sim, where)
-    try:
-        firmware.lines(lambda got: any(line.startswith("Grbl ") for line in got))
-        for line in sorted(settings, key=lambda s: s != "$22=1"):
-            answer = run_step(firmware, line + "\n")
-            if answer[-1:] != ["ok"]:
-                raise RuntimeError(f"the firmware refused {line!r}: {answer}")
-    finally:
-        firmware.close(save=True)
-    return where / "EEPROM.DAT"
+    """An EEPROM file holding ``settings`` (``$N=value`` lines, homing before soft limits);
+    written again where grbl-sim raced."""
+    for _ in range(TRIES):
+        firmware = Firmware(sim, where)
+        try:
+            firmware.lines(lambda got: any(line.startswith("Grbl ") for line in got))
+            answers = [
+                run_step(firmware, line + "\n") for line in sorted(settings, key=lambda s: s != "$22=1")
+            ]
+        finally:
+            firmware.close(save=True)
+        if all(answer[-1:] == ["ok"] for answer in answers):
+            return where / "EEPROM.DAT"
+    raise RuntimeError(f"the firmware did not take the settings {settings}: {answers}")
 
 
 def run_case(sim: Path, eeprom: Path, steps: list[str], cpu: int) -> list[list[str]]:

@@ -121,17 +121,19 @@ def test_soft_limit_during_motion_stops_under_control_and_keeps_position(grbl):
         ("G1 X", 2),
         ("10 X1", 1),
         ("X10 X20", 25),
-        ("G0 G1 X1", 21),
-        ("G2 X10 Y10 I5", 20),
+        ("G0 G1 X1", 24),  # two motion commands: Grbl's axis-command conflict
+        ("G0 G80", 21),
+        ("G2 X10 Y10 I5", 22),  # an arc, without a feed rate
         ("G1 X10 Y10", 22),  # no feed rate set since the reset
         ("G4", 28),
         ("G0 X1 P2", 36),
         ("G1 X5 F-100", 4),
         ("G0 X1 Q2", 20),
         ("M7", 20),
-        ("N12.5 G0 X1", 27),
+        ("N99999999 G0 X1", 27),
         ("G80 X10", 31),
-        ("$Q", 3),
+        ("$Q", 2),
+        ("$GX", 3),
         ("$20=1 $22=0", 3),
         ("G0 X" + "1" * 90, 11),
     ],
@@ -146,12 +148,15 @@ def test_settings_parameters_and_parser_state(grbl):
     assert settings["$130"] == "750.000" and settings["$131"] == "750.000"
     assert settings["$110"] == "8000.000" and settings["$120"] == "500.000"
     assert settings["$20"] == "1" and settings["$22"] == "1"
-    assert grbl.send("$22=0") == ["error:10"]  # soft limits need homing
+    assert grbl.send("$20=0") == ["ok"]
+    assert grbl.send("$22=0") == ["ok"]
+    assert grbl.send("$20=1") == ["error:10"]  # soft limits need homing
+    assert grbl.send("$22=1") == ["ok"] and grbl.send("$20=1") == ["ok"]
     assert grbl.send("$10=3") == ["ok"]
     assert "|Bf:15,128|" in grbl.status()
     assert grbl.send("$10=1") == ["ok"]
     grbl.send("G20 G91 G1 F10")
-    assert grbl.send("$G") == ["[GC:G1 G54 G17 G20 G91 G94 M5 M9 T0 F10 S0]", "ok"]
+    assert grbl.send("$G") == ["[GC:G1 G54 G17 G20 G91 G94 M5 M9 T0 F254 S0]", "ok"]  # F in mm/min
     parameters = grbl.send("$#")
     assert parameters[0] == "[G54:0.000,0.000,0.000]" and parameters[-1] == "ok"
     assert "[TLO:0.000]" in parameters

@@ -47,7 +47,25 @@ MAX_SIM_S = 60.0  # a step that runs longer than this in simulated time is a han
 MOVING = ("Run", "Jog", "Hold:1", "Home")
 INTERRUPTS = ("!", "\x85", RESET)
 
-KNOWN_DIFFERENCES: dict[str, str] = {}
+_DEFAULTS = (
+    "the emulator restores its own defaults (the X-Carve's, those of the corpus), Grbl its compile-time ones"
+)
+_PROBE = (
+    "grbl-sim's probe input reads as triggered, so the firmware alarms at once (ALARM:4); "
+    "the emulator's probe never touches (the bed is not probed): G38.2 ends in ALARM:5, G38.3 quietly"
+)
+_END_STOP = (
+    "with soft limits off Grbl counts steps past the travel; the simulated carriage stops at its joint's end"
+)
+KNOWN_DIFFERENCES: dict[str, str] = {
+    "settings/rst-dollar": _DEFAULTS,
+    "settings/rst-star": _DEFAULTS,
+    "check/probe-g38-2-live": _PROBE,
+    "check/probe-g38-3-live": _PROBE,
+    "alarms/soft-limits-off": _END_STOP,
+    "alarms/soft-limits-off-z": _END_STOP,
+    "realtime/safety-door": "the camera gantry has no safety door: 0x84 is ignored (Grbl opens its Door state)",
+}
 
 
 def ends_answer(lines: list[str]) -> bool:

@@ -41,8 +41,9 @@ def test_a_reset_during_a_fast_move_stops_it_where_it_was_sent(flat_out, attempt
 
 
 def report_field(client: Client, name: str) -> str:
-    """A field of the status report (WCO comes with one report in ten)."""
-    for _ in range(12):
+    """A field of the status report (WCO comes in the next report after an offset changes,
+    else once in 10 reports when idle, once in 30 while busy)."""
+    for _ in range(31):
         fields = dict(field.split(":", 1) for field in client.status().strip("<>").split("|")[1:])
         if name in fields:
             return fields[name]
@@ -127,10 +128,12 @@ def test_restoring_defaults_and_clearing_parameters(grbl):
     grbl.send("G10 L2 P1 X3")
     grbl.send("G28.1")
     assert grbl.send("$RST=$") == ["[MSG:Restoring defaults]", "ok"]
+    assert [grbl.readline(), grbl.readline()] == ["", "Grbl 1.1h ['$' for help]"]  # Grbl resets after
     settings = dict(line.split("=") for line in grbl.send("$$")[:-1])
     assert settings["$110"] == "8000.000" and settings["$131"] == "750.000"
     assert "[G54:3.000,0.000,0.000]" in grbl.send("$#")
     assert grbl.send("$RST=#") == ["[MSG:Restoring defaults]", "ok"]
+    assert [grbl.readline(), grbl.readline()] == ["", "Grbl 1.1h ['$' for help]"]
     assert "[G54:0.000,0.000,0.000]" in grbl.send("$#")
     assert grbl.send("$RST=X") == ["error:3"]
 

@@ -29,6 +29,7 @@ AXES = "XYZ"
 Z = 2
 COORDINATE_SYSTEMS = 6  # G54 to G59
 _NUMBER = re.compile(r"[+-]?(\d+\.?\d*|\.\d+)")
+KEPT_DIGITS = 8
 
 # Grbl's modal groups. "nonmodal" codes act for one block; G53 is one of them.
 NONMODAL = {4: "4", 10: "10", 28: "28", 30: "30", 53: "53", 92: "92"}
@@ -53,9 +54,20 @@ def parse_words(line: str) -> list[tuple[str, float]]:
         number = _NUMBER.match(line, at + 1)
         if number is None:
             raise GrblError(2)
-        words.append((letter, float(number.group())))
+        words.append((letter, grbl_float(number.group())))
         at = number.end()
     return words
+
+
+def grbl_float(text: str) -> float:
+    """A number as Grbl reads it: only its first :data:`KEPT_DIGITS` digits count (leading
+    zeros too); later ones before the point scale it by ten, later decimals are dropped."""
+    sign = -1.0 if text.startswith("-") else 1.0
+    whole, _, decimals = text.lstrip("+-").partition(".")
+    digits = whole + decimals
+    kept = digits[:KEPT_DIGITS]
+    exponent = max(len(whole) - KEPT_DIGITS, 0) - max(len(kept) - len(whole), 0)
+    return sign * int(kept or "0") * 10.0**exponent
 
 
 @dataclass(frozen=True)

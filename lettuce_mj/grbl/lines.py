@@ -1,6 +1,6 @@
 """Received bytes into lines, as Grbl v1.1 assembles them one character at a time.
 
-Spaces and control characters and ``/`` (block delete) are dropped, comments in
+Spaces and control characters (DEL is kept, as Grbl keeps it) and ``/`` (block delete) are dropped, comments in
 parentheses or after ``;`` are dropped as they arrive (so a comment of any length is fine),
 letters are upper-cased. ``\\n`` or ``\\r`` ends a line. A line of more than 79 characters
 after that is not kept: its end answers ``error:11`` (line overflow) and the next line is read
@@ -43,7 +43,7 @@ class LineReader:
             self._comment = ")"
         elif char == ";":
             self._comment = "\n"  # never matched: a ; comment runs to the line's end
-        elif byte <= 0x20 or byte == 0x7F or char == "/":
+        elif byte <= 0x20 or char == "/":
             pass
         elif len(self._chars) >= LINE_BUFFER_SIZE - 1:
             self._overflow = True

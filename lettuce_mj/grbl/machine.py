@@ -328,6 +328,8 @@ class Machine:
         if value.end() != len(command) or float(number.group()) > 255:
             raise GrblError(3)
         self.settings.write(int(float(number.group())), float(value.group()))
+        if int(float(number.group())) == 13:
+            self._wco_in = 0  # WCO in the new units in the next report, as Grbl
 
     def _jog(self, block: str) -> None:
         """``$J=``: a G1 move at its own F, in its own units and distance mode, that leaves the
@@ -501,12 +503,20 @@ class Machine:
         return self.motion.stopped() and self.motion.at_rest()
 
     def _reported_position(self) -> np.ndarray:
-        """The joints at Grbl's resolution (3 decimals, no -0.000): what reports and the parser see."""
-        return self.axes.position_mm().round(3) + 0.0
+        """The joints in whole steps (Grbl counts steps) at 3 decimals, no -0.000: what reports
+        and the parser see."""
+        return self._on_steps(self.axes.position_mm()).round(3) + 0.0
+
+    def _on_steps(self, point_mm: np.ndarray) -> np.ndarray:
+        """The nearest whole step of each axis (an axis without steps/mm is left as it is)."""
+        steps = self.settings.steps_per_mm
+        return np.where(steps > 0, np.round(point_mm * steps) / np.where(steps > 0, steps, 1.0), point_mm)
 
     def _segment(
         self, start: np.ndarray, end: np.ndarray, feed_mm_s: float, rate_share: float = 1.0
     ) -> Segment:
+        """A move to ``end`` at the nearest whole step of each axis, as Grbl plans in steps."""
         settings = self.settings
+        on_steps = self._on_steps(end)
         max_rate = settings.max_rate_mm_s * rate_share
-        return Segment.plan(start, end, feed_mm_s, max_rate, settings.acceleration_mm_s2)
+        return Segment.plan(start, on_steps, feed_mm_s, max_rate, settings.acceleration_mm_s2)

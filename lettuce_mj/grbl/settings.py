@@ -51,9 +51,9 @@ DEFAULTS: dict[int, tuple[float, bool, str]] = {
     131: (750.0, False, "y max travel, mm"),
     132: (0.0, False, "z max travel, mm"),
 }
-POSITIVE = {24, 25, 110, 111, 112, 120, 121, 122}  # 0 would never move (homing, jogs, moves)
+ON_OFF = {4, 5, 6, 13, 20, 21, 22, 32}  # Grbl keeps these as flags
+BYTES = {0, 1, 2, 3, 10, 23, 26}  # and these as one byte each
 MIN_STEP_PULSE_US = 3
-MAX_STEP_RATE_HZ = 30_000  # Grbl refuses steps/mm and max rates that would step faster
 
 
 class Settings:
@@ -76,28 +76,31 @@ class Settings:
             yield f"${number}={int(value)}" if whole else f"${number}={value:.3f}"
 
     def write(self, number: int, value: float) -> None:
-        """``$N=value``, checked as Grbl checks it: error:3 for an unknown setting, error:4 for a
-        negative value (or 0 where a rate must be positive), error:6 for a step pulse under
-        3 us, error:12 for a step rate over 30 kHz, error:10 for soft limits without homing."""
+        """``$N=value``, checked and stored as Grbl 1.1h does: error:3 for an unknown setting,
+        error:4 for a negative value, error:6 for a step pulse under 3 us, error:10 for soft
+        limits without homing ($22=0 turns soft limits off). A setting Grbl stores in a byte
+        keeps the low byte of its value, an on/off one is 0 or 1."""
         if number not in DEFAULTS:
             raise GrblError(3)
-        if value < 0 or (number in POSITIVE and value == 0):
+        if value < 0:
             raise GrblError(4)
-        if number == 0 and int(value) < MIN_STEP_PULSE_US:
+        whole = int(value) % 256 if number in BYTES else int(value)
+        if number == 0 and whole < MIN_STEP_PULSE_US:
             raise GrblError(6)
-        if 100 <= number <= 112:  # one axis's steps/mm or max rate
-            axis = number % 10
-            after = {n: self.values[n] for n in (100 + axis, 110 + axis)} | {number: value}
-            if after[100 + axis] * after[110 + axis] > MAX_STEP_RATE_HZ * 60.0:
-                raise GrblError(12)
-        if number == 20 and value and not self.values[22]:
+        if number == 20 and whole and not self.values[22]:
             raise GrblError(10)
-        if number == 22 and not value:
+        if number == 22 and not whole:
             self.values[20] = 0.0  # no soft limits without homing, as Grbl forces
-        self.values[number] = float(int(value)) if DEFAULTS[number][1] else float(value)
+        if number in ON_OFF:
+            whole = int(bool(whole))
+        self.values[number] = float(whole) if DEFAULTS[number][1] else float(value)
 
     def per_axis(self, first: int) -> np.ndarray:
         return np.array([self.values[first + axis] for axis in range(3)])
+
+    @property
+    def steps_per_mm(self) -> np.ndarray:
+        return self.per_axis(100)
 
     @property
     def max_rate_mm_s(self) -> np.ndarray:
