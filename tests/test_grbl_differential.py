@@ -64,7 +64,7 @@ KNOWN_DIFFERENCES: dict[str, str] = {
     "check/probe-g38-3-live": _PROBE,
     "alarms/soft-limits-off": _END_STOP,
     "alarms/soft-limits-off-z": _END_STOP,
-    "realtime/safety-door": "the camera gantry has no safety door: 0x84 is ignored (Grbl opens its Door state)",
+    "realtime/safety-door": "the camera gantry has no safety door: 0x84 is ignored (Grbl opens Door)",
 }
 
 

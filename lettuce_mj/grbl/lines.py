@@ -1,7 +1,7 @@
 """Received bytes into lines, as Grbl v1.1 assembles them one character at a time.
 
-Spaces and control characters (DEL is kept, as Grbl keeps it) and ``/`` (block delete) are dropped, comments in
-parentheses or after ``;`` are dropped as they arrive (so a comment of any length is fine),
+Spaces and control characters (not DEL: Grbl keeps it) and ``/`` (block delete) are dropped,
+comments in parentheses or after ``;`` are dropped as they arrive (so a comment of any length is fine),
 letters are upper-cased. ``\\n`` or ``\\r`` ends a line. A line of more than 79 characters
 after that is not kept: its end answers ``error:11`` (line overflow) and the next line is read
 as usual.
