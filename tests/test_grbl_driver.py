@@ -357,8 +357,8 @@ def test_an_error_holds_the_machine_and_names_the_code_and_line(small_emulator):
     client, server = small_emulator
     link = GrblLink("socket://{}:{}".format(*server.tcp.address))
     try:
-        with pytest.raises(DriverError, match=r"error:20 \(Unsupported command\) to 'G2 X10 Y10 R5'"):
-            link.send("G2 X10 Y10 R5")
+        with pytest.raises(DriverError, match=r"error:20 \(Unsupported command\) to 'G41 X10 Y10'"):
+            link.send("G41 X10 Y10")  # cutter compensation: Grbl has none
             link.wait_answered()
     finally:
         link.close()

@@ -72,7 +72,7 @@ def test_grbl_moves_z_within_its_travel_and_the_view_narrows(grbl):
     assert client.wait_idle() == (200.0, 300.0, 0.0)
     high = image()
     client.send("G1 Z-60 F500")
-    assert client.wait_idle() == (200.0, 300.0, -60.003)  # whole steps: 188.976 steps/mm, as Grbl counts
+    assert client.wait_idle() == (200.0, 300.0, -60.002)  # whole steps: 188.976 steps/mm, as Grbl counts
     low = image()
     green = [(view[..., 1].astype(int) - view[..., 2] > 40).sum() for view in (high, low)]
     assert green[1] > green[0] * 1.2  # the marker under the camera fills more of a lower view
