@@ -36,7 +36,8 @@ from concurrent.futures import ThreadPoolExecutor, as_completed
 from pathlib import Path
 
 DATA = Path(__file__).resolve().parent.parent / "tests" / "data" / "grbl_differential"
-CORPUS, TRANSCRIPTS = DATA / "corpus.json", DATA / "transcripts.json"
+CORPUS, TRANSCRIPTS, BLOCKS = DATA / "corpus.json", DATA / "transcripts.json", DATA / "arc_blocks.json"
+BLOCK_TRACE_S = "1000"  # grbl-sim's step trace every so many seconds: only as each block ends
 WAIT, IDLE, RESET, TRIES = "<wait>", "<idle>", "\x18", 3
 STEP_TIMEOUT_S, QUIET_S, WAIT_TIMEOUT_S, ARRIVAL_S = 5.0, 0.12, 180.0, 0.003
 BUSY_STATES = ("Run", "Jog", "Home", "Hold:1")
@@ -45,13 +46,19 @@ CRITICAL_ALARMS, CRITICAL_MESSAGE = ("ALARM:1", "ALARM:2"), "[MSG:Reset to conti
 SIM_CLOCK_LINE = re.compile(r"\d+ \d+\.\d+")  # grbl-sim's own line on each '%' it reads: its clock
 
 
+class RaceError(RuntimeError):
+    """grbl-sim lost or garbled a byte: the run is not a transcript of the firmware."""
+
+
 class Firmware:
     """One grbl-sim process on a pseudo-terminal, in its own directory (its EEPROM file)."""
 
-    def __init__(self, sim: Path, workdir: Path, cpu: int = 0) -> None:
+    def __init__(self, sim: Path, workdir: Path, cpu: int = 0, blocks: Path | None = None) -> None:
+        """``blocks``: where grbl-sim writes the position (steps) at the end of each block."""
         self.master, self.slave = pty.openpty()
         tty.setraw(self.slave)
-        command = [str(sim), "-n", "-s", os.devnull, "-b", os.devnull]
+        trace = ["-r", BLOCK_TRACE_S, "-s", str(blocks)] if blocks else ["-s", os.devnull]
+        command = [str(sim), "-n", *trace, "-b", os.devnull]
         if shutil.which("taskset"):
             command = ["taskset", "-c", str(cpu), *command]
         self.process = subprocess.Popen(command, stdin=self.slave, stdout=self.slave, cwd=workdir)
@@ -127,9 +134,10 @@ def broken(steps: list[str], answers: list[list[str]]) -> bool:
     return False
 
 
-def run_step(firmware: Firmware, step: str, critical: bool = False) -> list[str]:
+def run_step(firmware: Firmware, step: str, critical: bool = False, holding: bool = False) -> list[str]:
     """Send one step and read what answers it (a wait step answers nothing). ``critical``: an
-    alarm has stopped the firmware, which now answers a reset only."""
+    alarm has stopped the firmware, which now answers a reset only; ``holding``: a line may
+    wait for a resume (else it is given time: an arc's ok comes once its segments are planned)."""
     if step in (WAIT, IDLE) and critical:
         return firmware.lines(lambda got: True, timeout_s=1.0)
     if step == WAIT:  # a dwell answers once the planned motion is done; its answer is not kept
@@ -151,7 +159,7 @@ def run_step(firmware: Firmware, step: str, critical: bool = False) -> list[str]
         raise TimeoutError("the firmware is still moving after a wait step")
     firmware.write(step)
     if step.endswith(("\n", "\r")):
-        return firmware.lines(ends_answer)
+        return firmware.lines(ends_answer, timeout_s=STEP_TIMEOUT_S if holding else WAIT_TIMEOUT_S)
     if step == RESET:
         return firmware.lines(lambda got: any(line.startswith("Grbl ") for line in got))
     if step == "?":
@@ -179,31 +187,59 @@ def configured_eeprom(sim: Path, settings: list[str], where: Path) -> Path:
 def run_case(sim: Path, eeprom: Path, steps: list[str], cpu: int) -> list[list[str]]:
     """The case's answers; run again (up to 3 times) where grbl-sim raced."""
     for _ in range(TRIES - 1):
-        answers = run_once(sim, eeprom, steps, cpu)
+        try:
+            answers = run_once(sim, eeprom, steps, cpu)
+        except RaceError:
+            continue
         if not broken(steps, answers):
             return answers
     return run_once(sim, eeprom, steps, cpu)
 
 
-def run_once(sim: Path, eeprom: Path, steps: list[str], cpu: int) -> list[list[str]]:
+def run_once(
+    sim: Path, eeprom: Path, steps: list[str], cpu: int, blocks: Path | None = None
+) -> list[list[str]]:
+    """One run of a case; ``blocks``: where grbl-sim writes each block's end (steps)."""
     with tempfile.TemporaryDirectory() as workdir:
         shutil.copy(eeprom, Path(workdir) / "EEPROM.DAT")
-        firmware = Firmware(sim, Path(workdir), cpu)
+        firmware = Firmware(sim, Path(workdir), cpu, blocks)
         try:
             firmware.lines(lambda got: any(line.startswith("[MSG:'$H'") for line in got))
             unlocked = run_step(firmware, "$X\n")
             if unlocked[-1:] != ["ok"]:
-                raise RuntimeError(f"the firmware did not unlock: {unlocked}")
+                raise RaceError(f"the firmware did not unlock: {unlocked}")
             answers: list[list[str]] = []
-            critical = False
+            critical = holding = False
             for step in steps:
-                answers.append(run_step(firmware, step, critical))
+                holding = holding or step in HOLDS
+                answers.append(run_step(firmware, step, critical, holding or critical))
                 critical = step != RESET and (
                     critical or any(line.startswith("ALARM:") for line in answers[-1])
                 )
             return answers
         finally:
-            firmware.close()
+            firmware.close(save=blocks is not None)  # a clean exit writes the whole trace
+
+
+def planned_blocks(sim: Path, eeprom: Path, steps: list[str], cpu: int) -> list[list[int]]:
+    """Where each block the firmware ran for an arc case ended, in steps of each axis (grbl-sim's
+    step trace prints the position as each block ends; its block trace misses blocks)."""
+    for _ in range(TRIES):
+        with tempfile.TemporaryDirectory() as where:
+            trace = Path(where) / "steps.txt"
+            try:
+                answers = run_once(sim, eeprom, steps, cpu, trace)
+            except RaceError:
+                continue
+            blocks: list[list[str]] = []  # each block's positions, the last one where it ended
+            for line in trace.read_text().splitlines() if trace.exists() else []:
+                if line.startswith("#"):
+                    blocks.append([])
+                elif line.strip() and blocks:
+                    blocks[-1].append(line.split(None, 1)[1])
+            if blocks and not broken(steps, answers):
+                return [[int(value) for value in block[-1].split(",")[:3]] for block in blocks if block]
+    raise RaceError(f"no complete block trace for {steps}")
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -217,11 +253,12 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     corpus = json.loads(CORPUS.read_text())
     cases = [case for case in corpus["cases"] if args.only is None or case["id"] in args.only]
-    unknown = set(args.only or ()) - {case["id"] for case in cases}
+    unknown = set(args.only or ()) - {case["id"] for case in cases} - {case["id"] for case in corpus["arcs"]}
     if unknown:
         print(f"--only: no such case {sorted(unknown)}; the ids are in {CORPUS}", file=sys.stderr)
         return 2
     transcripts = json.loads(TRANSCRIPTS.read_text()) if TRANSCRIPTS.exists() else {}
+    arcs = [case for case in corpus["arcs"] if args.only is None or case["id"] in args.only]
     with tempfile.TemporaryDirectory() as setup:
         eeprom = configured_eeprom(args.sim.resolve(), corpus["settings"], Path(setup))
         cpus = [index % (os.cpu_count() or 1) for index in range(args.jobs)]
@@ -236,6 +273,12 @@ def main(argv: list[str] | None = None) -> int:
                 transcripts[runs[run]] = run.result()
                 save(transcripts, [case["id"] for case in corpus["cases"]])
                 print(f"{number}/{len(cases)} {runs[run]}", file=sys.stderr)
+        blocks = json.loads(BLOCKS.read_text()) if BLOCKS.exists() else {}
+        for case in arcs:  # one at a time: the block trace is read as the firmware plans
+            blocks[case["id"]] = planned_blocks(args.sim.resolve(), eeprom, case["steps"], 0)
+            print(f"blocks of {case['id']}: {len(blocks[case['id']])}", file=sys.stderr)
+        if arcs:
+            write_json(BLOCKS, blocks)
     return 0
 
 
@@ -244,9 +287,13 @@ def save(transcripts: dict[str, list[list[str]]], order: list[str]) -> None:
     the cases done), never half a file."""
     index = {case_id: at for at, case_id in enumerate(order)}
     ordered = dict(sorted(transcripts.items(), key=lambda item: index.get(item[0], len(index))))
-    temporary = TRANSCRIPTS.with_suffix(".tmp")
-    temporary.write_text(json.dumps(ordered, indent=1) + "\n")
-    temporary.replace(TRANSCRIPTS)
+    write_json(TRANSCRIPTS, ordered)
+
+
+def write_json(path: Path, data: dict) -> None:
+    temporary = path.with_suffix(".tmp")
+    temporary.write_text(json.dumps(data, indent=1) + "\n")
+    temporary.replace(path)
 
 
 if __name__ == "__main__":

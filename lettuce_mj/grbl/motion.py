@@ -131,7 +131,8 @@ class MotionQueue:
         self.reference_mm = axes.position_mm()
 
     def free(self) -> int:
-        return self.CAPACITY - len(self.queue)
+        """Free planner blocks (none while an arc's segments fill more than the planner)."""
+        return max(self.CAPACITY - len(self.queue), 0)
 
     @property
     def busy(self) -> bool:
