@@ -1,18 +1,21 @@
 """Record a grbl-sim build of Grbl 1.1h's answers to the differential corpus, as transcripts.
 
-    python scripts/grbl_transcripts.py --sim PATH/grbl_sim.exe [--only CASE_ID ...]
+    python scripts/grbl_transcripts.py --sim PATH/grbl_sim.exe [--jobs 2] [--only CASE_ID ...]
 
 The corpus (``tests/data/grbl_differential/corpus.json``) lists cases; each starts the firmware
 afresh from an EEPROM holding the emulator's ``$$`` (written once by sending those settings),
 unlocks it with ``$X`` and sends the case's steps. What the firmware answers to each step is
 written to ``tests/data/grbl_differential/transcripts.json`` (only the cases run are replaced),
-which ``tests/test_grbl_differential.py`` replays against the emulator. The project's tests
-read the committed transcripts and never need the firmware.
+which ``tests/test_grbl_differential.py`` replays against the emulator. For the corpus's
+``arcs``, grbl-sim's step trace (the position as each block ends, in steps) goes to
+``arc_blocks.json``. The project's tests read these committed files and never need the
+firmware.
 
 grbl-sim reads its input with buffered stdio behind a ``select``: bytes that arrive together
 wait for the next byte, so each byte is written alone once the previous one has been read.
-The firmware runs as fast as the CPU lets it (``-t 0``), pinned to one CPU (its threads race
-on a loaded machine). Steps are read as ``tests/test_grbl_differential.py`` documents them.
+Each firmware is pinned to a CPU of its own (its threads race on a loaded machine); a run
+that shows a race (a reset without its banner, a line left unanswered) is run again. Steps
+are read as ``tests/test_grbl_differential.py`` documents them.
 """
 
 from __future__ import annotations
@@ -274,11 +277,14 @@ def main(argv: list[str] | None = None) -> int:
                 save(transcripts, [case["id"] for case in corpus["cases"]])
                 print(f"{number}/{len(cases)} {runs[run]}", file=sys.stderr)
         blocks = json.loads(BLOCKS.read_text()) if BLOCKS.exists() else {}
-        for case in arcs:  # one at a time: the block trace is read as the firmware plans
-            blocks[case["id"]] = planned_blocks(args.sim.resolve(), eeprom, case["steps"], 0)
-            print(f"blocks of {case['id']}: {len(blocks[case['id']])}", file=sys.stderr)
-        if arcs:
+        for case in arcs:
+            try:
+                blocks[case["id"]] = planned_blocks(args.sim.resolve(), eeprom, case["steps"], 0)
+            except RaceError as error:
+                print(f"{case['id']}: {error}; run it again with --only", file=sys.stderr)
+                continue
             write_json(BLOCKS, blocks)
+            print(f"blocks of {case['id']}: {len(blocks[case['id']])}", file=sys.stderr)
     return 0
 
 

@@ -121,12 +121,12 @@ def test_connections_beyond_the_cap_are_closed_and_the_serial_line_answers(emula
 @pytest.mark.parametrize(
     "setting, code",
     [
-        ("$110=99999999999", 12),  # above the 30 kHz step rate at 40 steps/mm
-        ("$112=10000", 12),  # z: 188.976 steps/mm
-        ("$100=99999999", 12),
+        ("$110=-1", 4),  # what Grbl 1.1h refuses (it takes any rate >= 0: no step-rate check)
+        ("$100=-40", 4),
         ("$0=2", 6),  # step pulses are at least 3 us
-        ("$25=0", 4),  # homing would never get anywhere
-        ("$24=0", 4),
+        ("$0=256", 6),  # Grbl keeps one byte: 0
+        ("$999=1", 3),
+        ("$1=x", 2),
     ],
 )
 def test_out_of_range_settings_are_refused_and_nothing_changes(grbl, setting, code):

@@ -124,7 +124,8 @@ def test_valid_programs_plan_the_moves_the_modal_state_gives(new_protocol, progr
     for before, after in zip(segments, segments[1:], strict=False):
         np.testing.assert_array_equal(before.end, after.start)  # one chained path
     if segments:
-        np.testing.assert_allclose(segments[-1].end, expected, atol=1e-9)
+        half_step = 0.5 / machine.settings.steps_per_mm  # moves end on whole steps, as Grbl plans them
+        assert np.all(np.abs(segments[-1].end - expected) <= half_step + 1e-9)
 
 
 @FAST

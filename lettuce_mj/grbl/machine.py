@@ -206,7 +206,7 @@ class Machine:
             raise GrblError(9)
         block = self.parser.execute(parse_words(line), self.settings.values[12])
         checking = self.state is State.CHECK
-        start = self.parser.position_mm
+        start = self._on_steps(self.parser.position_mm)
         for action in block.actions:
             if isinstance(action, Motion | Probe) and not self._inside(action.target_mm):
                 self._soft_limit()  # what was planned before it runs, then the alarm
@@ -219,11 +219,13 @@ class Machine:
                 self._waiting_ok = True
                 continue
             if isinstance(action, Motion) and action.rapid:
-                self.motion.add(self._segment(start, action.target_mm, np.inf, self.overrides.rapid_share))
+                segment = self._segment(start, action.target_mm, np.inf, self.overrides.rapid_share)
             else:
-                feed = self.overrides.feed_mm_min(action.feed_mm_min) / 60.0
-                self.motion.add(self._segment(start, action.target_mm, feed))
-            start = action.target_mm
+                segment = self._segment(
+                    start, action.target_mm, self.overrides.feed_mm_min(action.feed_mm_min) / 60.0
+                )
+            self.motion.add(segment)
+            start = segment.end
             if self.state is State.IDLE:
                 self.state = State.RUN
             if isinstance(action, Probe):
@@ -339,7 +341,8 @@ class Machine:
         move = self.parser.jog(parse_words(block))
         if not self._inside(move.target_mm):
             raise GrblError(15)
-        self.motion.add(self._segment(self.parser.position_mm, move.target_mm, move.feed_mm_min / 60.0))
+        start = self._on_steps(self.parser.position_mm)
+        self.motion.add(self._segment(start, move.target_mm, move.feed_mm_min / 60.0))
         self.parser = replace(self.parser, position_mm=move.target_mm)
         self.state = State.JOG
 
