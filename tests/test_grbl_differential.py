@@ -5,10 +5,11 @@ build of the unchanged firmware answered to each step (recorded by
 ``scripts/grbl_transcripts.py``). Each case starts the emulator in-process, over the gantry's
 MuJoCo model, with the corpus's settings (the emulator's own ``$$``), unlocked with ``$X``, at
 0,0,0. Steps: a line (ending in a line end) is answered once it is planned, or once done where
-Grbl answers then (a dwell); ``<wait>`` runs simulated time until nothing moves (the firmware
-was sent ``G4P0``, whose answer is not kept); ``<idle>`` does the same where a dwell would not
-answer (a hold, a jog: the firmware was polled with ``?``, reports not kept); anything else is
-sent as real-time bytes.
+Grbl answers then (a dwell); ``<wait>`` sends ``G4P0``, answered once nothing moves, and does
+not keep that answer (so the firmware's and the emulator's state both see the dwell);
+``<idle>`` runs simulated time until nothing moves, where a dwell would not answer (a hold, a
+jog: the firmware was polled with ``?``, reports not kept); anything else is sent as real-time
+bytes.
 
 A case's answers are compared as one list of lines, after these normalisations:
 
@@ -22,6 +23,10 @@ A case's answers are compared as one list of lines, after these normalisations:
 
 A case whose answers still differ for a reason the emulator keeps is listed in
 ``KNOWN_DIFFERENCES`` with that reason (and in the README's emulator section).
+
+Arcs: ``arc_blocks.json`` holds, for the corpus's ``arcs`` cases, the end of every block the
+firmware planned (grbl-sim's block trace, in steps); the emulator's segments of the same arcs
+end on the same steps, to one step (the firmware computes in single precision).
 """
 
 from __future__ import annotations
@@ -30,10 +35,11 @@ import json
 import re
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from lettuce_mj.grbl.machine import Machine
-from lettuce_mj.grbl.motion import Axes
+from lettuce_mj.grbl.motion import Axes, Segment
 from lettuce_mj.grbl.protocol import Protocol
 from lettuce_mj.sim._gl import import_mujoco
 
@@ -42,6 +48,7 @@ mujoco = import_mujoco()
 DATA = Path(__file__).parent / "data" / "grbl_differential"
 CORPUS = json.loads((DATA / "corpus.json").read_text())
 TRANSCRIPTS = json.loads((DATA / "transcripts.json").read_text())
+ARC_BLOCKS = json.loads((DATA / "arc_blocks.json").read_text())
 WAIT, IDLE, RESET = "<wait>", "<idle>", "\x18"
 MAX_SIM_S = 60.0  # a step that runs longer than this in simulated time is a hang
 MOVING = ("Run", "Jog", "Hold:1", "Home")
@@ -102,6 +109,10 @@ class Replay:
         return got + self._taken()
 
     def step(self, step: str) -> list[str]:
+        if step == WAIT and not self.machine.critical:  # as the firmware was sent: G4P0
+            got = self._answer("G4P0\n")
+            got += [] if ends_answer(got) else self._run_until(ends_answer)
+            return got[:-1] if ends_answer(got) else got
         if step in (WAIT, IDLE):
             return self._run_until(lambda got: False)
         got = self._answer(step)
@@ -175,3 +186,39 @@ def test_the_emulator_answers_as_the_firmware(one_marker_scene, case):
         assert got != expected, f"{case['id']} now matches: take it off KNOWN_DIFFERENCES"
         return
     assert got == expected
+
+
+def planned_path_mm(model: mujoco.MjModel, steps: list[str]) -> tuple[np.ndarray, Machine]:
+    """The start and the ends of the moves the emulator plans for an arc case (its last step,
+    a wait, left out), in mm."""
+    replay = Replay(model)
+    for step in steps[:-1]:
+        replay.step(step)
+    motion = replay.machine.motion
+    segments = [item for item in (motion.current, *motion.queue) if isinstance(item, Segment)]
+    return np.array([segments[0].start, *(segment.end for segment in segments)]), replay.machine
+
+
+def distance_to_path(points: np.ndarray, path: np.ndarray) -> np.ndarray:
+    """Each point's distance to the polyline ``path``."""
+    starts, ends = path[:-1], path[1:]
+    along = ends - starts
+    lengths = np.maximum((along**2).sum(axis=1), 1e-12)
+    share = np.clip(((points[:, None, :] - starts) * along).sum(axis=2) / lengths, 0.0, 1.0)
+    nearest = starts + share[..., None] * along
+    return np.linalg.norm(points[:, None, :] - nearest, axis=2).min(axis=1)
+
+
+@pytest.mark.parametrize("case", CORPUS["arcs"], ids=[case["id"] for case in CORPUS["arcs"]])
+def test_arcs_follow_the_firmwares_path_and_end_on_its_step(one_marker_scene, case):
+    """grbl-sim's step trace samples the position (in steps) as the stepper takes each block
+    in: points on the firmware's path, which lie on the emulator's segments within the arc
+    tolerance and a step; the last is where the arc ends, the same step in both."""
+    path, machine = planned_path_mm(one_marker_scene.model, case["steps"])
+    per_mm = machine.settings.steps_per_mm
+    samples = np.array(ARC_BLOCKS[case["id"]]) / per_mm
+    arc = samples[1:]  # the first block is the move to the arc's start
+    assert len(arc) >= len(path) // 2, "the trace samples most blocks"
+    assert np.array_equal(np.round(arc[-1] * per_mm), np.round(path[-1] * per_mm))
+    step = float(np.linalg.norm(1.0 / per_mm))
+    assert distance_to_path(arc, path).max() <= machine.settings.values[12] + step

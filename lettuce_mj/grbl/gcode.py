@@ -446,7 +446,7 @@ class _Checker:
         if groups.get("nonmodal") == "4":
             actions.append(Dwell(values["P"]))
         if "tool_length" in groups:
-            length = self.target_length()
+            length = self._tool_length()
             wco_changed |= length != old.tool_length_mm
             state = replace(state, tool_length_mm=length)
         nonmodal = groups.get("nonmodal")
@@ -482,7 +482,7 @@ class _Checker:
             wco_changed = True
         return Block(state, actions, wco_changed, flow)
 
-    def target_length(self) -> float:
+    def _tool_length(self) -> float:
         scale = MM_PER_INCH if self.units == 20 else 1.0
         return self.axis_words["Z"] * scale if self.groups["tool_length"] == "43.1" else 0.0
 

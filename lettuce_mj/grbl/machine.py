@@ -4,8 +4,9 @@ States as ``?`` reports them: ``Idle``, ``Run``, ``Hold:1`` (slowing down) / ``H
 (stopped), ``Home`` and ``Alarm``. With homing enabled ($22=1) the machine starts in
 ``Alarm`` until ``$H`` or ``$X``. A motion target outside the travel with soft limits on
 ($20=1) stops any motion under control, reports ``ALARM:2`` and ``[MSG:Reset to continue]``,
-and then ignores every line until a soft reset (Ctrl-X); after it the machine stays in
-``Alarm`` until ``$X`` or ``$H``, as Grbl does. A reset during motion reports ``ALARM:3``.
+and then ignores every line until a soft reset (Ctrl-X), which answers that line's ``ok``;
+after it the machine stays in ``Alarm`` until ``$X`` or ``$H``, as Grbl does. A reset that
+cuts motion short reports ``ALARM:3``; one after a completed feed hold keeps ``Idle``.
 
 Machine coordinates are the gantry's joints in mm: x and y home at 0 (their low end) and run
 to $130/$131 (Grbl built with HOMING_FORCE_SET_ORIGIN, homing low: ``$I`` lists option ``Z``);
