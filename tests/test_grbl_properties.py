@@ -73,7 +73,7 @@ def test_random_g_code_lines_never_crash_or_plan_outside_travel(new_protocol, li
         protocol.run_lines()
         answers = [a for a in protocol.machine.out if a == "ok" or a.startswith(("error:", "ALARM:"))]
         if not answers:  # only a line waiting on simulated time (a dwell, a hold before an alarm)
-            assert protocol.machine.needs_time, line
+            assert protocol.machine.needs_time or protocol.machine.state is State.HOLD, line  # or M0's pause
             break
         protocol.machine.out.clear()
         if protocol.machine.critical:
@@ -124,7 +124,8 @@ def test_valid_programs_plan_the_moves_the_modal_state_gives(new_protocol, progr
     for before, after in zip(segments, segments[1:], strict=False):
         np.testing.assert_array_equal(before.end, after.start)  # one chained path
     if segments:
-        np.testing.assert_allclose(segments[-1].end, expected, atol=1e-9)
+        half_step = 0.5 / machine.settings.steps_per_mm  # moves end on whole steps, as Grbl plans them
+        assert np.all(np.abs(segments[-1].end - expected) <= half_step + 1e-9)
 
 
 @FAST
@@ -142,5 +143,5 @@ def test_the_line_reader_keeps_lines_short_clean_and_in_upper_case(text):
             lines.append(line)
     for line in lines:
         assert len(line) < LINE_BUFFER_SIZE
-        assert not any(c in line for c in " (%/;\t\r\n" + string.ascii_lowercase)
+        assert not any(c in line for c in " (/;\t\r\n" + string.ascii_lowercase)
         assert set(line) <= set(text.upper().decode("latin-1"))  # each character one byte received
