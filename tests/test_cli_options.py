@@ -49,3 +49,10 @@ def test_camera_height_m_is_the_option_and_camera_height_a_hidden_deprecated_ali
         app, ["scan", "run", str(tmp_path / "s.zarr"), "-l", missing, "--camera-height", "0.3"]
     )
     assert "No such option" not in old.output and "--camera-height is deprecated" in old.stderr
+
+
+def test_the_report_help_names_the_analysis_table():
+    from agent.cli.main import app as agent_app
+
+    result = CliRunner().invoke(agent_app, ["report", "--help"], terminal_width=200)
+    assert result.exit_code == 0 and "with an [analysis] table" in result.output, result.output

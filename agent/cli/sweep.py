@@ -186,7 +186,7 @@ def report_command(
 ) -> None:
     """Figures (MSE and R² mean +- sd per pivot against iterations and fits, goal choices, per-run
     figures) and the tables of a sweep: summary, paired comparisons and, for a sweep file with an
-    [analysis] table, the When-curiosity-helps section."""
+    \\[analysis] table, the When-curiosity-helps section."""
     from agent.results.report import write_report
 
     margins = dict(_exploratory_metric(given) for given in exploratory or [])
