@@ -57,10 +57,11 @@ class Emulator:
             [*command, "--image-size", "64", "-r", str(rtf)], stdout=subprocess.PIPE, text=True
         )
         self.url = f"socket://127.0.0.1:{self.tcp}"
-        self.stream = f"http://127.0.0.1:{self.camera}/stream.mjpg"
         try:
             lines = [self.process.stdout.readline() for _ in range(4)]
             assert lines[-1].startswith("ready"), lines
+            self.stream = lines[2].split()[1]  # the camera URL the emulator prints is the driver's
+            assert self.stream == f"http://127.0.0.1:{self.camera}/stream.mjpg", lines
             self.pty = lines[0].split()[1]
             self.home(settings)
         except BaseException:

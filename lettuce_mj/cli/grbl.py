@@ -35,7 +35,11 @@ def grbl(
     ] = 1.0,
     tcp: Annotated[str | None, typer.Option(help="Also serve the serial line on TCP at HOST:PORT.")] = None,
     camera: Annotated[
-        str | None, typer.Option(help="Serve /image.png and /state.json over HTTP at HOST:PORT.")
+        str | None,
+        typer.Option(
+            help="Serve the camera over HTTP at HOST:PORT: /stream.mjpg (MJPEG, what the driver's "
+            "--camera takes), /image.png and /state.json."
+        ),
     ] = None,
     image_size: Annotated[str, typer.Option(help="Camera image size for --camera: N or HxW.")] = "480x640",
 ) -> None:
@@ -63,7 +67,10 @@ def grbl(
             typer.echo(f"tcp: {server.tcp.address[0]}:{server.tcp.address[1]}")
         if server.camera:
             host, number = server.camera.address
-            typer.echo(f"camera: http://{host}:{number}/image.png")
+            base = f"http://{host}:{number}"
+            typer.echo(
+                f"camera: {base}/stream.mjpg (the driver's --camera; also {base}/image.png, /state.json)"
+            )
         typer.echo(f"ready, real-time factor {realtime_factor:g}")
         for signum in (signal.SIGINT, signal.SIGTERM):
             signal.signal(signum, lambda *_: server.stop())
