@@ -40,7 +40,7 @@ from lettuce_mj.viewing.rerun_sink import RerunSink, open_recording
 RUN_FILE_REMEDY = "is it a run directory of `lettuce-agent run`? Resume or rerun the run"
 
 if TYPE_CHECKING:
-    from agent.learner.loop import LoopState
+    from agent.learner.loop_state import LoopState
 
 DEFAULT_IMAGE_EVERY = 10
 APPLICATION_ID = "lettuce-agent"

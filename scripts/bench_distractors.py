@@ -28,7 +28,7 @@ from pathlib import Path
 from bench_common import grid_and_cae, print_rows
 
 from agent.learner.codes import RecordedGrid
-from agent.learner.loop import LoopState
+from agent.learner.loop_state import LoopState
 from agent.runs.config import load_config
 from agent.runs.run import start_run
 

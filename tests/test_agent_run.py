@@ -391,23 +391,28 @@ def test_the_cached_scan_is_remade_when_half_created_and_awaited_when_busy(tmp_p
     holder.join()
 
 
-def test_a_checkpoint_naming_the_log_by_its_path_before_the_regroup_still_loads(tmp_path, monkeypatch):
+@pytest.mark.parametrize("old_module_name", ["agent.loop", "agent.learner.loop"])
+def test_a_checkpoint_naming_the_log_by_an_earlier_module_path_still_loads(
+    tmp_path, monkeypatch, old_module_name
+):
+    """``agent.loop``: before the agent's modules were grouped by stage; ``agent.learner.loop``:
+    before the log moved to agent.learner.loop_state."""
     import types
     import zipfile
 
-    from agent.learner.loop import Log
+    from agent.learner.loop_state import Log
     from agent.runs.run import CHECKPOINT_FORMAT, load_run_checkpoint
 
     log = Log(goal=[3, 1])
-    old_module = types.ModuleType("agent.loop")
+    old_module = types.ModuleType(old_module_name)
     old_module.Log = Log
-    monkeypatch.setitem(sys.modules, "agent.loop", old_module)
-    monkeypatch.setattr(Log, "__module__", "agent.loop")
+    monkeypatch.setitem(sys.modules, old_module_name, old_module)
+    monkeypatch.setattr(Log, "__module__", old_module_name)
     save_torch(tmp_path / "checkpoint.pt", {"format": CHECKPOINT_FORMAT, "log": log})
     monkeypatch.undo()
     with zipfile.ZipFile(tmp_path / "checkpoint.pt") as archive:
         pickled = archive.read(next(n for n in archive.namelist() if n.endswith("data.pkl")))
-    assert b"agent.loop\nLog" in pickled and b"agent.learner" not in pickled
+    assert f"{old_module_name}\nLog".encode() in pickled and b"loop_state" not in pickled
     loaded = load_run_checkpoint(tmp_path / "checkpoint.pt")
     assert isinstance(loaded["log"], Log) and loaded["log"].goal == [3, 1]
 
@@ -454,7 +459,7 @@ LOG_FIELDS_OF_EARLIER_RELEASES = [
 def test_a_log_pickled_by_an_earlier_release_gives_its_arrays(tmp_path):
     """A checkpoint restores the log's fields as they were written: a field the log gained
     since would be missing, and resuming such a run would fail when metrics are written."""
-    from agent.learner.loop import Log
+    from agent.learner.loop_state import Log
     from agent.runs.run import CHECKPOINT_FORMAT, load_run_checkpoint
 
     earlier = Log(goal=[3, 1], pe=[0.5, 0.25])

@@ -13,13 +13,13 @@ from killed_runs import assert_a_killed_run_resumes_identically, run_arrays
 from small_runs import small_run_config
 
 from agent.cli.main import main
-from agent.learner.evaluation import Targets
 from agent.learner.growth import Growth
 from agent.learner.growth_config import REACHABLE_MM, GrowthConfig
 from agent.learner.loop import new_state, run_iterations
 from agent.learner.motor import MotorSpace
 from agent.learner.part_table import build_parts
 from agent.learner.parts import PartInputs
+from agent.learner.targets import Targets
 from agent.networks.cae import load_cae
 from agent.results.recovery import goal_error_mm_of, recovery_time, recovery_times
 from agent.runs import run_inputs

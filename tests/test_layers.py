@@ -1,5 +1,5 @@
-"""The import layers: no circles in either package, and the contracts in pyproject.toml hold
-and do catch a lower stage importing a higher one."""
+"""The import layers: no circles in either package (type-only imports included), and the
+contracts in pyproject.toml hold and do catch a lower stage importing a higher one."""
 
 import shutil
 import subprocess
@@ -45,8 +45,9 @@ def strongly_connected(edges: dict[str, set[str]]) -> list[list[str]]:
 
 
 def import_edges(package: str, depth: int) -> dict[str, set[str]]:
-    """Who imports whom inside ``package``, modules cut to their first ``depth`` dotted parts."""
-    graph = grimp.build_graph(package, exclude_type_checking_imports=True)
+    """Who imports whom inside ``package``, modules cut to their first ``depth`` dotted parts;
+    imports under ``if TYPE_CHECKING:`` count: a circle of them is a circle of the design."""
+    graph = grimp.build_graph(package, exclude_type_checking_imports=False)
     edges: dict[str, set[str]] = {}
     for module in graph.modules:
         source = ".".join(module.split(".")[:depth])

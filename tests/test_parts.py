@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 import torch
 
-from agent.learner import loop, part_table
+from agent.learner import part_table
 from agent.learner.config import InterestConfig
 from agent.learner.interest import InterestModel
 from agent.learner.loop import PE_REFERENCES, new_state, run_iterations
@@ -20,7 +20,7 @@ from agent.learner.memory import EpisodicMemory
 from agent.learner.modalities import Modalities
 from agent.learner.moving_goals import OnlineGoals
 from agent.learner.online_cae import OnlineCAE
-from agent.learner.parts import LoopPart, Step
+from agent.learner.parts import LoopPart, LoopView, Step
 from agent.runs.config import RunConfig, with_overrides
 
 OPTION_WORDS = ("online", "moving", "modalities", "som", "while_filling", "lp_on_random", "authors")
@@ -148,7 +148,7 @@ class _Counting(LoopPart):
     def after_fit(self) -> None:
         self.calls.append("fit")
 
-    def after_iteration(self, state: loop.LoopState) -> None:
+    def after_iteration(self, state: LoopView) -> None:
         self.calls.append(f"counted {state.iteration}")
 
     def arrays(self) -> dict[str, np.ndarray]:
@@ -169,8 +169,8 @@ class _StillCamera:
 
 
 def test_a_new_part_is_one_table_entry_and_the_loop_calls_its_hooks(monkeypatch):
-    from agent.learner.evaluation import Targets
     from agent.learner.motor import MotorSpace
+    from agent.learner.targets import Targets
     from agent.networks.cae import CAE
 
     monkeypatch.setitem(part_table.PARTS, _Counting.key, _Counting)

@@ -11,9 +11,7 @@ from typing import TYPE_CHECKING
 
 if TYPE_CHECKING:
     from agent.learner.config import LearnerConfig
-    from agent.learner.loop import Log, LoopState
-
-BUDGETS = ("iterations", "samples", "fits")
+    from agent.learner.loop_state import Log, LoopState
 
 
 class Budget:

@@ -8,7 +8,6 @@ from typing import Protocol
 
 from agent.config_checks import check_choice as _check_choice
 from agent.config_checks import check_range as _check_range
-from agent.learner.budget import BUDGETS
 from agent.learner.goal_choice import GOAL_CHOICES
 from agent.learner.goals import GOAL_STRATEGIES
 from agent.learner.growth_config import GrowthConfig
@@ -148,6 +147,10 @@ class MemoryConfig:
         _check_range("memory", "batch", self.batch, 1)
         _check_choice("memory", "update", self.update, ("paper", "sliding"))
         _check_choice("memory", "replacement", self.replacement, ("paper", "one-slot"))
+
+
+BUDGETS = ("iterations", "samples", "fits")
+"""``loop.budget``: what a run's length counts (agent.learner.budget.Budget)."""
 
 
 @dataclass(frozen=True)

@@ -18,20 +18,17 @@ from __future__ import annotations
 
 import dataclasses
 from collections.abc import Sequence
-from typing import TYPE_CHECKING, Protocol, runtime_checkable
+from typing import Protocol, runtime_checkable
 
 import numpy as np
 
 from agent.learner.codes import SampleCodes
 from agent.learner.config import LearnerConfig
-from agent.learner.evaluation import Targets
 from agent.learner.growth_config import REACHABLE_MM, GrowthConfig
-from agent.learner.parts import CodesOf, LoopPart, PartInputs
+from agent.learner.parts import CodesOf, LoopPart, LoopView, PartInputs
 from agent.learner.simulator import Samples, Simulator
+from agent.learner.targets import Targets
 from agent.networks.cae import CAE
-
-if TYPE_CHECKING:
-    from agent.learner.loop import LoopState
 
 
 @runtime_checkable
@@ -125,7 +122,7 @@ class Growth(LoopPart):
     def aimed_goal_codes(self, codes: np.ndarray) -> np.ndarray:
         return self.goal_codes if self.stage and self.aims else codes
 
-    def after_iteration(self, state: LoopState) -> None:
+    def after_iteration(self, state: LoopView) -> None:
         if self.stage < len(self.growth.at) and state.iteration == self.growth.at[self.stage]:
             self.grow(state.iteration)
 

@@ -18,24 +18,21 @@ Each modality's images reach its CAE through :func:`agent.learner.camera_images.
 from __future__ import annotations
 
 from collections.abc import Sequence
-from typing import TYPE_CHECKING
 
 import numpy as np
 
 from agent.learner.codes import SampleCodes
 from agent.learner.config import LearnerConfig
-from agent.learner.evaluation import Targets, goal_error_mm, model_errors
+from agent.learner.evaluation import goal_error_mm, model_errors
 from agent.learner.metrics import r_squared
-from agent.learner.parts import CodesOf, LoopPart, PartInputs, Step
+from agent.learner.parts import CodesOf, LoopPart, LoopView, PartInputs, Step
 from agent.learner.simulator import Simulator
+from agent.learner.targets import Targets
 from agent.networks.cae import CAE
 from agent.networks.fit_paths import ModelPair
 
-if TYPE_CHECKING:
-    from agent.learner.loop import LoopState
-
 EVALUATIONS = ("forward_mse", "inverse_mse", "forward_r2", "inverse_r2", "goal_error_mm")
-"""Test-set scores recorded per modality at every evaluation (see agent.learner.loop.evaluate)."""
+"""Test-set scores recorded per modality at every evaluation (see agent.learner.evaluation.evaluate)."""
 
 
 class Modalities(LoopPart):
@@ -72,7 +69,7 @@ class Modalities(LoopPart):
     def on_samples(self, step: Step) -> None:
         self.chosen.append(step.modality)
 
-    def on_evaluation(self, state: LoopState, targets: Targets) -> None:
+    def on_evaluation(self, state: LoopView, targets: Targets) -> None:
         scores = []
         for modality, pair in enumerate(state.pairs):
             forward_errors, inverse_errors, prediction = model_errors(

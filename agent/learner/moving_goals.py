@@ -3,18 +3,13 @@ self-organising map trained on what the camera sees."""
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING
-
 import numpy as np
 import torch
 
 from agent.learner.config import LearnerConfig
-from agent.learner.evaluation import Targets
-from agent.learner.parts import LoopPart, PartInputs, Step
+from agent.learner.parts import LoopPart, LoopView, PartInputs, Step
 from agent.learner.som import SelfOrganisingMap
-
-if TYPE_CHECKING:
-    from agent.learner.loop import LoopState
+from agent.learner.targets import Targets
 
 
 class OnlineGoals(LoopPart):
@@ -51,7 +46,7 @@ class OnlineGoals(LoopPart):
     def on_samples(self, step: Step) -> None:
         self.observe(step.codes, step.iteration)
 
-    def on_evaluation(self, state: LoopState, targets: Targets) -> None:
+    def on_evaluation(self, state: LoopView, targets: Targets) -> None:
         moving = torch.from_numpy(self.codes).float()
         self.record(state.inverse.predict(moving).double().numpy())
 

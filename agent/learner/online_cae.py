@@ -14,23 +14,19 @@ uniformly from the buffer. Codes go stale when the encoder changes, so:
 from __future__ import annotations
 
 import dataclasses
-from typing import TYPE_CHECKING
 
 import numpy as np
 import torch
 
 from agent.learner.codes import SampleCodes
 from agent.learner.config import LearnerConfig
-from agent.learner.evaluation import Targets
 from agent.learner.memory import EpisodicMemory, FitBatcher
-from agent.learner.parts import CodesOf, LoopPart, PartInputs, Step
+from agent.learner.parts import CodesOf, LoopPart, LoopView, PartInputs, Step
 from agent.learner.simulator import Simulator
+from agent.learner.targets import Targets
 from agent.networks.cae import CAE
 from agent.networks.cae_train import held_out_mse, reconstruction_step
 from agent.networks.config import CAEConfig
-
-if TYPE_CHECKING:
-    from agent.learner.loop import LoopState
 
 SEED_STREAM = 101
 """The spawn key of the online CAE's random stream: apart from the loop's streams, so that a
@@ -129,7 +125,7 @@ class OnlineCAE(LoopPart):
     def after_fit(self) -> None:
         self.fit()
 
-    def after_iteration(self, state: LoopState) -> None:
+    def after_iteration(self, state: LoopView) -> None:
         if state.iteration % self.config.online_reencode_every == 0:
             self.reencode(state.memory, state.batcher)
 
@@ -137,7 +133,7 @@ class OnlineCAE(LoopPart):
         goal_codes, test_codes = self.current_codes()
         return dataclasses.replace(targets, goal_codes=goal_codes, test_codes=test_codes)
 
-    def on_evaluation(self, state: LoopState, targets: Targets) -> None:
+    def on_evaluation(self, state: LoopView, targets: Targets) -> None:
         self.record(targets.forward_baseline)
 
     def observe(self, gray: np.ndarray) -> None:

@@ -16,25 +16,24 @@ each option (the online CAE, the self-organising goals, several modalities) is a
   columns in metrics.npz and its entry (``key``) in the checkpoint.
 
 A new option is one module with its part, its entry in the table, its config section and
-its tests.
+its tests. The hooks see the loop's state as a :class:`LoopView`: the state
+(agent.learner.loop_state.LoopState) holds the parts, so naming it here would be a circle.
 """
 
 from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, ClassVar
+from typing import ClassVar, Protocol
 
 import numpy as np
 
 from agent.learner.config import LearnerConfig
-from agent.learner.evaluation import Targets
+from agent.learner.memory import EpisodicMemory, FitBatcher
 from agent.learner.simulator import Samples, Simulator
+from agent.learner.targets import Targets
 from agent.networks.cae import CAE
-from agent.networks.fit_paths import ModelPair
-
-if TYPE_CHECKING:
-    from agent.learner.loop import LoopState
+from agent.networks.fit_paths import Model, ModelPair
 
 CodesOf = Callable[[Samples], np.ndarray]
 """A move's samples -> their codes (N, code width)."""
@@ -61,6 +60,18 @@ class PartInputs:
     goal_gray: np.ndarray  # the goal images
     test_gray: np.ndarray  # the test images
     pairs: list[ModelPair]  # the model pair of each modality
+
+
+class LoopView(Protocol):
+    """What a part's hooks see of the loop's state (agent.learner.loop_state.LoopState)."""
+
+    iteration: int
+    pairs: list[ModelPair]
+    memory: EpisodicMemory
+    batcher: FitBatcher
+
+    @property
+    def inverse(self) -> Model: ...
 
 
 class LoopPart:
@@ -94,13 +105,13 @@ class LoopPart:
     def after_fit(self) -> None:
         return None
 
-    def after_iteration(self, state: LoopState) -> None:
+    def after_iteration(self, state: LoopView) -> None:
         return None
 
     def evaluation_targets(self, targets: Targets) -> Targets:
         return targets
 
-    def on_evaluation(self, state: LoopState, targets: Targets) -> None:
+    def on_evaluation(self, state: LoopView, targets: Targets) -> None:
         return None
 
     def learning_rates(self, config: LearnerConfig) -> dict[str, float]:

@@ -5,7 +5,7 @@ A run directory holds::
     config.toml      the resolved config (``lettuce-agent run --config`` reads it back)
     setup.npz        goal indices, images, codes and positions; test positions and codes
     inputs.json      the digests of the CAE checkpoint and image set (resume refuses others)
-    metrics.npz      columnar metrics (see :meth:`agent.learner.loop.Log.arrays`), at each checkpoint
+    metrics.npz      columnar metrics (see :meth:`agent.learner.loop_state.Log.arrays`), at each checkpoint
     checkpoint.pt    models, optimisers, memory, interest, RNG states, log (atomic, periodic)
     summary.json     written when the run finishes
 """
@@ -32,16 +32,17 @@ from agent.checkpoint import (
 )
 from agent.learner.budget import Budget
 from agent.learner.codes import code_columns
-from agent.learner.evaluation import Targets
 from agent.learner.goals import GOAL_DISTRACTED, GOAL_LEARNABLE, GOAL_UNREACHABLE, choose_goals
 from agent.learner.interest_diagnostics import interest_diagnostics
-from agent.learner.loop import IterationObserver, Log, LoopState, new_state, run_iterations
+from agent.learner.loop import IterationObserver, new_state, run_iterations
+from agent.learner.loop_state import OLD_LOG_NAMES, Log, LoopState
 from agent.learner.lp_rules import rms_code_norm
 from agent.learner.motor import MotorSpace
 from agent.learner.online_cae import cae_from_state, random_cae
 from agent.learner.part_table import build_parts
 from agent.learner.parts import PartInputs
 from agent.learner.simulator import Simulator
+from agent.learner.targets import Targets
 from agent.networks.cae import CAE, IMAGE_SIZE
 from agent.networks.cae_train import held_out_of
 from agent.runs import run_files
@@ -252,11 +253,10 @@ def resume_run(
 
 
 def load_run_checkpoint(path: Path) -> dict:
-    """A run's checkpoint.pt; the log's class is also accepted under ``agent.loop.Log``, its
-    module path in checkpoints written before the agent's modules were grouped by stage."""
-    return load_checkpoint(
-        path, CHECKPOINT_FORMAT, "`lettuce-agent run` (start the run again)", (Log, (Log, "agent.loop.Log"))
-    )
+    """A run's checkpoint.pt; the log's class is also accepted under its module paths of
+    earlier releases (:data:`OLD_LOG_NAMES`)."""
+    allowed = (Log, *((Log, name) for name in OLD_LOG_NAMES))
+    return load_checkpoint(path, CHECKPOINT_FORMAT, "`lettuce-agent run` (start the run again)", allowed)
 
 
 def online_cae_of(run_dir: Path) -> CAE:
