@@ -256,11 +256,18 @@ _TYPE_NAMES = {
 }
 
 
+INDEX_KEYS = ("simulator.camera",)
+"""String settings that also take a whole number: a camera index (``camera = 0`` is ``"0"``)."""
+
+
 def _coerce(name: str, value: Any, default: Any) -> Any:
-    """``value`` as the type of ``default``; ints are accepted for floats."""
+    """``value`` as the type of ``default``; ints are accepted for floats, and as the text of
+    an index for :data:`INDEX_KEYS`."""
     kind = type(default)
     if kind is float and isinstance(value, int) and not isinstance(value, bool):
         return float(value)
+    if name in INDEX_KEYS and type(value) is int and value >= 0:
+        return str(value)
     if type(value) is not kind:
         raise ValueError(
             f"{name} = {value!r} is {_TYPE_NAMES.get(type(value), type(value).__name__)}; "

@@ -49,6 +49,7 @@ from agent.runs import run_files
 from agent.runs.config import RunConfig, load_config, to_dict, to_toml
 from agent.runs.config_diff import config_differences
 from agent.runs.data import ImageSet
+from agent.runs.image_counts import check_goal_count, check_image_counts, check_test_size
 from agent.runs.input_digests import check_inputs, record_inputs
 from agent.runs.modality_inputs import modality_codes, modality_setup
 from agent.runs.provenance import provenance
@@ -112,11 +113,7 @@ def make_targets(
         if source == "off-grid":
             raise ValueError("data.test_from = 'off-grid': give the rendered test images (test_images)")
         pool = reachable if source == "all" else np.intersect1d(reachable, held_out_of(cae, len(images)))
-        if len(pool) < config.data.test_size:
-            raise ValueError(
-                f"data.test_size = {config.data.test_size} exceeds the {len(pool)} images to test on "
-                f"inside the reachable workspace ({motor.low_mm:g}..{motor.high_mm:g} mm)"
-            )
+        check_test_size(config, len(pool), motor)
         test = pool[rng.choice(len(pool), config.data.test_size, replace=False)]
         test_per_modality = [modality[test] for modality in per_modality]
         test_positions = images.positions_mm[test]
@@ -125,11 +122,7 @@ def make_targets(
         test_per_modality = modality_codes(config.modality.names, caes, test_images)
         test_positions = test_images.positions_mm
     rest = np.setdiff1d(reachable, test)
-    if len(rest) < config.goals.count:
-        raise ValueError(
-            f"the image set has {len(rest)} images inside the reachable workspace besides the test "
-            f"set; goals.count = {config.goals.count} are needed (use a finer data.grid_spacing_mm)"
-        )
+    check_goal_count(config, len(rest))
     goals = _draw_goals(config, codes, rest, distracted, rng)
     goal_codes, goal_positions, goal_gray = codes[goals], images.positions_mm[goals], images.gray[goals]
     goal_class = np.zeros(len(goals), np.int64)
@@ -339,13 +332,14 @@ def _prepare(
             f"`lettuce-mj scan run --gray-size {IMAGE_SIZE}`"
         )
     images = inputs.images(config, sim, progress)
+    motor = MotorSpace(*sim.workspace_mm)
+    check_image_counts(config, images.positions_mm, motor)
     sim.render_at(0.0, 0.0)  # home: rendering the image set on first use moved the camera
     if config.cae.start == "random":  # gray only (checked in the config)
         cae, more_caes = random_cae(cae_preset(config), config.seed), []
     else:
         cae, *more_caes = inputs.caes(config, images, progress)
     state = new_state(config)
-    motor = MotorSpace(*sim.workspace_mm)
     test_images = None
     if config.data.test_source(config.simulator) == "off-grid":
         positions = test_positions(

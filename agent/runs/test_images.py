@@ -17,6 +17,7 @@ from contextlib import AbstractContextManager
 import numpy as np
 
 from agent.cache import cache_dir
+from agent.config_checks import lower_to
 from agent.runs.config import RunConfig
 from agent.runs.data import ImageSet, load_images, save_images
 
@@ -24,18 +25,28 @@ Render = Callable[[float, float], object]
 """``render(x_mm, y_mm)`` -> one sample (agent.learner.simulator.Samples) taken there."""
 
 
+def _cell_axis(workspace_mm: tuple[float, float], spacing_mm: float) -> np.ndarray:
+    low, high = workspace_mm
+    return np.arange(low + spacing_mm / 2, high, spacing_mm)
+
+
+def check_cell_count(workspace_mm: tuple[float, float], spacing_mm: float, count: int) -> None:
+    """Whether the ``spacing_mm`` grid over the workspace has ``count`` cell centres to test at."""
+    cells = len(_cell_axis(workspace_mm, spacing_mm)) ** 2
+    if cells < count:
+        raise ValueError(
+            f"data.test_size = {count} exceeds the {cells} cell centres of a {spacing_mm:g} mm grid "
+            f"over {workspace_mm[0]:g}..{workspace_mm[1]:g} mm; {lower_to('data.test_size', cells)}"
+        )
+
+
 def off_grid_positions(
     workspace_mm: tuple[float, float], spacing_mm: float, count: int, rng: np.random.Generator
 ) -> np.ndarray:
     """(count, 2) distinct cell centres of the ``spacing_mm`` grid from the workspace's low
     corner, all inside the workspace ``(low, high)``."""
-    low, high = workspace_mm
-    axis = np.arange(low + spacing_mm / 2, high, spacing_mm)
-    if len(axis) ** 2 < count:
-        raise ValueError(
-            f"data.test_size = {count} exceeds the {len(axis) ** 2} cell centres of a "
-            f"{spacing_mm:g} mm grid over {low:g}..{high:g} mm; lower data.test_size"
-        )
+    check_cell_count(workspace_mm, spacing_mm, count)
+    axis = _cell_axis(workspace_mm, spacing_mm)
     cells = np.array([(x, y) for y in axis for x in axis])
     return cells[np.sort(rng.choice(len(cells), count, replace=False))]
 
