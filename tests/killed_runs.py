@@ -1,4 +1,5 @@
-"""A `lettuce-agent` command killed with SIGKILL mid-run (shared by the resume tests)."""
+"""A `lettuce-agent` command killed (SIGKILL) or stopped (SIGTERM) mid-run (shared by the resume
+tests)."""
 
 from __future__ import annotations
 
@@ -16,18 +17,24 @@ def lettuce_agent(*args: str) -> subprocess.Popen:
     return subprocess.Popen(command, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
 
 
-def kill_after_first_checkpoint(run_dir: Path, *args: str) -> None:
-    """Run ``lettuce-agent ARGS`` (writing ``run_dir``) and SIGKILL it once its first
-    checkpoint is written, before it finishes."""
+def signal_after_first_checkpoint(run_dir: Path, signum: int, *args: str) -> subprocess.Popen:
+    """Run ``lettuce-agent ARGS`` (writing ``run_dir``) and send it ``signum`` once its first
+    checkpoint is written, before it finishes; the process, ended."""
     process = lettuce_agent(*args)
     deadline = time.monotonic() + 120
     while not (run_dir / "checkpoint.pt").exists():
         assert process.poll() is None, process.stderr.read().decode()
         assert time.monotonic() < deadline, "no checkpoint within 2 minutes"
         time.sleep(0.05)
-    os.kill(process.pid, signal.SIGKILL)
-    process.wait()
-    assert not (run_dir / "summary.json").exists(), "killed mid-way"
+    os.kill(process.pid, signum)
+    process.wait(timeout=120)
+    assert not (run_dir / "summary.json").exists(), "stopped mid-way"
+    return process
+
+
+def kill_after_first_checkpoint(run_dir: Path, *args: str) -> None:
+    """:func:`signal_after_first_checkpoint` with SIGKILL."""
+    signal_after_first_checkpoint(run_dir, signal.SIGKILL, *args)
 
 
 def run_arrays(path: Path) -> dict:

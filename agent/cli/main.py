@@ -11,6 +11,7 @@ from typing import TYPE_CHECKING, Annotated, Any
 
 import typer
 
+from agent.cli.stop_advice import resume_advice_on_stop
 from agent.cli.sweep import archive_command, report_command, sweep_command
 from agent.networks.cae_train import CAETrainConfig
 from agent.runs import run_files
@@ -225,7 +226,8 @@ def run_command(
     ):
         if value is not None:
             overrides[key] = str(value) if isinstance(value, Path) else value
-    summary = start_run(load_config(config, overrides), out, progress=not quiet, recorder=recorder)
+    with resume_advice_on_stop(out):
+        summary = start_run(load_config(config, overrides), out, progress=not quiet, recorder=recorder)
     typer.echo(json.dumps(summary, indent=2))
 
 
@@ -240,7 +242,9 @@ def resume_command(
     from agent.runs.run import resume_run
 
     recorder = _live_recorder(_rerun_options(rerun, rerun_image_every))
-    typer.echo(json.dumps(resume_run(run_dir, progress=not quiet, recorder=recorder), indent=2))
+    with resume_advice_on_stop(run_dir):
+        summary = resume_run(run_dir, progress=not quiet, recorder=recorder)
+    typer.echo(json.dumps(summary, indent=2))
 
 
 @app.command("view")
