@@ -632,3 +632,18 @@ def test_an_arm_s_metric_undefined_for_some_seeds_says_how_many_it_averages(tmp_
     assert not any(
         "of 3 seeds)" in line for line in lines if line.startswith("| interest.mode = random-goal")
     )
+
+
+def test_run_figures_of_a_sweep_without_a_memory_axis_are_named_after_their_configuration(tmp_path):
+    """Every arm with the same memory: ``with_memory_`` would name no choice of the sweep."""
+    grid = """
+[grid]
+arm = [
+  { "memory.mem_size" = 2, "interest.mode" = "lp" },
+  { "memory.mem_size" = 2, "interest.mode" = "random-goal" },
+]
+"""
+    out = synthetic_sweep(tmp_path, grid, analysis="", seeds=(0,))
+    names = {Path(p).name for p in write_report(out, tmp_path / "report")["figures"]}
+    assert {"mem_size-2_mode-lp_explored.png", "mem_size-2_mode-lp_mse.png"} <= names
+    assert not [name for name in names if "memory" in name]

@@ -21,7 +21,7 @@ from __future__ import annotations
 import csv
 import io
 import json
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -411,18 +411,30 @@ def _mse_figure(group: list[ConfigResult], legends: list[str], label: str, path:
 
 
 def _run_figures(results: list[ConfigResult], report_dir: Path) -> list[Path]:
-    """The per-run figures of one run with and one without memory (and of the som-online and
-    online-CAE runs), where the run's directory is here (an archive holds no samples)."""
-    written = []
-    for tag, wanted in (
-        ("with_memory", lambda r: r.config.memory.mem_size > 0),
-        ("without_memory", lambda r: r.config.memory.mem_size == 0),
+    """The per-run figures of one run with and one without memory where the sweep varies it
+    (else of one run, named after its configuration), and of the som-online and online-CAE
+    runs, where the run's directory is here (an archive holds no samples)."""
+    memory_axis = len({r.config.memory.mem_size > 0 for r in results}) > 1
+    picks: list[tuple[str | None, Callable[[ConfigResult], bool]]] = (
+        [
+            ("with_memory", lambda r: r.config.memory.mem_size > 0),
+            ("without_memory", lambda r: r.config.memory.mem_size == 0),
+        ]
+        if memory_axis
+        else [(None, lambda r: True)]  # named after the configuration the run is of
+    )
+    picks += [
         ("som_online", lambda r: r.config.goals.strategy == "som-online"),
         ("online_cae", lambda r: r.config.cae.online),
-    ):
-        run_dirs = [d for r in results if wanted(r) for d in r.run_dirs if (d / run_files.METRICS).is_file()]
-        if run_dirs:
-            written += figures.run_figures(run_dirs[0], report_dir, f"{tag}_")
+    ]
+    written = []
+    for tag, wanted in picks:
+        found = [
+            (r.name, d) for r in results if wanted(r) for d in r.run_dirs if (d / run_files.METRICS).is_file()
+        ]
+        if found:
+            name, run_dir = found[0]
+            written += figures.run_figures(run_dir, report_dir, f"{tag or name}_")
     return written
 
 
