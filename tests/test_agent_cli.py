@@ -115,6 +115,8 @@ def test_every_command_has_help(monkeypatch, capsys, command):
 
 
 def test_demo_writes_figures_and_a_recording_then_redraws_them(monkeypatch, capsys, assets, tmp_path):
+    """Run again, a finished demo keeps its live recording (one rebuilt from the logs lacks the
+    forward model's decoded predictions and the simulator's time), and rebuilds a missing one."""
     config = tmp_path / "demo.toml"
     config.write_text(
         f'iterations = 40\n[data]\nimages = "{assets / "images.npz"}"\n'
@@ -126,6 +128,13 @@ def test_demo_writes_figures_and_a_recording_then_redraws_them(monkeypatch, caps
     recording = out / "recording.rrd"
     assert recording.stat().st_size > 100_000
     assert {p.name for p in (out / "figures").iterdir()} >= {"explored.png", "mse.png"}
+    live = recording.read_bytes()
+    monkeypatch.setattr(sys, "argv", ["lettuce-agent", "demo", "-o", str(out), "-c", str(config), "-q"])
+    with pytest.raises(SystemExit) as exit_info:
+        main()
+    assert exit_info.value.code in (0, None)
+    assert recording.read_bytes() == live
+    assert f"keeping its recording {recording}" in capsys.readouterr().out
     recording.unlink()
     code, _ = lettuce_agent(monkeypatch, capsys, "demo", "-o", str(out), "-c", str(config), "-q")
     assert code in (0, None)

@@ -301,22 +301,31 @@ def demo_command(
 
     Renders and caches the training images and trains a CAE on first use (cache:
     $LETTUCE_MJ_CACHE/agent or ~/.cache/lettuce-mj/agent). Run again, it resumes an
-    unfinished demo, or only redraws the figures and the recording of a finished one.
+    unfinished demo, or only redraws the figures of a finished one, keeping its recording
+    (rebuilt from the logs if it is missing or --rerun asks for another).
     """
     from agent.results.figures import run_figures
     from agent.runs.config import load_config
     from agent.runs.run import resume_run, start_run
 
     out.mkdir(parents=True, exist_ok=True)
-    options = _rerun_options(rerun or f"save:{out / 'recording.rrd'}", rerun_image_every)
+    own_recording = out / "recording.rrd"
+    options = _rerun_options(rerun or f"save:{own_recording}", rerun_image_every)
     if not (out / run_files.CONFIG).exists():
         start_run(load_config(config), out, progress=not quiet, recorder=_live_recorder(options))
-    else:
-        if (out / run_files.SUMMARY).exists():
-            typer.echo(f"{out} holds a finished demo; redrawing its figures and recording")
-        else:
-            resume_run(out, progress=not quiet)
+    elif not (out / run_files.SUMMARY).exists():
+        resume_run(out, progress=not quiet)
         _record_from_logs(out, options, quiet)  # a live recording would miss the earlier part
+    elif rerun is None and own_recording.exists():
+        # written whole or not at all (lettuce_mj.viewing.rerun_sink): live, with the decoded
+        # predictions and the simulator's time that the logs lack, or rebuilt after a resume
+        typer.echo(
+            f"{out} holds a finished demo; keeping its recording {own_recording} (delete it to "
+            "rebuild it from the logs) and redrawing its figures"
+        )
+    else:
+        typer.echo(f"{out} holds a finished demo; redrawing its figures and recording")
+        _record_from_logs(out, options, quiet)
     summary = json.loads((out / run_files.SUMMARY).read_text())
     for path in run_figures(out):
         typer.echo(path)
