@@ -44,6 +44,10 @@ def _six_by_six(tmp_path, monkeypatch) -> str:
             r"data.test_size = 50 exceeds the \d+ cell centres .*--set data.test_size=N",
         ),
         (
+            {"data.test_size": 10, "goals.unreachable": 50},
+            r"goals.unreachable = 50 exceeds the \d+ cell centres .*--set goals.unreachable=N",
+        ),
+        (
             {"data.test_size": 30, "goals.count": 9},
             r"goals.count = 9 exceeds the 6 images .*--set goals.count=N",
         ),

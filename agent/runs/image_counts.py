@@ -34,12 +34,18 @@ def check_goal_count(config: RunConfig, available: int) -> None:
 
 def check_image_counts(config: RunConfig, positions_mm: np.ndarray, motor: MotorSpace) -> None:
     """Before any long work: whether the image set at ``positions_mm`` holds the test set (or
-    its grid the cells to render it at, off the grid) and the goals besides it. A test set
+    its grid the cells to render it at, off the grid), the goals besides it, and the cells
+    for the other bed's ``goals.unreachable``. A test set
     held out from the CAE's training is drawn from fewer images, checked once the CAE is known."""
     reachable = int(motor.reaches(positions_mm).sum())
+    workspace_mm = (motor.low_mm, motor.high_mm)
     tests = 0
+    if config.goals.unreachable:
+        check_cell_count(
+            workspace_mm, grid_spacing(positions_mm), config.goals.unreachable, "goals.unreachable"
+        )
     if config.data.test_source(config.simulator) == "off-grid":
-        check_cell_count((motor.low_mm, motor.high_mm), grid_spacing(positions_mm), config.data.test_size)
+        check_cell_count(workspace_mm, grid_spacing(positions_mm), config.data.test_size)
     else:
         check_test_size(config, reachable, motor)
         tests = config.data.test_size

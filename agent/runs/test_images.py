@@ -30,22 +30,29 @@ def _cell_axis(workspace_mm: tuple[float, float], spacing_mm: float) -> np.ndarr
     return np.arange(low + spacing_mm / 2, high, spacing_mm)
 
 
-def check_cell_count(workspace_mm: tuple[float, float], spacing_mm: float, count: int) -> None:
-    """Whether the ``spacing_mm`` grid over the workspace has ``count`` cell centres to test at."""
+def check_cell_count(
+    workspace_mm: tuple[float, float], spacing_mm: float, count: int, key: str = "data.test_size"
+) -> None:
+    """Whether the ``spacing_mm`` grid over the workspace has ``count`` cell centres (the
+    setting ``key``) to take images at."""
     cells = len(_cell_axis(workspace_mm, spacing_mm)) ** 2
     if cells < count:
         raise ValueError(
-            f"data.test_size = {count} exceeds the {cells} cell centres of a {spacing_mm:g} mm grid "
-            f"over {workspace_mm[0]:g}..{workspace_mm[1]:g} mm; {lower_to('data.test_size', cells)}"
+            f"{key} = {count} exceeds the {cells} cell centres of a {spacing_mm:g} mm grid "
+            f"over {workspace_mm[0]:g}..{workspace_mm[1]:g} mm; {lower_to(key, cells)}"
         )
 
 
 def off_grid_positions(
-    workspace_mm: tuple[float, float], spacing_mm: float, count: int, rng: np.random.Generator
+    workspace_mm: tuple[float, float],
+    spacing_mm: float,
+    count: int,
+    rng: np.random.Generator,
+    key: str = "data.test_size",
 ) -> np.ndarray:
     """(count, 2) distinct cell centres of the ``spacing_mm`` grid from the workspace's low
-    corner, all inside the workspace ``(low, high)``."""
-    check_cell_count(workspace_mm, spacing_mm, count)
+    corner, all inside the workspace ``(low, high)``; ``key``: the setting ``count`` is."""
+    check_cell_count(workspace_mm, spacing_mm, count, key)
     axis = _cell_axis(workspace_mm, spacing_mm)
     cells = np.array([(x, y) for y in axis for x in axis])
     return cells[np.sort(rng.choice(len(cells), count, replace=False))]
@@ -66,7 +73,7 @@ def unreachable_goal_positions(
     """Where the ``goals.unreachable`` images of the other bed are taken: cell centres drawn
     from a stream of their own, so the bed's goals and test set are those of a run without them."""
     rng = np.random.default_rng([config.seed, config.goals.unreachable_bed_seed, 2])
-    return off_grid_positions(workspace_mm, spacing_mm, config.goals.unreachable, rng)
+    return off_grid_positions(workspace_mm, spacing_mm, config.goals.unreachable, rng, "goals.unreachable")
 
 
 def grid_spacing(positions_mm: np.ndarray) -> float:
