@@ -5,7 +5,7 @@ A run directory holds::
     config.toml      the resolved config (``lettuce-agent run --config`` reads it back)
     setup.npz        goal indices, images, codes and positions; test positions and codes
     inputs.json      the digests of the CAE checkpoint and image set (resume refuses others)
-    metrics.npz      columnar metrics (see :meth:`agent.learner.loop.Log.arrays`), at each checkpoint
+    metrics.npz      columnar metrics (see :meth:`agent.learner.loop_state.Log.arrays`), at each checkpoint
     checkpoint.pt    models, optimisers, memory, interest, RNG states, log (atomic, periodic)
     summary.json     written when the run finishes
 """
@@ -32,10 +32,10 @@ from agent.checkpoint import (
 )
 from agent.learner.budget import Budget
 from agent.learner.codes import code_columns
-from agent.learner.evaluation import Targets
 from agent.learner.goals import GOAL_DISTRACTED, GOAL_LEARNABLE, GOAL_UNREACHABLE, choose_goals
 from agent.learner.interest_diagnostics import interest_diagnostics
-from agent.learner.loop import IterationObserver, Log, LoopState, new_state, run_iterations
+from agent.learner.loop import IterationObserver, new_state, run_iterations
+from agent.learner.loop_state import OLD_LOG_NAMES, Log, LoopState
 from agent.learner.lp_rules import rms_code_norm
 from agent.learner.motor import MotorSpace
 from agent.learner.online_cae import cae_from_state, random_cae
@@ -43,12 +43,14 @@ from agent.learner.part_table import build_parts
 from agent.learner.parts import PartInputs
 from agent.learner.retention import forgetting, goal_density
 from agent.learner.simulator import Simulator
+from agent.learner.targets import Targets
 from agent.networks.cae import CAE, IMAGE_SIZE
 from agent.networks.cae_train import held_out_of
 from agent.runs import run_files
 from agent.runs.config import RunConfig, load_config, to_dict, to_toml
 from agent.runs.config_diff import config_differences
 from agent.runs.data import ImageSet
+from agent.runs.image_counts import check_goal_count, check_image_counts, check_test_size
 from agent.runs.input_digests import check_inputs, record_inputs
 from agent.runs.modality_inputs import modality_codes, modality_setup
 from agent.runs.provenance import provenance
@@ -117,11 +119,7 @@ def make_targets(
         if source == "off-grid":
             raise ValueError("data.test_from = 'off-grid': give the rendered test images (test_images)")
         pool = reachable if source == "all" else np.intersect1d(reachable, held_out_of(cae, len(images)))
-        if len(pool) < config.data.test_size:
-            raise ValueError(
-                f"data.test_size = {config.data.test_size} exceeds the {len(pool)} images to test on "
-                f"inside the reachable workspace ({motor.low_mm:g}..{motor.high_mm:g} mm)"
-            )
+        check_test_size(config, len(pool), motor)
         test = pool[rng.choice(len(pool), config.data.test_size, replace=False)]
         test_per_modality = [modality[test] for modality in per_modality]
         test_positions = images.positions_mm[test]
@@ -130,11 +128,7 @@ def make_targets(
         test_per_modality = modality_codes(config.modality.names, caes, test_images)
         test_positions = test_images.positions_mm
     rest = np.setdiff1d(reachable, test)
-    if len(rest) < config.goals.count:
-        raise ValueError(
-            f"the image set has {len(rest)} images inside the reachable workspace besides the test "
-            f"set; goals.count = {config.goals.count} are needed (use a finer data.grid_spacing_mm)"
-        )
+    check_goal_count(config, len(rest))
     goals = _draw_goals(config, codes, rest, distracted, rng)
     goal_codes, goal_positions, goal_gray = codes[goals], images.positions_mm[goals], images.gray[goals]
     goal_class = np.zeros(len(goals), np.int64)
@@ -258,11 +252,10 @@ def resume_run(
 
 
 def load_run_checkpoint(path: Path) -> dict:
-    """A run's checkpoint.pt; the log's class is also accepted under ``agent.loop.Log``, its
-    module path in checkpoints written before the agent's modules were grouped by stage."""
-    return load_checkpoint(
-        path, CHECKPOINT_FORMAT, "`lettuce-agent run` (start the run again)", (Log, (Log, "agent.loop.Log"))
-    )
+    """A run's checkpoint.pt; the log's class is also accepted under its module paths of
+    earlier releases (:data:`OLD_LOG_NAMES`)."""
+    allowed = (Log, *((Log, name) for name in OLD_LOG_NAMES))
+    return load_checkpoint(path, CHECKPOINT_FORMAT, "`lettuce-agent run` (start the run again)", allowed)
 
 
 def online_cae_of(run_dir: Path) -> CAE:
@@ -345,13 +338,14 @@ def _prepare(
             f"`lettuce-mj scan run --gray-size {IMAGE_SIZE}`"
         )
     images = inputs.images(config, sim, progress)
+    motor = MotorSpace(*sim.workspace_mm)
+    check_image_counts(config, images.positions_mm, motor)
     sim.render_at(0.0, 0.0)  # home: rendering the image set on first use moved the camera
     if config.cae.start == "random":  # gray only (checked in the config)
         cae, more_caes = random_cae(cae_preset(config), config.seed), []
     else:
         cae, *more_caes = inputs.caes(config, images, progress)
     state = new_state(config)
-    motor = MotorSpace(*sim.workspace_mm)
     test_images = None
     if config.data.test_source(config.simulator) == "off-grid":
         positions = test_positions(

@@ -17,6 +17,7 @@ from contextlib import AbstractContextManager
 import numpy as np
 
 from agent.cache import cache_dir
+from agent.config_checks import lower_to
 from agent.runs.config import RunConfig
 from agent.runs.data import ImageSet, load_images, save_images
 
@@ -24,18 +25,35 @@ Render = Callable[[float, float], object]
 """``render(x_mm, y_mm)`` -> one sample (agent.learner.simulator.Samples) taken there."""
 
 
+def _cell_axis(workspace_mm: tuple[float, float], spacing_mm: float) -> np.ndarray:
+    low, high = workspace_mm
+    return np.arange(low + spacing_mm / 2, high, spacing_mm)
+
+
+def check_cell_count(
+    workspace_mm: tuple[float, float], spacing_mm: float, count: int, key: str = "data.test_size"
+) -> None:
+    """Whether the ``spacing_mm`` grid over the workspace has ``count`` cell centres (the
+    setting ``key``) to take images at."""
+    cells = len(_cell_axis(workspace_mm, spacing_mm)) ** 2
+    if cells < count:
+        raise ValueError(
+            f"{key} = {count} exceeds the {cells} cell centres of a {spacing_mm:g} mm grid "
+            f"over {workspace_mm[0]:g}..{workspace_mm[1]:g} mm; {lower_to(key, cells)}"
+        )
+
+
 def off_grid_positions(
-    workspace_mm: tuple[float, float], spacing_mm: float, count: int, rng: np.random.Generator
+    workspace_mm: tuple[float, float],
+    spacing_mm: float,
+    count: int,
+    rng: np.random.Generator,
+    key: str = "data.test_size",
 ) -> np.ndarray:
     """(count, 2) distinct cell centres of the ``spacing_mm`` grid from the workspace's low
-    corner, all inside the workspace ``(low, high)``."""
-    low, high = workspace_mm
-    axis = np.arange(low + spacing_mm / 2, high, spacing_mm)
-    if len(axis) ** 2 < count:
-        raise ValueError(
-            f"data.test_size = {count} exceeds the {len(axis) ** 2} cell centres of a "
-            f"{spacing_mm:g} mm grid over {low:g}..{high:g} mm; lower data.test_size"
-        )
+    corner, all inside the workspace ``(low, high)``; ``key``: the setting ``count`` is."""
+    check_cell_count(workspace_mm, spacing_mm, count, key)
+    axis = _cell_axis(workspace_mm, spacing_mm)
     cells = np.array([(x, y) for y in axis for x in axis])
     return cells[np.sort(rng.choice(len(cells), count, replace=False))]
 
@@ -55,7 +73,7 @@ def unreachable_goal_positions(
     """Where the ``goals.unreachable`` images of the other bed are taken: cell centres drawn
     from a stream of their own, so the bed's goals and test set are those of a run without them."""
     rng = np.random.default_rng([config.seed, config.goals.unreachable_bed_seed, 2])
-    return off_grid_positions(workspace_mm, spacing_mm, config.goals.unreachable, rng)
+    return off_grid_positions(workspace_mm, spacing_mm, config.goals.unreachable, rng, "goals.unreachable")
 
 
 def noise_goal_images(config: RunConfig, positions_mm: np.ndarray, size: int) -> ImageSet:
