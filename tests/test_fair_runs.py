@@ -233,3 +233,19 @@ def test_the_shipped_curiosity_sweeps_match_every_arm_on_fits_and_preregister_th
         assert len(planned) == runs and spec.analysis is not None
         assert {(r.config.loop.budget, r.config.loop.budget_amount) for r in planned} == {("fits", 5000)}
         assert {r.config.data.test_source(r.config.simulator) for r in planned} == {"off-grid"}
+
+
+def test_a_retest_keeps_the_seed_s_goals_and_test_set_and_redraws_the_learning(assets, tmp_path):
+    runs = {}
+    for retest in (0, 0, 1):
+        folder = tmp_path / f"retest-{retest}-{len(runs)}"
+        start_run(small_config(assets, **{"iterations": 30, "loop.retest": retest}), folder, progress=False)
+        runs[folder.name] = (arrays(folder / "setup.npz"), arrays(folder / "metrics.npz"))
+    (setup_a, metrics_a), (setup_b, metrics_b), (setup_r, metrics_r) = runs.values()
+    assert np.array_equal(metrics_a["it_goal"], metrics_b["it_goal"]), "a run is its seed's"
+    for key in ("goal_position_mm", "test_position_mm", "goal_index"):
+        assert np.array_equal(setup_a[key], setup_r[key]), key
+    assert not np.array_equal(metrics_a["it_goal"], metrics_r["it_goal"])
+    assert not np.array_equal(metrics_a["eval_forward_mse"], metrics_r["eval_forward_mse"])
+    with pytest.raises(ValueError, match=r"loop\.retest = -1 is out of range"):
+        small_config(assets, **{"loop.retest": -1})

@@ -189,6 +189,10 @@ class LoopConfig:
     """Iterations between checkpoints (resume restarts from the last one)."""
     threads: int = 1
     """Torch CPU threads (fixed so that results are reproducible; 1 is fastest for these nets)."""
+    retest: int = 0
+    """Above 0: the same run's learning drawn again, for its test-retest spread. The goals,
+    the test set and the CAE stay those of ``seed``; the models' initial weights, the fits'
+    shuffles and the interest, command and memory draws come from (``seed``, ``retest``)."""
 
     def __post_init__(self) -> None:
         _check_choice("loop", "budget", self.budget, BUDGETS)
@@ -198,6 +202,7 @@ class LoopConfig:
         _check_range("loop", "metrics_every", self.metrics_every, 1)
         _check_range("loop", "checkpoint_every", self.checkpoint_every, 1)
         _check_range("loop", "threads", self.threads, 1)
+        _check_range("loop", "retest", self.retest, 0)
 
 
 MODALITIES = ("gray", "depth", "gray+depth")

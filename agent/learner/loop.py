@@ -37,9 +37,12 @@ PE_REFERENCES: dict[str, Callable[[np.ndarray, np.ndarray], np.ndarray]] = {
 
 
 def new_state(config: LearnerConfig) -> LoopState:
-    """Fresh models, interest, memory and generators, all derived from ``config.seed``; the
-    parts are added once the run's inputs are ready (agent.learner.part_table.build_parts)."""
+    """Fresh models, interest, memory and generators, all derived from ``config.seed`` (and
+    ``loop.retest``, which redraws all but the setup stream); the parts are added once the
+    run's inputs are ready (agent.learner.part_table.build_parts)."""
     seeds = np.random.SeedSequence(config.seed).spawn(len(RNG_STREAMS) + 2)
+    if config.loop.retest:  # the setup stream (goals, test set) stays the seed's
+        seeds = [seeds[0], *np.random.SeedSequence([config.seed, config.loop.retest]).spawn(len(seeds))[1:]]
     rngs = {name: np.random.default_rng(seed) for name, seed in zip(RNG_STREAMS, seeds, strict=False)}
     torch.manual_seed(int(seeds[-2].generate_state(1)[0]))
     mem = config.memory
