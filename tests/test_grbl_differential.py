@@ -69,6 +69,7 @@ KNOWN_DIFFERENCES: dict[str, str] = {
     "settings/rst-star": _DEFAULTS,
     "check/probe-g38-2-live": _PROBE,
     "check/probe-g38-3-live": _PROBE,
+    "beyond/g38-2-no-f-after-g1f": _PROBE,
     "alarms/soft-limits-off": _END_STOP,
     "alarms/soft-limits-off-z": _END_STOP,
     "realtime/safety-door": "the camera gantry has no safety door: 0x84 is ignored (Grbl opens Door)",

@@ -175,7 +175,7 @@ class Machine:
         self._when_done = []
         self.overrides = Overrides()
         self.spindle_on, self.spindle_rpm, self.flood = None, 0.0, False
-        self._wco_in = 0
+        self._wco_in = self._overrides_in = 0  # Grbl clears both report counters on a reset
         if self.state is State.SLEEP:  # the steppers were off: the position may be lost
             self.state = State.ALARM
         elif self.state is not State.ALARM:
@@ -231,14 +231,19 @@ class Machine:
                 self.state = State.RUN
             if isinstance(action, Probe):
                 self._probe, self._waiting_ok = action, True
-        self.parser = block.state
+        before, self.parser = self.parser, block.state
         if not checking:
-            self._follow(block)
+            self._follow(block, before)
         return self._flow(block, checking)
 
-    def _follow(self, block: Block) -> None:
+    def _follow(self, block: Block, before: ParserState) -> None:
         """The spindle, coolant and work offset a block sets (not in check mode)."""
         state = block.state
+        spindle_set = state.spindle != before.spindle or (
+            before.spindle != 5 and state.spindle_speed != before.spindle_speed
+        )
+        if spindle_set or state.flood != before.flood or block.flow == "end":
+            self._overrides_in = 0  # Grbl puts a spindle or coolant change in the next report
         self.spindle_on = state.spindle if state.spindle in (3, 4) else None
         self.flood = state.flood
         self._spin()
