@@ -22,6 +22,8 @@ from agent.runs.config_diff import recorded_values
 from agent.runs.planned_runs import PlannedRun
 
 SLOT = "slot.json"
+MAY_BE_NAN = {"eval_cae_recent_loss": "NaN while the online CAE's buffer of recent images is empty"}
+"""Columns whose NaN a whole run writes by design, with why."""
 REQUIRED = (
     "eval_iteration",
     "eval_fits",
@@ -119,7 +121,7 @@ def check_arrays(record: Record, summary: dict, source: Path, remedy: str) -> No
     if missing:
         raise ValueError(f"{source} has no array {missing[0]!r}; {remedy}")
     for key, values in record.items():
-        if values.dtype.kind in "fc" and not np.isfinite(values).all():
+        if values.dtype.kind in "fc" and key not in MAY_BE_NAN and not np.isfinite(values).all():
             raise ValueError(f"{source}: {key} holds NaN or infinite values; {remedy}")
     iterations = summary.get("iterations")
     if iterations is not None and len(record["it_goal"]) != iterations:
