@@ -67,3 +67,41 @@ def test_the_report_prints_forgetting_and_goal_density_per_configuration(tmp_pat
 
 def test_a_goal_never_chosen_has_no_last_choice_and_no_pair():
     assert last_chosen(np.array([1, 1]), 3, np.array([0, 2])).tolist() == [[-1, -1, -1], [-1, 1, -1]]
+
+
+def test_the_memory_s_content_by_hand():
+    from agent.learner.memory import EpisodicMemory
+    from agent.learner.metrics import sample_spread
+
+    memory = EpisodicMemory(4, 0.1, "paper", 2)
+    assert memory.content_summary() == (0, 0.0, 0.0)
+    motor = np.array([[0.1, 0.1], [0.1, 0.1], [0.9, 0.9], [0.5, 0.5]])  # a duplicate
+    codes = np.array([[0.0, 0.0], [0.0, 0.0], [2.0, 0.0], [0.0, 2.0]])
+    memory.add(motor, codes, np.random.default_rng(0))
+    distinct, cover, variance = memory.content_summary()
+    assert distinct == 3
+    assert cover == pytest.approx(sample_spread(motor, 0.0, 1.0, 1 / 15))
+    # codes' mean (0.5, 0.5): squared distances 0.5, 0.5, 2.5, 2.5 -> 1.5
+    assert variance == pytest.approx(1.5)
+
+
+def test_the_report_prints_the_memory_s_content_at_the_last_evaluation(tmp_path):
+    from test_report import synthetic_sweep
+
+    from agent.results.report import write_report
+
+    out = synthetic_sweep(tmp_path, seeds=(0, 1))
+    for seed, run_dir in enumerate(sorted(out.glob("mem_size-2_mode-lp_lp_rule-paper/seed-*"))):
+        metrics = dict(np.load(run_dir / "metrics.npz"))
+        evaluations = len(metrics["eval_iteration"])
+        metrics["eval_memory_distinct"] = np.full(evaluations, 20 + 2 * seed)
+        metrics["eval_memory_spread"] = np.full(evaluations, 0.5)
+        metrics["eval_memory_code_variance"] = np.full(evaluations, 3.0)
+        np.savez(run_dir / "metrics.npz", **metrics)
+    write_report(out, tmp_path / "report", with_figures=False)
+    section = (tmp_path / "report" / "summary.md").read_text().split("| configuration | forgetting (mm)")[1]
+    rows = {line.split(" | ")[0][2:]: line for line in section.split("\n\n")[0].splitlines()[2:]}
+    assert rows["mem_size-2_mode-lp_lp_rule-paper"].endswith(
+        "| 21 ± 1.4 [8.29, 33.7] | 0.5 ± 0 [0.5, 0.5] | 3 ± 0 [3, 3] |"
+    ), rows
+    assert rows["mem_size-0_mode-lp_lp_rule-paper"].endswith("| – | – | – |"), "runs that did not log it"

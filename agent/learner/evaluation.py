@@ -59,3 +59,7 @@ def evaluate(state: LoopState, targets: Targets) -> None:
     log.eval_goal_error_mm.append(goal_error_mm(goal_prediction, targets))
     log.eval_goal_prediction.append(goal_prediction)
     log.eval_memory_fill.append(state.memory.size)
+    distinct, spread, code_variance = state.memory.content_summary()
+    log.eval_memory_distinct.append(distinct)
+    log.eval_memory_spread.append(spread)
+    log.eval_memory_code_variance.append(code_variance)

@@ -43,6 +43,9 @@ class Log:
     eval_goal_error_mm: list[float] = field(default_factory=list)
     eval_goal_prediction: list[np.ndarray] = field(default_factory=list)
     eval_memory_fill: list[int] = field(default_factory=list)
+    eval_memory_distinct: list[int] = field(default_factory=list)
+    eval_memory_spread: list[float] = field(default_factory=list)
+    eval_memory_code_variance: list[float] = field(default_factory=list)
     eval_fits: list[int] = field(default_factory=list)
     eval_samples: list[int] = field(default_factory=list)
     eval_forward_sq_error: list[np.ndarray] = field(default_factory=list)
@@ -84,6 +87,9 @@ class Log:
             "eval_goal_error_mm": stack(self.eval_goal_error_mm, (), np.float64),
             "eval_goal_prediction": stack(self.eval_goal_prediction, goals, np.float64),
             "eval_memory_fill": stack(self.eval_memory_fill, (), np.int64),
+            "eval_memory_distinct": stack(self.eval_memory_distinct, (), np.int64),
+            "eval_memory_spread": stack(self.eval_memory_spread, (), np.float64),
+            "eval_memory_code_variance": stack(self.eval_memory_code_variance, (), np.float64),
             "eval_fits": stack(self.eval_fits, (), np.int64),
             "eval_samples": stack(self.eval_samples, (), np.int64),
             "eval_forward_sq_error": stack(self.eval_forward_sq_error, tests, np.float64),
@@ -92,8 +98,14 @@ class Log:
 
     def __setstate__(self, state: dict) -> None:
         """A log from a checkpoint; those written before the budgets lack their counters, those
-        before the interest diagnostics their columns (fallbacks unknown: False; changes: NaN)."""
+        before the interest diagnostics their columns (fallbacks unknown: False; changes: NaN),
+        those before the memory's content its columns (distinct -1, spread and variance NaN)."""
         self.__dict__.update(state)
+        if "eval_memory_distinct" not in state:  # unknown for the evaluations before: NaN
+            unknown = len(self.eval_iteration)
+            self.eval_memory_distinct = [-1] * unknown
+            self.eval_memory_spread = [float("nan")] * unknown
+            self.eval_memory_code_variance = [float("nan")] * unknown
         if "goal_fallback" not in state:
             self.goal_fallback = [False] * len(self.goal)
             self.lp_change = [float("nan")] * len(self.goal)

@@ -15,8 +15,11 @@ from collections.abc import Callable
 
 import numpy as np
 
+from agent.learner.metrics import mean_predictor_mse, sample_spread
 from agent.networks.cae import LATENT_SIZE
 from agent.networks.models import MOTOR_SIZE
+
+SPREAD_CELL = 1 / 15  # of the normalised travel: 50 mm cells of the 750 mm workspace
 
 
 def _no_images(image_shape: tuple[int, ...] | None) -> np.ndarray | None:
@@ -85,6 +88,17 @@ class EpisodicMemory:
 
     def contents(self) -> tuple[np.ndarray, np.ndarray]:
         return self.motor[: self.size], self.code[: self.size]
+
+    def content_summary(self) -> tuple[int, float, float]:
+        """(distinct samples, their cover of the workspace, the variance of their codes): how
+        many different positions the memory holds (the paper's rule keeps duplicates), how
+        evenly they spread over the travel (agent.learner.metrics.sample_spread in motor units,
+        cells of a fifteenth of the travel) and the codes' total variance; zeros when empty."""
+        motor, code = self.contents()
+        if not len(motor):
+            return 0, 0.0, 0.0
+        distinct = len(np.unique(motor, axis=0))
+        return distinct, sample_spread(motor, 0.0, 1.0, SPREAD_CELL), mean_predictor_mse(code)
 
     def state_dict(self) -> dict:
         images = {} if self.gray is None else {"gray": self.gray.copy()}

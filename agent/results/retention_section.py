@@ -17,6 +17,17 @@ class Configuration(Protocol):
     records: list[dict[str, np.ndarray]]
 
 
+MEMORY_COLUMNS = ("eval_memory_distinct", "eval_memory_spread", "eval_memory_code_variance")
+
+
+def _last_logged(record: dict[str, np.ndarray], key: str) -> float | None:
+    """The last evaluation's value of ``key``; None for runs that did not log it."""
+    if key not in record or not len(record[key]):
+        return None
+    value = float(record[key][-1])
+    return value if np.isfinite(value) and value >= 0 else None
+
+
 def _stat(values: list[float | None]) -> dict | None:
     defined = np.array([value for value in values if value is not None])
     return mean_sd_ci(defined) if len(defined) else None
@@ -32,10 +43,14 @@ def retention_markdown(results: list[Configuration]) -> str:
         "chosen, 100 or more iterations later, while other goals were chosen (positive: forgotten, "
         "negative: it got easier unpractised). Around the goals: the share of commands within 50 mm "
         "of a learnable goal over the share a uniform command gives, over the run's first and last "
-        "fifth (1: no concentration). Mean ± sd [95 % CI] over the seeds that define it.",
+        "fifth (1: no concentration). The memory at the last evaluation: how many distinct samples it "
+        "holds (the paper's rule keeps duplicates), how evenly they cover the workspace (entropy over "
+        "its 50 mm cells, 1 = even) and the total variance of their codes. Mean ± sd [95 % CI] over the "
+        "seeds that define it.",
         "",
-        "| configuration | forgetting (mm) | commands around the goals, first fifth | last fifth |",
-        "|---|---|---|---|",
+        "| configuration | forgetting (mm) | commands around the goals, first fifth | last fifth "
+        "| memory: distinct samples | memory: cover | memory: code variance |",
+        "|---|---|---|---|---|---|---|",
     ]
     for result in results:
         windows = [goal_density_windows(record) for record in result.records]
@@ -43,6 +58,7 @@ def retention_markdown(results: list[Configuration]) -> str:
             [forgetting_mm(record) for record in result.records],
             [None if w is None else w[0] for w in windows],
             [None if w is None else w[-1] for w in windows],
+            *([_last_logged(record, key) for record in result.records] for key in MEMORY_COLUMNS),
         ]
         cells = [cell(_stat(column), of=len(result.records)) for column in values]
         lines.append(f"| {result.name} | {' | '.join(cells)} |")

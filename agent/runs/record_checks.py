@@ -22,7 +22,11 @@ from agent.runs.config_diff import recorded_values
 from agent.runs.planned_runs import PlannedRun
 
 SLOT = "slot.json"
-MAY_BE_NAN = {"eval_cae_recent_loss": "NaN while the online CAE's buffer of recent images is empty"}
+MAY_BE_NAN = {
+    "eval_cae_recent_loss": "NaN while the online CAE's buffer of recent images is empty",
+    "eval_memory_spread": "NaN at evaluations before a resumed run logged the memory's content",
+    "eval_memory_code_variance": "NaN at evaluations before a resumed run logged the memory's content",
+}
 """Columns whose NaN a whole run writes by design, with why."""
 REQUIRED = (
     "eval_iteration",
