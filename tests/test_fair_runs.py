@@ -227,7 +227,12 @@ def test_the_shipped_curiosity_sweeps_match_every_arm_on_fits_and_preregister_th
     from agent.runs.sweep import DEFAULT_SWEEP, load_sweep, plan
 
     sweeps = DEFAULT_SWEEP.parent
-    for name, runs in (("curiosity-default-bed", 25), ("curiosity-worlds", 150), ("curiosity-control", 60)):
+    for name, runs in (
+        ("curiosity-default-bed", 25),
+        ("curiosity-worlds", 150),
+        ("curiosity-control", 60),
+        ("curiosity-retest", 20),
+    ):
         spec = load_sweep(sweeps / f"{name}.toml")
         planned = plan(spec, sweeps)
         assert len(planned) == runs and spec.analysis is not None
