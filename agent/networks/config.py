@@ -54,6 +54,9 @@ class CAEConfig:
     """Training epochs when the CAE has to be trained (paper: 50)."""
     batch_size: int = CAETrainConfig.batch_size
     """Training batch when the CAE has to be trained (paper: 16)."""
+    shipped: bool = True
+    """Use the CAE shipped in the package (agent/networks/shipped) when it was trained on this
+    very image set (the default bed's 5 mm scan) with these settings, instead of training one."""
     online: bool = False
     """Keep training the CAE during the run on what the camera sees (agent.learner.online_cae);
     the paper's CAE is frozen."""

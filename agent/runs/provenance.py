@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import hashlib
 import os
 import platform
 import re
@@ -13,17 +12,10 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from lettuce_mj.files import arrays_sha256  # stdlib + numpy only
+from agent.networks.shipped_cae import is_shipped
+from lettuce_mj.files import arrays_sha256, file_sha256  # stdlib + numpy only
 
 PACKAGES = ("lettuce-mj", "torch", "numpy", "scipy", "mujoco", "dm-control", "zarr", "rerun-sdk")
-
-
-def file_sha256(path: Path) -> str:
-    digest = hashlib.sha256()
-    with open(path, "rb") as file:
-        for block in iter(lambda: file.read(1 << 20), b""):
-            digest.update(block)
-    return digest.hexdigest()
 
 
 def _version(package: str) -> str | None:
@@ -100,7 +92,11 @@ def provenance(cae_checkpoint: Path | None, gray: np.ndarray, positions_mm: np.n
         "cpu": cpu(),
         "cae_checkpoint": None
         if cae_checkpoint is None
-        else {"path": str(cae_checkpoint), "sha256": file_sha256(cae_checkpoint)},
+        else {
+            "path": str(cae_checkpoint),
+            "sha256": file_sha256(cae_checkpoint),
+            "shipped": is_shipped(cae_checkpoint),
+        },
         "image_set_sha256": arrays_sha256(gray, positions_mm),
         "cae_precision": chosen_precisions(),
     }

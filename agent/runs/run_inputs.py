@@ -24,6 +24,7 @@ from agent.learner.growth_config import GrowthConfig
 from agent.learner.simulator import Simulator
 from agent.networks.cae import CAE, default_preset, load_cae
 from agent.networks.cae_train import CAETrainConfig, train_cae
+from agent.networks.shipped_cae import find_shipped_cae
 from agent.runs.config import RunConfig, SimulatorConfig
 from agent.runs.data import ImageSet, grid_points, load_images, render_grid, save_images
 from agent.runs.first_use import announce, cae_training_seconds, rendering_seconds
@@ -483,8 +484,10 @@ def trained_cae(config: RunConfig, images: ImageSet, progress: bool = True, moda
     preset = cae_preset(config)
     train = CAETrainConfig(preset=preset, epochs=config.cae.epochs, batch_size=config.cae.batch_size)
     # keyed by the images' content: a store or file rewritten in place gets its own CAE
-    source = f"images-{arrays_sha256(inputs, images.positions_mm)[:16]}"
-    folder = cache_dir() / "cae" / f"{source}-{preset}-e{train.epochs}-b{train.batch_size}"
+    digest = arrays_sha256(inputs, images.positions_mm)
+    if config.cae.shipped and modality == "gray" and (shipped := find_shipped_cae(digest, train)):
+        return load_cae(shipped, preset)
+    folder = cache_dir() / "cae" / f"images-{digest[:16]}-{preset}-e{train.epochs}-b{train.batch_size}"
     path = folder / "cae.pt"
     with exclusive_lock(folder, "CAE cache", wait=True):  # another run may be training it
         if not (folder / "cae_summary.json").exists():
