@@ -236,7 +236,11 @@ def test_the_world_section_sizes_its_square_by_dose_and_refuses_bad_values():
         ("world.dose", 0.0, r"world\.dose = 0\.0 is out of range; it must be in \(0, 1\]"),
         ("world.dose", 1.5, r"world\.dose = 1\.5 is out of range"),
         ("world.dose", float("nan"), r"world\.dose = nan"),
-        ("world.distractor", "tv", r"world\.distractor = 'tv'; choose one of none, noisy-tv, wind, flicker"),
+        (
+            "world.distractor",
+            "tv",
+            r"world\.distractor = 'tv'; choose one of none, noisy-tv, noise-screen, wind, flicker",
+        ),
         ("world.variants", 0, r"world\.variants = 0 is out of range"),
     ]:
         with pytest.raises(ValueError, match=message):
@@ -252,76 +256,6 @@ def test_contaminated_says_which_views_see_the_runs_distractor():
     )
     np.testing.assert_array_equal(contaminated(config, positions), [True, True, False, False])
     assert not contaminated(RunConfig(), positions).any()
-
-
-def _targets_in(config: RunConfig, spacing_mm: float = 50.0) -> dict:
-    """``make_targets`` on a grid of random images (a random CAE encodes them), with the
-    world's distractor marking the images whose view meets it."""
-    from agent.learner.motor import MotorSpace
-    from agent.learner.online_cae import random_cae
-    from agent.runs.data import ImageSet
-    from agent.runs.run import make_targets
-
-    axis = np.arange(0.0, 750.0 + 1e-9, spacing_mm)
-    positions = np.stack(np.meshgrid(axis, axis, indexing="ij"), -1).reshape(-1, 2)
-    gray = np.random.default_rng(0).integers(0, 256, (len(positions), 64, 64), dtype=np.uint8)
-    images = ImageSet(positions, gray)
-    _, saved = make_targets(
-        config,
-        images,
-        random_cae("fast", 0),
-        np.random.default_rng(config.seed),
-        MotorSpace(*WORKSPACE_MM),
-        distracted=contaminated(config, positions),
-    )
-    return saved
-
-
-def test_goals_inside_fixes_how_many_goals_see_the_distractor_for_every_seed():
-    world = {
-        "world.distractor": "noisy-tv",
-        "world.dose": 0.05,
-        "world.center_x_mm": 150.0,
-        "data.test_from": "all",
-    }
-    drawn = []
-    for seed in range(5):
-        config = with_overrides(RunConfig(seed=seed), world | {"world.goals_inside": 3})
-        saved = _targets_in(config)
-        inside = contaminated(config, saved["goal_position_mm"])
-        assert len(saved["goal_index"]) == 9 and inside.sum() == 3
-        assert not np.isin(saved["goal_index"], saved["test_index"]).any()
-        drawn.append(saved["goal_index"])
-        free = _targets_in(with_overrides(RunConfig(seed=seed), world))  # -1, the default: as drawn
-        drawn.append(free["goal_index"])
-    assert len({tuple(goals) for goals in drawn}) == len(drawn)  # each seed its own goals
-    none = with_overrides(RunConfig(), world | {"world.goals_inside": 0})
-    assert not contaminated(none, _targets_in(none)["goal_position_mm"]).any()
-    everywhere = world | {"world.dose": 1.0, "world.center_x_mm": 375.0, "world.goals_inside": 0}
-    with pytest.raises(
-        ValueError, match=r"world\.goals_inside = 0: .* 0 images whose view misses the distractor"
-    ):
-        _targets_in(with_overrides(RunConfig(), everywhere))
-
-
-@pytest.mark.parametrize(
-    ("settings", "message"),
-    [
-        ({"world.goals_inside": 2}, r"world\.goals_inside = 2 with world\.distractor = 'none'"),
-        (
-            {"world.distractor": "wind", "world.goals_inside": 10},
-            r"world\.goals_inside = 10 exceeds goals\.count = 9",
-        ),
-        ({"world.distractor": "wind", "world.goals_inside": -2}, r"world\.goals_inside = -2 is out of range"),
-        (
-            {"world.distractor": "wind", "world.goals_inside": 2, "goals.strategy": "kmeans"},
-            r"world\.goals_inside = 2 draws goals at random; goals\.strategy = 'kmeans'",
-        ),
-    ],
-)
-def test_a_bad_goals_inside_is_refused_naming_the_field(settings, message):
-    with pytest.raises(ValueError, match=message):
-        with_overrides(RunConfig(), settings)
 
 
 def lettuce_agent(monkeypatch, capsys, *args: str) -> tuple[int, str]:

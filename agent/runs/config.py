@@ -23,7 +23,7 @@ from agent.config_checks import check_range as _check_range
 from agent.learner.config import GoalsConfig, InterestConfig, LoopConfig, MemoryConfig, ModalityConfig
 from agent.learner.growth_config import GrowthConfig
 from agent.networks.config import CAEConfig, ModelsConfig
-from agent.runs.world_config import WorldConfig
+from agent.runs.world_config import SCREEN, WorldConfig
 from lettuce_mj.gantry_driver.config import Calibration, DriverConfig, parse_crop
 
 CONFIG_DIR = Path(__file__).resolve().parents[1] / "configs"
@@ -241,6 +241,23 @@ class RunConfig:
             raise ValueError(
                 f"world.goals_inside = {inside} with world.distractor = 'none': no goal can see a "
                 "distractor; choose a world.distractor or set world.goals_inside = -1"
+            )
+        if self.world.distractor != SCREEN:
+            why = {
+                "noisy-tv": "the plants standing in a noisy TV show through its tiles",
+                "wind": "wind moves the plants a few mm and leaves the rest of the view as it is",
+                "flicker": "a flickering light dims or brightens a view whose bed stays in sight",
+            }[self.world.distractor]
+            raise ValueError(
+                f"world.goals_inside = {inside} places goals whose whole view is redrawn every sample; "
+                f"with world.distractor = {self.world.distractor!r} none is ({why}): set "
+                f"world.distractor = '{SCREEN}' or world.goals_inside = -1"
+            )
+        if self.simulator.kind != "live":
+            raise ValueError(
+                f"world.goals_inside = {inside} with simulator.kind = {self.simulator.kind!r}: the replay "
+                "answers a view in world.variants recorded variants, the goal's own image among them, so "
+                "its goals inside could be learnt; set simulator.kind = 'live' (every render a new draw)"
             )
         if inside > self.goals.count:
             raise ValueError(

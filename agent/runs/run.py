@@ -54,7 +54,7 @@ from agent.runs.image_counts import check_goal_count, check_image_counts, check_
 from agent.runs.input_digests import check_inputs, record_inputs
 from agent.runs.modality_inputs import modality_codes, modality_setup
 from agent.runs.provenance import provenance
-from agent.runs.run_inputs import cae_preset, contaminated
+from agent.runs.run_inputs import cae_preset, contaminated, wholly_inside
 from agent.runs.shipped_inputs import LocalInputs, RunInputs
 from agent.runs.test_images import (
     grid_spacing,
@@ -102,6 +102,7 @@ def make_targets(
     test_images: ImageSet | None = None,
     unreachable_goals: ImageSet | None = None,
     distracted: np.ndarray | None = None,
+    inside: np.ndarray | None = None,
 ) -> tuple[Targets, dict]:
     """Goals and test set as motor values in ``motor``, both inside its reachable workspace,
     and the arrays to save. The test set is ``test_images`` (off the grid: ``data.test_from =
@@ -109,7 +110,8 @@ def make_targets(
     from the rest, then ``unreachable_goals`` (gray only: images of another bed) after them.
     ``more_caes``: those of the modalities after the first (the codes are those of every
     modality, side by side). ``distracted``: (N,) whether each image's view meets the world's
-    distractor, which ``world.goals_inside`` needs."""
+    distractor, and ``inside``: whether it lies wholly inside a noise screen, which
+    ``world.goals_inside`` needs (its goals inside are class 1 by construction)."""
     caes = [cae, *more_caes]
     per_modality = modality_codes(config.modality.names, caes, images)
     codes = np.concatenate(per_modality, axis=1)
@@ -129,9 +131,12 @@ def make_targets(
         test_positions = test_images.positions_mm
     rest = np.setdiff1d(reachable, test)
     check_goal_count(config, len(rest))
-    goals = _draw_goals(config, codes, rest, distracted, rng)
+    goals = _draw_goals(config, codes, rest, distracted, inside, rng)
     goal_codes, goal_positions, goal_gray = codes[goals], images.positions_mm[goals], images.gray[goals]
     goal_class = np.zeros(len(goals), np.int64)
+    if config.world.goals_inside >= 0:
+        assert inside is not None  # _draw_goals refuses it missing
+        goal_class[inside[goals]] = GOAL_DISTRACTED
     if unreachable_goals is not None:
         goal_codes = np.concatenate([goal_codes, cae.encode(unreachable_goals.gray)])
         goal_positions = np.concatenate([goal_positions, unreachable_goals.positions_mm])
@@ -166,22 +171,29 @@ def _draw_goals(
     codes: np.ndarray,
     rest: np.ndarray,
     distracted: np.ndarray | None,
+    inside: np.ndarray | None,
     rng: np.random.Generator,
 ) -> np.ndarray:
-    """The goals' indices among the images ``rest``: ``world.goals_inside`` of them whose view
-    meets the distractor and the others whose view does not, or (-1) as goals.strategy draws."""
-    inside = config.world.goals_inside
-    if inside < 0:
+    """The goals' indices among the images ``rest``: ``world.goals_inside`` of them whose whole
+    view lies inside a noise screen and the others whose view misses the distractor (none
+    sees part of it), or (-1) as goals.strategy draws."""
+    wanted_inside = config.world.goals_inside
+    if wanted_inside < 0:
         return rest[choose_goals(codes[rest], config.goals.count, config.goals.strategy, rng)]
-    if distracted is None:
-        raise ValueError(f"world.goals_inside = {inside}: give which images see the distractor (distracted)")
-    seen = distracted[rest]
-    pools = {"meets": (rest[seen], inside), "misses": (rest[~seen], config.goals.count - inside)}
+    if distracted is None or inside is None:
+        raise ValueError(
+            f"world.goals_inside = {wanted_inside}: give which images see the distractor (distracted) "
+            "and which lie wholly inside it (inside)"
+        )
+    pools = {
+        "lies wholly inside": (rest[inside[rest]], wanted_inside),
+        "misses": (rest[~distracted[rest]], config.goals.count - wanted_inside),
+    }
     for where, (pool, wanted) in pools.items():
         if len(pool) < wanted:
             raise ValueError(
-                f"world.goals_inside = {inside}: the reachable image set has {len(pool)} images whose "
-                f"view {where} the distractor besides the test set; {wanted} are needed (change "
+                f"world.goals_inside = {wanted_inside}: the reachable image set has {len(pool)} images "
+                f"whose view {where} the distractor besides the test set; {wanted} are needed (change "
                 "world.goals_inside or world.dose, or use a finer data.grid_spacing_mm)"
             )
     return np.sort(
@@ -360,13 +372,26 @@ def _prepare(
             if config.goals.unreachable_kind == "noise"
             else inputs.other_bed_images(config, positions)
         )
-    distracted = contaminated(config, images.positions_mm) if config.world.goals_inside >= 0 else None
+    distracted, inside = None, None
+    if config.world.goals_inside >= 0:
+        distracted = contaminated(config, images.positions_mm)
+        inside = wholly_inside(config, images.positions_mm)
     targets, saved = make_targets(
-        config, images, cae, state.rngs["setup"], motor, more_caes, test_images, unreachable, distracted
+        config,
+        images,
+        cae,
+        state.rngs["setup"],
+        motor,
+        more_caes,
+        test_images,
+        unreachable,
+        distracted,
+        inside,
     )
     if config.world.active:  # what the distractor's view spoils no model can learn
-        seen = contaminated(config, saved["goal_position_mm"]) & (saved["goal_class"] == GOAL_LEARNABLE)
-        saved["goal_class"][seen] = GOAL_DISTRACTED
+        if config.world.goals_inside < 0:  # the first sweeps' labels: the view meets it
+            seen = contaminated(config, saved["goal_position_mm"]) & (saved["goal_class"] == GOAL_LEARNABLE)
+            saved["goal_class"][seen] = GOAL_DISTRACTED
         saved["test_learnable"] = ~contaminated(config, saved["test_position_mm"])
     state.interest.code_scale = rms_code_norm(targets.goal_codes, len(config.modality.names))
     state.interest.goal_class = np.repeat(saved["goal_class"], len(config.modality.names))

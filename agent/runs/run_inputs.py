@@ -3,7 +3,9 @@
 The agent's door to ``lettuce_mj``'s simulators, imported lazily here so that the learner's
 modules load without MuJoCo. The run's ``[world]`` (agent.runs.world_config) is applied here:
 its distractor joins the bed's layout, the simulators redraw it from a stream seeded by the
-run's seed, and :func:`contaminated` says which camera positions see it.
+run's seed, :func:`contaminated` says which camera positions see it and
+:func:`wholly_inside` which see nothing else (a noise screen's views, unlearnable by
+construction).
 """
 
 from __future__ import annotations
@@ -20,7 +22,7 @@ import numpy as np
 
 from agent.cache import cache_dir
 from agent.learner.camera_images import modality_images
-from agent.learner.growth_config import GrowthConfig
+from agent.learner.growth_config import REACHABLE_MM, GrowthConfig
 from agent.learner.simulator import Simulator
 from agent.networks.cae import CAE, default_preset, load_cae
 from agent.networks.cae_train import CAETrainConfig, train_cae
@@ -28,11 +30,11 @@ from agent.runs.config import RunConfig, SimulatorConfig
 from agent.runs.data import ImageSet, grid_points, load_images, render_grid, save_images
 from agent.runs.first_use import announce, cae_training_seconds, rendering_seconds
 from agent.runs.test_images import rendered_images
-from agent.runs.world_config import WorldConfig
+from agent.runs.world_config import SCREEN, WorldConfig
 from lettuce_mj.files import arrays_sha256, exclusive_lock
 
 if TYPE_CHECKING:
-    from lettuce_mj.beds.layout import Layout
+    from lettuce_mj.beds.layout import Layout, Plant
     from lettuce_mj.sim.scene import Scene
 
 NO_WORLD = WorldConfig()
@@ -239,7 +241,8 @@ def _scan_key(config: SimulatorConfig, world: WorldConfig = NO_WORLD) -> str:
 
 
 def world_layout(layout: str, world: WorldConfig) -> Layout:
-    """The layout of ``layout`` (empty: the default bed) with ``world``'s distractor added."""
+    """The layout of ``layout`` (empty: the default bed) with ``world``'s distractor added (a
+    noise screen: a noisy TV whose square's plants are taken out)."""
     from dataclasses import replace
 
     from lettuce_mj.beds.bed import DEFAULT_BED
@@ -250,15 +253,62 @@ def world_layout(layout: str, world: WorldConfig) -> Layout:
     bed = load_layout(layout or asset_path(DEFAULT_BED))
     if not world.active:
         return bed
-    x0, y0, x1, y1 = region = world.region_mm(WORKSPACE_MM)
-    if not (bed.bed.contains(x0, y0) and bed.bed.contains(x1, y1)):
+    regions = world.regions_mm(WORKSPACE_MM)
+    for x0, y0, x1, y1 in regions:
+        if not (bed.bed.contains(x0, y0) and bed.bed.contains(x1, y1)):
+            raise ValueError(
+                f"world.center_x_mm, world.center_y_mm = ({world.center_x_mm:g}, {world.center_y_mm:g}) "
+                f"with world.dose = {world.dose:g}{' and world.mirrored' if world.mirrored else ''} put the "
+                f"distractor's square [{x0:g}, {y0:g}, {x1:g}, {y1:g}] mm outside the bed (centre "
+                f"{bed.bed.center_mm}, size {bed.bed.size_mm} mm); move the centre or lower the dose"
+            )
+    if len(regions) == 2 and _overlap(*regions):
         raise ValueError(
-            f"world.center_x_mm, world.center_y_mm = ({world.center_x_mm:g}, {world.center_y_mm:g}) with "
-            f"world.dose = {world.dose:g} put the distractor's square [{x0:g}, {y0:g}, {x1:g}, {y1:g}] mm "
-            f"outside the bed (centre {bed.bed.center_mm}, size {bed.bed.size_mm} mm); move the centre "
-            "or lower the dose"
+            f"world.mirrored with world.center_x_mm, world.center_y_mm = ({world.center_x_mm:g}, "
+            f"{world.center_y_mm:g}) and world.dose = {world.dose:g}: the square and its mirror image "
+            f"{regions[1]} overlap; move the centre towards a corner or lower the dose"
         )
-    return validate(replace(bed, distractors=(*bed.distractors, Distractor(world.distractor, region))))
+    kind, plants = world.distractor, bed.plants
+    if kind == SCREEN:
+        _check_screen_holds_a_view(layout, world)
+        kind = "noisy-tv"
+        plants = tuple(p for p in plants if not any(_canopy_meets(p, region) for region in regions))
+    added = tuple(Distractor(kind, region) for region in regions)
+    return validate(replace(bed, plants=plants, distractors=(*bed.distractors, *added)))
+
+
+Rect = tuple[float, float, float, float]
+
+
+def _overlap(a: Rect, b: Rect) -> bool:
+    return a[0] < b[2] and b[0] < a[2] and a[1] < b[3] and b[1] < a[3]
+
+
+def _canopy_meets(plant: Plant, region: Rect) -> bool:
+    """Whether a plant's canopy (a disc of its radius, bounded by its square) reaches into
+    ``region``."""
+    x0, y0, x1, y1 = region
+    radius = plant.radius_mm
+    return x0 - radius < plant.x_mm < x1 + radius and y0 - radius < plant.y_mm < y1 + radius
+
+
+def view_half_mm(layout: str) -> float:
+    """Half the side of what the camera of ``layout``'s bed can see, mm: its footprint (with
+    the carriage at home, its widest) and the margin its edge pixels sample beyond it."""
+    from lettuce_mj.sim.distractor_draws import VIEW_MARGIN_MM, footprint_half_mm
+
+    return float(footprint_half_mm(_scene(layout), 1.0).max()) + VIEW_MARGIN_MM
+
+
+def _check_screen_holds_a_view(layout: str, world: WorldConfig) -> None:
+    view = 2 * view_half_mm(layout)
+    if world.side_mm <= view:
+        least = (view / (REACHABLE_MM[1] - REACHABLE_MM[0])) ** 2
+        raise ValueError(
+            f"world.dose = {world.dose:g} gives the noise screen a square of side {world.side_mm:.0f} mm; "
+            f"the camera sees {view:.0f} mm (its footprint and edge margin), so no view lies wholly "
+            f"inside it and no goal is unlearnable by construction: give world.dose > {least:.3f}"
+        )
 
 
 def contaminated(config: RunConfig, positions_mm: np.ndarray) -> np.ndarray:
@@ -269,6 +319,23 @@ def contaminated(config: RunConfig, positions_mm: np.ndarray) -> np.ndarray:
     from lettuce_mj.sim.distractor_draws import distractors_in_view
 
     return distractors_in_view(_scene(config.simulator.layout, config.world), positions_mm)
+
+
+def wholly_inside(config: RunConfig, positions_mm: np.ndarray) -> np.ndarray:
+    """(N,) bool: whether the camera's whole view at each (x, y) mm (footprint and edge margin)
+    lies inside one of the run's noise screens, so that every pixel of it is redrawn before
+    every sample (all False in other worlds): the positions of goals no model can learn."""
+    from lettuce_mj.sim.workspace import WORKSPACE_MM
+
+    positions = np.asarray(positions_mm, dtype=np.float64).reshape(-1, 2)
+    inside = np.zeros(len(positions), dtype=bool)
+    if config.world.distractor != SCREEN:
+        return inside
+    half = view_half_mm(config.simulator.layout)
+    for x0, y0, x1, y1 in config.world.regions_mm(WORKSPACE_MM):
+        x, y = positions.T
+        inside |= (x - half >= x0) & (x + half <= x1) & (y - half >= y0) & (y + half <= y1)
+    return inside
 
 
 def _scene(layout: str, world: WorldConfig = NO_WORLD) -> Scene:
