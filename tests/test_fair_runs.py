@@ -232,6 +232,7 @@ def test_the_shipped_curiosity_sweeps_match_every_arm_on_fits_and_preregister_th
         ("curiosity-worlds", 150),
         ("curiosity-control", 60),
         ("curiosity-retest", 20),
+        ("curiosity-worlds2", 60),
     ):
         spec = load_sweep(sweeps / f"{name}.toml")
         planned = plan(spec, sweeps)

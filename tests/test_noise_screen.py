@@ -183,3 +183,16 @@ def test_too_few_views_inside_for_k_goals_is_refused_naming_the_field():
         _targets_in(
             with_overrides(RunConfig(), everywhere | {"world.mirrored": False, "world.goals_inside": 0})
         )
+
+
+def test_the_worlds2_sweep_fixes_k_in_every_run_and_its_labels_are_checked_on_the_oracle():
+    from agent.results.label_check import outcome_mode
+    from agent.runs.sweep import DEFAULT_SWEEP, load_sweep, plan
+
+    planned = plan(load_sweep(DEFAULT_SWEEP.parent / "curiosity-worlds2.toml"), DEFAULT_SWEEP.parent)
+    worlds = {r.config.world for r in planned}
+    assert len(planned) == 60 and len({r.config.seed for r in planned}) == 10
+    assert {(w.distractor, w.mirrored, w.goals_inside) for w in worlds} == {("noise-screen", True, 3)}
+    assert {r.config.simulator.kind for r in planned} == {"live"}
+    assert outcome_mode([r.config.interest.mode for r in planned]) == "oracle"
+    assert 0 not in {r.config.seed for r in planned}  # the world's image set is drawn from stream 0
