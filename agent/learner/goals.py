@@ -17,7 +17,7 @@ GOAL_STRATEGIES = ("dataset", "kmeans", "som", "som-online")
 
 # setup.npz ``goal_class``: what kind of goal each is (worlds with distractors add their own).
 GOAL_LEARNABLE = 0
-GOAL_DISTRACTED = 1  # its whole view is a noise screen, or (goals_inside -1) meets a distractor (agent.runs.world_config)
+GOAL_DISTRACTED = 1  # its view lies wholly in a noise screen (or, goals_inside -1, meets a distractor)
 GOAL_UNREACHABLE = 2
 GOAL_GROWN = 3  # changed by growth
 GOAL_CLASS_NAMES = {
