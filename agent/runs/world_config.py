@@ -45,8 +45,7 @@ class WorldConfig:
     sample there gets one of the K, drawn from a stream seeded by the run's seed."""
     mirrored: bool = False
     """A second square, the first mirrored through the workspace's centre: views wholly inside
-    either are alike (noise), so no model can tell which square such a view came from, and
-    the inverse model's answer to one lies between the two, far from both."""
+    either are alike (noise), so no model can tell which square such a view came from."""
     goals_inside: int = -1
     """``noise-screen`` only: how many of the ``goals.count`` goals are drawn among the images
     whose whole view lies inside a screen (setup.npz ``goal_class`` 1, unlearnable by
