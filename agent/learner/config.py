@@ -9,7 +9,7 @@ from typing import Protocol
 from agent.config_checks import check_choice as _check_choice
 from agent.config_checks import check_range as _check_range
 from agent.learner.goal_choice import GOAL_CHOICES
-from agent.learner.goals import GOAL_STRATEGIES
+from agent.learner.goals import GOAL_SCHEDULES, GOAL_STRATEGIES
 from agent.learner.growth_config import GrowthConfig
 from agent.learner.lp_rules import LP_RULES
 from agent.networks.config import CAEConfig, ModelsConfig
@@ -39,6 +39,15 @@ class GoalsConfig:
     """What the ``unreachable`` goals are: ``other-bed`` (images of another bed, above: views
     of this bed may come close to them, so competence can still rise) or ``noise`` (images of
     uniformly random pixels, from the run's seed: no view comes closer to one than another)."""
+    schedule: str = "free"
+    """Which goals may be chosen when (agent.learner.schedule): ``free`` (every goal, always:
+    the paper); ``blocked``: the goals, by x position, in ``blocks`` blocks practised one after
+    the other, each for an equal share of the iterations (forgetting must show there);
+    ``blocked-region``: the same, and the commands kept in the current block's strip of the
+    workspace, so an earlier strip is never sampled again."""
+    blocks: int = 3
+    """``blocked`` schedules: how many blocks (and phases); the paper's 9 goals in 3 blocks
+    practise goals 1-3, then 4-6, then 7-9."""
 
     @property
     def total(self) -> int:
@@ -70,11 +79,32 @@ class GoalsConfig:
                 "goals.unreachable adds fixed goals of another bed; goals.strategy = 'som-online' moves "
                 "every goal: use goals.strategy = 'dataset', 'kmeans' or 'som'"
             )
+        self._check_schedule()
         side = round(self.count**0.5)
         if self.strategy in ("som", "som-online") and side * side != self.count:
             raise ValueError(
                 f"goals.count = {self.count}: goals.strategy = {self.strategy!r} arranges the goals "
                 "on a square grid; use a square number (4, 9, 16)"
+            )
+
+    def _check_schedule(self) -> None:
+        _check_choice("goals", "schedule", self.schedule, GOAL_SCHEDULES)
+        if self.schedule == "free":
+            return
+        if not isinstance(self.blocks, int) or not 2 <= self.blocks <= self.count:
+            raise ValueError(
+                f"goals.blocks = {self.blocks!r}: goals.schedule = {self.schedule!r} needs between 2 "
+                f"blocks and one per goal (goals.count = {self.count}), e.g. 3 for the paper's 9 goals"
+            )
+        if self.unreachable:
+            raise ValueError(
+                f"goals.unreachable = {self.unreachable} with goals.schedule = {self.schedule!r}: the "
+                "blocks split the goals of the bed; set goals.unreachable = 0 or goals.schedule = 'free'"
+            )
+        if self.strategy == "som-online":
+            raise ValueError(
+                f"goals.strategy = 'som-online' moves the goals that goals.schedule = {self.schedule!r} "
+                "blocks by position: use goals.strategy = 'dataset', 'kmeans' or 'som'"
             )
 
 

@@ -14,6 +14,7 @@ from agent.learner.som import train_offline
 
 # som-online starts from dataset goals, which the run then moves (agent.learner.moving_goals.OnlineGoals).
 GOAL_STRATEGIES = ("dataset", "kmeans", "som", "som-online")
+GOAL_SCHEDULES = ("free", "blocked", "blocked-region")  # agent.learner.schedule
 
 # setup.npz ``goal_class``: what kind of goal each is (worlds with distractors add their own).
 GOAL_LEARNABLE = 0

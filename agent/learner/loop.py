@@ -22,6 +22,7 @@ from agent.learner.loop_state import LoopState
 from agent.learner.memory import EpisodicMemory, FitBatcher
 from agent.learner.part_table import enabled_parts
 from agent.learner.parts import CodesOf, Step
+from agent.learner.schedule import goal_schedule
 from agent.learner.simulator import Samples, Simulator
 from agent.learner.targets import Targets
 from agent.networks.cae import CAE, IMAGE_SIZE, LATENT_SIZE
@@ -108,13 +109,21 @@ def run_iterations(
         codes_of = part.encoder(codes_of, sim, cae)
     pe_reference = PE_REFERENCES[config.loop.pe]
     budget = Budget(config)
+    goals = config.goals
+    schedule = goal_schedule(goals.schedule, goals.blocks, config.iterations, targets.goal_motor)
     if state.iteration == 0 and not log.eval_iteration:
         evaluate(state, targets)
     while not budget.finished(state):
         spent_before = budget.spent(log)
         # 1. (set-up) the goals are encoded images; PE and LP start at 0 in the interest model.
-        # 2. The interest model picks a goal (and modality): by LP, or a random one.
-        goal, modality, choice = choose_goal_and_modality(interest, state.rngs["interest"], len(pairs))
+        # 2. The interest model picks a goal (and modality): by LP, or a random one (among the
+        # current block's goals under a blocked goals.schedule).
+        if schedule is None:
+            goal, modality, choice = choose_goal_and_modality(interest, state.rngs["interest"], len(pairs))
+        else:
+            goal, modality, choice = schedule.choose(
+                interest, state.rngs["interest"], len(pairs), state.iteration
+            )
         forward, inverse = pairs[modality].forward, pairs[modality].inverse
         columns = code_columns(modality)
         # 3. The inverse model maps the goal's code to a command; noise or a random command
@@ -124,6 +133,8 @@ def run_iterations(
         predicted_motor = inverse.predict(goal_code)[0].double().numpy()
         check_finite(predicted_motor, state, config)
         command, command_random = interest.command(predicted_motor, state.rngs["command"], not memory.ready)
+        if schedule is not None:
+            command = schedule.keep_command(command, command_random, state.iteration)
         # 4. The forward model predicts the code at the command actually sent.
         predicted_code = forward.predict(torch.from_numpy(command[None]).float())[0].numpy()
         # 5. The camera moves; every sample along the path is an observation.

@@ -26,6 +26,12 @@ def _no_images(image_shape: tuple[int, ...] | None) -> np.ndarray | None:
     return None if image_shape is None else np.zeros((0, *image_shape), np.uint8)
 
 
+def duplicate_share(distinct: int, size: int) -> float | None:
+    """The share of ``size`` samples that repeat an earlier one's position, ``distinct`` of them
+    different (:meth:`EpisodicMemory.content_summary`); None for an empty memory."""
+    return None if size == 0 else 1.0 - distinct / size
+
+
 class EpisodicMemory:
     """Fixed-capacity store of samples; ``capacity`` 0 disables it. ``code_size``: the width of
     a sample's codes (those of every modality in use, side by side)."""

@@ -99,3 +99,29 @@ def goal_density(
         for span in np.array_split(distance, DENSITY_WINDOWS)
     ]
     return {"radius_mm": GOAL_RADIUS_MM, "uniform_share": expected, "by_window": ratios}
+
+
+def block_forgetting(
+    errors: np.ndarray, eval_iteration: np.ndarray, goal_block: np.ndarray, phase_ends: np.ndarray
+) -> dict:
+    """Forgetting under a blocked goal schedule (agent.learner.schedule): each block's mean goal
+    error at the last evaluation of its phase (at or before the phase's end) and at the run's
+    last evaluation, and the rise between them (positive: forgotten); ``mean_rise`` over every
+    block but the last, whose phase ends with the run."""
+    blocks = []
+    for block, phase_end in enumerate(phase_ends):
+        members = goal_block == block
+        at = int(np.searchsorted(eval_iteration, phase_end, side="right")) - 1
+        at_phase, at_end = float(errors[at, members].mean()), float(errors[-1, members].mean())
+        blocks.append(
+            {
+                "block": block,
+                "goals": np.flatnonzero(members).tolist(),
+                "phase_end": int(phase_end),
+                "evaluated_at": int(eval_iteration[at]),
+                "error_at_phase_end": at_phase,
+                "error_at_run_end": at_end,
+                "rise": at_end - at_phase,
+            }
+        )
+    return {"by_block": blocks, "mean_rise": float(np.mean([b["rise"] for b in blocks[:-1]]))}

@@ -13,10 +13,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from agent.learner.early_late import early_late
 from agent.learner.goals import GOAL_GROWN, GOAL_LEARNABLE
+from agent.learner.memory import duplicate_share
 from agent.learner.metrics import mean_predictor_mse, r_squared
 from agent.learner.motor import MotorSpace
-from agent.learner.retention import forgetting, goal_density
+from agent.learner.retention import block_forgetting, forgetting, goal_density
 from agent.results.recovery import recovery_times, recovery_times_beyond_noise
 
 Record = dict[str, np.ndarray]
@@ -131,11 +133,11 @@ def learnable_goal_failure_share(record: Record) -> float | None:
     return None if errors is None else float(np.mean(errors > FAILURE_MM))
 
 
-def learnable_r2(record: Record, model: str) -> float | None:
-    """R² on the learnable test images over the last 20 % of evaluations, against predicting
-    the mean of those images (from ``eval_<model>_sq_error``; runs without it give the logged
-    whole-set R² when every test image is learnable). None where that cannot be known: some
-    images unlearnable without per-image errors, or an online CAE's moving forward codes."""
+def learnable_r2_curve(record: Record, model: str) -> np.ndarray | None:
+    """(E,) R² on the learnable test images at every evaluation, against predicting the mean of
+    those images (from ``eval_<model>_sq_error``; runs without it give the logged whole-set R²
+    when every test image is learnable). None where that cannot be known: some images
+    unlearnable without per-image errors, or an online CAE's moving forward codes."""
     learnable = test_learnable(record)
     per_image = record.get(f"eval_{model}_sq_error")
     if per_image is not None:
@@ -155,7 +157,23 @@ def learnable_r2(record: Record, model: str) -> float | None:
         baseline = record["eval_forward_mean_predictor_mse"]
     else:
         baseline = mean_predictor_mse(record["test_code"][learnable])
-    return float(np.mean(r_squared(mse, baseline)[last_evaluations(len(mse))]))
+    return np.asarray(r_squared(mse, baseline))
+
+
+def learnable_r2(record: Record, model: str) -> float | None:
+    """:func:`learnable_r2_curve` over the last 20 % of evaluations."""
+    curve = learnable_r2_curve(record, model)
+    return None if curve is None else float(np.mean(curve[last_evaluations(len(curve))]))
+
+
+def learnable_r2_early_late(record: Record, model: str, span: str) -> float | None:
+    """:func:`learnable_r2_curve`'s mean over the run's first (``span`` "early") or last
+    ("late") 1000 iterations, a fifth of a shorter run (agent.learner.early_late); None where
+    the curve or the span has no value."""
+    curve = learnable_r2_curve(record, model)
+    if curve is None:
+        return None
+    return early_late(curve, record["eval_iteration"], len(record["it_goal"]))[span]
 
 
 def travel_mm(record: Record) -> float | None:
@@ -209,6 +227,40 @@ def goal_density_late(record: Record) -> float | None:
     return None if windows is None else windows[-1]
 
 
+def block_forgetting_mm(record: Record) -> float | None:
+    """Under a blocked goal schedule, the mean rise of a block's goal error from the end of its
+    phase to the end of the run, over every block but the last (agent.learner.retention.
+    block_forgetting); None for a free schedule."""
+    if "goal_block" not in record:
+        return None
+    summary = block_forgetting(
+        goal_errors_mm(record), record["eval_iteration"], record["goal_block"], record["block_phase_end"]
+    )
+    return summary["mean_rise"]
+
+
+def _last_memory(record: Record, key: str) -> float | None:
+    """The last evaluation's ``eval_memory_<key>``; None for runs that did not log it (-1 or NaN)."""
+    values = record.get(f"eval_memory_{key}")
+    if values is None or not len(values) or not np.isfinite(values[-1]) or values[-1] < 0:
+        return None
+    return float(values[-1])
+
+
+def memory_duplicate_share(record: Record) -> float | None:
+    """The share of the memory's samples at the last evaluation that repeat another's position
+    (agent.learner.memory.duplicate_share); None for an empty memory or a run that did not log it."""
+    distinct = _last_memory(record, "distinct")
+    return None if distinct is None else duplicate_share(int(distinct), int(record["eval_memory_fill"][-1]))
+
+
+def memory_code_variance(record: Record) -> float | None:
+    """The total variance of the memory's codes at the last evaluation; None for an empty
+    memory or a run that did not log it."""
+    fill = record.get("eval_memory_fill")
+    return None if fill is None or not len(fill) or fill[-1] == 0 else _last_memory(record, "code_variance")
+
+
 def recovery_beyond_noise_iterations(record: Record) -> float | None:
     """Mean iterations the changed goals' error took to come back into its noise band, over the
     changes after which it rose beyond it (agent.results.recovery.recovery_beyond_noise); None
@@ -243,4 +295,19 @@ RUN_METRICS = {
     "changed_goal_share": RunMetric(changed_goal_share, True, "share"),
     "forgetting_mm": RunMetric(forgetting_mm, False, "mm"),
     "goal_density_late": RunMetric(goal_density_late, True, "ratio"),
+    "block_forgetting_mm": RunMetric(block_forgetting_mm, False, "mm"),
+    "early_forward_r2": RunMetric(
+        lambda record: learnable_r2_early_late(record, "forward", "early"), True, "R²"
+    ),
+    "late_forward_r2": RunMetric(
+        lambda record: learnable_r2_early_late(record, "forward", "late"), True, "R²"
+    ),
+    "early_inverse_r2": RunMetric(
+        lambda record: learnable_r2_early_late(record, "inverse", "early"), True, "R²"
+    ),
+    "late_inverse_r2": RunMetric(
+        lambda record: learnable_r2_early_late(record, "inverse", "late"), True, "R²"
+    ),
+    "memory_duplicate_share": RunMetric(memory_duplicate_share, False, "share"),
+    "memory_code_variance": RunMetric(memory_code_variance, True, "latent units²"),
 }

@@ -43,6 +43,13 @@ METRICS = {
     "changed_goal_share": "share of goal choices, from the bed's first change on, on goals it changed",
     "forgetting_mm": "a goal's error change since its last practice, 100 or more iterations later",
     "goal_density_late": "commands within 50 mm of a learnable goal over the uniform share, last fifth",
+    "block_forgetting_mm": "blocked schedule: a block's goal error rise from its phase's end to the run's",
+    "early_forward_r2": "forward R², learnable test images, first 1000 iterations (first fifth if shorter)",
+    "late_forward_r2": "forward R², learnable test images, last 1000 iterations (last fifth if shorter)",
+    "early_inverse_r2": "inverse R², learnable test images, first 1000 iterations (first fifth if shorter)",
+    "late_inverse_r2": "inverse R², learnable test images, last 1000 iterations (last fifth if shorter)",
+    "memory_duplicate_share": "share of the memory's samples repeating another's position, last evaluation",
+    "memory_code_variance": "total variance of the memory's codes at the last evaluation",
 }
 """The metrics an analysis can name, with what each measures."""
 

@@ -40,6 +40,8 @@ SETUP_KEYS = (
     "test_code",  # the forward model's mean-predictor baseline on a subset of the test images
     "workspace_mm",
     "modality_names",
+    "goal_block",  # a blocked goals.schedule's (agent.learner.schedule.schedule_setup)
+    "block_phase_end",
 )
 REMEDY = "resume or rerun that run"
 

@@ -204,6 +204,7 @@ class RunConfig:
                 f"{self.modality.use!r}: set modality.use = 'gray' or leave the CAE pretrained and frozen"
             )
         self._check_goals_inside()
+        self._check_schedule()
         never = [iteration for iteration in self.growth.at if iteration >= self.iterations]
         if never:
             cap = " at the latest" if self.loop.budget != "iterations" else ""
@@ -231,6 +232,22 @@ class RunConfig:
             raise ValueError(
                 f"growth.at on the replay of simulator.dataset = {self.simulator.dataset!r}: a growing "
                 "bed replays a scan of each stage of simulator.layout; leave simulator.dataset empty"
+            )
+
+    def _check_schedule(self) -> None:
+        schedule = self.goals.schedule
+        if schedule == "free":
+            return
+        if self.loop.budget != "iterations":
+            raise ValueError(
+                f"goals.schedule = {schedule!r} splits the run's iterations into phases; loop.budget = "
+                f"{self.loop.budget!r} ends a run after an unknown number of them: set loop.budget = "
+                "'iterations' or goals.schedule = 'free'"
+            )
+        if self.iterations < self.goals.blocks:
+            raise ValueError(
+                f"iterations = {self.iterations} is fewer than goals.blocks = {self.goals.blocks}: every "
+                "phase needs an iteration; raise iterations or lower goals.blocks"
             )
 
     def _check_goals_inside(self) -> None:

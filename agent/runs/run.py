@@ -32,16 +32,19 @@ from agent.checkpoint import (
 )
 from agent.learner.budget import Budget
 from agent.learner.codes import code_columns
+from agent.learner.early_late import early_late, early_late_window
 from agent.learner.goals import GOAL_DISTRACTED, GOAL_LEARNABLE, GOAL_UNREACHABLE, choose_goals
 from agent.learner.interest_diagnostics import interest_diagnostics
 from agent.learner.loop import IterationObserver, new_state, run_iterations
 from agent.learner.loop_state import OLD_LOG_NAMES, Log, LoopState
 from agent.learner.lp_rules import rms_code_norm
+from agent.learner.memory import duplicate_share
 from agent.learner.motor import MotorSpace
 from agent.learner.online_cae import cae_from_state, random_cae
 from agent.learner.part_table import build_parts
 from agent.learner.parts import PartInputs
-from agent.learner.retention import forgetting, goal_density
+from agent.learner.retention import block_forgetting, forgetting, goal_density
+from agent.learner.schedule import GoalSchedule, goal_schedule, schedule_setup
 from agent.learner.simulator import Simulator
 from agent.learner.targets import Targets
 from agent.networks.cae import CAE, IMAGE_SIZE
@@ -368,6 +371,9 @@ def _prepare(
         seen = contaminated(config, saved["goal_position_mm"]) & (saved["goal_class"] == GOAL_LEARNABLE)
         saved["goal_class"][seen] = GOAL_DISTRACTED
         saved["test_learnable"] = ~contaminated(config, saved["test_position_mm"])
+    goals = config.goals
+    schedule = goal_schedule(goals.schedule, goals.blocks, config.iterations, targets.goal_motor)
+    saved |= schedule_setup(schedule, len(targets.goal_motor))
     state.interest.code_scale = rms_code_norm(targets.goal_codes, len(config.modality.names))
     state.interest.goal_class = np.repeat(saved["goal_class"], len(config.modality.names))
     if config.interest.mode == "oracle" and not (saved["goal_class"] == GOAL_LEARNABLE).any():
@@ -381,19 +387,39 @@ def _prepare(
     return cae, state, targets, saved, provenance(cae.checkpoint_path, images.gray, images.positions_mm)
 
 
-def retention_summary(log: Log, targets: Targets, goal_class: np.ndarray) -> dict:
-    """The summary's ``forgetting`` of every goal and ``goal_density`` around the learnable ones
+def retention_summary(
+    log: Log, targets: Targets, goal_class: np.ndarray, schedule: GoalSchedule | None
+) -> dict:
+    """The summary's ``forgetting`` of every goal, ``block_forgetting`` under a blocked goal
+    schedule (else None) and ``goal_density`` around the learnable ones
     (agent.learner.retention), in mm of the workspace."""
     motor = targets.motor
     errors = np.linalg.norm(np.array(log.eval_goal_prediction) - targets.goal_motor, axis=2) * motor.span_mm
     goals_mm = motor.to_mm(targets.goal_motor)[goal_class == GOAL_LEARNABLE]
     commands_mm = motor.to_mm(np.array(log.command).reshape(-1, 2))
+    eval_iteration = np.array(log.eval_iteration)
     return {
-        "forgetting": forgetting(errors, np.array(log.eval_iteration), np.array(log.goal, np.int64)),
+        "forgetting": forgetting(errors, eval_iteration, np.array(log.goal, np.int64)),
+        "block_forgetting": None
+        if schedule is None
+        else block_forgetting(
+            errors, eval_iteration, schedule.goal_block(len(errors[0])), schedule.phase_ends
+        ),
         "goal_density": goal_density(commands_mm, goals_mm, motor.low_mm, motor.high_mm)
         if len(goals_mm)
         else None,
     }
+
+
+def early_late_summary(log: Log, iterations: int) -> dict:
+    """Each model's test MSE over the run's first and last 1000 iterations (a fifth of a
+    shorter run: agent.learner.early_late), under ``early_late``."""
+    eval_iteration = np.array(log.eval_iteration)
+    window = {
+        f"{model}_mse": early_late(np.array(values), eval_iteration, iterations)
+        for model, values in (("forward", log.eval_forward_mse), ("inverse", log.eval_inverse_mse))
+    }
+    return {"early_late": {"iterations": early_late_window(iterations)} | window}
 
 
 def save_checkpoint(out_dir: Path, config: RunConfig, state: LoopState, sim: Simulator) -> None:
@@ -457,6 +483,9 @@ def _continue(
     bar.close()
     seconds = time.perf_counter() - started
     log = state.log
+    schedule = goal_schedule(
+        config.goals.schedule, config.goals.blocks, config.iterations, targets.goal_motor
+    )
     summary = {
         "iterations": state.iteration,
         "samples": int(sum(len(s) for s in log.sample_iteration)),
@@ -477,7 +506,9 @@ def _continue(
         "interest_diagnostics": interest_diagnostics(
             state.arrays(), state.interest.goal_class[:: len(config.modality.names)]
         ),
-        **retention_summary(log, targets, state.interest.goal_class[:: len(config.modality.names)]),
+        **retention_summary(log, targets, state.interest.goal_class[:: len(config.modality.names)], schedule),
+        **early_late_summary(log, state.iteration),
+        "memory_duplicate_share": duplicate_share(log.eval_memory_distinct[-1], state.memory.size),
         "random_command_share": float(np.mean(log.command_random)),
         "sampling_this_session": sim.sampling_report(),
         "fit_path_this_session": state.pairs[0].describe(),
