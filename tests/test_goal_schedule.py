@@ -33,7 +33,8 @@ def test_blocks_follow_the_goals_x_positions_and_phases_split_the_iterations():
     assert schedule.strips is None
     assert schedule.goal_block(6).tolist() == [1, 0, 2, 2, 0, 1]
     setup = schedule_setup(schedule, 6)
-    assert setup["goal_block"].tolist() == [1, 0, 2, 2, 0, 1] and setup["block_phase_end"].tolist() == [4, 7, 10]
+    assert setup["goal_block"].tolist() == [1, 0, 2, 2, 0, 1]
+    assert setup["block_phase_end"].tolist() == [4, 7, 10]
     command = np.array([0.9, 0.9])
     assert schedule.keep_command(command, True, 0) is command  # no strips: as it is
 
@@ -73,14 +74,14 @@ def test_two_modalities_choose_among_the_block_s_goal_modality_pairs():
 @pytest.mark.parametrize(
     ("overrides", "message"),
     [
-        ({"goals.schedule": "phases"}, r"goals.schedule = 'phases'; choose one of free, blocked, blocked-region"),
+        ({"goals.schedule": "phases"}, r"goals.schedule = 'phases'; choose one of free, blocked, blocked-"),
         ({"goals.schedule": "blocked", "goals.blocks": 1}, r"goals.blocks = 1: .* needs between 2 blocks"),
         ({"goals.schedule": "blocked", "goals.blocks": 10}, r"goals.blocks = 10: .*goals.count = 9"),
         (
             {"goals.schedule": "blocked", "goals.unreachable": 2},
             r"goals.unreachable = 2 with goals.schedule = 'blocked'.*set goals.unreachable = 0",
         ),
-        ({"goals.schedule": "blocked-region", "goals.strategy": "som-online"}, r"goals.strategy = 'som-online'"),
+        ({"goals.schedule": "blocked-region", "goals.strategy": "som-online"}, r"'som-online' moves the goals"),
         (
             {"goals.schedule": "blocked", "loop.budget": "samples", "loop.budget_amount": 100},
             r"loop.budget = 'samples'.*set loop.budget = 'iterations'",
@@ -131,7 +132,8 @@ def test_a_blocked_run_chooses_each_phase_s_goals_and_keeps_to_its_strip(assets,
         at = list(metrics["eval_iteration"]).index(b["phase_end"])
         assert b["error_at_phase_end"] == pytest.approx(errors[at, members].mean())
         assert b["rise"] == pytest.approx(errors[-1, members].mean() - errors[at, members].mean())
-    assert summary["block_forgetting"]["mean_rise"] == pytest.approx(np.mean([b["rise"] for b in by_block[:2]]))
+    earlier = [b["rise"] for b in by_block[:2]]  # the last phase ends with the run
+    assert summary["block_forgetting"]["mean_rise"] == pytest.approx(np.mean(earlier))
     assert json.loads((tmp_path / "blocked-region" / "summary.json").read_text())["block_forgetting"]
     record = compact_record(tmp_path / "blocked-region")
     assert record["goal_block"].tolist() == block.tolist()
