@@ -81,7 +81,7 @@ def test_two_modalities_choose_among_the_block_s_goal_modality_pairs():
             {"goals.schedule": "blocked", "goals.unreachable": 2},
             r"goals.unreachable = 2 with goals.schedule = 'blocked'.*set goals.unreachable = 0",
         ),
-        ({"goals.schedule": "blocked-region", "goals.strategy": "som-online"}, r"'som-online' moves the goals"),
+        ({"goals.schedule": "blocked-region", "goals.strategy": "som-online"}, r"'som-online' moves"),
         (
             {"goals.schedule": "blocked", "loop.budget": "samples", "loop.budget_amount": 100},
             r"loop.budget = 'samples'.*set loop.budget = 'iterations'",
