@@ -5,6 +5,9 @@ q values within each named family."""
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+from typing import Protocol, TypeVar
+
 import numpy as np
 
 from agent.results.stats import (
@@ -60,3 +63,28 @@ def add_family_q(rows: list[dict]) -> None:
     q = benjamini_hochberg_by_family([row["p"] for row in rows], [row["family"] for row in rows])
     for row, value in zip(rows, q, strict=True):
         row["q"] = value
+
+
+class _Point(Protocol):
+    @property
+    def point(self) -> dict: ...
+
+
+Configuration = TypeVar("Configuration", bound=_Point)
+
+
+def matching_configuration(
+    result: Configuration, key: str, value: object, results: Sequence[Configuration]
+) -> Configuration | None:
+    """The configuration of ``results`` equal to ``result`` but for the grid key ``key`` =
+    ``value``, if the sweep has it (None where ``result`` already has that value)."""
+    if key not in result.point or result.point[key] == value:
+        return None
+    if key == "memory.p_em" and result.point.get("memory.mem_size") == 0:
+        return None  # p_em is unused without memory: those runs are the same runs
+    for other in results:
+        if other.point[key] == value and all(
+            other.point[k] == v for k, v in result.point.items() if k != key
+        ):
+            return other
+    return None

@@ -44,7 +44,8 @@ def _label(values: dict[str, Any]) -> str:
     return ", ".join(f"{key} = {value}" for key, value in values.items()) or "all runs"
 
 
-def _metric_values(result: Configuration, name: str) -> dict[int, float | None]:
+def metric_values(result: Configuration, name: str) -> dict[int, float | None]:
+    """Seed -> the run metric ``name`` (agent.results.run_metrics.RUN_METRICS) of each run."""
     compute = RUN_METRICS[name].compute
     return {seed: compute(record) for seed, record in zip(result.seeds, result.records, strict=True)}
 
@@ -111,7 +112,7 @@ def curiosity_rows(
         if judge is not None:
             result = next(r for r in arms.values() if r.point.get("interest.mode") == judge)
             labels[condition] = {"mode": judge, "seeds": label_rows(result.seeds, result.records)}
-        values = {label: {m: _metric_values(result, m) for m in metrics} for label, result in arms.items()}
+        values = {label: {m: metric_values(result, m) for m in metrics} for label, result in arms.items()}
         for label, result in arms.items():
             row: dict[str, Any] = {"condition": condition, "arm": label, "seeds": len(result.seeds)}
             for name in metrics:
@@ -151,7 +152,7 @@ def curiosity_rows(
                 )
     add_family_q(tests)
     for test in tests:
-        _plan_and_verdict(test, tests, analysis.alpha)
+        plan_and_verdict(test, tests, analysis.alpha)
     return {
         "plan": analysis.to_json(),
         "exploratory": list(added),
@@ -161,7 +162,7 @@ def curiosity_rows(
     }
 
 
-def _plan_and_verdict(test: dict, tests: list[dict], alpha: float) -> None:
+def plan_and_verdict(test: dict, tests: list[dict], alpha: float) -> None:
     """The seed count for 80 % power against one margin, and the verdict at ``alpha``."""
     family_size = sum(t["family"] == test["family"] for t in tests)
     if test["margin"] is not None and test["sd_difference"] is not None:

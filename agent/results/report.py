@@ -32,7 +32,8 @@ from agent.checkpoint import atomic_write
 from agent.learner.metrics import mean_predictor_mse, r_squared
 from agent.learner.motor import MotorSpace
 from agent.results import figures
-from agent.results.comparisons import add_family_q, compare
+from agent.results.claims_section import claims_markdown, claims_rows
+from agent.results.comparisons import add_family_q, compare, matching_configuration
 from agent.results.curiosity_section import curiosity_markdown, curiosity_rows
 from agent.results.curve_axes import shared_axis
 from agent.results.goal_choices import goal_choice_figure
@@ -232,22 +233,6 @@ def summary_rows(results: list[ConfigResult]) -> list[dict]:
     return rows
 
 
-def _reference(
-    result: ConfigResult, key: str, value: object, results: list[ConfigResult]
-) -> ConfigResult | None:
-    """The configuration equal to ``result`` but for ``key`` = ``value``, if the sweep has it."""
-    if key not in result.point or result.point[key] == value:
-        return None
-    if key == "memory.p_em" and result.point.get("memory.mem_size") == 0:
-        return None  # p_em is unused without memory: those runs are the same runs
-    for other in results:
-        if other.point[key] == value and all(
-            other.point[k] == v for k, v in result.point.items() if k != key
-        ):
-            return other
-    return None
-
-
 def comparison_rows(results: list[ConfigResult], families: dict[str, str] | None = None) -> list[dict]:
     """Each configuration against its reference on every grid key of :data:`REFERENCES`
     (no memory, the LP interest model, p_em 0.1, the dataset goals, ...): per model and
@@ -258,7 +243,7 @@ def comparison_rows(results: list[ConfigResult], families: dict[str, str] | None
     rows = []
     for result in results:
         for key, value in REFERENCES:
-            reference = _reference(result, key, value, results)
+            reference = matching_configuration(result, key, value, results)
             if reference is None:
                 continue
             for model in MODELS:
@@ -468,8 +453,20 @@ def write_report(
         modality_rows(results),
     )
     curiosity = curiosity_rows(results, spec.analysis, exploratory) if spec.analysis else None
-    table = {"configurations": rows, "comparisons": tests, "modalities": per_modality, "curiosity": curiosity}
-    markdown = _markdown(rows, tests) + modality_markdown(per_modality) + retention_markdown(results)
+    claims = claims_rows(results)
+    table = {
+        "configurations": rows,
+        "comparisons": tests,
+        "modalities": per_modality,
+        "curiosity": curiosity,
+        "claims": claims,
+    }
+    markdown = (
+        _markdown(rows, tests)
+        + modality_markdown(per_modality)
+        + retention_markdown(results)
+        + claims_markdown(claims)
+    )
     if seeds is not None:
         chosen, every = (", ".join(map(str, sorted(group))) for group in (seeds, spec.seeds))
         markdown = f"Runs of seeds {chosen} of {every}.\n\n" + markdown
@@ -490,5 +487,6 @@ def write_report(
         "comparisons": tests,
         "modalities": per_modality,
         "curiosity": curiosity,
+        "claims": claims,
         "figures": [str(p) for p in written],
     }
