@@ -143,3 +143,29 @@ def test_forgetting_under_a_blocked_schedule_is_compared_with_and_without_memory
     assert row["difference"] == pytest.approx(-21.0)
     assert row["p"] == pytest.approx(stats.ttest_rel(rises[2], rises[0]).pvalue)
     assert row["margin"] == 10.0
+
+
+def test_the_claims_sweeps_plan_the_runs_their_headers_count(tmp_path):
+    from agent.cli.sweep import sweep_spec
+    from agent.runs.sweep import plan
+
+    runs = plan(sweep_spec("paper-claims"), tmp_path / "claims")
+    assert len(runs) == 50 and "Runs: 2 fits x 5 memory arms x 5 seeds = 50 runs." in _header("paper-claims")
+    fits = {(r.config.memory.replacement, r.config.models.optimizer, r.config.models.lr) for r in runs}
+    assert fits == {("paper", "sgd", 0.0014), ("one-slot", "adam", 0.001)}
+    memory = {(r.config.memory.mem_size, r.config.memory.p_em) for r in runs}
+    assert memory == {(0, 0.1), (10, 0.1), (10, 0.01), (20, 0.1), (20, 0.01)}
+    assert {r.config.data.test_from for r in runs} == {"auto"} and {r.config.cae.epochs for r in runs} == {10}
+    blocked = plan(sweep_spec("paper-claims-blocked"), tmp_path / "blocked")
+    assert len(blocked) == 20 and "= 20 runs" in _header("paper-claims-blocked")
+    assert {(r.config.goals.schedule, r.config.memory.mem_size) for r in blocked} == {
+        (s, m) for s in ("blocked", "blocked-region") for m in (0, 20)
+    }
+    assert {r.config.goals.blocks for r in blocked} == {3}
+    assert {r.config.models.optimizer for r in blocked} == {"adam"}
+
+
+def _header(name: str) -> str:
+    from agent.cli.sweep import SHIPPED_SWEEPS
+
+    return " ".join((SHIPPED_SWEEPS / f"{name}.toml").read_text().split())
