@@ -94,8 +94,15 @@ def test_a_schedule_the_run_cannot_follow_is_refused_naming_the_field_and_the_fi
         with_overrides(RunConfig(), overrides)
 
 
-def test_the_default_is_the_free_schedule():
+def test_the_default_is_the_free_schedule_which_reads_no_blocks():
+    from agent.runs.config_diff import config_differences
+
     assert RunConfig().goals.schedule == "free" and RunConfig().goals.blocks == 3
+    assert config_differences({"goals": {"blocks": 5}}, RunConfig()) == []
+    blocked = with_overrides(RunConfig(), {"goals.schedule": "blocked"})
+    assert config_differences({"goals": {"schedule": "blocked", "blocks": 5}}, blocked) == [
+        ("goals.blocks", 5, 3)
+    ]
 
 
 def _blocked_run(assets, tmp_path, schedule):

@@ -21,13 +21,16 @@ ONLINE_CAE_KEYS = frozenset(
 
 def unread_keys(config: RunConfig) -> set[str]:
     """The dotted keys that a run of ``config`` never reads: the Grbl driver's settings off a
-    real gantry, the online CAE's without ``cae.online``. A change of one of them changes
+    real gantry, the online CAE's without ``cae.online``, ``goals.blocks`` under the free
+    goal schedule. A change of one of them changes
     nothing the run computes, so it must not tell two such configs apart."""
     unread: set[str] = set()
     if config.simulator.kind != "grbl":
         unread |= DRIVER_KEYS
     if not config.cae.online:
         unread |= ONLINE_CAE_KEYS
+    if config.goals.schedule == "free":
+        unread.add("goals.blocks")
     return unread
 
 
