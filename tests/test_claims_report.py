@@ -135,7 +135,13 @@ def test_forgetting_under_a_blocked_schedule_is_compared_with_and_without_memory
             metrics["eval_goal_prediction"] = (goals[None] + np.stack([error, 0 * error], axis=2)) / 750.0
 
         _rewrite(run_dir, change)
-    rows = [r for r in write_report(out, tmp_path / "report", with_figures=False)["claims"]]
+    rows = write_report(out, tmp_path / "report", with_figures=False)["claims"]
+    markdown = (tmp_path / "report" / "summary.md").read_text()
+    # block 0 (goals 0 and 2): 20 mm at the end of its phase, 20 + rise at the end of the run
+    lines = {tuple(x.split(" | ")[:3]): x for x in markdown.splitlines() if x.startswith("| mem_size-")}
+    assert lines[("| mem_size-0", "1", "50")].endswith("| 55 ± 5 [42.6, 67.4] | 35 ± 5 [22.6, 47.4] |")
+    assert "| 20 ± " in lines[("| mem_size-0", "1", "50")]
+    assert lines[("| mem_size-2", "2", "100")].endswith("| 20 ± 0 [20, 20] | 0 ± 0 [0, 0] |")
     row = next(r for r in rows if r["metric"] == "block_forgetting_mm")
     assert row["family"] == "forgetting under a blocked schedule: memory against none"
     assert (row["config"], row["versus"]) == ("mem_size-2", "mem_size-0")

@@ -38,7 +38,7 @@ from agent.results.curiosity_section import curiosity_markdown, curiosity_rows
 from agent.results.curve_axes import shared_axis
 from agent.results.goal_choices import goal_choice_figure
 from agent.results.modality_report import modality_markdown, modality_rows
-from agent.results.retention_section import retention_markdown
+from agent.results.retention_section import blocked_markdown, retention_markdown
 from agent.results.run_metrics import goal_errors_mm
 from agent.results.table_cells import cell, difference_cell, mean_sd_ci, number, tost_cell
 from agent.runs import run_files
@@ -465,6 +465,7 @@ def write_report(
         _markdown(rows, tests)
         + modality_markdown(per_modality)
         + retention_markdown(results)
+        + blocked_markdown(results)
         + claims_markdown(claims)
     )
     if seeds is not None:

@@ -8,7 +8,7 @@ from typing import Protocol
 
 import numpy as np
 
-from agent.results.run_metrics import forgetting_mm, goal_density_windows
+from agent.results.run_metrics import block_forgetting_summary, forgetting_mm, goal_density_windows
 from agent.results.table_cells import cell, mean_sd_ci
 
 
@@ -63,3 +63,33 @@ def retention_markdown(results: list[Configuration]) -> str:
         cells = [cell(_stat(column), of=len(result.records)) for column in values]
         lines.append(f"| {result.name} | {' | '.join(cells)} |")
     return "\n".join(lines) + "\n"
+
+
+def blocked_markdown(results: list[Configuration]) -> str:
+    """Per configuration under a blocked goal schedule and per block, the goal error at the end
+    of the block's phase and of the run, and the rise between them; nothing without one."""
+    lines = []
+    for result in results:
+        summaries = [s for s in map(block_forgetting_summary, result.records) if s is not None]
+        for block in range(len(summaries[0]["by_block"]) if summaries else 0):
+            rows = [summary["by_block"][block] for summary in summaries]
+            cells = [
+                cell(_stat([row[key] for row in rows]), of=len(result.records))
+                for key in ("error_at_phase_end", "error_at_run_end", "rise")
+            ]
+            lines.append(f"| {result.name} | {block + 1} | {rows[0]['phase_end']} | {' | '.join(cells)} |")
+    if not lines:
+        return ""
+    header = [
+        "",
+        "## Forgetting under a blocked goal schedule",
+        "",
+        "Each block's mean goal error (mm) at the last evaluation of its phase and at the end of the run, "
+        "and the rise between them (positive: forgotten while the later blocks were practised); the last "
+        "block's phase ends with the run. Mean ± sd [95 % CI] over seeds.",
+        "",
+        "| configuration | block | phase ends at iteration | error at the end of its phase | error at the "
+        "end of the run | rise |",
+        "|---|---|---|---|---|---|",
+    ]
+    return "\n".join(header + lines) + "\n"

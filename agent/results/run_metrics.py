@@ -227,16 +227,21 @@ def goal_density_late(record: Record) -> float | None:
     return None if windows is None else windows[-1]
 
 
-def block_forgetting_mm(record: Record) -> float | None:
-    """Under a blocked goal schedule, the mean rise of a block's goal error from the end of its
-    phase to the end of the run, over every block but the last (agent.learner.retention.
-    block_forgetting); None for a free schedule."""
+def block_forgetting_summary(record: Record) -> dict | None:
+    """Under a blocked goal schedule, each block's goal error (mm) at the end of its phase and
+    of the run (agent.learner.retention.block_forgetting); None for a free schedule."""
     if "goal_block" not in record:
         return None
-    summary = block_forgetting(
+    return block_forgetting(
         goal_errors_mm(record), record["eval_iteration"], record["goal_block"], record["block_phase_end"]
     )
-    return summary["mean_rise"]
+
+
+def block_forgetting_mm(record: Record) -> float | None:
+    """:func:`block_forgetting_summary`'s mean rise of a block's goal error from the end of its
+    phase to the end of the run, over every block but the last; None for a free schedule."""
+    summary = block_forgetting_summary(record)
+    return None if summary is None else summary["mean_rise"]
 
 
 def _last_memory(record: Record, key: str) -> float | None:
