@@ -150,3 +150,11 @@ def test_a_free_run_records_no_schedule(assets, tmp_path):
     summary, metrics, setup = _blocked_run(assets, tmp_path, "free")
     assert "goal_block" not in setup and "block_phase_end" not in setup
     assert summary["block_forgetting"] is None
+    # early and late over a fifth of the 30 iterations: the evaluation at 5, and those at 25 and 30
+    forward = metrics["eval_forward_mse"]
+    assert metrics["eval_iteration"].tolist() == [0, 5, 10, 15, 20, 25, 30]
+    early_late = summary["early_late"]["forward_mse"]
+    assert early_late["iterations"] == 6 and early_late["early"] == pytest.approx(forward[1])
+    assert early_late["late"] == pytest.approx(forward[5:].mean())
+    distinct, fill = metrics["eval_memory_distinct"][-1], metrics["eval_memory_fill"][-1]
+    assert summary["memory_duplicate_share"] == pytest.approx(1 - distinct / fill)

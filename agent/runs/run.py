@@ -32,7 +32,7 @@ from agent.checkpoint import (
 )
 from agent.learner.budget import Budget
 from agent.learner.codes import code_columns
-from agent.learner.early_late import early_late, early_late_window
+from agent.learner.early_late import early_late
 from agent.learner.goals import GOAL_DISTRACTED, GOAL_LEARNABLE, GOAL_UNREACHABLE, choose_goals
 from agent.learner.interest_diagnostics import interest_diagnostics
 from agent.learner.loop import IterationObserver, new_state, run_iterations
@@ -413,13 +413,14 @@ def retention_summary(
 
 def early_late_summary(log: Log, iterations: int) -> dict:
     """Each model's test MSE over the run's first and last 1000 iterations (a fifth of a
-    shorter run: agent.learner.early_late), under ``early_late``."""
+    shorter run: agent.learner.early_late, whose ``iterations`` says which), under ``early_late``."""
     eval_iteration = np.array(log.eval_iteration)
-    window = {
-        f"{model}_mse": early_late(np.array(values), eval_iteration, iterations)
-        for model, values in (("forward", log.eval_forward_mse), ("inverse", log.eval_inverse_mse))
+    return {
+        "early_late": {
+            f"{model}_mse": early_late(np.array(values), eval_iteration, iterations)
+            for model, values in (("forward", log.eval_forward_mse), ("inverse", log.eval_inverse_mse))
+        }
     }
-    return {"early_late": {"iterations": early_late_window(iterations)} | window}
 
 
 def save_checkpoint(out_dir: Path, config: RunConfig, state: LoopState, sim: Simulator) -> None:
