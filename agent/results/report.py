@@ -9,7 +9,8 @@ up, a TOST equivalence p within :data:`MARGINS`, and Benjamini-Hochberg q values
 family per question, named in each row: ``memory`` (memory.* keys), ``interest``
 (interest.*) and ``options`` (the rest), or as the sweep's ``[analysis]`` names them. A sweep
 with an ``[analysis]`` table also gets the "When curiosity helps" section
-(agent.results.curiosity_section).
+(agent.results.curiosity_section); a sweep with the axes of a comparison the paper makes gets
+"The paper's direct comparisons" (agent.results.claims_section).
 
 Everything is recomputed from the runs' compact records (agent.runs.archive.load_record), read
 from the run directories or from an archive folder, so a report can be redrawn at any time
