@@ -109,3 +109,12 @@ def test_training_again_with_the_same_settings_gives_the_same_weights(tmp_path, 
     again, shipped = load_cae(tmp_path / "again" / "cae.pt"), load_cae(shipped_folder / "tiny.pt")
     for key, tensor in again.state_dict().items():
         torch.testing.assert_close(shipped.state_dict()[key], tensor, rtol=0, atol=0)
+
+
+def test_cae_checkpoint_may_name_a_shipped_cae(tmp_path, images, shipped_folder):
+    from agent.runs.run_inputs import trained_cae
+
+    config = with_overrides(RunConfig(), {"cae.checkpoint": "tiny"})
+    assert trained_cae(config, images, progress=False).checkpoint_path == (shipped_folder / "tiny.pt").resolve()
+    with pytest.raises(FileNotFoundError, match="no-such-cae"):
+        trained_cae(with_overrides(config, {"cae.checkpoint": "no-such-cae"}), images, progress=False)

@@ -47,7 +47,8 @@ class CAEConfig:
     """The image encoder: frozen (the paper) or trained during the run."""
 
     checkpoint: str = ""
-    """A CAE checkpoint; empty uses (and if needed trains) one cached for the image set."""
+    """A CAE checkpoint, or the name of one shipped in the package (agent/networks/shipped);
+    empty uses (and if needed trains) one cached for the image set."""
     preset: str = "auto"
     """``paper``, ``fast``, or ``auto``: paper with CUDA, fast without, or whatever ``checkpoint`` holds."""
     epochs: int = CAETrainConfig.epochs

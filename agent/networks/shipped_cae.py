@@ -68,6 +68,14 @@ def find_shipped_cae(image_set_sha256: str, train: CAETrainConfig, folder: Path 
     return None
 
 
+def checkpoint_path(value: str) -> Path:
+    """``cae.checkpoint`` as a file: a path, or the name of a CAE shipped in the package."""
+    by_name = {shipped.path.stem: shipped for shipped in shipped_caes()}
+    if not Path(value).exists() and value in by_name:
+        return by_name[value].checked_path()
+    return Path(value)
+
+
 def is_shipped(checkpoint: Path, folder: Path | None = None) -> bool:
     return Path(checkpoint).resolve().parent == (folder or SHIPPED_CAE_DIR).resolve()
 

@@ -26,7 +26,7 @@ from agent.learner.growth_config import REACHABLE_MM, GrowthConfig
 from agent.learner.simulator import Simulator
 from agent.networks.cae import CAE, default_preset, load_cae
 from agent.networks.cae_train import CAETrainConfig, train_cae
-from agent.networks.shipped_cae import find_shipped_cae
+from agent.networks.shipped_cae import checkpoint_path, find_shipped_cae
 from agent.runs.config import RunConfig, SimulatorConfig
 from agent.runs.data import ImageSet, grid_points, load_images, render_grid, save_images
 from agent.runs.first_use import announce, cae_training_seconds, rendering_seconds
@@ -546,7 +546,7 @@ def trained_cae(config: RunConfig, images: ImageSet, progress: bool = True, moda
     """
     if config.cae.checkpoint and modality == "gray":
         expected = None if config.cae.preset == "auto" else config.cae.preset
-        return load_cae(Path(config.cae.checkpoint), expected)
+        return load_cae(checkpoint_path(config.cae.checkpoint), expected)
     inputs = modality_images(images.channels(), modality)
     preset = cae_preset(config)
     train = CAETrainConfig(preset=preset, epochs=config.cae.epochs, batch_size=config.cae.batch_size)
