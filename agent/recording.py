@@ -72,11 +72,12 @@ class RunRecorder:
         cae: CAE,
         setup: dict[str, np.ndarray],
         image_every: int = DEFAULT_IMAGE_EVERY,
+        online_cae: bool = False,
     ) -> None:
         self.recording = recording
         self.cae = cae
         self.image_every = image_every
-        self.logger = RunLogger(recording, sim, setup)
+        self.logger = RunLogger(recording, sim, setup, online_cae)
         self._state: LoopState | None = None
         self._sent: int | None = None  # the first iteration not sent yet
         self._samples: list[tuple[np.ndarray, np.ndarray, np.ndarray]] = []  # (positions, iterations, times)
@@ -168,18 +169,22 @@ def run_recorder(options: RerunOptions, out_dir: Path, sim: Simulator, cae: CAE)
     setup = load_npz(Path(out_dir) / run_files.SETUP, RUN_FILE_REMEDY)
     blueprint = run_dir_blueprint(out_dir)
     with open_recording(options.sink, APPLICATION_ID, blueprint, **run_identity(out_dir)) as recording:
-        recorder = RunRecorder(recording, sim, cae, setup, options.image_every)
+        recorder = RunRecorder(recording, sim, cae, setup, options.image_every, _trains_its_cae(out_dir))
         yield recorder
         recorder.flush()
 
 
 def run_dir_blueprint(run_dir: Path) -> rrb.Blueprint:
     """The blueprint of the run in ``run_dir``: its views follow the run's modalities and options."""
+    setup = load_npz(Path(run_dir) / run_files.SETUP, RUN_FILE_REMEDY)
+    return run_blueprint(setup_modalities(setup), online_cae=_trains_its_cae(run_dir))
+
+
+def _trains_its_cae(run_dir: Path) -> bool:
+    """Whether the run in ``run_dir`` trains its CAE (``cae.online``)."""
     from agent.runs.config import load_config
 
-    setup = load_npz(Path(run_dir) / run_files.SETUP, RUN_FILE_REMEDY)
-    online = load_config(Path(run_dir) / run_files.CONFIG).cae.online
-    return run_blueprint(setup_modalities(setup), online_cae=online)
+    return load_config(Path(run_dir) / run_files.CONFIG).cae.online
 
 
 def check_run_dir(run_dir: Path) -> None:
@@ -217,7 +222,7 @@ def record_run_dir(
             cae = online_cae_of(run_dir)
         else:
             cae = modality_caes(config, image_set(config, sim, progress), progress)[0]
-        logger = RunLogger(recording, sim, setup)
+        logger = RunLogger(recording, sim, setup, config.cae.online)
         total = len(arrays["it_pe"])
         last_sample = {int(i): n for n, i in enumerate(arrays["sample_iteration"])}
         for start in tqdm(range(0, total, image_every), desc="rerun", unit="chunk", disable=not progress):

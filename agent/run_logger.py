@@ -101,8 +101,16 @@ class RunLogger:
     """What live and after-the-fact recordings share: the statics, and the series and positions
     of an iteration range sent in columns (with the hull kept up to date)."""
 
-    def __init__(self, recording: rr.RecordingStream, sim: Simulator, setup: dict[str, np.ndarray]) -> None:
+    def __init__(
+        self,
+        recording: rr.RecordingStream,
+        sim: Simulator,
+        setup: dict[str, np.ndarray],
+        online_cae: bool = False,
+    ) -> None:
+        """``online_cae``: the run trains its CAE (``cae.online``), so it has CAE losses to log."""
         self.recording = recording
+        self.online_cae = online_cae
         self.scene = _world_view(recording, sim)
         self.goal_count = len(setup["goal_position_mm"])
         self.modalities = setup_modalities(setup)
@@ -156,16 +164,20 @@ class RunLogger:
                 static=True,
             )
         rec.log(SERIES["goal"], rr.SeriesPoints(names=["selected goal"], marker_sizes=[2.0]), static=True)
-        for key, name in (
+        names = [
             ("pe", "PE"),
             ("forward", "forward MSE"),
             ("inverse", "inverse MSE"),
             ("forward_r2", "forward R² (0: predicting the test mean)"),
             ("inverse_r2", "inverse R² (0: predicting the test mean)"),
             ("memory", "memory fill (samples)"),
-            ("cae_test_loss", "online CAE reconstruction MSE, test images"),
-            ("cae_recent_loss", "online CAE reconstruction MSE, recent camera images"),
-        ):
+        ]
+        if self.online_cae:  # a frozen CAE has no losses: its entities would stay empty
+            names += [
+                ("cae_test_loss", "online CAE reconstruction MSE, test images"),
+                ("cae_recent_loss", "online CAE reconstruction MSE, recent camera images"),
+            ]
+        for key, name in names:
             rec.log(SERIES[key], rr.SeriesLines(names=[name]), static=True)
 
     def send(self, arrays: dict[str, np.ndarray], start: int, stop: int, poses: bool) -> None:

@@ -135,6 +135,16 @@ def test_a_live_run_records_world_agent_and_series(live_run):
     assert "Mesh3D" in entities["world/plants/plant_0/plant_0"].static
 
 
+def test_a_run_without_an_online_cae_records_no_cae_loss_entities(live_run, tmp_path):
+    """``series/cae_loss/*`` would stay empty: only ``cae.online`` runs train their CAE."""
+    run_dir, live, _ = live_run
+    viewed = tmp_path / "view.rrd"
+    assert _agent("view", str(run_dir), "-q", "--rerun", f"save:{viewed}").exit_code == 0
+    for entities in (live, read_recording(viewed)):
+        assert "series/mse/forward" in entities
+        assert not [name for name in entities if name.startswith("series/cae_loss")]
+
+
 def test_view_of_a_finished_run_gives_the_same_entities(live_run, tmp_path):
     run_dir, live, live_path = live_run
     path = tmp_path / "view.rrd"

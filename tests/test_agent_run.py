@@ -175,6 +175,7 @@ def test_figures_from_a_run_directory(reference_run):
         "goal_predictions.png",
         "learning_progress.png",
         "mse.png",
+        "cae_reconstruction.png",
     ]
     assert all(p.stat().st_size > 5000 for p in paths)
 

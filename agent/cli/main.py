@@ -49,6 +49,12 @@ RerunOption = Annotated[
 ImageEveryOption = Annotated[
     int, typer.Option("--rerun-image-every", help="Iterations between images logged to rerun.")
 ]
+JsonOption = Annotated[
+    bool,
+    typer.Option(
+        "--json", help="Print the whole summary.json instead of the figures' paths and the short summary."
+    ),
+]
 
 
 def _rerun_options(rerun: str | None, image_every: int) -> RerunOptions | None:
@@ -209,8 +215,10 @@ def run_command(
     quiet: QuietOption = False,
     rerun: RerunOption = None,
     rerun_image_every: ImageEveryOption = 10,
+    whole_summary: JsonOption = False,
 ) -> None:
-    """Start a curiosity run: writes config.toml, setup.npz, metrics.npz, checkpoint.pt, summary.json."""
+    """Start a curiosity run: writes config.toml, setup.npz, metrics.npz, checkpoint.pt,
+    summary.json and figures/ (as `demo`), and prints the figures and a short summary."""
     from agent.runs.config import load_config
     from agent.runs.run import start_run
 
@@ -227,8 +235,8 @@ def run_command(
         if value is not None:
             overrides[key] = str(value) if isinstance(value, Path) else value
     with resume_advice_on_stop(out):
-        summary = start_run(load_config(config, overrides), out, progress=not quiet, recorder=recorder)
-    typer.echo(json.dumps(summary, indent=2))
+        start_run(load_config(config, overrides), out, progress=not quiet, recorder=recorder)
+    _show_finished_run(out, whole_summary)
 
 
 @app.command("resume")
@@ -237,14 +245,15 @@ def resume_command(
     quiet: QuietOption = False,
     rerun: RerunOption = None,
     rerun_image_every: ImageEveryOption = 10,
+    whole_summary: JsonOption = False,
 ) -> None:
     """Continue a run that was stopped or killed, from its last checkpoint; same metrics as uninterrupted."""
     from agent.runs.run import resume_run
 
     recorder = _live_recorder(_rerun_options(rerun, rerun_image_every))
     with resume_advice_on_stop(run_dir):
-        summary = resume_run(run_dir, progress=not quiet, recorder=recorder)
-    typer.echo(json.dumps(summary, indent=2))
+        resume_run(run_dir, progress=not quiet, recorder=recorder)
+    _show_finished_run(run_dir, whole_summary)
 
 
 @app.command("view")
@@ -304,7 +313,6 @@ def demo_command(
     unfinished demo, or only redraws the figures of a finished one, keeping its recording
     (rebuilt from the logs if it is missing or --rerun asks for another).
     """
-    from agent.results.figures import run_figures
     from agent.runs.config import load_config
     from agent.runs.run import resume_run, start_run
 
@@ -326,8 +334,21 @@ def demo_command(
     else:
         typer.echo(f"{out} holds a finished demo; redrawing its figures and recording")
         _record_from_logs(out, options, quiet)
-    summary = json.loads((out / run_files.SUMMARY).read_text())
-    for path in run_figures(out):
+    _show_finished_run(out)
+
+
+def _show_finished_run(run_dir: Path, whole_summary: bool = False) -> None:
+    """How every run ends (``run``, ``resume``, ``demo``): its figures drawn into
+    ``RUN_DIR/figures``, then their paths, the test MSE and R² of both models against the
+    mean predictor and the mean goal error; ``whole_summary``: summary.json instead."""
+    from agent.results.figures import run_figures
+
+    summary = json.loads((run_dir / run_files.SUMMARY).read_text())
+    paths = run_figures(run_dir)
+    if whole_summary:
+        typer.echo(json.dumps(summary, indent=2))
+        return
+    for path in paths:
         typer.echo(path)
     for model in ("forward", "inverse"):
         typer.echo(

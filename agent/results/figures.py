@@ -22,6 +22,7 @@ from agent.runs import run_files
 from agent.runs.config import load_config  # noqa: E402
 
 PAPER_SNAPSHOTS = (50, 1000, 2000, 3000, 4000, 5000)
+RECONSTRUCTED_GOALS = 9  # the paper's goal count: one figure row stays readable
 
 
 def workspace_axes(axis: Axes, motor: MotorSpace, title: str) -> None:
@@ -230,22 +231,31 @@ def moving_goals(metrics: dict, setup: dict, decoded: np.ndarray | None, path: P
 
 def _run_cae(run_dir: Path) -> CAE | None:
     """The CAE a run ended with: an online CAE from its checkpoint, a frozen one from its
-    provenance (summary.json), when those files are still here."""
+    provenance (summary.json) or, for ``cae.start = "random"``, from its seed, when those files
+    are still here."""
     summary = run_dir / run_files.SUMMARY
     if not summary.is_file():
         return None
-    if load_config(run_dir / run_files.CONFIG).cae.online:
+    config = load_config(run_dir / run_files.CONFIG)
+    if config.cae.online:
         from agent.runs.run import online_cae_of  # the run module only for online runs
 
         return online_cae_of(run_dir)
-    path = Path(json.loads(summary.read_text())["provenance"]["cae_checkpoint"]["path"])
+    checkpoint = json.loads(summary.read_text())["provenance"]["cae_checkpoint"]
+    if checkpoint is None:  # built from the seed, as the run built it
+        from agent.learner.online_cae import random_cae
+        from agent.runs.run_inputs import cae_preset
+
+        return random_cae(cae_preset(config), config.seed)
+    path = Path(checkpoint["path"])
     return load_cae(path) if path.is_file() else None
 
 
 def run_figures(run_dir: Path, out: Path | None = None, prefix: str = "") -> list[Path]:
     """Draw every figure of a run into ``out`` (default ``run_dir/figures``), each file name
     after ``prefix``; returns their paths. Nothing is written into ``run_dir`` unless ``out``
-    is in it."""
+    is in it. The CAE's reconstruction of the first goal images is drawn once the run has
+    finished, where its CAE is still on this machine (a frozen CAE's checkpoint, say)."""
     run_dir = Path(run_dir)
     remedy = f"is {run_dir} a run directory? Resume or rerun the run to rewrite it"
     metrics, setup = (
@@ -264,8 +274,12 @@ def run_figures(run_dir: Path, out: Path | None = None, prefix: str = "") -> lis
     if "eval_cae_test_loss" in metrics:
         paths.append(out / f"{prefix}online_cae.png")
         online_cae_losses(metrics, paths[-1])
+    cae = _run_cae(run_dir)
+    if cae is not None:  # the goal images of the first modality, whose CAE it is
+        paths.append(out / f"{prefix}cae_reconstruction.png")
+        first = load_config(run_dir / run_files.CONFIG).modality.names[0]
+        cae_reconstruction_figure(cae, setup[f"goal_{first}"][:RECONSTRUCTED_GOALS], paths[-1])
     if "eval_som_code" in metrics:
-        cae = _run_cae(run_dir)
         decoded = cae.decode(metrics["eval_som_code"][-1]) if cae is not None else None
         paths.append(out / f"{prefix}moving_goals.png")
         moving_goals(metrics, setup, decoded, paths[-1])
