@@ -164,7 +164,7 @@ class RunLogger:
                 static=True,
             )
         rec.log(SERIES["goal"], rr.SeriesPoints(names=["selected goal"], marker_sizes=[2.0]), static=True)
-        names = [
+        series_names = [
             ("pe", "PE"),
             ("forward", "forward MSE"),
             ("inverse", "inverse MSE"),
@@ -173,11 +173,11 @@ class RunLogger:
             ("memory", "memory fill (samples)"),
         ]
         if self.online_cae:  # a frozen CAE has no losses: its entities would stay empty
-            names += [
+            series_names += [
                 ("cae_test_loss", "online CAE reconstruction MSE, test images"),
                 ("cae_recent_loss", "online CAE reconstruction MSE, recent camera images"),
             ]
-        for key, name in names:
+        for key, name in series_names:
             rec.log(SERIES[key], rr.SeriesLines(names=[name]), static=True)
 
     def send(self, arrays: dict[str, np.ndarray], start: int, stop: int, poses: bool) -> None:

@@ -241,14 +241,14 @@ def _run_cae(run_dir: Path) -> CAE | None:
         from agent.runs.run import online_cae_of  # the run module only for online runs
 
         return online_cae_of(run_dir)
-    checkpoint = json.loads(summary.read_text())["provenance"]["cae_checkpoint"]
-    if checkpoint is None:  # built from the seed, as the run built it
+    if config.cae.start == "random":  # built from the seed, as the run built it
         from agent.learner.online_cae import random_cae
         from agent.runs.run_inputs import cae_preset
 
         return random_cae(cae_preset(config), config.seed)
-    path = Path(checkpoint["path"])
-    return load_cae(path) if path.is_file() else None
+    checkpoint = json.loads(summary.read_text()).get("provenance", {}).get("cae_checkpoint")
+    path = Path(checkpoint["path"]) if checkpoint else None
+    return load_cae(path) if path is not None and path.is_file() else None
 
 
 def run_figures(run_dir: Path, out: Path | None = None, prefix: str = "") -> list[Path]:
@@ -275,10 +275,11 @@ def run_figures(run_dir: Path, out: Path | None = None, prefix: str = "") -> lis
         paths.append(out / f"{prefix}online_cae.png")
         online_cae_losses(metrics, paths[-1])
     cae = _run_cae(run_dir)
-    if cae is not None:  # the goal images of the first modality, whose CAE it is
+    first = load_config(run_dir / run_files.CONFIG).modality.names[0]
+    goal_images = setup.get(f"goal_{first}")  # of the first modality, whose CAE it is
+    if cae is not None and goal_images is not None:
         paths.append(out / f"{prefix}cae_reconstruction.png")
-        first = load_config(run_dir / run_files.CONFIG).modality.names[0]
-        cae_reconstruction_figure(cae, setup[f"goal_{first}"][:RECONSTRUCTED_GOALS], paths[-1])
+        cae_reconstruction_figure(cae, goal_images[:RECONSTRUCTED_GOALS], paths[-1])
     if "eval_som_code" in metrics:
         decoded = cae.decode(metrics["eval_som_code"][-1]) if cae is not None else None
         paths.append(out / f"{prefix}moving_goals.png")
