@@ -35,6 +35,7 @@ import re
 import shutil
 import subprocess
 import sys
+import textwrap
 import tomllib
 from dataclasses import dataclass
 from pathlib import Path
@@ -45,7 +46,7 @@ ROOT = Path(__file__).resolve().parents[1]
 DOCS = [ROOT / "README.md", ROOT / "CONTRIBUTING.md", *sorted((ROOT / "docs").glob("*.md"))]
 MARKER = re.compile(r"^<!-- docs-test: (?P<verb>run|skip)(?P<rest>.*?)\s*-->$")
 EXCEPT = re.compile(r'\s*except "(?P<text>[^"]+)" \((?P<reason>[^)]+)\)')
-FENCE = re.compile(r"^```(?P<info>[\w+-]*)\s*$")
+FENCE = re.compile(r"^\s*```(?P<info>[\w+-]*)\s*$")  # indented too (inside a list item)
 RUNNABLE = {"bash", "sh", "python", "toml", "json"}
 MAX_ITERATIONS, MAX_EPOCHS, MIN_SPACING_MM = 20, 1, 50
 BLOCK_TIMEOUT_S = 600  # generous: the 2-core machine is shared
@@ -81,13 +82,13 @@ def fenced_blocks(path: Path) -> list[Block]:
             index += 1
             continue
         end = next(
-            (k for k in range(index + 1, len(lines)) if lines[k].rstrip() == "```"),
+            (k for k in range(index + 1, len(lines)) if lines[k].strip() == "```"),
             None,
         )
         assert end is not None, f"{path.relative_to(ROOT)}:{index + 1}: a fence that never closes"
         before = next((lines[k].strip() for k in range(index - 1, -1, -1) if lines[k].strip()), "")
         marker = before if before.startswith("<!-- docs-test") else None
-        text = "\n".join(lines[index + 1 : end]) + "\n"
+        text = textwrap.dedent("\n".join(lines[index + 1 : end]) + "\n")
         blocks.append(Block(path, index + 1, opening["info"], text, marker))
         index = end + 1
     return blocks
@@ -200,15 +201,19 @@ def test_a_block_without_a_marker_or_with_a_bare_skip_is_refused(tmp_path):
     doc = tmp_path / "doc.md"
     doc.write_text(
         "```bash\nls\n```\n\n<!-- docs-test: skip -->\n```python\npass\n```\n\n```text\nout\n```\n\n"
-        '<!-- docs-test: run; except "--ray" (a cluster) -->\n```bash\nls\n```\n'
+        '<!-- docs-test: run; except "--ray" (a cluster) -->\n```bash\nls\n```\n\n'
+        "- an item:\n\n  ```python\n  print()\n  ```\n"
     )
-    unmarked, bare_skip, output, excepting = fenced_blocks(doc)
+    unmarked, bare_skip, output, excepting, indented = fenced_blocks(doc)
     with pytest.raises(AssertionError, match="doc.md:1: a ```bash block with no docs-test comment"):
         plan(unmarked)
     with pytest.raises(AssertionError, match="doc.md:6: a skip needs its reason"):
         plan(bare_skip)
     assert plan(output) == ("text", [])
     assert plan(excepting) == ("run", ["--ray"])
+    assert indented.text == "print()\n"
+    with pytest.raises(AssertionError, match="doc.md:21: a ```python block with no docs-test comment"):
+        plan(indented)
 
 
 def test_the_shortening_rule():
