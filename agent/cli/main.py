@@ -283,7 +283,8 @@ def _record_from_logs(run_dir: Path, options: RerunOptions, quiet: bool) -> None
 
 @app.command("figures")
 def figures_command(run_dir: Annotated[Path, typer.Argument(help="A run directory made by `run`.")]) -> None:
-    """Draw a run's figures into RUN_DIR/figures: explored positions, goal predictions, LP, MSE."""
+    """Draw a run's figures into RUN_DIR/figures: explored positions, goal predictions, LP, MSE,
+    the CAE's reconstruction of the goal images."""
     from agent.results.figures import run_figures
 
     for path in run_figures(run_dir):
