@@ -78,7 +78,7 @@ class GoalsConfig:
             )
 
 
-INTEREST_MODES = ("lp", "random-goal", "babbling", "oracle")
+INTEREST_MODES = ("lp", "random-goal", "babbling", "oracle", "regions")
 
 
 @dataclass(frozen=True)
@@ -119,7 +119,13 @@ class InterestConfig:
     """``lp``: goals chosen by learning progress (the paper); the baselines ``random-goal``
     (a uniformly random goal every iteration, LP ignored) and ``babbling`` (every command
     uniformly random: motor babbling); ``oracle``: a uniformly random goal among the learnable
-    ones only (setup.npz ``goal_class`` 0), the upper bound of goal choice."""
+    ones only (setup.npz ``goal_class`` 0), the upper bound of goal choice; ``regions``:
+    interest per region of the goal space, regions split as attempts accumulate (SAGG-RIAC,
+    agent.learner.regions), a region picked by ``choice`` over the regions' interests (SAGG-RIAC:
+    ``proportional``), then one of its goals uniformly."""
+    region_split: int = 50
+    """``regions`` mode: a region that holds more attempts than this splits in two (SAGG-RIAC's
+    most attempts per region); its interest reads its last ``lp_window`` attempts."""
     lp_on_random_command: bool = True
     """Update the goal's LP also when a random command replaced the inverse model's (paper);
     the authors' code skipped those updates."""
@@ -136,6 +142,23 @@ class InterestConfig:
         _check_range("interest", "p_random_goal", self.p_random_goal, 0.0, 1.0)
         _check_range("interest", "p_random_command", self.p_random_command, 0.0, 1.0)
         _check_range("interest", "noise_sigma", self.noise_sigma, 0.0)
+        _check_range("interest", "region_split", self.region_split, 2)
+        if self.mode == "regions":
+            self._check_regions()
+
+    def _check_regions(self) -> None:
+        if not LP_RULES[self.lp_rule].reads_window:
+            raise ValueError(
+                f"interest.mode = 'regions' pools each region's attempts in a window; interest.lp_rule = "
+                f"{self.lp_rule!r} reads only a goal's last two PEs: set interest.lp_rule = "
+                "'competence-abs' (SAGG-RIAC), 'competence' or 'windowed'"
+            )
+        if self.decay != 1.0 or self.floor != 0.0:
+            raise ValueError(
+                f"interest.decay = {self.decay:g} and interest.floor = {self.floor:g} act on per-goal LPs; "
+                "interest.mode = 'regions' recomputes each region's interest from its window: leave "
+                "interest.decay = 1 and interest.floor = 0"
+            )
 
 
 @dataclass(frozen=True)

@@ -61,6 +61,8 @@ class LPRule:
     first, this attempt's last): positive when the goal got easier."""
     absolute: bool
     """Progress is ``|change|`` (else ``max(0, change)``)."""
+    reads_window: bool = True
+    """The change comes from the window alone (the attempt itself is not read)."""
 
     def progress(self, change: float) -> float:
         return abs(change) if self.absolute else max(0.0, change)
@@ -83,7 +85,9 @@ def half_change(values: np.ndarray) -> float:
 
 
 LP_RULES: dict[str, LPRule] = {
-    "paper": LPRule(signal=lambda a: a.scaled_pe, change=lambda a, window: a.pe_drop, absolute=True),
+    "paper": LPRule(
+        signal=lambda a: a.scaled_pe, change=lambda a, window: a.pe_drop, absolute=True, reads_window=False
+    ),
     "windowed": LPRule(
         signal=lambda a: a.scaled_pe, change=lambda a, window: -window_slope(window), absolute=False
     ),

@@ -178,6 +178,11 @@ class RunConfig:
                 f"goals.strategy = 'som-online' maps the codes of one modality; modality.use = "
                 f"{self.modality.use!r} has {len(self.modality.names)}: choose gray or depth"
             )
+        if self.interest.mode == "regions" and len(self.modality.names) > 1:
+            raise ValueError(
+                f"interest.mode = 'regions' splits the goals' codes of one modality; modality.use = "
+                f"{self.modality.use!r} has {len(self.modality.names)}: choose gray or depth"
+            )
         if self.goals.unreachable and self.simulator.kind == "grbl":
             raise ValueError(
                 "goals.unreachable renders another bed, which a real gantry cannot show: "
