@@ -10,15 +10,15 @@ from agent.learner.config import InterestConfig
 from agent.learner.goals import GOAL_LEARNABLE, GOAL_UNREACHABLE
 from agent.learner.interest import InterestModel
 from agent.learner.interest_diagnostics import interest_diagnostics
-from agent.learner.toy_world import run_toy
+from agent.learner.toy_world import MANY_GOALS, REGION_ESTIMATOR, ToyWorld, run_toy
 from agent.runs.sweep import DEFAULT_SWEEP, load_sweep
 
 SEEDS = range(12)
 CONTROL_ESTIMATOR = InterestConfig(lp_rule="competence", lp_window=30, lp_on_random_command=False)
 
 
-def _flat_share(config: InterestConfig) -> float:
-    return float(np.mean([run_toy(config, seed).flat_share for seed in SEEDS]))
+def _flat_share(config: InterestConfig, world: ToyWorld = ToyWorld(), seeds: range = SEEDS) -> float:
+    return float(np.mean([run_toy(config, seed, world).flat_share for seed in seeds]))
 
 
 def test_the_chosen_estimator_cuts_the_flat_goals_share_by_at_least_0_2_against_a_random_goal():
@@ -32,6 +32,14 @@ def test_the_chosen_estimator_cuts_the_flat_goals_share_by_at_least_0_2_against_
 
 def test_the_default_estimator_fails_the_control():
     assert _flat_share(InterestConfig()) > _flat_share(InterestConfig(mode="random-goal")) - 0.2
+
+
+def test_among_hundreds_of_goals_the_region_estimator_cuts_the_flat_share_by_0_2_and_the_paper_rule_does_not():
+    seeds = range(10)
+    random_share = _flat_share(InterestConfig(mode="random-goal"), MANY_GOALS, seeds)
+    assert random_share == pytest.approx(0.5, abs=0.02)
+    assert _flat_share(REGION_ESTIMATOR, MANY_GOALS, seeds) <= random_share - 0.2
+    assert _flat_share(InterestConfig(), MANY_GOALS, seeds) > random_share - 0.2
 
 
 def test_the_oracle_never_picks_a_goal_that_is_not_learnable():

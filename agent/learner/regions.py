@@ -15,8 +15,9 @@ axis on which its goals' points spread widest, at the cut that maximises SAGG-RI
 quality ``n_1 * n_2 * |I_1 - I_2|`` (each half's attempt count times the difference of the
 halves' interests, computed as above on each half's own attempts). The candidate cuts are
 the midpoints between neighbouring distinct coordinates of its goals on that axis, so each
-half holds goals; where every cut's quality is 0, the cut nearest the median of the goals'
-coordinates is taken. A region whose goals all share one point is never split.
+half holds goals; of the cuts of highest quality (every cut, where all give 0), the one
+nearest the median of the goals' coordinates is taken. A region whose goals all share one
+point is never split.
 
 The choice of a region and of a goal in it is the interest model's
 (agent.learner.interest.InterestModel.choose_goal).
@@ -74,10 +75,13 @@ class GoalRegions:
 
     def _progress(self, attempts: list[tuple[int, float]], attempt: Attempt) -> tuple[float, float]:
         """(signed change, interest) of a region's ``attempts``, oldest first."""
-        if not attempts:
+        return self._signal_progress(np.array([signal for _, signal in attempts[-self.window :]]), attempt)
+
+    def _signal_progress(self, signals: np.ndarray, attempt: Attempt) -> tuple[float, float]:
+        """(signed change, interest) of a region's attempts' ``signals``, oldest first."""
+        if len(signals) == 0:
             return 0.0, 0.0
-        window = np.array([signal for _, signal in attempts[-self.window :]])
-        change = float(self.rule.change(attempt, window))
+        change = float(self.rule.change(attempt, signals[-self.window :]))
         return change, float(np.tanh(self.gain * self.rule.progress(change)))
 
     def _split(self, region: int, attempt: Attempt) -> None:
@@ -90,28 +94,38 @@ class GoalRegions:
         cuts = (values[1:] + values[:-1]) / 2
         attempts = self._attempts[region]
         attempt_coordinate = self.points[[goal for goal, _ in attempts], axis]
-        quality = np.array([self._split_quality(attempts, attempt_coordinate > cut, attempt) for cut in cuts])
-        best = (
-            int(np.argmax(quality))
-            if quality.max() > 0
-            else int(np.argmin(np.abs(cuts - np.median(coordinates[:, axis]))))
-        )
+        signals = np.array([signal for _, signal in attempts])
+        # Cuts between the same two attempted coordinates part the attempts alike: score each
+        # partition once.
+        attempted = np.unique(attempt_coordinate)
+        partition = np.searchsorted(attempted, cuts)
+        scores = {
+            key: self._split_quality(
+                signals, attempt_coordinate > attempted[key - 1] if key else None, attempt
+            )
+            for key in np.unique(partition)
+        }
+        quality = np.array([scores[key] for key in partition])
+        tied = np.flatnonzero(quality == quality.max())
+        cut = cuts[tied[np.argmin(np.abs(cuts[tied] - np.median(coordinates[:, axis])))]]
         new = self.count
-        self.region_of[goals[coordinates[:, axis] > cuts[best]]] = new
-        upper = attempt_coordinate > cuts[best]
+        self.region_of[goals[coordinates[:, axis] > cut]] = new
+        upper = attempt_coordinate > cut
         self._attempts[region] = [item for item, up in zip(attempts, upper, strict=True) if not up]
         self._attempts.append([item for item, up in zip(attempts, upper, strict=True) if up])
         self.interest = np.append(self.interest, 0.0)
-        self.interest[region] = self._progress(self._attempts[region], attempt)[1]
-        self.interest[new] = self._progress(self._attempts[new], attempt)[1]
+        self.interest[region] = self._signal_progress(signals[~upper], attempt)[1]
+        self.interest[new] = self._signal_progress(signals[upper], attempt)[1]
 
-    def _split_quality(self, attempts: list[tuple[int, float]], upper: np.ndarray, attempt: Attempt) -> float:
-        """SAGG-RIAC's ``n_1 * n_2 * |I_1 - I_2|`` of the halves ``~upper`` and ``upper``."""
-        halves = [
-            [item for item, up in zip(attempts, upper, strict=True) if up == side] for side in (False, True)
-        ]
-        lower_interest, upper_interest = (self._progress(half, attempt)[1] for half in halves)
-        return len(halves[0]) * len(halves[1]) * abs(lower_interest - upper_interest)
+    def _split_quality(self, signals: np.ndarray, upper: np.ndarray | None, attempt: Attempt) -> float:
+        """SAGG-RIAC's ``n_1 * n_2 * |I_1 - I_2|`` of the halves ``~upper`` and ``upper`` of
+        the attempts' ``signals`` (None: every attempt in the upper half)."""
+        if upper is None or upper.all() or not upper.any():
+            return 0.0
+        lower_interest, upper_interest = (
+            self._signal_progress(signals[side], attempt)[1] for side in (~upper, upper)
+        )
+        return float((~upper).sum() * upper.sum() * abs(lower_interest - upper_interest))
 
     def state_dict(self) -> dict:
         goals, signals = (
