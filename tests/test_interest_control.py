@@ -17,8 +17,8 @@ SEEDS = range(12)
 CONTROL_ESTIMATOR = InterestConfig(lp_rule="competence", lp_window=30, lp_on_random_command=False)
 
 
-def _flat_share(config: InterestConfig, world: ToyWorld = ToyWorld(), seeds: range = SEEDS) -> float:
-    return float(np.mean([run_toy(config, seed, world).flat_share for seed in seeds]))
+def _flat_share(config: InterestConfig, world: ToyWorld | None = None, seeds: range = SEEDS) -> float:
+    return float(np.mean([run_toy(config, seed, world or ToyWorld()).flat_share for seed in seeds]))
 
 
 def test_the_chosen_estimator_cuts_the_flat_goals_share_by_at_least_0_2_against_a_random_goal():
@@ -34,7 +34,7 @@ def test_the_default_estimator_fails_the_control():
     assert _flat_share(InterestConfig()) > _flat_share(InterestConfig(mode="random-goal")) - 0.2
 
 
-def test_among_hundreds_of_goals_the_region_estimator_cuts_the_flat_share_by_0_2_and_the_paper_rule_does_not():
+def test_among_200_goals_the_region_estimator_cuts_the_flat_share_by_0_2_and_the_paper_rule_does_not():
     seeds = range(10)
     random_share = _flat_share(InterestConfig(mode="random-goal"), MANY_GOALS, seeds)
     assert random_share == pytest.approx(0.5, abs=0.02)
