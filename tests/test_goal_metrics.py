@@ -11,6 +11,7 @@ from agent.results.run_metrics import (
     learnable_goal_error_median_mm,
     learnable_goal_error_mm,
     learnable_goal_failure_share,
+    learnable_r2,
 )
 
 
@@ -104,3 +105,41 @@ def test_recovery_beyond_noise_counts_only_a_rise_out_of_the_band_and_the_way_ba
     assert recovery_beyond_noise_iterations(never) is None
     with pytest.raises(ValueError, match="1 evaluation"):
         recovery_beyond_noise(np.array([0, 10, 20]), np.array([40.0, 90.0, 40.0]), 10)
+
+
+def _r2_record(learnable: list[bool]) -> dict[str, np.ndarray]:
+    """4 test images along x of a 0-1000 mm workspace at motor x 0, 0.2, 0.6, 1 (total variance
+    0.1475) with codes (0, 0), (1, 0), (3, 0), (4, 0) (total variance 2.5); 5 evaluations, the
+    last (20 % of 5) with squared errors 0.001, 0.003, 0.09, 0.09 (inverse) and 1, 1, 5, 5
+    (forward)."""
+    inverse, forward = np.zeros((5, 4)), np.zeros((5, 4))
+    inverse[-1], forward[-1] = [0.001, 0.003, 0.09, 0.09], [1.0, 1.0, 5.0, 5.0]
+    return {
+        "test_position_mm": np.array([[0.0, 0.0], [200.0, 0.0], [600.0, 0.0], [1000.0, 0.0]]),
+        "test_code": np.array([[0.0, 0.0], [1.0, 0.0], [3.0, 0.0], [4.0, 0.0]]),
+        "test_learnable": np.array(learnable),
+        "workspace_mm": np.array([0.0, 1000.0]),
+        "eval_inverse_sq_error": inverse,
+        "eval_forward_sq_error": forward,
+    }
+
+
+def test_the_learnable_r2_against_one_common_baseline_per_seed():
+    first, second = _r2_record([True, True, False, False]), _r2_record([False, True, True, True])
+    # each subset's own variance: images 0, 1: 0.01 (motor), 0.25 (codes); images 1-3: 0.32 / 3, 14 / 9
+    assert learnable_r2(first, "inverse") == pytest.approx(1 - 0.002 / 0.01)
+    assert learnable_r2(first, "forward") == pytest.approx(1 - 1.0 / 0.25)
+    assert learnable_r2(second, "inverse") == pytest.approx(1 - 0.061 / (0.32 / 3))
+    assert learnable_r2(second, "forward") == pytest.approx(1 - (11 / 3) / (14 / 9))
+    # the whole test set's variance, the same for both subsets
+    assert learnable_r2(first, "inverse", "all") == pytest.approx(1 - 0.002 / 0.1475)
+    assert learnable_r2(first, "forward", "all") == pytest.approx(1 - 1.0 / 2.5)
+    assert learnable_r2(second, "inverse", "all") == pytest.approx(1 - 0.061 / 0.1475)
+    assert RUN_METRICS["learnable_inverse_r2_common"].compute(second) == pytest.approx(1 - 0.061 / 0.1475)
+    assert RUN_METRICS["learnable_forward_r2_common"].compute(second) == pytest.approx(1 - (11 / 3) / 2.5)
+    # an online CAE logs its whole-set baseline at each evaluation: usable with some images unlearnable
+    first["eval_forward_mean_predictor_mse"] = np.array([1.0, 1.0, 1.0, 1.0, 4.0])
+    assert learnable_r2(first, "forward") is None
+    assert learnable_r2(first, "forward", "all") == pytest.approx(1 - 1.0 / 4.0)
+    with pytest.raises(ValueError, match="reference = 'some'; choose one of learnable, all"):
+        learnable_r2(first, "forward", "some")

@@ -131,11 +131,29 @@ def learnable_goal_failure_share(record: Record) -> float | None:
     return None if errors is None else float(np.mean(errors > FAILURE_MM))
 
 
-def learnable_r2(record: Record, model: str) -> float | None:
-    """R² on the learnable test images over the last 20 % of evaluations, against predicting
-    the mean of those images (from ``eval_<model>_sq_error``; runs without it give the logged
-    whole-set R² when every test image is learnable). None where that cannot be known: some
-    images unlearnable without per-image errors, or an online CAE's moving forward codes."""
+R2_REFERENCES = ("learnable", "all")
+"""What :func:`learnable_r2` divides by: the mean predictor of the learnable test images, or of
+every test image of the run."""
+
+
+def learnable_r2(record: Record, model: str, reference: str = "learnable") -> float | None:
+    """R² on the learnable test images over the last 20 % of evaluations: 1 - their MSE over
+    a baseline, the ``reference`` images' MSE around their own mean (their total variance).
+
+    ``learnable``: the learnable images themselves; which images are learnable depends on the
+    world's distractor, so this baseline differs per world and seed (metrics
+    ``learnable_*_r2``). ``all``: every test image of the run, one baseline per seed for every
+    arm (metrics ``learnable_*_r2_common``; the logged ``eval_*_r2``'s): the inverse model's for
+    every world too, the test positions being drawn from the seed alone; the forward model's in
+    each world's own codes. Under ``all`` the mean predictor does not score 0: it scores 1 -
+    (the learnable images' MSE around the whole set's mean) / baseline.
+
+    From ``eval_<model>_sq_error``; runs without it give the logged whole-set R² when every
+    test image is learnable. None where that cannot be known: some images unlearnable without
+    per-image errors, or, for ``learnable``, an online CAE's moving forward codes with some
+    images unlearnable (its logged whole-set baseline serves ``all``)."""
+    if reference not in R2_REFERENCES:
+        raise ValueError(f"reference = {reference!r}; choose one of {', '.join(R2_REFERENCES)}")
     learnable = test_learnable(record)
     per_image = record.get(f"eval_{model}_sq_error")
     if per_image is not None:
@@ -144,17 +162,17 @@ def learnable_r2(record: Record, model: str) -> float | None:
         mse = record[f"eval_{model}_mse"]
     else:
         return None
+    reference_images = learnable if reference == "learnable" else np.ones(len(learnable), bool)
     baseline: float | np.ndarray
     if model == "inverse":
-        baseline = mean_predictor_mse(
-            MotorSpace.of_setup(record).to_motor(record["test_position_mm"][learnable])
-        )
+        motor = MotorSpace.of_setup(record).to_motor(record["test_position_mm"][reference_images])
+        baseline = mean_predictor_mse(motor)
     elif "eval_forward_mean_predictor_mse" in record:  # an online CAE: the codes change
-        if not learnable.all():
+        if not reference_images.all():
             return None
         baseline = record["eval_forward_mean_predictor_mse"]
     else:
-        baseline = mean_predictor_mse(record["test_code"][learnable])
+        baseline = mean_predictor_mse(record["test_code"][reference_images])
     return float(np.mean(r_squared(mse, baseline)[last_evaluations(len(mse))]))
 
 
@@ -236,6 +254,12 @@ RUN_METRICS = {
     "learnable_goal_failure_share": RunMetric(learnable_goal_failure_share, False, "share"),
     "learnable_forward_r2": RunMetric(lambda record: learnable_r2(record, "forward"), True, "R²"),
     "learnable_inverse_r2": RunMetric(lambda record: learnable_r2(record, "inverse"), True, "R²"),
+    "learnable_forward_r2_common": RunMetric(
+        lambda record: learnable_r2(record, "forward", "all"), True, "R²"
+    ),
+    "learnable_inverse_r2_common": RunMetric(
+        lambda record: learnable_r2(record, "inverse", "all"), True, "R²"
+    ),
     "travel_mm": RunMetric(travel_mm, False, "mm"),
     "same_goal_share": RunMetric(same_goal_share, False, "share"),
     "recovery_iterations": RunMetric(recovery_iterations, False, "iterations"),

@@ -32,8 +32,18 @@ METRICS = {
     "learnable_goal_error_mm": "goal error on learnable goals, mean over the last 20 % of evaluations",
     "learnable_goal_error_median_mm": "median over learnable goals of their error, last 20 % of evaluations",
     "learnable_goal_failure_share": "share of learnable goals missed by > 50 mm, last 20 % of evaluations",
-    "learnable_forward_r2": "forward R² on the learnable test images, last 20 % of evaluations",
-    "learnable_inverse_r2": "inverse R² on the learnable test images, last 20 % of evaluations",
+    "learnable_forward_r2": (
+        "forward R² on the learnable test images against their own variance, last 20 % of evaluations"
+    ),
+    "learnable_inverse_r2": (
+        "inverse R² on the learnable test images against their own variance, last 20 % of evaluations"
+    ),
+    "learnable_forward_r2_common": (
+        "forward R² on the learnable test images against the whole test set's variance (one per seed)"
+    ),
+    "learnable_inverse_r2_common": (
+        "inverse R² on the learnable test images against the whole test set's variance (one per seed)"
+    ),
     "travel_mm": "mean length of a move between consecutive commands",
     "same_goal_share": "share of iterations on the same goal as the one before",
     "recovery_iterations": "iterations after each change of the bed until the changed goals' error is back",
