@@ -11,7 +11,7 @@ from agent.learner.goals import GOAL_LEARNABLE, GOAL_UNREACHABLE
 from agent.learner.interest import InterestModel
 from agent.learner.interest_diagnostics import interest_diagnostics
 from agent.learner.toy_world import MANY_GOALS, REGION_ESTIMATOR, ToyWorld, run_toy
-from agent.runs.sweep import DEFAULT_SWEEP, load_sweep
+from agent.runs.sweep import DEFAULT_SWEEP, load_sweep, plan
 
 SEEDS = range(12)
 CONTROL_ESTIMATOR = InterestConfig(lp_rule="competence", lp_window=30, lp_on_random_command=False)
@@ -59,6 +59,13 @@ def test_the_curiosity_control_sweep_runs_the_estimator_the_control_test_checks(
         "interest.lp_window": CONTROL_ESTIMATOR.lp_window,
         "interest.lp_on_random_command": CONTROL_ESTIMATOR.lp_on_random_command,
     } in arms
+
+
+def test_the_regions_sweep_runs_the_region_estimator_the_control_test_checks(tmp_path):
+    spec = load_sweep(DEFAULT_SWEEP.parent / "curiosity-regions.toml")
+    interests = [run.config.interest for run in plan(spec, tmp_path) if run.config.interest.mode == "regions"]
+    assert interests and all(interest == REGION_ESTIMATOR for interest in interests)
+    assert {run.config.goals.total for run in plan(spec, tmp_path)} == {400}
 
 
 def test_proportional_and_softmax_choice_draw_with_their_probabilities():

@@ -5,12 +5,15 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from killed_runs import assert_a_killed_run_resumes_identically, run_arrays
+from small_runs import small_run_config
 
 from agent.learner.config import InterestConfig
 from agent.learner.interest import InterestModel
 from agent.learner.lp_rules import LP_RULES, Attempt
 from agent.learner.regions import GoalRegions
-from agent.runs.config import RunConfig, with_overrides
+from agent.runs.config import RunConfig, to_toml, with_overrides
+from agent.runs.run import start_run
 
 LINE = np.array([[0.0, 0.0], [1.0, 0.1], [2.0, 0.0], [3.0, 0.1]])  # widest along x
 
@@ -151,3 +154,25 @@ def test_bad_region_settings_are_refused_naming_the_key_and_the_fix():
             RunConfig(),
             {"interest.mode": "regions", "interest.lp_rule": "competence-abs", "modality.use": "gray+depth"},
         )
+
+
+def test_a_regions_run_of_100_goals_killed_after_a_checkpoint_resumes_identically(assets, tmp_path):
+    config = small_run_config(
+        assets,
+        iterations=80,
+        **{
+            "loop.checkpoint_every": 40,
+            "goals.count": 100,
+            "interest.mode": "regions",
+            "interest.lp_rule": "competence-abs",
+            "interest.choice": "proportional",
+            "interest.region_split": 15,
+        },
+    )
+    summary = start_run(config, tmp_path / "whole", progress=False)
+    assert summary["interest_regions"] >= 2
+    reference = run_arrays(tmp_path / "whole" / "metrics.npz")
+    assert len(set(reference["it_goal"].tolist())) > 20, "goals drawn across the regions"
+    config_path = tmp_path / "config.toml"
+    config_path.write_text(to_toml(config))
+    assert_a_killed_run_resumes_identically(tmp_path / "killed", reference, "--config", str(config_path))

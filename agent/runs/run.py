@@ -370,6 +370,8 @@ def _prepare(
         saved["test_learnable"] = ~contaminated(config, saved["test_position_mm"])
     state.interest.code_scale = rms_code_norm(targets.goal_codes, len(config.modality.names))
     state.interest.goal_class = np.repeat(saved["goal_class"], len(config.modality.names))
+    if config.interest.mode == "regions":  # one modality (the config checks it): its codes span the goals
+        state.interest.set_goal_points(targets.goal_codes)
     if config.interest.mode == "oracle" and not (saved["goal_class"] == GOAL_LEARNABLE).any():
         raise ValueError(
             "interest.mode = 'oracle' draws among the learnable goals, and this run has none: "
@@ -477,6 +479,7 @@ def _continue(
         "interest_diagnostics": interest_diagnostics(
             state.arrays(), state.interest.goal_class[:: len(config.modality.names)]
         ),
+        "interest_regions": state.interest.regions.count if state.interest.regions is not None else None,
         **retention_summary(log, targets, state.interest.goal_class[:: len(config.modality.names)]),
         "random_command_share": float(np.mean(log.command_random)),
         "sampling_this_session": sim.sampling_report(),
