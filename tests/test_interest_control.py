@@ -3,6 +3,8 @@ and the interest diagnostics, each against hand-computed values."""
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 
@@ -64,7 +66,7 @@ def test_the_curiosity_control_sweep_runs_the_estimator_the_control_test_checks(
 def test_the_regions_sweep_runs_the_region_estimator_the_control_test_checks(tmp_path):
     spec = load_sweep(DEFAULT_SWEEP.parent / "curiosity-regions.toml")
     interests = [run.config.interest for run in plan(spec, tmp_path) if run.config.interest.mode == "regions"]
-    assert interests and all(interest == REGION_ESTIMATOR for interest in interests)
+    assert interests[:2] == [REGION_ESTIMATOR, replace(REGION_ESTIMATOR, lp_rule="competence")]
     assert {run.config.goals.total for run in plan(spec, tmp_path)} == {400}
 
 
