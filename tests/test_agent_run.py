@@ -11,7 +11,7 @@ import time
 import numpy as np
 import pytest
 import torch
-from killed_runs import kill_after_first_checkpoint
+from killed_runs import assert_a_killed_run_resumes_identically, kill_after_first_checkpoint, run_arrays
 from small_runs import small_run_config
 
 from agent.checkpoint import save_torch
@@ -511,3 +511,25 @@ def test_provenance_records_the_cpu_and_torch_s_kernels_and_threads(reference_ru
     assert cpu["torch_capability"] == torch.backends.cpu.get_cpu_capability()
     assert cpu["torch_threads"] == RunConfig().loop.threads
     assert cpu["mkl"] is None or cpu["mkl"].startswith("20")
+
+
+def test_a_regions_run_of_100_goals_killed_after_a_checkpoint_resumes_identically(assets, tmp_path):
+    config = small_run_config(
+        assets,
+        iterations=80,
+        **{
+            "loop.checkpoint_every": 40,
+            "goals.count": 100,
+            "interest.mode": "regions",
+            "interest.lp_rule": "competence-abs",
+            "interest.choice": "proportional",
+            "interest.region_split": 15,
+        },
+    )
+    summary = start_run(config, tmp_path / "whole", progress=False)
+    assert summary["interest_regions"] >= 2
+    reference = run_arrays(tmp_path / "whole" / "metrics.npz")
+    assert len(set(reference["it_goal"].tolist())) > 20, "goals drawn across the regions"
+    config_path = tmp_path / "config.toml"
+    config_path.write_text(to_toml(config))
+    assert_a_killed_run_resumes_identically(tmp_path / "killed", reference, "--config", str(config_path))

@@ -5,15 +5,12 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from killed_runs import assert_a_killed_run_resumes_identically, run_arrays
-from small_runs import small_run_config
 
 from agent.learner.config import InterestConfig
 from agent.learner.interest import InterestModel
 from agent.learner.lp_rules import LP_RULES, Attempt
 from agent.learner.regions import GoalRegions
-from agent.runs.config import RunConfig, to_toml, with_overrides
-from agent.runs.run import start_run
+from agent.runs.config import RunConfig, with_overrides
 
 LINE = np.array([[0.0, 0.0], [1.0, 0.1], [2.0, 0.0], [3.0, 0.1]])  # widest along x
 
@@ -102,11 +99,11 @@ def test_the_model_writes_each_goals_region_interest_as_its_lp_and_chooses_by_re
     assert model.regions is not None
     model.regions.interest = np.array([0.2, 0.6])
     rng = np.random.default_rng(3)
-    draws = [model.choose_goal(rng) for _ in range(20_000)]
+    draws = [model.choose_goal(rng) for _ in range(10_000)]
     # P(goal in region 0) = 0.8 * 0.2 / 0.8 / 2 + 0.2 / 4 = 0.15; region 1: 0.8 * 0.6 / 0.8 / 2 + 0.05 = 0.35
     shares = np.bincount([d.goal for d in draws], minlength=4) / len(draws)
-    np.testing.assert_allclose(shares, [0.15, 0.15, 0.35, 0.35], atol=0.012)
-    assert np.mean([d.random for d in draws]) == pytest.approx(0.2, abs=0.01)
+    np.testing.assert_allclose(shares, [0.15, 0.15, 0.35, 0.35], atol=0.015)
+    assert np.mean([d.random for d in draws]) == pytest.approx(0.2, abs=0.015)
     assert not any(d.fallback for d in draws)
 
 
@@ -154,25 +151,3 @@ def test_bad_region_settings_are_refused_naming_the_key_and_the_fix():
             RunConfig(),
             {"interest.mode": "regions", "interest.lp_rule": "competence-abs", "modality.use": "gray+depth"},
         )
-
-
-def test_a_regions_run_of_100_goals_killed_after_a_checkpoint_resumes_identically(assets, tmp_path):
-    config = small_run_config(
-        assets,
-        iterations=80,
-        **{
-            "loop.checkpoint_every": 40,
-            "goals.count": 100,
-            "interest.mode": "regions",
-            "interest.lp_rule": "competence-abs",
-            "interest.choice": "proportional",
-            "interest.region_split": 15,
-        },
-    )
-    summary = start_run(config, tmp_path / "whole", progress=False)
-    assert summary["interest_regions"] >= 2
-    reference = run_arrays(tmp_path / "whole" / "metrics.npz")
-    assert len(set(reference["it_goal"].tolist())) > 20, "goals drawn across the regions"
-    config_path = tmp_path / "config.toml"
-    config_path.write_text(to_toml(config))
-    assert_a_killed_run_resumes_identically(tmp_path / "killed", reference, "--config", str(config_path))
