@@ -135,8 +135,8 @@ def test_the_learnable_r2_against_one_common_baseline_per_seed():
     assert learnable_r2(first, "inverse", "all") == pytest.approx(1 - 0.002 / 0.1475)
     assert learnable_r2(first, "forward", "all") == pytest.approx(1 - 1.0 / 2.5)
     assert learnable_r2(second, "inverse", "all") == pytest.approx(1 - 0.061 / 0.1475)
-    assert RUN_METRICS["learnable_inverse_r2_common"].compute(second) == pytest.approx(1 - 0.061 / 0.1475)
-    assert RUN_METRICS["learnable_forward_r2_common"].compute(second) == pytest.approx(1 - (11 / 3) / 2.5)
+    assert RUN_METRICS["learnable_inverse_common_r2"].compute(second) == pytest.approx(1 - 0.061 / 0.1475)
+    assert RUN_METRICS["learnable_forward_common_r2"].compute(second) == pytest.approx(1 - (11 / 3) / 2.5)
     # an online CAE logs its whole-set baseline at each evaluation: usable with some images unlearnable
     first["eval_forward_mean_predictor_mse"] = np.array([1.0, 1.0, 1.0, 1.0, 4.0])
     assert learnable_r2(first, "forward") is None

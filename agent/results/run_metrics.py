@@ -143,7 +143,7 @@ def learnable_r2(record: Record, model: str, reference: str = "learnable") -> fl
     ``learnable``: the learnable images themselves; which images are learnable depends on the
     world's distractor, so this baseline differs per world and seed (metrics
     ``learnable_*_r2``). ``all``: every test image of the run, one baseline per seed for every
-    arm (metrics ``learnable_*_r2_common``; the logged ``eval_*_r2``'s): the inverse model's for
+    arm (metrics ``learnable_*_common_r2``; the logged ``eval_*_r2``'s): the inverse model's for
     every world too, the test positions being drawn from the seed alone; the forward model's in
     each world's own codes. Under ``all`` the mean predictor does not score 0: it scores 1 -
     (the learnable images' MSE around the whole set's mean) / baseline.
@@ -254,10 +254,10 @@ RUN_METRICS = {
     "learnable_goal_failure_share": RunMetric(learnable_goal_failure_share, False, "share"),
     "learnable_forward_r2": RunMetric(lambda record: learnable_r2(record, "forward"), True, "R²"),
     "learnable_inverse_r2": RunMetric(lambda record: learnable_r2(record, "inverse"), True, "R²"),
-    "learnable_forward_r2_common": RunMetric(
+    "learnable_forward_common_r2": RunMetric(
         lambda record: learnable_r2(record, "forward", "all"), True, "R²"
     ),
-    "learnable_inverse_r2_common": RunMetric(
+    "learnable_inverse_common_r2": RunMetric(
         lambda record: learnable_r2(record, "inverse", "all"), True, "R²"
     ),
     "travel_mm": RunMetric(travel_mm, False, "mm"),

@@ -38,10 +38,10 @@ METRICS = {
     "learnable_inverse_r2": (
         "inverse R² on the learnable test images against their own variance, last 20 % of evaluations"
     ),
-    "learnable_forward_r2_common": (
+    "learnable_forward_common_r2": (
         "forward R² on the learnable test images against the whole test set's variance (one per seed)"
     ),
-    "learnable_inverse_r2_common": (
+    "learnable_inverse_common_r2": (
         "inverse R² on the learnable test images against the whole test set's variance (one per seed)"
     ),
     "travel_mm": "mean length of a move between consecutive commands",
