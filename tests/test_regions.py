@@ -6,7 +6,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from agent.learner.config import InterestConfig
+from agent.learner.config import GoalsConfig, InterestConfig
 from agent.learner.interest import InterestModel
 from agent.learner.lp_rules import LP_RULES, Attempt
 from agent.learner.regions import GoalRegions
@@ -146,6 +146,11 @@ def test_bad_region_settings_are_refused_naming_the_key_and_the_fix():
         InterestConfig(mode="regions", lp_rule="competence-abs", decay=0.9)
     with pytest.raises(ValueError, match=r"interest\.region_split = 1"):
         InterestConfig(mode="regions", lp_rule="competence-abs", region_split=1)
+    assert GoalsConfig(count=400, unreachable=400).total == 800
+    with pytest.raises(
+        ValueError, match=r"goals\.count = 2000.* or hundreds with interest\.mode = 'regions'"
+    ):
+        GoalsConfig(count=2000)
     with pytest.raises(ValueError, match=r"interest\.mode = 'regions' splits .*choose gray or depth"):
         with_overrides(
             RunConfig(),

@@ -53,7 +53,10 @@ class GoalsConfig:
         try:
             _check_range("goals", "count", self.count, 1, most)
         except ValueError as error:
-            raise ValueError(f"{error}: a few goals, each chosen often, e.g. the paper's 9") from None
+            raise ValueError(
+                f"{error}: a few goals, each chosen often, e.g. the paper's 9, or hundreds with "
+                "interest.mode = 'regions'"
+            ) from None
         _check_range("goals", "som_rate", self.som_rate, 1e-9, 1.0)
         _check_range("goals", "som_radius", self.som_radius, 0.1)
         _check_range("goals", "unreachable", self.unreachable, 0)
