@@ -115,6 +115,7 @@ def test_cae_checkpoint_may_name_a_shipped_cae(tmp_path, images, shipped_folder)
     from agent.runs.run_inputs import trained_cae
 
     config = with_overrides(RunConfig(), {"cae.checkpoint": "tiny"})
-    assert trained_cae(config, images, progress=False).checkpoint_path == (shipped_folder / "tiny.pt").resolve()
+    cae = trained_cae(config, images, progress=False)
+    assert cae.checkpoint_path == (shipped_folder / "tiny.pt").resolve()
     with pytest.raises(FileNotFoundError, match="no-such-cae"):
         trained_cae(with_overrides(config, {"cae.checkpoint": "no-such-cae"}), images, progress=False)
