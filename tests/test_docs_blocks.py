@@ -50,13 +50,6 @@ FENCE = re.compile(r"^\s*```(?P<info>[\w+-]*)\s*$")  # indented too (inside a li
 RUNNABLE = {"bash", "sh", "python", "toml", "json"}
 MAX_ITERATIONS, MAX_EPOCHS, MIN_SPACING_MM = 20, 1, 50
 BLOCK_TIMEOUT_S = 600  # generous: the 2-core machine is shared
-# docs/results.md is kept by the sweeps' owner: its blocks, by their first line, until it has
-# markers of its own (a new block there fails like any other)
-UNMARKED_SWEEPS = {
-    "lettuce-agent sweep -o runs/paper ": "the paper's sweeps: hours",
-    "lettuce-agent sweep curiosity-default-bed ": "the curiosity sweeps: hours",
-    "lettuce-agent report docs/results/runs/curiosity-worlds ": "writes into docs/results/",
-}
 
 
 @dataclass(frozen=True)
@@ -97,10 +90,6 @@ def fenced_blocks(path: Path) -> list[Block]:
 def plan(block: Block) -> tuple[str, list[str]]:
     """``("run", texts of the lines to leave out)``, ``("skip", [reason])`` or ``("text", [])``;
     AssertionError naming the block when its marker is missing or malformed."""
-    if block.marker is None and block.path == ROOT / "docs" / "results.md":
-        reason = next((r for start, r in UNMARKED_SWEEPS.items() if block.text.startswith(start)), None)
-        if reason is not None:
-            return "skip", [reason]
     if block.marker is None:
         assert block.info == "text", (
             f"{block.where()}: a ```{block.info or ''} block with no docs-test comment before it: add "
