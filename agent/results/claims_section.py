@@ -21,6 +21,7 @@ import numpy as np
 
 from agent.learner.config import GoalsConfig
 from agent.results.comparisons import add_family_q, compare, matching_configuration
+from agent.results.curiosity_section import Configuration as CuriosityConfiguration
 from agent.results.curiosity_section import metric_values, plan_and_verdict
 from agent.results.table_cells import cell, difference_cell, mean_sd_ci, number, tost_cell
 
@@ -86,14 +87,8 @@ class _RunConfig(Protocol):
     def goals(self) -> GoalsConfig: ...
 
 
-class Configuration(Protocol):
-    """What the section reads of a configuration's results (the report's ConfigResult)."""
-
-    name: str
-    point: dict
-    seeds: list[int]
-    records: list[dict[str, np.ndarray]]
-    summaries: list[dict]
+class Configuration(CuriosityConfiguration, Protocol):
+    """The curiosity section's configuration with its run config (the report's ConfigResult)."""
 
     @property
     def config(self) -> _RunConfig: ...

@@ -10,6 +10,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 from dataclasses import dataclass
+from functools import partial
 
 import numpy as np
 
@@ -325,18 +326,11 @@ RUN_METRICS = {
     "forgetting_mm": RunMetric(forgetting_mm, False, "mm"),
     "goal_density_late": RunMetric(goal_density_late, True, "ratio"),
     "block_forgetting_mm": RunMetric(block_forgetting_mm, False, "mm"),
-    "early_forward_r2": RunMetric(
-        lambda record: learnable_r2_early_late(record, "forward", "early"), True, "R²"
-    ),
-    "late_forward_r2": RunMetric(
-        lambda record: learnable_r2_early_late(record, "forward", "late"), True, "R²"
-    ),
-    "early_inverse_r2": RunMetric(
-        lambda record: learnable_r2_early_late(record, "inverse", "early"), True, "R²"
-    ),
-    "late_inverse_r2": RunMetric(
-        lambda record: learnable_r2_early_late(record, "inverse", "late"), True, "R²"
-    ),
+    **{
+        f"{span}_{model}_r2": RunMetric(partial(learnable_r2_early_late, model=model, span=span), True, "R²")
+        for model in ("forward", "inverse")
+        for span in ("early", "late")
+    },
     "memory_duplicate_share": RunMetric(memory_duplicate_share, False, "share"),
     "memory_code_variance": RunMetric(memory_code_variance, True, "latent units²"),
 }
