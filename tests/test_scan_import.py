@@ -19,7 +19,7 @@ import pytest
 
 from lettuce_mj.beds.layout_generators import grid_layout
 from lettuce_mj.cli.main import main
-from lettuce_mj.datasets.dataset import open_dataset, verify_dataset
+from lettuce_mj.datasets.dataset import create_dataset, open_dataset, verify_dataset
 from lettuce_mj.datasets.export import export_folder, image_name
 from lettuce_mj.datasets.grid import Grid
 from lettuce_mj.datasets.import_photos import import_photos
@@ -581,3 +581,68 @@ def test_noisy_positions_of_a_large_scan_are_refused_without_a_quadratic_allocat
     finally:
         tracemalloc.stop()
     assert peak < 100 * 2**20, f"peak {peak / 2**20:.0f} MiB"
+
+
+@pytest.fixture
+def colour_store(tmp_path):
+    """A 2 x 2 store of known gray, rgb and depth images (one depth pixel missing)."""
+    grid = Grid(100.0, 0.0, 100.0)
+    rng = np.random.default_rng(8)
+    images = {
+        "gray": rng.integers(0, 256, (4, 8, 8), dtype=np.uint8),
+        "rgb": rng.integers(0, 256, (4, 8, 8, 3), dtype=np.uint8),
+        "depth": rng.uniform(0.2, 0.9, (4, 8, 8)).astype(np.float32),
+    }
+    images["depth"][0, 0, 0] = np.nan
+    dataset = create_dataset(tmp_path / "colour.zarr", grid, dict.fromkeys(images, (8, 8)), {}, 4)
+    dataset.write_chunk(0, grid.positions_mm(), images)
+    return dataset.path, images
+
+
+def test_scan_export_writes_the_colour_or_depth_channel_without_a_progress_bar(colour_store, tmp_path, cli):
+    path, images = colour_store
+    status, _, err = cli(
+        "scan",
+        "export",
+        path,
+        "-o",
+        tmp_path / "rgb",
+        "--channel",
+        "rgb",
+        "--image-format",
+        "png",
+        "--no-progress",
+    )
+    assert status == 0 and "img/s" not in err and "export rgb" not in err
+    first = cv2.imread(str(tmp_path / "rgb" / "x000_y000.png"), cv2.IMREAD_COLOR)[..., ::-1]
+    np.testing.assert_array_equal(first, images["rgb"][0])
+
+    assert (
+        cli(
+            "scan",
+            "export",
+            path,
+            "-o",
+            tmp_path / "depth",
+            "--channel",
+            "depth",
+            "--image-format",
+            "png",
+            "--no-progress",
+        )[0]
+        == 0
+    )
+    depth = cv2.imread(str(tmp_path / "depth" / "x000_y000.png"), cv2.IMREAD_UNCHANGED)
+    assert depth.dtype == np.uint16 and depth[0, 0] == 0
+    expected = np.round(images["depth"][0] * 1000)
+    np.testing.assert_array_equal(depth.ravel()[1:], expected.ravel()[1:])
+
+
+def test_scan_export_refuses_a_channel_it_cannot_write_naming_the_fix(colour_store, store, tmp_path, cli):
+    path, _ = colour_store
+    status, _, err = cli("scan", "export", path, "-o", tmp_path / "d", "--channel", "depth")
+    assert status != 0 and "pass --image-format png" in err and not (tmp_path / "d").exists()
+    status, _, err = cli("scan", "export", store, "-o", tmp_path / "r", "--channel", "rgb")
+    assert status != 0 and "holds no rgb images" in err and "--channels gray,rgb" in err
+    status, _, err = cli("scan", "export", store, "-o", tmp_path / "s", "--channel", "segmentation")
+    assert status != 0 and "choose one of gray, rgb, depth" in err

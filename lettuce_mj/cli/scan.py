@@ -177,11 +177,24 @@ def export(
     overwrite: Annotated[
         bool, typer.Option("--overwrite", help="Replace an earlier export at OUTPUT.")
     ] = False,
+    channel: Annotated[
+        str,
+        typer.Option("--channel", help="gray, rgb, or depth (16-bit PNG in mm: with --image-format png)."),
+    ] = "gray",
+    progress: Annotated[bool, typer.Option("--progress/--no-progress", help="Show a progress bar.")] = True,
 ) -> None:
-    """Export a scan's gray images as the original dataset's image folder."""
+    """Export a scan's images (gray by default) as the original dataset's image folder."""
     from lettuce_mj.datasets.export import export_folder
 
-    export_folder(path, output, quality=quality, overwrite=overwrite, image_format=image_format)
+    export_folder(
+        path,
+        output,
+        quality=quality,
+        overwrite=overwrite,
+        progress=progress,
+        image_format=image_format,
+        channel=channel,
+    )
     typer.echo(f"exported {path} to {output} ({format.value})")
 
 

@@ -33,6 +33,10 @@ class ExportError(ValueError):
 IMAGE_FORMATS = ("jpeg", "png")
 """``jpeg``: the original dataset's files (lossy); ``png``: lossless, a store's exact pixels."""
 
+EXPORTED_CHANNELS = ("gray", "rgb", "depth")
+"""What an export writes: gray or colour images, or depth as 16-bit PNGs in whole millimetres
+(0 where the store holds no depth), the usual encoding of depth images."""
+
 
 def image_name(x_mm: float, y_mm: float, image_format: str = "jpeg") -> str:
     """``x{XXX}_y{YYY}.jpeg`` (or ``.png``) for a position in whole mm."""
@@ -46,9 +50,11 @@ def export_folder(
     overwrite: bool = False,
     progress: bool = True,
     image_format: str = "jpeg",
+    channel: str = "gray",
 ) -> Path:
-    """Write every gray image of a finished scan to ``output`` as ``x{XXX}_y{YYY}.jpeg`` (or
-    ``.png``: lossless, so that ``lettuce-mj scan import`` gives the store's pixels back).
+    """Write every image of ``channel`` (see :data:`EXPORTED_CHANNELS`) of a finished scan to
+    ``output`` as ``x{XXX}_y{YYY}.jpeg`` (or ``.png``: lossless, so that ``lettuce-mj scan
+    import`` gives a gray store's pixels back; depth is PNG only).
 
     The folder appears complete or not at all: files go to a hidden sibling folder that is
     renamed at the end. An existing ``output`` is replaced only with ``overwrite`` and only
@@ -66,6 +72,15 @@ def export_folder(
         raise ExportError(f"quality={quality}; JPEG quality is 0..100")
     if image_format not in IMAGE_FORMATS:
         raise ExportError(f"image format {image_format!r}; choose one of {', '.join(IMAGE_FORMATS)}")
+    if channel not in EXPORTED_CHANNELS:
+        raise ExportError(f"channel {channel!r}; choose one of {', '.join(EXPORTED_CHANNELS)}")
+    if channel not in dataset.channels:
+        raise ExportError(
+            f"{dataset.path} holds no {channel} images (it holds {', '.join(dataset.channels)}); "
+            f"rescan with --channels {','.join((*dataset.channels, channel))}"
+        )
+    if channel == "depth" and image_format != "png":
+        raise ExportError("depth is exported as 16-bit PNG (millimetres); pass --image-format png")
     with exclusive_lock(output, "export folder"):
         if output.exists():
             _check_replaceable(output, overwrite)
@@ -77,10 +92,22 @@ def export_folder(
             old.rename(output)
         elif old.exists():
             shutil.rmtree(old)
-        return _write_folder(dataset, output, quality, progress, image_format)
+        return _write_folder(dataset, output, quality, progress, image_format, channel)
 
 
-def _write_folder(dataset: Dataset, output: Path, quality: int, progress: bool, image_format: str) -> Path:
+def _encodable(channel: str, images: np.ndarray) -> np.ndarray:
+    """Images as OpenCV writes them: colour in BGR order, depth in uint16 millimetres."""
+    if channel == "rgb":
+        return images[..., ::-1]
+    if channel == "depth":
+        millimetres = np.nan_to_num(images * 1000.0, nan=0.0)
+        return np.clip(np.round(millimetres), 0, np.iinfo(np.uint16).max).astype(np.uint16)
+    return images
+
+
+def _write_folder(
+    dataset: Dataset, output: Path, quality: int, progress: bool, image_format: str, channel: str
+) -> Path:
     positions = dataset.positions_mm
     staging = output.parent / f".{output.name}.partial"
     staging.mkdir(parents=True)
@@ -89,7 +116,8 @@ def _write_folder(dataset: Dataset, output: Path, quality: int, progress: bool, 
             for chunk in range(dataset.nchunks):
                 where = dataset.chunk_slice(chunk)
                 options = [cv2.IMWRITE_JPEG_QUALITY, quality] if image_format == "jpeg" else []
-                for (x, y), image in zip(positions[where], dataset.read("gray", where), strict=True):
+                images = _encodable(channel, dataset.read(channel, where))
+                for (x, y), image in zip(positions[where], images, strict=True):
                     name = staging / image_name(x, y, image_format)
                     if not cv2.imwrite(str(name), image, options):
                         raise ExportError(f"writing {name} failed; check the disk")
