@@ -1,11 +1,19 @@
 """Shared fixtures: small real scenes and gantries (real MuJoCo, real offscreen rendering)."""
 
+import signal
+
 import pytest
 from grbl_client import RTF, Client, ServerThread
 
 from lettuce_mj.grbl.server import ServerConfig
 from lettuce_mj.sim.gantry import Gantry, GantryConfig
 from lettuce_mj.sim.scene import Marker, marker_scene
+
+# A terminal gives Python its SIGINT handler; a job started in the background by a
+# non-interactive shell (as CI may start the suite) inherits SIGINT ignored, and then neither
+# the Ctrl-C tests (interrupt_main) nor the commands they start would see a KeyboardInterrupt.
+if signal.getsignal(signal.SIGINT) is signal.SIG_IGN:
+    signal.signal(signal.SIGINT, signal.default_int_handler)
 
 
 @pytest.fixture(scope="session")

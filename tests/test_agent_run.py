@@ -305,6 +305,7 @@ def test_summary_records_versions_code_cae_and_image_set(assets, reference_run):
     assert origin["cae_checkpoint"] == {
         "path": str(cae.resolve()),
         "sha256": hashlib.sha256(cae.read_bytes()).hexdigest(),
+        "shipped": False,
     }
     images = load_images(assets / "images.npz")
     assert origin["image_set_sha256"] == arrays_sha256(images.gray, images.positions_mm)

@@ -17,7 +17,7 @@ def test_a_cold_run_announces_its_scan_and_cae_training_under_quiet(tmp_path, mo
     monkeypatch.setenv("LETTUCE_MJ_CACHE", str(tmp_path / "cache"))
     monkeypatch.setenv("LETTUCE_AGENT_CAE_PRECISION", "float32")  # no measurement: seconds saved
     tiny = ["simulator.scan_spacing_mm=200", "cae.epochs=2", "data.test_size=4", "goals.count=4"]
-    args = ["run", "-o", str(tmp_path / "run"), "--quiet", "--iterations", "10"]
+    args = ["run", "-o", str(tmp_path / "run"), "--quiet", "--json", "--iterations", "10"]
     monkeypatch.setattr(sys, "argv", ["lettuce-agent", *args, *(f"--set={item}" for item in tiny)])
     with pytest.raises(SystemExit) as exit_info:
         main()

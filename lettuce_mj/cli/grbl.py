@@ -10,6 +10,9 @@ import typer
 
 from lettuce_mj.cli.app import image_size as parse_image_size
 
+STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM)
+"""What stops the emulator cleanly (its handlers are restored when it stops)."""
+
 
 def _address(option: str, text: str | None) -> tuple[str, int] | None:
     """``HOST:PORT`` or ``PORT`` (on 127.0.0.1) -> (host, port)."""
@@ -72,8 +75,11 @@ def grbl(
                 f"camera: {base}/stream.mjpg (the driver's --camera; also {base}/image.png, /state.json)"
             )
         typer.echo(f"ready, real-time factor {realtime_factor:g}")
-        for signum in (signal.SIGINT, signal.SIGTERM):
-            signal.signal(signum, lambda *_: server.stop())
-        server.serve()
+        previous = {signum: signal.signal(signum, lambda *_: server.stop()) for signum in STOP_SIGNALS}
+        try:
+            server.serve()
+        finally:
+            for signum, handler in previous.items():
+                signal.signal(signum, handler)
     finally:
         server.close()
