@@ -119,3 +119,13 @@ def test_cae_checkpoint_may_name_a_shipped_cae(tmp_path, images, shipped_folder)
     assert cae.checkpoint_path == (shipped_folder / "tiny.pt").resolve()
     with pytest.raises(FileNotFoundError, match="no-such-cae"):
         trained_cae(with_overrides(config, {"cae.checkpoint": "no-such-cae"}), images, progress=False)
+
+
+def test_the_demo_decodes_with_the_shipped_cae_not_a_few_epochs_of_its_own():
+    """Its decoded panels show plants: the 50-epoch CAE of the default bed, not 4 epochs on a grid."""
+    from agent.networks.shipped_cae import checkpoint_path, is_shipped
+    from agent.runs.config import load_config
+
+    demo = checkpoint_path(load_config("demo").cae.checkpoint)
+    assert is_shipped(demo)
+    assert load_cae(demo).trained_on["train_config"]["epochs"] == 50
