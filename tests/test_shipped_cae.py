@@ -129,3 +129,30 @@ def test_the_demo_decodes_with_the_shipped_cae_not_a_few_epochs_of_its_own():
     demo = checkpoint_path(load_config("demo").cae.checkpoint)
     assert is_shipped(demo)
     assert load_cae(demo).trained_on["train_config"]["epochs"] == 50
+
+
+def test_a_cae_already_cached_here_comes_before_the_shipped_one(
+    tmp_path, images, shipped_folder, monkeypatch
+):
+    """A run begun with its own cached CAE (before the shipped one existed) resumes with it."""
+    from agent.runs.run_inputs import trained_cae
+
+    monkeypatch.setenv("LETTUCE_MJ_CACHE", str(tmp_path / "cache"))
+    config = with_overrides(RunConfig(), {"cae.epochs": 1, "cae.batch_size": 8, "cae.preset": "fast"})
+    own = trained_cae(with_overrides(config, {"cae.shipped": False}), images, progress=False)
+    again = trained_cae(config, images, progress=False)
+    assert again.checkpoint_path == own.checkpoint_path != (shipped_folder / "tiny.pt").resolve()
+
+
+def test_a_run_that_cannot_use_the_shipped_cae_says_why_before_training(
+    tmp_path, images, shipped_folder, monkeypatch, capsys
+):
+    from agent.runs.run_inputs import trained_cae
+
+    monkeypatch.setenv("LETTUCE_MJ_CACHE", str(tmp_path / "cache"))
+    other = ImageSet(images.positions_mm + 1.0, images.gray)  # another image set, same settings
+    config = with_overrides(RunConfig(), {"cae.epochs": 1, "cae.batch_size": 8, "cae.preset": "fast"})
+    trained_cae(config, other, progress=False)
+    assert "the CAE shipped with these settings (tiny.pt) was trained on another image set" in (
+        capsys.readouterr().err
+    )

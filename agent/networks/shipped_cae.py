@@ -39,7 +39,8 @@ class ShippedCAE:
         if not self.path.is_file() or file_sha256(self.path) != self.weights_sha256:
             raise ValueError(
                 f"the shipped CAE {self.path} is missing or damaged (its digest differs from "
-                f"{self.path.with_suffix('.json').name}); reinstall lettuce-mj, or set cae.shipped = false"
+                f"{self.path.with_suffix('.json').name}); reinstall lettuce-mj, or train one: set "
+                "cae.shipped = false (or cae.checkpoint to a CAE file of your own where it names this one)"
             )
         return self.path
 
@@ -66,6 +67,19 @@ def find_shipped_cae(image_set_sha256: str, train: CAETrainConfig, folder: Path 
         if shipped.matches(image_set_sha256, train):
             return shipped.checked_path()
     return None
+
+
+def shipped_cae_mismatch(train: CAETrainConfig, folder: Path | None = None) -> str:
+    """Why no shipped CAE serves a run whose settings are ``train`` when one has the same
+    settings (it was trained on another image set), or ``""``."""
+    for shipped in shipped_caes(folder):
+        if shipped.train_config == asdict(train):
+            return (
+                f"; the CAE shipped with these settings ({shipped.path.name}) was trained on another "
+                f"image set (content digest {shipped.image_set_sha256[:16]}): another bed or scan, "
+                "or a renderer that draws other pixels"
+            )
+    return ""
 
 
 def checkpoint_path(value: str) -> Path:

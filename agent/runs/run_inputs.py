@@ -26,7 +26,7 @@ from agent.learner.growth_config import REACHABLE_MM, GrowthConfig
 from agent.learner.simulator import Simulator
 from agent.networks.cae import CAE, default_preset, load_cae
 from agent.networks.cae_train import CAETrainConfig, train_cae
-from agent.networks.shipped_cae import checkpoint_path, find_shipped_cae
+from agent.networks.shipped_cae import checkpoint_path, find_shipped_cae, shipped_cae_mismatch
 from agent.runs.config import RunConfig, SimulatorConfig
 from agent.runs.data import ImageSet, grid_points, load_images, render_grid, save_images
 from agent.runs.first_use import announce, cae_training_seconds, rendering_seconds
@@ -542,7 +542,9 @@ def trained_cae(config: RunConfig, images: ImageSet, progress: bool = True, moda
     """The CAE of ``modality``: for gray the configured checkpoint, else (and for depth always)
     one trained on the modality's images and cached (resumable).
 
-    A checkpoint is checked against ``cae.preset`` unless that is ``auto``.
+    A checkpoint is checked against ``cae.preset`` unless that is ``auto``. A CAE already
+    cached here for these images and settings comes before the one shipped in the package, so
+    that runs begun with it resume with it.
     """
     if config.cae.checkpoint and modality == "gray":
         expected = None if config.cae.preset == "auto" else config.cae.preset
@@ -552,18 +554,25 @@ def trained_cae(config: RunConfig, images: ImageSet, progress: bool = True, moda
     train = CAETrainConfig(preset=preset, epochs=config.cae.epochs, batch_size=config.cae.batch_size)
     # keyed by the images' content: a store or file rewritten in place gets its own CAE
     digest = arrays_sha256(inputs, images.positions_mm)
-    if config.cae.shipped and modality == "gray" and (shipped := find_shipped_cae(digest, train)):
-        return load_cae(shipped, preset)
     folder = cache_dir() / "cae" / f"images-{digest[:16]}-{preset}-e{train.epochs}-b{train.batch_size}"
     path = folder / "cae.pt"
+    shipping = config.cae.shipped and modality == "gray"
+    if (
+        shipping
+        and not (folder / "cae_summary.json").exists()
+        and (shipped := find_shipped_cae(digest, train))
+    ):
+        return load_cae(shipped, preset)
     with exclusive_lock(folder, "CAE cache", wait=True):  # another run may be training it
         if not (folder / "cae_summary.json").exists():
-            _announce_cae(inputs, train, modality, folder)
+            _announce_cae(inputs, train, modality, folder, shipped_cae_mismatch(train) if shipping else "")
             train_cae(inputs, train, folder, resume=True, progress=progress)
     return load_cae(path, preset)
 
 
-def _announce_cae(inputs: np.ndarray, train: CAETrainConfig, modality: str, folder: Path) -> None:
+def _announce_cae(
+    inputs: np.ndarray, train: CAETrainConfig, modality: str, folder: Path, why_not_shipped: str
+) -> None:
     skip = (
         "skip it with a trained CAE (cae.checkpoint, e.g. --cae cae.pt from `lettuce-agent train-cae`) "
         "or fewer epochs (cae.epochs)"
@@ -572,7 +581,7 @@ def _announce_cae(inputs: np.ndarray, train: CAETrainConfig, modality: str, fold
     )
     announce(
         f"training the {modality} CAE ({train.preset}, {train.epochs} epochs on {len(inputs)} images, "
-        f"cached in {folder})",
+        f"cached in {folder}){why_not_shipped}",
         cae_training_seconds(inputs, train),
         skip,
     )
