@@ -87,6 +87,11 @@ def test_two_modalities_choose_among_the_block_s_goal_modality_pairs():
             r"loop.budget = 'samples'.*set loop.budget = 'iterations'",
         ),
         ({"goals.schedule": "blocked", "iterations": 2}, r"iterations = 2 is fewer than goals.blocks = 3"),
+        (
+            {"goals.schedule": "blocked", "interest.mode": "regions", "interest.lp_rule": "competence"},
+            r"interest.mode = 'regions': .*set interest.mode = 'lp' or goals.schedule = 'free'",
+        ),
+        ({"goals.schedule": "blocked-region", "interest.mode": "oracle"}, r"interest.mode = 'oracle'"),
     ],
 )
 def test_a_schedule_the_run_cannot_follow_is_refused_naming_the_field_and_the_fix(overrides, message):

@@ -254,6 +254,12 @@ class RunConfig:
                 f"iterations = {self.iterations} is fewer than goals.blocks = {self.goals.blocks}: every "
                 "phase needs an iteration; raise iterations or lower goals.blocks"
             )
+        if self.interest.mode in ("regions", "oracle"):
+            raise ValueError(
+                f"goals.schedule = {schedule!r} with interest.mode = {self.interest.mode!r}: the schedule "
+                "chooses among one block's goals, which that mode cannot (regions span blocks; a "
+                "block may hold no learnable goal); set interest.mode = 'lp' or goals.schedule = 'free'"
+            )
 
     def _check_goals_inside(self) -> None:
         inside = self.world.goals_inside
