@@ -163,3 +163,12 @@ def test_a_free_run_records_no_schedule(assets, tmp_path):
     assert early_late["late"] == pytest.approx(forward[5:].mean())
     distinct, fill = metrics["eval_memory_distinct"][-1], metrics["eval_memory_fill"][-1]
     assert summary["memory_duplicate_share"] == pytest.approx(1 - distinct / fill)
+
+
+def test_region_and_distractor_placement_keys_are_unread_outside_their_modes():
+    from agent.runs.config_diff import config_differences
+
+    recorded = {"interest": {"region_split": 20}, "world": {"mirrored": True}}
+    assert config_differences(recorded, RunConfig()) == []
+    regions = with_overrides(RunConfig(), {"interest.mode": "regions", "interest.lp_rule": "competence"})
+    assert ("interest.region_split", 20, 50) in config_differences(recorded, regions)

@@ -22,7 +22,8 @@ ONLINE_CAE_KEYS = frozenset(
 def unread_keys(config: RunConfig) -> set[str]:
     """The dotted keys that a run of ``config`` never reads: the Grbl driver's settings off a
     real gantry, the online CAE's without ``cae.online``, ``goals.blocks`` under the free
-    goal schedule. A change of one of them changes
+    goal schedule, ``interest.region_split`` outside the regions mode, the distractor's
+    placement keys without a distractor. A change of one of them changes
     nothing the run computes, so it must not tell two such configs apart."""
     unread: set[str] = set()
     if config.simulator.kind != "grbl":
@@ -31,6 +32,10 @@ def unread_keys(config: RunConfig) -> set[str]:
         unread |= ONLINE_CAE_KEYS
     if config.goals.schedule == "free":
         unread.add("goals.blocks")
+    if config.interest.mode != "regions":
+        unread.add("interest.region_split")
+    if not config.world.active:
+        unread |= {"world.mirrored", "world.goals_inside"}
     return unread
 
 
