@@ -14,9 +14,9 @@ A ``text`` block (an error message, a folder tree) holds no command and needs no
 other block without one fails the test, so new docs cannot dodge it.
 
 The blocks of one file run in order in one fresh folder (a later block may use what an earlier
-one wrote) holding a copy of the repository's ``assets/``, with a fresh ``LETTUCE_MJ_CACHE``
-and no network. Long commands are shortened by one rule, applied to the
-text before it runs (:func:`shortened`):
+one wrote) holding a copy of the repository's ``assets/``, with a ``LETTUCE_MJ_CACHE`` of its
+own, empty at the start (no file depends on another's having run). Long commands are
+shortened by one rule, applied to the text before it runs (:func:`shortened`):
 
 - ``--iterations N`` and ``iterations = N`` above 20 become 20;
 - ``--epochs N`` and ``cae.epochs=N`` above 1 become 1;
@@ -226,7 +226,7 @@ def test_the_shortening_rule():
 def test_the_runnable_blocks_run(path, tmp_path_factory):
     folder = tmp_path_factory.mktemp(path.stem.lower())
     shutil.copytree(ROOT / "assets", folder / "assets")
-    env = _environment(tmp_path_factory.getbasetemp() / "docs-cache")
+    env = _environment(tmp_path_factory.mktemp(f"{path.stem.lower()}-cache"))
     for block in fenced_blocks(path):
         verb, excepted = plan(block)
         if verb == "run":
