@@ -92,6 +92,10 @@ def test_two_modalities_choose_among_the_block_s_goal_modality_pairs():
             r"interest.mode = 'regions': .*set interest.mode = 'lp' or goals.schedule = 'free'",
         ),
         ({"goals.schedule": "blocked-region", "interest.mode": "oracle"}, r"interest.mode = 'oracle'"),
+        (
+            {"goals.schedule": "blocked", "world.distractor": "wind", "world.dose": 0.1},
+            r"world.distractor = 'wind': .*set world.distractor = 'none' or goals.schedule = 'free'",
+        ),
     ],
 )
 def test_a_schedule_the_run_cannot_follow_is_refused_naming_the_field_and_the_fix(overrides, message):

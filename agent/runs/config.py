@@ -254,6 +254,12 @@ class RunConfig:
                 f"iterations = {self.iterations} is fewer than goals.blocks = {self.goals.blocks}: every "
                 "phase needs an iteration; raise iterations or lower goals.blocks"
             )
+        if self.world.active:
+            raise ValueError(
+                f"goals.schedule = {schedule!r} with world.distractor = {self.world.distractor!r}: "
+                "the blocks' forgetting would mix in goals that see the distractor; set "
+                "world.distractor = 'none' or goals.schedule = 'free'"
+            )
         if self.interest.mode in ("regions", "oracle"):
             raise ValueError(
                 f"goals.schedule = {schedule!r} with interest.mode = {self.interest.mode!r}: the schedule "
