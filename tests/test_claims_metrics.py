@@ -112,7 +112,7 @@ def test_early_and_late_r2_on_the_learnable_test_images():
 
 
 def test_the_share_of_duplicates_in_memory_by_hand():
-    assert duplicate_share(3, 4) == 0.25 and duplicate_share(0, 0) is None
+    assert duplicate_share(3, 4) == 0.25 and duplicate_share(0, 0) is None and duplicate_share(-1, 4) is None
     memory = EpisodicMemory(4, 0.1, "paper", 2)
     motor = np.array([[0.1, 0.1], [0.1, 0.1], [0.1, 0.1], [0.5, 0.5]])  # 3 of one position
     memory.add(motor, np.zeros((4, 2)), np.random.default_rng(0))

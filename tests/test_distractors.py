@@ -223,7 +223,7 @@ def test_layouts_hold_distractors_and_refuse_bad_ones_naming_the_field(tmp_path)
 
 def test_the_world_section_sizes_its_square_by_dose_and_refuses_bad_values():
     world_config = WorldConfig(distractor="wind", dose=0.25, center_x_mm=300.0, center_y_mm=400.0)
-    x0, y0, x1, y1 = world_config.region_mm(WORKSPACE_MM)
+    ((x0, y0, x1, y1),) = world_config.regions_mm(WORKSPACE_MM)
     assert (x1 - x0) * (y1 - y0) == pytest.approx(0.25 * 750.0**2) and ((x0 + x1) / 2, (y0 + y1) / 2) == (
         300.0,
         400.0,

@@ -28,8 +28,9 @@ def _no_images(image_shape: tuple[int, ...] | None) -> np.ndarray | None:
 
 def duplicate_share(distinct: int, size: int) -> float | None:
     """The share of ``size`` samples that repeat an earlier one's position, ``distinct`` of them
-    different (:meth:`EpisodicMemory.content_summary`); None for an empty memory."""
-    return None if size == 0 else 1.0 - distinct / size
+    different (:meth:`EpisodicMemory.content_summary`); None for an empty memory or an unknown
+    count (``distinct`` -1: a run from before it was logged)."""
+    return None if size == 0 or distinct < 0 else 1.0 - distinct / size
 
 
 class EpisodicMemory:

@@ -537,7 +537,7 @@ def _continue(
         "interest_regions": state.interest.regions.count if state.interest.regions is not None else None,
         **retention_summary(log, targets, state.interest.goal_class[:: len(config.modality.names)], schedule),
         **early_late_summary(log, state.iteration),
-        "memory_duplicate_share": duplicate_share(log.eval_memory_distinct[-1], state.memory.size),
+        "memory_duplicate_share": duplicate_share(log.eval_memory_distinct[-1], log.eval_memory_fill[-1]),
         "random_command_share": float(np.mean(log.command_random)),
         "sampling_this_session": sim.sampling_report(),
         "fit_path_this_session": state.pairs[0].describe(),

@@ -82,10 +82,6 @@ class WorldConfig:
         low, high = REACHABLE_MM
         return math.sqrt(self.dose) * (high - low)
 
-    def region_mm(self, workspace_mm: tuple[float, float]) -> tuple[float, float, float, float]:
-        """The square (x0, y0, x1, y1) in mm, for a workspace spanning ``workspace_mm`` on x and y."""
-        return self.regions_mm(workspace_mm)[0]
-
     def regions_mm(self, workspace_mm: tuple[float, float]) -> list[tuple[float, float, float, float]]:
         """The squares (x0, y0, x1, y1) in mm: the first and, ``mirrored``, its mirror image
         through the centre of the workspace spanning ``workspace_mm`` on x and y."""
