@@ -43,7 +43,7 @@ def replay_options(assets, *settings: str) -> list[str]:
 
 
 def assert_short_summary(printed: str, run_dir) -> None:
-    """The demo's lines: each figure's path, then the two models and the goal error."""
+    """The demo's lines: the two models and the goal error, then each figure's path."""
     summary = json.loads((run_dir / "summary.json").read_text())
     lines = printed.strip().splitlines()
     assert len(lines) <= 12, printed
@@ -51,7 +51,8 @@ def assert_short_summary(printed: str, run_dir) -> None:
     forward = next(line for line in lines if line.startswith("forward model: test MSE"))
     assert f"R² {summary['forward_r2']['last']:.2f}" in forward
     assert any(line.startswith("inverse model: test MSE") for line in lines), printed
-    assert lines[-1] == f"mean goal error {summary['mean_goal_error_mm']:.0f} mm"
+    assert lines[2] == f"mean goal error {summary['mean_goal_error_mm']:.0f} mm"
+    assert all(line.endswith(".png") for line in lines[3:]), printed
 
 
 def test_run_and_resume_print_the_demos_summary_and_draw_its_figures(monkeypatch, capsys, assets, tmp_path):

@@ -339,18 +339,24 @@ def demo_command(
 
 
 def _show_finished_run(run_dir: Path, whole_summary: bool = False) -> None:
-    """How every run ends (``run``, ``resume``, ``demo``): its figures drawn into
-    ``RUN_DIR/figures``, then their paths, the test MSE and R² of both models against the
-    mean predictor and the mean goal error; ``whole_summary``: summary.json instead."""
+    """How every run ends (``run``, ``resume``, ``demo``): the test MSE and R² of both models
+    against the mean predictor and the mean goal error (``whole_summary``: summary.json
+    instead), then its figures drawn into ``RUN_DIR/figures`` and, without ``whole_summary``,
+    their paths. The numbers come first: a figure that fails to draw loses none of them."""
     from agent.results.figures import run_figures
 
     summary = json.loads((run_dir / run_files.SUMMARY).read_text())
-    paths = run_figures(run_dir)
     if whole_summary:
         typer.echo(json.dumps(summary, indent=2))
-        return
-    for path in paths:
-        typer.echo(path)
+    else:
+        _echo_short_summary(summary)
+    paths = run_figures(run_dir)
+    if not whole_summary:
+        for path in paths:
+            typer.echo(path)
+
+
+def _echo_short_summary(summary: dict) -> None:
     for model in ("forward", "inverse"):
         typer.echo(
             f"{model} model: test MSE {summary[f'{model}_mse']['first']:.3g} -> "
