@@ -221,8 +221,20 @@ def test_http_requests_beyond_the_cap_are_answered_503_at_once(emulator):
             time.sleep(0.05)
 
 
+def _frames_once_quiet(camera, quiet_s: float = 0.5, within_s: float = 10.0) -> int:
+    """The camera's frame count once no frame was drawn for ``quiet_s``: an earlier test's
+    stream clients are noticed gone only at their next frame."""
+    deadline = time.monotonic() + within_s
+    while True:
+        before = camera.rendered
+        time.sleep(quiet_s)
+        if camera.rendered == before:
+            return before
+        assert time.monotonic() < deadline, "the camera kept drawing frames for no client"
+
+
 def test_no_frame_is_drawn_for_a_client_that_left(emulator):
-    drawn = emulator.camera.rendered
+    drawn = _frames_once_quiet(emulator.camera)
     for _ in range(10):
         with socket.create_connection(emulator.camera.address, timeout=10) as gone:
             gone.setsockopt(socket.IPPROTO_TCP, socket.TCP_CORK, 1)  # the request leaves with the close
